@@ -1,0 +1,202 @@
+"""The ``probeopt`` command line: a thin face over the library.
+
+Each command parses its arguments, calls the library and prints a result. Bad input exits with
+code 2 and one line on stderr that names the value and what was expected; no traceback, and no
+output file is left behind (every file is written atomically, after all checks pass).
+"""
+
+import argparse
+import json
+import pathlib
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported on one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message} (see --help)")
+
+
+def _enable_float64() -> None:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+
+def _write_json(path: pathlib.Path, obj: Any) -> None:
+    from probeopt._atomic import write_text
+
+    write_text(path, json.dumps(obj, indent=1) + "\n")
+
+
+def _print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=1) + "\n")
+
+
+def _output_folder(path: pathlib.Path, *, force: bool) -> pathlib.Path:
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"output {str(path)!r} exists and is not a folder")
+    if path.is_dir() and any(path.iterdir()) and not force:
+        raise UsageError(f"output folder {str(path)!r} is not empty; pass --force to overwrite")
+    return path
+
+
+# --- commands -------------------------------------------------------------------------------
+
+
+def _cmd_preset(args: argparse.Namespace) -> int:
+    from probeopt.design import preset, save_design
+
+    _enable_float64()
+    if args.name == "14d-outdoor":
+        raise UsageError(
+            "preset 14d-outdoor needs the sun path: it comes with probeopt.solar "
+            "(--lat/--lon/--date are not available yet)"
+        )
+    save_design(preset(args.name), args.output)
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from probeopt.design import cell_summary, load_design
+
+    _enable_float64()
+    summary = cell_summary(load_design(args.design))
+    if args.json:
+        _print_json(summary)
+        return 0
+    out = [
+        f"{summary['name']}: k = {summary['k']}, "
+        f"total solid angle = {summary['total_solid_angle_sr']:.12f} sr",
+        f"{'cell':>4}  {'az°':>7} {'el°':>6}  {'|P_i| sr':>9}  {'C_i sr':>9}  {'max∠n°':>7}",
+    ]
+    import numpy as np
+
+    for i, cell in enumerate(summary["cells"]):
+        x, y, z = cell["direction"]
+        az = np.degrees(np.arctan2(x, y)) % 360.0
+        el = np.degrees(np.arcsin(np.clip(z, -1.0, 1.0)))
+        out.append(
+            f"{i:>4}  {az:7.2f} {el:6.2f}  {cell['solid_angle_sr']:9.5f}  "
+            f"{cell['cosine_integral_sr']:9.5f}  {cell['max_angle_to_normal_deg']:7.2f}"
+        )
+    sys.stdout.write("\n".join(out) + "\n")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.plot import partition_figure, save_figure
+
+    _enable_float64()
+    if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
+        raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
+    design = load_design(args.design)
+    save_figure(partition_figure(design), args.output)
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from probeopt.design import cell_summary, preset, save_design
+    from probeopt.plot import partition_figure, save_figure
+
+    _enable_float64()
+    out = _output_folder(args.output, force=args.force)
+    design = preset("14d-indoor")
+    summary = cell_summary(design)
+    out.mkdir(parents=True, exist_ok=True)
+    save_design(design, out / "design.json")
+    _write_json(out / "tables.json", {"schema": "probeopt.tables/1", **summary})
+    save_figure(partition_figure(design), out / "partition.png")
+    written = ["design.json", "tables.json", "partition.png"]
+    if args.json:
+        _print_json({"output": str(out), "design": design.name, "files": written})
+    else:
+        sys.stdout.write(f"wrote {design.name} design to {out}/: {', '.join(written)}\n")
+    return 0
+
+
+# --- parser ---------------------------------------------------------------------------------
+
+
+def _path(value: str) -> pathlib.Path:
+    return pathlib.Path(value)
+
+
+def _build_parser() -> _Parser:
+    from probeopt import __version__
+
+    parser = _Parser(
+        prog="probeopt",
+        description="Design, optimize and export 3D-printable shading probes.",
+    )
+    parser.add_argument("--version", action="version", version=f"probeopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def command(name: str, handler: Callable[[argparse.Namespace], int], help: str) -> _Parser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.set_defaults(handler=handler)
+        return p
+
+    from probeopt.design import PRESET_NAMES
+
+    p = command("preset", _cmd_preset, "Write one of the paper's preset designs to a file.")
+    p.add_argument("name", choices=PRESET_NAMES, help="the preset")
+    p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+
+    p = command("info", _cmd_info, "Print the partition geometry of a design file.")
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("plot", _cmd_plot, "Plot a design's partition: an equirect map and a 3D view.")
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("-o", "--output", type=_path, required=True, help="image to write (.png)")
+
+    p = command(
+        "design",
+        _cmd_design,
+        "The main job: make a probe design for a lighting prior and export it to a folder.",
+    )
+    p.add_argument(
+        "-o", "--output", type=_path, default=pathlib.Path("probe-design"), help="output folder"
+    )
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``probeopt`` script. Returns the exit code."""
+    try:
+        args = _build_parser().parse_args(argv)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            code = args.handler(args)
+        for w in caught:
+            sys.stderr.write(f"probeopt: warning: {w.message}\n")
+        return code
+    except UsageError as e:
+        sys.stderr.write(f"{e}\n")
+        return EXIT_USAGE
+    except (ValueError, OSError) as e:
+        sys.stderr.write(f"probeopt: error: {_one_line(e)}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write("probeopt: interrupted\n")
+        return 130
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+if __name__ == "__main__":
+    sys.exit(main())

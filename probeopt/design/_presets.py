@@ -1,0 +1,76 @@
+"""The paper's hand-made probe designs.
+
+- ``6d``: the six cube-face directions ±x, ±y, ±z (ENU).
+- ``14d``: uniform, the 14-point minimal-Coulomb-energy spherical code (Thomson problem; energy
+  69.306363297, the published minimum).
+- ``14d-indoor``: the paper's indoor heuristic, denser on the upper hemisphere where rooms keep
+  their lights and windows: 10 directions spread evenly over the upper hemisphere and 4 over the
+  lower (each set is a minimal-energy code of its hemisphere with mirror images in the horizon
+  plane), the lower set turned about the vertical to sit between the upper set's directions.
+- ``14d-outdoor``: finer along the day's sun path; it needs a place and a date, so it is built by
+  `outdoor_preset` in the solar issue's module.
+- ``110d``: uniform, a 110-point minimal-energy code.
+"""
+
+import functools
+from typing import Literal
+
+import numpy as np
+
+from ._design import ProbeDesign
+from ._spherical_code import coulomb_energy, minimal_energy_code
+from ._validate import validate_design
+
+PresetName = Literal["6d", "14d", "14d-indoor", "14d-outdoor", "110d"]
+PRESET_NAMES: tuple[str, ...] = ("6d", "14d", "14d-indoor", "14d-outdoor", "110d")
+
+
+def _cube() -> np.ndarray:
+    return np.concatenate([np.eye(3), -np.eye(3)])
+
+
+def _rotate_z(u: np.ndarray, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return u @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _indoor(n_up: int = 10, n_down: int = 4) -> np.ndarray:
+    up = minimal_energy_code(n_up, mirror=True)
+    down = minimal_energy_code(n_down, mirror=True) * np.array([1.0, 1.0, -1.0])
+    # Interleave the two sets: the turn of the lower set that minimises the total energy.
+    angles = np.linspace(0.0, 2 * np.pi, 721)[:-1]
+    energies = [coulomb_energy(np.concatenate([up, _rotate_z(down, a)])) for a in angles]
+    return np.concatenate([up, _rotate_z(down, angles[int(np.argmin(energies))])])
+
+
+@functools.cache
+def _preset_directions(name: str) -> np.ndarray:
+    if name == "6d":
+        return _cube()
+    if name == "14d":
+        return minimal_energy_code(14)
+    if name == "14d-indoor":
+        return _indoor()
+    if name == "110d":
+        return minimal_energy_code(110)
+    raise AssertionError(name)
+
+
+def preset(name: PresetName) -> ProbeDesign:
+    """The preset design ``name`` (see the module docstring for how each is built).
+
+    Normals are the cells' mean directions. ``14d-outdoor`` needs a place and date: use
+    ``probeopt.design.outdoor_preset``.
+    """
+    if name == "14d-outdoor":
+        raise ValueError(
+            "preset '14d-outdoor' needs a place and a date: use "
+            "probeopt.design.outdoor_preset(latitude, longitude, date) "
+            "(CLI: probeopt preset 14d-outdoor --lat LAT --lon LON --date YYYY-MM-DD)"
+        )
+    if name not in PRESET_NAMES:
+        raise ValueError(f"unknown preset {name!r}; expected one of {', '.join(PRESET_NAMES)}")
+    directions = _preset_directions(name).copy()
+    return validate_design(
+        ProbeDesign(directions, name=name, provenance={"preset": name, "built_by": "probeopt"})
+    )

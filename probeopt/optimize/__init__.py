@@ -1,0 +1,1 @@
+"""probeopt.optimize."""

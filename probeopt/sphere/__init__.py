@@ -1,0 +1,19 @@
+"""Directions on the unit sphere: the ENU frame, azimuth/elevation, equirect images,
+quadrature grids and real spherical harmonics (conventions in docs/conventions.md)."""
+
+from ._angles import azel_to_direction as azel_to_direction
+from ._angles import direction_to_azel as direction_to_azel
+from ._equirect import direction_to_equirect as direction_to_equirect
+from ._equirect import equirect_directions as equirect_directions
+from ._equirect import equirect_grid as equirect_grid
+from ._equirect import equirect_lookup as equirect_lookup
+from ._equirect import equirect_solid_angles as equirect_solid_angles
+from ._equirect import equirect_to_direction as equirect_to_direction
+from ._grid import SphereGrid as SphereGrid
+from ._grid import fibonacci_grid as fibonacci_grid
+from ._grid import gauss_legendre_grid as gauss_legendre_grid
+from ._sh import sh_basis as sh_basis
+from ._sh import sh_count as sh_count
+from ._sh import sh_evaluate as sh_evaluate
+from ._sh import sh_index as sh_index
+from ._sh import sh_project as sh_project

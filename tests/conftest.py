@@ -1,0 +1,25 @@
+"""Test set-up: float64, strict promotion, warnings as errors (see pyproject)."""
+
+import os
+
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")
+jax.config.update("jax_numpy_dtype_promotion", "standard")
+
+#: CI sets PROBEOPT_QUICK=1: tests marked ``slow`` run at their quick sizes.
+QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
+
+
+@pytest.fixture
+def quick() -> bool:
+    return QUICK
+
+
+@pytest.fixture
+def getkey():
+    """A fresh PRNG key on every call, deterministic per test."""
+    keys = iter(jax.random.split(jax.random.key(0), 10_000))
+    return lambda: next(keys)

@@ -1,0 +1,65 @@
+"""Shared test helpers: tolerances (in one place, each with its reason), tree comparison,
+finite-difference checks."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Tolerances. Each entry says why it is what it is.
+TOL = {
+    # scipy's SphericalVoronoi areas vs ours: both closed forms in float64; the issue asks 1e-10.
+    "solid_angle_vs_scipy": 1e-10,
+    # Closed-form cosine integrals vs brute-force quadrature with ~4e6 Fibonacci points: the
+    # quadrature's error at cell boundaries is O(N^-1/2 * perimeter) ~ 1e-4 sr in the worst cell.
+    "cosine_vs_quadrature": 2e-3,
+    # Central differences in float64 with h = 1e-6: truncation O(h^2) and rounding O(eps/h) ~ 1e-10;
+    # relative tolerance leaves room for curvature of the closed forms.
+    "grad_vs_fd_rtol": 1e-6,
+    "grad_vs_fd_atol": 1e-8,
+    # jit vs eager: XLA may fuse and reorder; a few ulps in float64.
+    "jit_vs_eager": 1e-12,
+}
+
+
+def tree_allclose(x, y, *, rtol=1e-5, atol=1e-8) -> bool:
+    """True when two pytrees have the same structure and allclose leaves."""
+    return eqx.tree_equal(x, y, typematch=True, rtol=rtol, atol=atol) is True
+
+
+def finite_difference_jvp(fn, x, v, *, h=1e-6):
+    """Central-difference directional derivative of ``fn`` at ``x`` along ``v`` (float64)."""
+    x = jnp.asarray(x, dtype=jnp.float64)
+    v = jnp.asarray(v, dtype=jnp.float64)
+    return (fn(x + h * v) - fn(x - h * v)) / (2 * h)
+
+
+def check_grad_fd(fn, x, key, *, n_dirs=3, h=1e-6, rtol=None, atol=None):
+    """Compare ``jax.jvp`` of scalar-or-array ``fn`` with central differences along random
+    directions. Raises AssertionError with the worst discrepancy."""
+    rtol = TOL["grad_vs_fd_rtol"] if rtol is None else rtol
+    atol = TOL["grad_vs_fd_atol"] if atol is None else atol
+    x = jnp.asarray(x, dtype=jnp.float64)
+    for k in jax.random.split(key, n_dirs):
+        v = jax.random.normal(k, x.shape, dtype=jnp.float64)
+        _, ad = jax.jvp(fn, (x,), (v,))
+        fd = finite_difference_jvp(fn, x, v, h=h)
+        np.testing.assert_allclose(np.asarray(ad), np.asarray(fd), rtol=rtol, atol=atol)
+
+
+def contains_origin(directions) -> bool:
+    """True when the origin lies strictly inside the convex hull of ``directions``, i.e. the
+    directions do not all lie in one closed hemisphere."""
+    import scipy.spatial
+
+    hull = scipy.spatial.ConvexHull(np.asarray(directions))
+    return bool(np.all(hull.equations[:, -1] < -1e-9))
+
+
+def random_directions(rng: np.random.Generator, k: int) -> np.ndarray:
+    """``k`` uniformly random unit vectors (k, 3) that do not all lie in one hemisphere."""
+    while True:
+        v = rng.standard_normal((k, 3))
+        v /= np.linalg.norm(v, axis=-1, keepdims=True)
+        if k < 4 or contains_origin(v):
+            return v

@@ -1,0 +1,161 @@
+"""The command line: results, and one-line errors with exit code 2 that leave no files."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.spatial
+from helpers import random_directions
+from test_design import BAD_FILES
+
+from probeopt._cli import main
+from probeopt.design import SCHEMA
+
+
+def run(capsys, *argv):
+    code = main(list(map(str, argv)))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_line_error(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_preset_then_info_json(tmp_path, capsys):
+    path = tmp_path / "d.json"
+    assert run(capsys, "preset", "14d", "-o", path)[0] == 0
+    code, out, _ = run(capsys, "info", path, "--json")
+    assert code == 0
+    info = json.loads(out)
+    assert info["k"] == 14 and len(info["cells"]) == 14
+    assert set(info["cells"][0]) == {
+        "direction",
+        "normal",
+        "solid_angle_sr",
+        "cosine_integral_sr",
+        "max_angle_to_normal_deg",
+    }
+    total = sum(c["solid_angle_sr"] for c in info["cells"])
+    assert abs(total - 4 * np.pi) < 1e-9  # the issue's bound
+    assert abs(info["total_solid_angle_sr"] - 4 * np.pi) < 1e-9
+
+
+def test_info_table(tmp_path, capsys):
+    path = tmp_path / "d.json"
+    run(capsys, "preset", "6d", "-o", path)
+    code, out, _ = run(capsys, "info", path)
+    assert code == 0 and "k = 6" in out and len(out.splitlines()) == 8
+
+
+@pytest.mark.parametrize("k", [4, 5, 13, 41, 97, 200])
+def test_hand_written_random_designs_match_scipy(tmp_path, capsys, k):
+    rng = np.random.default_rng(100 + k)
+    d = random_directions(rng, k)
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"schema": SCHEMA, "directions": d.tolist()}))
+    code, out, _ = run(capsys, "info", path, "--json")
+    assert code == 0
+    areas = [c["solid_angle_sr"] for c in json.loads(out)["cells"]]
+    # 1e-9: the issue's acceptance bound.
+    np.testing.assert_allclose(
+        areas, scipy.spatial.SphericalVoronoi(d).calculate_areas(), atol=1e-9
+    )
+
+
+def test_info_cosine_integrals_match_brute_force(tmp_path, capsys):
+    """C_i from `info` against an independent Monte Carlo-free quadrature written here in numpy:
+    a Fibonacci grid of 2^21 points, each assigned to its nearest direction."""
+    rng = np.random.default_rng(7)
+    d = random_directions(rng, 23)
+    n = random_directions(rng, 23)
+    n = (d + 0.8 * n) / np.linalg.norm(d + 0.8 * n, axis=-1, keepdims=True)  # tilted normals
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"schema": SCHEMA, "directions": d.tolist(), "normals": n.tolist()}))
+    code, out, err = run(capsys, "info", path, "--json")
+    assert code == 0, err
+    c = np.array([cell["cosine_integral_sr"] for cell in json.loads(out)["cells"]])
+    m = 2**21
+    i = np.arange(m) + 0.5
+    z = 1 - 2 * i / m
+    phi = np.pi * (3 - np.sqrt(5)) * i
+    w = np.stack([np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z], -1)
+    brute = np.zeros(23)
+    for chunk in np.array_split(np.arange(m), 16):
+        cell = np.argmax(w[chunk] @ d.T, axis=1)
+        cos = np.maximum(np.sum(w[chunk] * n[cell], axis=1), 0.0)
+        np.add.at(brute, cell, cos * 4 * np.pi / m)
+    # Boundary pixels dominate the quadrature error: ~ perimeter × spacing (~2.4e-3 rad) / 2.
+    np.testing.assert_allclose(c, brute, atol=2e-3)
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_invalid_design_files_exit_2(tmp_path, capsys, case):
+    obj, _ = BAD_FILES[case]
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(obj))
+    for argv in (["info", path], ["plot", path, "-o", tmp_path / "p.png"]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2
+        assert str(path) in _one_line_error(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]  # no output left behind
+
+
+def test_usage_errors_exit_2(tmp_path, capsys):
+    cases = [
+        ["preset", "7d", "-o", tmp_path / "x.json"],
+        ["preset", "14d"],
+        ["preset", "14d", "-o", tmp_path / "no" / "such" / "dir.json"],
+        ["info", tmp_path / "missing.json"],
+        ["plot", tmp_path / "missing.json", "-o", tmp_path / "p.png"],
+        ["bogus"],
+    ]
+    for argv in cases:
+        code, _, err = run(capsys, *argv)
+        assert code == 2, argv
+        _one_line_error(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_writes_png(tmp_path, capsys):
+    design = tmp_path / "d.json"
+    run(capsys, "preset", "14d-indoor", "-o", design)
+    code, _, err = run(capsys, "plot", design, "-o", tmp_path / "p.png")
+    assert code == 0, err
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, _, err = run(capsys, "plot", design, "-o", tmp_path / "p.gif")
+    assert code == 2 and ".png" in _one_line_error(err)
+
+
+def test_design_main_job(tmp_path, capsys):
+    out = tmp_path / "job"
+    code, stdout, err = run(capsys, "design", "-o", out, "--json")
+    assert code == 0, err
+    summary = json.loads(stdout)
+    for name in summary["files"]:
+        assert (out / name).is_file()
+    tables = json.loads((out / "tables.json").read_text())
+    assert tables["schema"] == "probeopt.tables/1" and tables["k"] == 14
+    code, _, err = run(capsys, "design", "-o", out)
+    assert code == 2 and "--force" in _one_line_error(err)
+    assert run(capsys, "design", "-o", out, "--force")[0] == 0
+
+
+def test_installed_script_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    proc = subprocess.run(
+        [sys.executable, "-m", "probeopt._cli", "info", str(bad)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "not valid JSON" in _one_line_error(proc.stderr)
