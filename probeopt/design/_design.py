@@ -7,7 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._metadata import Metadata
 
@@ -41,8 +41,8 @@ class ProbeDesign(eqx.Module):
 
     def __init__(
         self,
-        directions: Float[Array, "k 3"],
-        normals: Float[Array, "k 3"] | None = None,
+        directions: Float[ArrayLike, "k 3"],
+        normals: Float[ArrayLike, "k 3"] | None = None,
         *,
         name: str = "custom",
         prior: Mapping[str, Any] | None = None,

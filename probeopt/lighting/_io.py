@@ -42,7 +42,9 @@ def _suffix(path: Path) -> str:
     suffix = path.suffix.lower()
     if suffix not in _SUFFIXES:
         known = ", ".join(f"{s} ({name})" for s, name in _SUFFIXES.items())
-        raise HDRFileError(path, f"unsupported file suffix {path.suffix!r}; expected one of {known}")
+        raise HDRFileError(
+            path, f"unsupported file suffix {path.suffix!r}; expected one of {known}"
+        )
     return suffix
 
 
@@ -301,7 +303,7 @@ def write_hdr_image(
 
     `.hdr` stores Radiance RGBE (8-bit mantissas with a shared exponent: each channel is kept
     to within 2⁻⁷ of the pixel's largest channel; `dtype` must stay "float32"). `.exr` stores
-    uncompressed-precision ZIP-compressed scanlines of `dtype` ("half" is 16-bit float, relative
+    lossless ZIP-compressed scanlines of `dtype` ("half" is 16-bit float, relative
     error ≤ 2⁻¹¹, maximum 65504). `.npy` stores the array in `dtype`.
 
     **Arguments:**

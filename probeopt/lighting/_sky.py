@@ -10,11 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-#: Luminous efficacy (lm/W) of clear-sky diffuse daylight, used to turn Preetham's photometric
-#: luminance (cd/m²) into the broadband radiance stored by probeopt (W·sr⁻¹·m⁻²). Measured
-#: clear-sky diffuse efficacies cluster around 115–135 lm/W (Littlefair 1985, "The luminous
-#: efficacy of daylight: a review", Lighting Res. Technol. 17(4) 162–182); 125 lm/W is the middle.
-SKY_LUMINOUS_EFFICACY = 125.0
+#: Divisor (lm/W) that turns Preetham's luminance (cd/m²) into the broadband radiance stored by
+#: probeopt (W·sr⁻¹·m⁻²). Measured clear-sky diffuse efficacies are 115–135 lm/W (Littlefair 1985,
+#: Lighting Res. Technol. 17(4) 162–182), but Preetham's absolute luminance is high against
+#: measurements (Zotti, Wilkie & Purgathofer 2007, "A critical review of the Preetham skylight
+#: model"): with 125 lm/W its diffuse horizontal irradiance is 2.4× the Ineichen–Perez clear-sky
+#: value. 300 is calibrated so that the sky's diffuse horizontal irradiance matches Ineichen–Perez
+#: (T_L = T, sea level) at T = 3 and 60° solar elevation; it stays within ~20 % of it for
+#: T ∈ [2, 6] and elevations 30–80°. The sun-to-sky ratio is then that of the clear-sky models.
+SKY_LUMINOUS_EFFICACY = 300.0
 
 #: Valid turbidity range of the fit (Preetham et al. fit T ∈ [2, 10]; slightly below 2 still
 #: gives positive luminance, far below does not).
@@ -25,10 +29,22 @@ _PEREZ_Y = np.array(
     [[0.1787, -1.4630], [-0.3554, 0.4275], [-0.0227, 5.3251], [0.1206, -2.5771], [-0.0670, 0.3703]]
 )
 _PEREZ_X = np.array(
-    [[-0.0193, -0.2592], [-0.0665, 0.0008], [-0.0004, 0.2125], [-0.0641, -0.8989], [-0.0033, 0.0452]]
+    [
+        [-0.0193, -0.2592],
+        [-0.0665, 0.0008],
+        [-0.0004, 0.2125],
+        [-0.0641, -0.8989],
+        [-0.0033, 0.0452],
+    ]
 )
 _PEREZ_YC = np.array(
-    [[-0.0167, -0.2608], [-0.0950, 0.0092], [-0.0079, 0.2102], [-0.0441, -1.6537], [-0.0109, 0.0529]]
+    [
+        [-0.0167, -0.2608],
+        [-0.0950, 0.0092],
+        [-0.0079, 0.2102],
+        [-0.0441, -1.6537],
+        [-0.0109, 0.0529],
+    ]
 )
 # Zenith chromaticity: x_z = [T², T, 1] · M · [θs³, θs², θs, 1]ᵀ (Appendix A.2).
 _ZENITH_X = np.array(
@@ -168,7 +184,7 @@ def check_directions(name: str, d: Array) -> None:
         raise ValueError(f"`{name}` must have shape (..., 3), got {tuple(d.shape)}")
 
 
-def check_turbidity(turbidity: Array) -> Array:
+def check_turbidity(turbidity: ArrayLike) -> Array:
     """Turbidity as a float array, with an eqx.error_if outside `TURBIDITY_RANGE`."""
     t = jnp.asarray(turbidity, dtype=float)
     if t.ndim != 0:
@@ -187,8 +203,9 @@ def preetham_sky(
     For a view direction ω at zenith angle θ and angle γ from the sun (zenith angle θs),
     each of Y, x, y is v(ω) = v_z F_v(θ, γ) / F_v(0, θs) with the Perez function F_v, then
     (x, y, Y) → linear Rec.709, and the luminance (kcd/m² · 1000) is divided by
-    `SKY_LUMINOUS_EFFICACY` (lm/W) so that the stored values are broadband radiance whose
-    Rec.709 luminance 0.2126 R + 0.7152 G + 0.0722 B is L_v / K.
+    `SKY_LUMINOUS_EFFICACY` K = 300 lm/W (a calibrated scale, see its comment) so that the stored
+    values are broadband radiance whose Rec.709 luminance 0.2126 R + 0.7152 G + 0.0722 B is
+    L_v / K.
 
     Directions at or below the horizon (z <= 0) get 0 (the ground model covers them). The fit is
     for θs <= 90°: a sun below the horizon is evaluated at θs = 90° and the sky fades linearly to
@@ -219,7 +236,8 @@ def preetham_sky(
         for i, c in ((0, 1), (1, 2), (2, 0))
     ]
     xyY = jnp.stack(values, axis=-1)
-    rgb = xyY_to_rec709(xyY) * (1000.0 / SKY_LUMINOUS_EFFICACY)
+    # Out-of-gamut (saturated twilight) colours would give small negative channels: clamp.
+    rgb = jnp.maximum(xyY_to_rec709(xyY), 0.0) * (1000.0 / SKY_LUMINOUS_EFFICACY)
     twilight = jnp.clip(1.0 + sun_el / jnp.deg2rad(6.0), 0.0, 1.0)
     above = (cos_theta > 0)[..., None]
     return jnp.where(above, rgb * twilight, 0.0)

@@ -1,1 +1,28 @@
-"""probeopt.model."""
+"""probeopt.model: what a shading probe measures, what it reconstructs, and how far that is from
+the truth (radiance and shading losses), with the SH baseline for comparison.
+
+A design's patch i measures S_i = ρ/π ∫_{P_i} L(ω)(n_i·ω)⁺ dω (the analytic sun added exactly)
+and infers the cell's mean radiance L_i = S_i / (ρ/π C_i); the reconstruction is piecewise
+constant, L̂(ω) = L_{i(ω)}. Integrals over the sky use a quadrature grid; the cells are the exact
+Voronoi cells of its nodes, with a straight-through gradient (see docs/model.md).
+"""
+
+from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
+from ._assign import default_temperature as default_temperature
+from ._evaluate import design_metrics as design_metrics
+from ._evaluate import sh_metrics as sh_metrics
+from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR
+from ._loss import AbstractLoss as AbstractLoss
+from ._loss import AbstractPrepared as AbstractPrepared
+from ._loss import RadianceLoss as RadianceLoss
+from ._loss import ShadingLoss as ShadingLoss
+from ._measure import basis_coefficients as basis_coefficients
+from ._measure import measure as measure
+from ._measure import probe_coefficients as probe_coefficients
+from ._measure import reconstruct as reconstruct
+from ._sh import sh_coefficients as sh_coefficients
+from ._sh import sh_window as sh_window
+from ._transport import AbstractTransport as AbstractTransport
+from ._transport import AbstractTransportBatch as AbstractTransportBatch
+from ._transport import OccludedCosines as OccludedCosines
+from ._transport import RandomOccluders as RandomOccluders

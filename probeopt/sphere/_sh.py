@@ -17,6 +17,7 @@ import math
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import check_directions, check_lmax
@@ -37,27 +38,47 @@ def sh_index(l: int, m: int) -> int:  # noqa: E741
 
 
 @functools.cache
-def _legendre_coefficients(lmax: int) -> tuple:
-    """Float64 constants of the normalised recurrence for Q_l^m = N_l^m P̄_l^m.
+def _sh_tables(lmax: int) -> tuple[np.ndarray, ...]:
+    """Float64 constants of the normalised Legendre recurrence, and the gather indices.
 
-    N_l^m = √((2l + 1)/(4π) · (l − m)!/(l + m)!). With these the recurrences are
+    With Q_l^m = N_l^m P̄_l^m, N_l^m = √((2l + 1)/(4π) · (l − m)!/(l + m)!), the recurrences
+
       Q_m^m = Q_{m−1}^{m−1} √((2m + 1)/(2m)),   Q_0^0 = 1/√(4π),
       Q_{m+1}^m = √(2m + 3) z Q_m^m,
       Q_l^m = a_lm (z Q_{l−1}^m − b_lm Q_{l−2}^m),
-      a_lm = √((4l² − 1)/(l² − m²)),  b_lm = √(((l − 1)² − m²)/(4(l − 1)² − 1)).
-    They are stable upward in l (the standard fully normalised form) and never overflow, unlike
-    the unnormalised double factorials.
+      a_lm = √((4l² − 1)/(l² − m²)),  b_lm = √(((l − 1)² − m²)/(4(l − 1)² − 1)),
+
+    are the standard fully normalised form: stable upward in l and free of the overflowing
+    double factorials. All three are one vector update in m per degree l,
+    Q_l = A_l ⊙ z Q_{l−1} − B_l ⊙ Q_{l−2} + D_l, which keeps the traced graph small (it is
+    compiled for every batch shape a caller uses).
     """
-    diag = [1.0 / math.sqrt(4.0 * math.pi)]
-    for m in range(1, lmax + 1):
-        diag.append(diag[-1] * math.sqrt((2 * m + 1) / (2 * m)))
-    a = {}
-    b = {}
-    for m in range(lmax + 1):
-        for l in range(m + 2, lmax + 1):  # noqa: E741
-            a[l, m] = math.sqrt((4 * l * l - 1) / (l * l - m * m))
-            b[l, m] = math.sqrt(((l - 1) ** 2 - m * m) / (4 * (l - 1) ** 2 - 1))
-    return tuple(diag), a, b
+    size = lmax + 1
+    a_coef = np.zeros((size, size))
+    b_coef = np.zeros((size, size))
+    d_coef = np.zeros((size, size))
+    d_coef[0, 0] = 1.0 / math.sqrt(4.0 * math.pi)
+    for l in range(1, size):  # noqa: E741
+        d_coef[l, l] = d_coef[l - 1, l - 1] * math.sqrt((2 * l + 1) / (2 * l))
+        a_coef[l, l - 1] = math.sqrt(2 * l + 1)
+        for m in range(l - 1):
+            a = math.sqrt((4 * l * l - 1) / (l * l - m * m))
+            a_coef[l, m] = a
+            b_coef[l, m] = a * math.sqrt(((l - 1) ** 2 - m * m) / (4 * (l - 1) ** 2 - 1))
+    degrees = np.array([l for l in range(size) for _ in range(-l, l + 1)])  # noqa: E741
+    orders = np.array([m for l in range(size) for m in range(-l, l + 1)])  # noqa: E741
+    # Q is gathered at (l, |m|); the azimuthal factor from [S_0..S_lmax, C_0..C_lmax].
+    q_index = degrees * size + np.abs(orders)
+    cs_index = np.where(orders < 0, -orders, size + orders)
+    factor = np.where(orders == 0, 1.0, math.sqrt(2.0))
+    return a_coef, b_coef, d_coef, q_index, cs_index, factor
+
+
+def _lead(constant: np.ndarray, ndim: int, dtype) -> Array:
+    """A float64 constant vector in `dtype` with explicit leading unit axes (implicit rank
+    promotion is an error in the tests, and a float64 constant must not promote float32 input).
+    """
+    return jnp.asarray(constant.reshape((1,) * ndim + constant.shape), dtype=dtype)
 
 
 @eqx.filter_jit
@@ -76,41 +97,42 @@ def sh_basis(d: Float[Array, "*b 3"], lmax: int) -> Float[Array, "*b n_sh"]:
     - `d`: directions, shape `(*b, 3)`, ENU frame (x = East, y = North, z = Up).
     - `lmax`: largest degree, an integer >= 0.
 
-    **Returns:** basis values, shape `(*b, (lmax + 1)²)`, dimensionless per √sr.
+    **Returns:** basis values, shape `(*b, (lmax + 1)²)`, in sr^-1/2.
     """
     check_directions("d", d)
     lmax = check_lmax(lmax)
-    x, y, z = d[..., 0], d[..., 1], d[..., 2]
-    diag, a, b = _legendre_coefficients(lmax)
+    a_coef, b_coef, d_coef, q_index, cs_index, factor = _sh_tables(lmax)
+    batch = d.ndim - 1
+    x, y, z = d[..., 0:1], d[..., 1:2], d[..., 2:3]
 
-    # Q[l][m] for 0 <= m <= l, built column by column in m.
-    q = [[None] * (l + 1) for l in range(lmax + 1)]  # noqa: E741
-    for m in range(lmax + 1):
-        q[m][m] = jnp.full_like(z, diag[m])
-        if m + 1 <= lmax:
-            q[m + 1][m] = math.sqrt(2 * m + 3) * z * q[m][m]
-        for l in range(m + 2, lmax + 1):  # noqa: E741
-            q[l][m] = a[l, m] * (z * q[l - 1][m] - b[l, m] * q[l - 2][m])
+    # Rows Q_l[m], m = 0..lmax (zero for m > l), one vector update per degree.
+    q_prev2 = jnp.zeros((*d.shape[:-1], lmax + 1), dtype=d.dtype)
+    q_prev = q_prev2 + _lead(d_coef[0], batch, d.dtype)
+    rows = [q_prev]
+    for l in range(1, lmax + 1):  # noqa: E741
+        q_l = (
+            _lead(a_coef[l], batch, d.dtype) * (z * q_prev)
+            - _lead(b_coef[l], batch, d.dtype) * q_prev2
+            + _lead(d_coef[l], batch, d.dtype)
+        )
+        rows.append(q_l)
+        q_prev2, q_prev = q_prev, q_l
+    q = jnp.concatenate(rows, axis=-1)
 
-    # (x + iy)^m = C_m + i S_m, by complex multiplication: ρ^m cos mφ and ρ^m sin mφ.
+    # (x + iy)^m = C_m + i S_m by complex multiplication: ρ^m cos mφ and ρ^m sin mφ.
     cos_m = [jnp.ones_like(x)]
     sin_m = [jnp.zeros_like(x)]
-    for _ in range(1, lmax + 1):
+    for _ in range(lmax):
         c, s = cos_m[-1], sin_m[-1]
         cos_m.append(x * c - y * s)
         sin_m.append(x * s + y * c)
+    cs = jnp.concatenate(sin_m + cos_m, axis=-1)
 
-    sqrt2 = math.sqrt(2.0)
-    out = []
-    for l in range(lmax + 1):  # noqa: E741
-        for m in range(-l, l + 1):
-            if m < 0:
-                out.append(sqrt2 * q[l][-m] * sin_m[-m])
-            elif m == 0:
-                out.append(q[l][0])
-            else:
-                out.append(sqrt2 * q[l][m] * cos_m[m])
-    return jnp.stack(out, axis=-1)
+    return (
+        _lead(factor, batch, d.dtype)
+        * jnp.take(q, jnp.asarray(q_index), axis=-1)
+        * jnp.take(cs, jnp.asarray(cs_index), axis=-1)
+    )
 
 
 def _lmax_from_count(n_sh: int) -> int:

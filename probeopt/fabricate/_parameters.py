@@ -1,0 +1,80 @@
+"""Printing parameters of a probe, in millimetres."""
+
+import dataclasses
+import math
+
+import equinox as eqx
+
+from ._errors import FabricationError
+
+
+class ProbeParameters(eqx.Module):
+    """The sizes of a printed probe. Lengths in mm, in the probe frame (origin at the centre).
+
+    **Fields:**
+
+    - `shell_radius_mm`: R, the outer radius of the black shell (a 60 mm probe by default).
+    - `kernel_radius_mm`: r, the inradius of the white kernel ∩_i {x : n_i·x ≤ r}; None sizes it
+      automatically (`size_probe`).
+    - `patch_radius_mm`: a, the radius of the disk patch centred at r·n_i on face i; None sizes it
+      automatically: the largest patch whose analytic margin bound stays within
+      `target_margin_deg` and whose tunnels keep walls of `min_wall_mm`.
+    - `min_wall_mm`: the thinnest shell wall allowed (between two tunnels, and between the kernel
+      cavity and the outer surface). 1.2 mm is three perimeters of a 0.4 mm nozzle.
+    - `clearance_mm`: the gap between the kernel and its cavity in the shell (printer tolerance).
+    - `target_margin_deg`: the margin (how far outside P_i a patch may see) that automatic
+      sizing aims at. Smaller → smaller patches (less light on the camera) or a thicker shell.
+    - `stem_length_mm`: length of the mount stem from the shell's outer surface to the foot.
+    - `stem_radius_mm`: radius of the stem's cylinder before the tunnels are cut out of it.
+    - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
+    - `sphere_segments`: segments around the shell's geodesic sphere.
+
+    **Raises:** `FabricationError` for a non-positive size, negative clearance, R ≤ r, or too
+    few segments.
+    """
+
+    shell_radius_mm: float = 30.0
+    kernel_radius_mm: float | None = None
+    patch_radius_mm: float | None = None
+    min_wall_mm: float = 1.2
+    clearance_mm: float = 0.2
+    target_margin_deg: float = 4.5
+    stem_length_mm: float = 20.0
+    stem_radius_mm: float = 6.0
+    circle_segments: int = 24
+    sphere_segments: int = 128
+
+    def __check_init__(self):
+        positive = {
+            "shell_radius_mm": self.shell_radius_mm,
+            "min_wall_mm": self.min_wall_mm,
+            "target_margin_deg": self.target_margin_deg,
+            "stem_length_mm": self.stem_length_mm,
+            "stem_radius_mm": self.stem_radius_mm,
+        }
+        if self.kernel_radius_mm is not None:
+            positive["kernel_radius_mm"] = self.kernel_radius_mm
+        if self.patch_radius_mm is not None:
+            positive["patch_radius_mm"] = self.patch_radius_mm
+        for name, value in positive.items():
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise FabricationError(f"`{name}` must be a positive number of mm, got {value!r}")
+        if not (math.isfinite(self.clearance_mm) and self.clearance_mm >= 0):
+            raise FabricationError(f"`clearance_mm` must be >= 0, got {self.clearance_mm!r}")
+        if self.target_margin_deg >= 45:
+            raise FabricationError(
+                f"`target_margin_deg` must be below 45°, got {self.target_margin_deg!r}"
+            )
+        if self.kernel_radius_mm is not None and self.kernel_radius_mm >= self.shell_radius_mm:
+            raise FabricationError(
+                f"`shell_radius_mm` R={self.shell_radius_mm} must exceed `kernel_radius_mm` "
+                f"r={self.kernel_radius_mm}; try R >= {2.5 * self.kernel_radius_mm:g}"
+            )
+        if not (isinstance(self.circle_segments, int) and self.circle_segments >= 8):
+            raise FabricationError(f"`circle_segments` must be an int >= 8, got {self.circle_segments!r}")
+        if not (isinstance(self.sphere_segments, int) and self.sphere_segments >= 16):
+            raise FabricationError(f"`sphere_segments` must be an int >= 16, got {self.sphere_segments!r}")
+
+    def as_dict(self) -> dict:
+        """The parameters as a JSON object (the `parameters` entry of tables.json)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -1,0 +1,85 @@
+"""Environment batches as rows of scalar radiance: luminance, or one row per RGB channel.
+
+Measurement, reconstruction and both losses are linear in L per channel, so the losses run on
+scalar "rows": one per environment (its luminance) or three (its R, G and B channels). A row
+also carries its analytic sun and a weight (0 for the padding that makes the row count divisible
+by the number of devices).
+"""
+
+from typing import Literal
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..lighting import EnvironmentBatch
+
+Channels = Literal["luminance", "rgb"]
+CHANNELS = ("luminance", "rgb")
+#: Rec.709 relative luminance (docs/conventions.md).
+LUMA = (0.2126, 0.7152, 0.0722)
+
+
+class Rows(eqx.Module):
+    """r scalar environments on a grid of n directions.
+
+    - `values`: (r, n) sky radiance L(ω_j) (no sun disk), W·sr⁻¹·m⁻².
+    - `sun_direction`: (r, 3) ENU unit vectors towards the sun.
+    - `sun_irradiance`: (r,) the sun's normal irradiance E, W·m⁻² (0 for no sun).
+    - `weight`: (r,) 1 for a real row, 0 for padding.
+    """
+
+    values: Float[Array, "r n"]
+    sun_direction: Float[Array, "r 3"]
+    sun_irradiance: Float[Array, " r"]
+    weight: Float[Array, " r"]
+
+    @property
+    def size(self) -> int:
+        return self.values.shape[0]
+
+
+def check_channels(channels: str) -> None:
+    if channels not in CHANNELS:
+        raise ValueError(f"`channels` must be one of {CHANNELS}, got {channels!r}")
+
+
+def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> Rows:
+    """Rows of `envs`: b luminance rows, or 3b channel rows ordered (env, channel); then zero
+    rows of weight 0 up to a multiple of `pad_to`."""
+    check_channels(channels)
+    radiance = jnp.asarray(envs.radiance)
+    sun_d = jnp.asarray(envs.sun_direction)
+    sun_e = jnp.asarray(envs.sun_irradiance)
+    b, n, _ = radiance.shape
+    if channels == "luminance":
+        luma = jnp.asarray(LUMA, radiance.dtype)
+        values = radiance @ luma
+        sun_e = sun_e @ luma.astype(sun_e.dtype)
+    else:
+        values = jnp.swapaxes(radiance, 1, 2).reshape(3 * b, n)
+        sun_e = sun_e.reshape(3 * b)
+        sun_d = jnp.repeat(sun_d, 3, axis=0)
+    r = values.shape[0]
+    weight = jnp.ones(r, values.dtype)
+    pad = (-r) % pad_to
+    if pad:
+        up = jnp.zeros((pad, 3), sun_d.dtype).at[:, 2].set(1.0)
+        values = jnp.concatenate([values, jnp.zeros((pad, n), values.dtype)])
+        sun_d = jnp.concatenate([sun_d, up])
+        sun_e = jnp.concatenate([sun_e, jnp.zeros(pad, sun_e.dtype)])
+        weight = jnp.concatenate([weight, jnp.zeros(pad, weight.dtype)])
+    return Rows(values, sun_d, sun_e, weight)
+
+
+def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:
+    """The mean of a per-row quantity over the real (unpadded) rows."""
+    w = rows.weight
+    # Padding rows may hold anything (a 0/0 guarded to 0): where, not multiply, keeps NaN out.
+    return jnp.sum(jnp.where(w > 0, per_row, 0.0) * w) / jnp.sum(w)
+
+
+def unrow(per_row: Float[Array, "r *rest"], b: int, channels: Channels) -> Float[Array, "b *rest 3"]:
+    """Undo `as_rows` for an RGB per-row quantity: (3b, *rest) → (b, *rest, 3)."""
+    x = per_row[: 3 * b].reshape(b, 3, *per_row.shape[1:])
+    return jnp.moveaxis(x, 1, -1)
