@@ -53,15 +53,108 @@ def _output_folder(path: pathlib.Path, *, force: bool) -> pathlib.Path:
 
 
 def _cmd_preset(args: argparse.Namespace) -> int:
-    from probeopt.design import preset, save_design
+    from probeopt.design import outdoor_preset, preset, save_design
 
     _enable_float64()
+    place = {"--lat": args.lat, "--lon": args.lon, "--date": args.date}
     if args.name == "14d-outdoor":
-        raise UsageError(
-            "preset 14d-outdoor needs the sun path: it comes with probeopt.solar "
-            "(--lat/--lon/--date are not available yet)"
+        missing = [flag for flag, value in place.items() if value is None]
+        if missing:
+            raise UsageError(f"preset 14d-outdoor needs {', '.join(missing)} (the sun path's day)")
+        hours = None if args.hours is None else _hours(args.hours)
+        design = outdoor_preset(args.lat, args.lon, args.date, hours=hours, tz=args.tz)
+    else:
+        given = [flag for flag, value in place.items() if value is not None]
+        if given or args.hours is not None:
+            raise UsageError(f"{', '.join(given or ['--hours'])} only applies to 14d-outdoor")
+        design = preset(args.name)
+    save_design(design, args.output)
+    return 0
+
+
+def _hours(text: str) -> tuple[float, float]:
+    from probeopt.solar import parse_hours
+
+    return parse_hours(text)
+
+
+def _latitude(value: str) -> float:
+    x = _finite(value)
+    if not -90.0 <= x <= 90.0:
+        raise argparse.ArgumentTypeError(f"latitude must be within [-90, 90] degrees, got {value}")
+    return x
+
+
+def _finite(value: str) -> float:
+    try:
+        x = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {value!r}") from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {value!r}")
+    return x
+
+
+_SUN_FIELDS = (
+    "apparent_zenith",
+    "zenith",
+    "apparent_elevation",
+    "elevation",
+    "azimuth",
+    "equation_of_time",
+    "declination",
+    "hour_angle",
+)
+
+
+def _cmd_sun(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from probeopt.solar import day_times, parse_time, sun_position
+
+    _enable_float64()
+    if args.time and args.date:
+        raise UsageError("give either --time or --date, not both")
+    if not args.time and not args.date:
+        raise UsageError("give --time ISO (one or more) or --date YYYY-MM-DD")
+    if args.step is not None and not args.date:
+        raise UsageError("--step only applies with --date")
+    if args.time:
+        times = np.array([parse_time(t) for t in args.time])
+    else:
+        times = day_times(args.date, 60.0 if args.step is None else args.step)
+    pos = sun_position(
+        times,
+        args.lat,
+        args.lon,
+        elevation=args.elevation,
+        pressure=args.pressure,
+        temperature=args.temperature,
+        delta_t=args.delta_t,
+        delta_ut1=args.delta_ut1,
+    )
+    columns = {f: np.asarray(getattr(pos, f)) for f in _SUN_FIELDS}
+    direction = np.asarray(pos.direction)
+    whole = bool(np.all(times.astype("datetime64[us]") == times.astype("datetime64[s]")))
+    stamps = [s + "Z" for s in np.datetime_as_string(times, unit="s" if whole else "us")]
+    if args.json:
+        rows = [
+            {"time": stamps[i], **{f: float(columns[f][i]) for f in _SUN_FIELDS},
+             "direction": direction[i].tolist()}
+            for i in range(len(times))
+        ]  # fmt: skip
+        _print_json(rows)
+        return 0
+    head = (
+        f"{'time (UTC)':<27} {'app.zenith°':>12} {'azimuth°':>11} {'app.elev°':>10} {'EoT min':>8}"
+    )
+    out = [head]
+    for i, stamp in enumerate(stamps):
+        out.append(
+            f"{stamp:<27} {columns['apparent_zenith'][i]:12.6f} {columns['azimuth'][i]:11.6f} "
+            f"{columns['apparent_elevation'][i]:10.5f} {columns['equation_of_time'][i]:8.3f}"
         )
-    save_design(preset(args.name), args.output)
+    sys.stdout.write("\n".join(out) + "\n")
     return 0
 
 
@@ -100,8 +193,26 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     design = load_design(args.design)
-    save_figure(partition_figure(design), args.output)
+    save_figure(partition_figure(design, sun_path=_prior_sun_path(design)), args.output)
     return 0
+
+
+def _prior_sun_path(design):
+    """The sun path of a design's sun-path prior (ENU directions), or None."""
+    prior = design.prior
+    if prior is None or prior.get("kind") != "sunpath":
+        return None
+    from probeopt.solar import local_sun_path
+
+    hours = prior.get("hours")
+    path = local_sun_path(
+        prior["latitude"],
+        prior["longitude"],
+        list(prior["dates"]),
+        hours=None if hours is None else tuple(hours),
+        tz=prior.get("tz", "UTC"),
+    )
+    return path.directions
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -151,6 +262,28 @@ def _build_parser() -> _Parser:
     p = command("preset", _cmd_preset, "Write one of the paper's preset designs to a file.")
     p.add_argument("name", choices=PRESET_NAMES, help="the preset")
     p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--lat", type=_latitude, help="14d-outdoor: latitude, degrees north")
+    p.add_argument("--lon", type=_finite, help="14d-outdoor: longitude, degrees east")
+    p.add_argument("--date", help="14d-outdoor: the day, YYYY-MM-DD")
+    p.add_argument(
+        "--hours", help="14d-outdoor: clock hours H0-H1 in --tz (default: the whole daylight)"
+    )
+    p.add_argument("--tz", default="UTC", help="IANA time zone of --hours (default UTC)")
+
+    p = command("sun", _cmd_sun, "Solar position by the NREL SPA (degrees; azimuth from North).")
+    p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
+    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--elevation", type=_finite, default=0.0, help="site elevation, m")
+    p.add_argument("--pressure", type=_finite, default=1013.25, help="pressure, hPa")
+    p.add_argument("--temperature", type=_finite, default=12.0, help="temperature, °C")
+    p.add_argument(
+        "--delta-t", type=_finite, default=None, help="ΔT = TT − UT1, s (default: model)"
+    )
+    p.add_argument("--delta-ut1", type=_finite, default=0.0, help="ΔUT1 = UT1 − UTC, s")
+    p.add_argument("--time", action="append", help="an instant, ISO-8601 with Z or offset")
+    p.add_argument("--date", help="every --step minutes over this UTC day, YYYY-MM-DD")
+    p.add_argument("--step", type=_finite, default=None, help="minutes between --date samples")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("info", _cmd_info, "Print the partition geometry of a design file.")
     p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")

@@ -159,3 +159,69 @@ def test_installed_script_has_no_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert "not valid JSON" in _one_line_error(proc.stderr)
+
+
+# --- solar --------------------------------------------------------------------------------
+
+SPA_EXAMPLE = [
+    "--lat", "39.742476", "--lon", "-105.1786", "--elevation", "1830.14",
+    "--pressure", "820", "--temperature", "11", "--delta-t", "67",
+]  # fmt: skip
+
+
+def test_sun_json_reproduces_the_spa_worked_example(capsys):
+    code, out, err = run(
+        capsys, "sun", *SPA_EXAMPLE, "--time", "2003-10-17T12:30:30-07:00", "--json"
+    )
+    assert code == 0, err
+    (row,) = json.loads(out)
+    assert row["time"] == "2003-10-17T19:30:30Z"
+    # Reda & Andreas (2004), Table A5.1, printed to 6 decimals.
+    assert abs(row["apparent_zenith"] - 50.111622) < 1e-6
+    assert abs(row["azimuth"] - 194.340241) < 1e-6
+    assert set(row) >= {"zenith", "apparent_elevation", "elevation", "equation_of_time",
+                        "declination", "hour_angle", "direction"}  # fmt: skip
+    np.testing.assert_allclose(np.linalg.norm(row["direction"]), 1.0, atol=1e-12)
+
+
+def test_sun_table_over_a_day(capsys):
+    code, out, _ = run(capsys, "sun", "--lat", "47.3769", "--lon", "8.5417", "--date",
+                       "2026-06-21", "--step", "60")  # fmt: skip
+    assert code == 0 and len(out.strip().splitlines()) == 1 + 24
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--lat", "95", "--lon", "0", "--date", "2026-01-01"], "latitude"),
+        (["--lat", "45", "--lon", "0", "--time", "2026-01-01T00:00"], "no UTC offset"),
+        (["--lat", "45", "--lon", "0", "--time", "yesterday"], "ISO-8601"),
+        (["--lat", "45", "--lon", "0", "--time", "7000-01-01T00:00Z"], "-2000..6000"),
+        (["--lat", "45", "--lon", "0", "--time", "2000-01-01T00:00Z", "--pressure", "0"],
+         "pressure"),
+        (["--lat", "45", "--lon", "0"], "--time"),
+        (["--lat", "45", "--lon", "0", "--date", "2026-02-30"], "date"),
+    ],
+)  # fmt: skip
+def test_sun_bad_input(capsys, argv, message):
+    code, _, err = run(capsys, "sun", *argv)
+    assert code == 2
+    assert message in _one_line_error(err)
+
+
+def test_outdoor_preset_cli_and_plot(tmp_path, capsys):
+    path = tmp_path / "o.json"
+    code, _, err = run(capsys, "preset", "14d-outdoor", "--lat", "47.3769", "--lon", "8.5417",
+                       "--date", "2026-06-21", "-o", path)  # fmt: skip
+    assert code == 0, err
+    design = json.loads(path.read_text())
+    assert design["prior"]["kind"] == "sunpath" and len(design["directions"]) == 14
+    assert run(capsys, "plot", path, "-o", tmp_path / "o.png")[0] == 0
+    code, _, err = run(capsys, "preset", "14d-outdoor", "--lat", "78", "--lon", "15",
+                       "--date", "2026-12-21", "-o", tmp_path / "night.json")  # fmt: skip
+    assert code == 2 and "no daylight" in _one_line_error(err)
+    code, _, err = run(capsys, "preset", "14d-outdoor", "--lat", "47", "-o", tmp_path / "x.json")
+    assert code == 2 and "--lon" in _one_line_error(err)
+    code, _, err = run(capsys, "preset", "14d", "--lat", "47", "-o", tmp_path / "x.json")
+    assert code == 2 and "only applies" in _one_line_error(err)
+    assert not (tmp_path / "night.json").exists() and not (tmp_path / "x.json").exists()

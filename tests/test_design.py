@@ -286,3 +286,35 @@ def test_cell_summary_matches_scipy(k):
         areas, scipy.spatial.SphericalVoronoi(d).calculate_areas(), atol=1e-9
     )
     assert abs(summary["total_solid_angle_sr"] - 4 * np.pi) < 1e-9
+
+
+# --- 14d-outdoor ----------------------------------------------------------------------------
+
+
+def test_outdoor_preset_follows_the_sun_path():
+    from probeopt.design import outdoor_preset
+    from probeopt.solar import local_sun_path
+
+    lat, lon, date = 47.3769, 8.5417, "2026-06-21"
+    design = outdoor_preset(lat, lon, date)
+    d = np.asarray(design.directions)
+    sun = np.asarray(local_sun_path(lat, lon, date, step_minutes=2.0).directions)
+    # The first 9 directions lie on the daylight arc (within the 2-minute sampling chord).
+    dist_to_path = np.degrees(np.arccos(np.clip((d @ sun.T).max(axis=1), -1, 1)))
+    assert np.all(dist_to_path[:9] < 0.3)
+    assert np.all(dist_to_path[9:] > 10.0)  # the rest cover the remainder of the sphere
+    # Cells along the path are finer than the rest.
+    areas = scipy.spatial.SphericalVoronoi(d).calculate_areas()
+    assert areas[:9].mean() < 0.7 * areas[9:].mean()
+    assert design.prior["kind"] == "sunpath" and design.prior["dates"] == (date,)
+
+
+def test_outdoor_preset_hours_and_polar_cases():
+    from probeopt.design import outdoor_preset
+
+    morning = outdoor_preset(47.3769, 8.5417, "2026-06-21", hours=(6.0, 10.0), tz="Europe/Zurich")
+    east = np.asarray(morning.directions)[:9, 0]
+    assert np.all(east > 0)  # the morning sun is in the East
+    outdoor_preset(78.0, 15.0, "2026-06-21")  # polar day: a closed arc
+    with pytest.raises(ValueError, match="no daylight"):
+        outdoor_preset(78.0, 15.0, "2026-12-21")

@@ -138,6 +138,15 @@ def test_reads_openexr_written_file_with_orientation(tmp_path, pixel_type):
     assert np.unravel_index(np.argmax(back[..., 0]), back.shape[:2]) == (1, 3)
 
 
+def test_reads_tiled_exr(tmp_path):
+    image = _marked()
+    tiles = OpenEXR.TileDescription()
+    tiles.xSize = tiles.ySize = 4
+    path = tmp_path / "tiled.exr"
+    OpenEXR.File({"type": OpenEXR.tiledimage, "tiles": tiles}, {"RGB": image}).write(str(path))
+    np.testing.assert_array_equal(read_hdr_image(path), image)
+
+
 def test_reads_single_layer_exr(tmp_path):
     image = _marked()
     path = tmp_path / "layer.exr"

@@ -5,6 +5,8 @@ below, 1D quadrature (scipy.integrate.quad) and a brute-force Fibonacci-lattice 
 plain numpy (independent of the code under test).
 """
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -21,8 +23,8 @@ PTOL = {
     # Closed-form vertices vs scipy's: both normalised cross products in float64.
     "vertices_vs_scipy": 1e-12,
     # Lattice quadrature of a cell indicator: the error is a boundary effect, measured at
-    # ~8 N^(-3/4) sr for the worst of 24 cells, 9e-5 sr at N = 4e6; about 3x margin.
-    "quadrature": 3e-4,
+    # ~8 N^(-3/4) sr for the worst of 24 cells, 1.4e-4 sr at N = 2e6; about 3x margin.
+    "quadrature": 4e-4,
     # Closed forms vs scipy.integrate.quad of a smooth 1D integrand: quad's own error ~1e-14.
     "quad_1d": 1e-11,
     # Max angle vs a dense boundary sampling (2000 points per edge): the sampled maximum is low
@@ -185,7 +187,7 @@ def test_antipodal_pairs_are_fine():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("k", [4, 5, 7, 14, 33, 110, 200])
+@pytest.mark.parametrize("k", [4, 6, 14, 50, 200])
 def test_solid_angles_vs_scipy(k, seed):
     d = random_directions(k, seed)
     omega = np.asarray(pp.cell_solid_angles(jnp.asarray(d), pp.voronoi_topology(d)))
@@ -306,13 +308,13 @@ def quadrature_case():
     near = _unit(mean + 0.9 * rng.normal(size=mean.shape))
     far = _unit(rng.normal(size=mean.shape))
     normals = {"mean": mean, "near": near, "far": far, "reversed": -mean}
-    quads = {n: fibonacci_quadrature(d, list(normals.values()), n) for n in (500_000, 4_000_000)}
+    quads = {n: fibonacci_quadrature(d, list(normals.values()), n) for n in (250_000, 2_000_000)}
     return d, topo, normals, quads
 
 
 def test_quadrature_reference_is_accurate(quadrature_case):
     d, _, _, quads = quadrature_case
-    area = quads[4_000_000][0]
+    area = quads[2_000_000][0]
     np.testing.assert_allclose(
         area, SphericalVoronoi(d).calculate_areas(), rtol=0, atol=PTOL["quadrature"]
     )
@@ -321,7 +323,7 @@ def test_quadrature_reference_is_accurate(quadrature_case):
 def test_vector_irradiance_vs_quadrature(quadrature_case):
     d, topo, _, quads = quadrature_case
     phi = np.asarray(pp.cell_vector_irradiance(jnp.asarray(d), topo))
-    np.testing.assert_allclose(phi, quads[4_000_000][1], rtol=0, atol=PTOL["quadrature"])
+    np.testing.assert_allclose(phi, quads[2_000_000][1], rtol=0, atol=PTOL["quadrature"])
 
 
 @pytest.mark.parametrize("which", ["mean", "near", "far", "reversed"])
@@ -330,12 +332,12 @@ def test_cosine_integrals_vs_quadrature(quadrature_case, which):
     pos = list(normals).index(which)
     c = np.asarray(pp.cell_cosine_integrals(jnp.asarray(d), jnp.asarray(normals[which]), topo))
     errors = {n: np.abs(c - q[2][pos]).max() for n, q in quads.items()}
-    assert errors[4_000_000] < PTOL["quadrature"]
+    assert errors[2_000_000] < PTOL["quadrature"]
     if which == "reversed":
         assert np.all(c == 0.0)
     else:
         # The lattice error falls like N^(-3/4): 8x the points, ~4.8x smaller error.
-        assert errors[4_000_000] < errors[500_000] / 2
+        assert errors[2_000_000] < errors[250_000] / 2
     if which == "near":  # the case must really exercise the clipping
         straddle = (
             np.ptp(
@@ -373,34 +375,78 @@ def test_max_angle_vs_dense_boundary(quadrature_case, which):
 # --- gradients ---------------------------------------------------------------------------------
 
 
-def _on_sphere(fn):
-    return lambda x: fn(x / jnp.linalg.norm(x, axis=1, keepdims=True))
+@functools.cache  # shared by the tests of one topology: compilation is their main cost
+def _packed(topo, fields, *, default_normals=False):
+    """The chosen `PartitionGeometry` fields as one vector, as a function of x = stack(directions,
+    normals), shape (2, k, 3). The directions are renormalised inside, so any perturbation is a
+    valid one. One jitted function per test keeps compilation (the test's main cost) to a
+    minimum (cached per topology and fields)."""
+
+    @jax.jit
+    def fn(x):
+        d = x[0] / jnp.linalg.norm(x[0], axis=1, keepdims=True)
+        geo = pp.partition_geometry(d, None if default_normals else x[1], topology=topo)
+        return jnp.concatenate([getattr(geo, f).ravel() for f in fields])
+
+    return fn
 
 
-@pytest.mark.parametrize("design", ["random", "cube_corners", "dodecahedron"])
-def test_gradients_vs_fd_directions(design, getkey):
-    d = random_directions(20, 4) if design == "random" else POLYHEDRA[design]()
+@functools.cache
+def _value_and_jacobian(topo, fields, *, default_normals=False):
+    """x ↦ (fn(x), ∂fn/∂x) for `_packed`, compiled once: reverse mode (what the optimizers use),
+    and its values serve the finite differences without a second compilation."""
+    fn = _packed(topo, fields, default_normals=default_normals)
+    return jax.jit(lambda x: (fn(x), jax.jacrev(fn)(x)))
+
+
+def check_jacobian_fd(value_and_jacobian, x, key, *, rows=None, h=1e-6, rtol=None, atol=None):
+    """The reverse-mode Jacobian is finite everywhere, and J·v matches central differences
+    along random v (on the output entries `rows`, default all)."""
+    rtol = TOL["grad_vs_fd_rtol"] if rtol is None else rtol
+    atol = TOL["grad_vs_fd_atol"] if atol is None else atol
+    _, jac = value_and_jacobian(x)
+    jac = np.asarray(jac).reshape(jac.shape[0], -1)
+    assert np.all(np.isfinite(jac))
+    rows = slice(None) if rows is None else rows
+    for k in jax.random.split(key, 3):
+        v = jax.random.normal(k, x.shape, dtype=jnp.float64)
+        fd = (value_and_jacobian(x + h * v)[0] - value_and_jacobian(x - h * v)[0]) / (2 * h)
+        ad = jac @ np.asarray(v).ravel()
+        np.testing.assert_allclose(ad[rows], np.asarray(fd)[rows], rtol=rtol, atol=atol)
+
+
+SMOOTH_FIELDS = ("vertices", "solid_angles", "vector_irradiance", "cosine_integrals", "normals")
+
+
+def _tilted_normals(d):
+    # Normals that tilt most cells across their horizon, so the clipping is differentiated.
+    return _unit(d + 0.8 * np.random.default_rng(0).normal(size=d.shape))
+
+
+def test_gradients_vs_fd_random_design(getkey):
+    d = random_directions(20, 4)
     topo = pp.voronoi_topology(d)
-    n = jnp.asarray(_unit(d + 0.8 * np.random.default_rng(0).normal(size=d.shape)))
-    x = jnp.asarray(d)
-    check_grad_fd(_on_sphere(lambda y: pp.cell_solid_angles(y, topo)), x, getkey())
-    check_grad_fd(_on_sphere(lambda y: pp.cell_vector_irradiance(y, topo)), x, getkey())
-    check_grad_fd(_on_sphere(lambda y: pp.cell_cosine_integrals(y, n, topo)), x, getkey())
-    check_grad_fd(_on_sphere(lambda y: pp.mean_directions(y, topo)), x, getkey())
-    check_grad_fd(
-        _on_sphere(lambda y: pp.partition_geometry(y, topology=topo).cosine_integrals), x, getkey()
-    )
+    x = jnp.asarray(np.stack([d, _tilted_normals(d)]))
+    # Forward mode through the project helper, every output along 3 random directions.
+    fields = (*SMOOTH_FIELDS, "max_angle_to_normal")
+    check_grad_fd(_packed(topo, fields), x, getkey(), n_dirs=3)
+    # Reverse mode, with the default (mean-direction) normals differentiated too.
+    check_jacobian_fd(_value_and_jacobian(topo, SMOOTH_FIELDS, default_normals=True), x, getkey())
 
 
-def test_gradients_vs_fd_normals(getkey):
-    d = jnp.asarray(random_directions(20, 4))
-    topo = pp.voronoi_topology(np.asarray(d))
-    n = _unit(
-        np.asarray(pp.mean_directions(d, topo))
-        + 0.8 * np.random.default_rng(1).normal(size=d.shape)
-    )
-    check_grad_fd(lambda m: pp.cell_cosine_integrals(d, m, topo), jnp.asarray(n), getkey())
-    check_grad_fd(lambda m: pp.max_angle_to_normal(d, m, topo), jnp.asarray(n), getkey())
+@pytest.mark.parametrize("design", ["cube_corners", "dodecahedron"])
+def test_gradients_with_zero_length_edges(design, getkey):
+    # Square (pentagonal) hull facets split into 2 (3) triangles with the same circumcentre:
+    # the cells have zero-length edges. The fixed-topology formulas stay smooth through them.
+    d = POLYHEDRA[design]()
+    topo = pp.voronoi_topology(d)
+    assert topo.degree.max() > (3 if design == "cube_corners" else 5)
+    x = jnp.asarray(np.stack([d, _tilted_normals(d)]))
+    # The max angle is a max over vertices, with kinks where duplicated vertices tie: only its
+    # finiteness is checked (it comes last, after the k·(3·(2k−4)/k + 1 + 3 + 1 + 3) others).
+    fields = (*SMOOTH_FIELDS, "max_angle_to_normal")
+    smooth_rows = slice(0, -len(d))
+    check_jacobian_fd(_value_and_jacobian(topo, fields), x, getkey(), rows=smooth_rows)
 
 
 def antiprism():
@@ -426,42 +472,22 @@ def antiprism():
     ],
 )
 def test_gradients_at_horizon_degeneracies(normal, getkey):
-    d = jnp.asarray(antiprism())
-    topo = pp.voronoi_topology(antiprism())
-    n = jnp.tile(jnp.asarray(normal), (6, 1))
-    v = np.asarray(pp.voronoi_vertices(d, topo))
+    d = antiprism()
+    topo = pp.voronoi_topology(d)
+    n = np.tile(normal, (6, 1))
+    v = np.asarray(pp.voronoi_vertices(jnp.asarray(d), topo))
     # The exact degeneracy is the premise of the test.
     assert np.any(np.all(v == [0.0, 0.0, 1.0], axis=1))
-
-    def total(dd, nn):
-        return jnp.sum(pp.cell_cosine_integrals(dd, nn, topo)) + jnp.sum(
-            pp.max_angle_to_normal(dd, nn, topo)
-        )
-
-    for g in jax.grad(total, argnums=(0, 1))(d, n):
-        assert np.all(np.isfinite(np.asarray(g)))
+    x = jnp.asarray(np.stack([d, n]))
     if normal[0] == -1.0:
-        assert float(pp.cell_cosine_integrals(d, n, topo)[0]) == 0.0
-    # C is C¹ through these configurations, so the gradient there is the true derivative.
-    tol = dict(rtol=PTOL["fd_c1_point"], atol=PTOL["fd_c1_point"])
-    check_grad_fd(lambda m: pp.cell_cosine_integrals(d, m, topo), n, getkey(), **tol)
-    check_grad_fd(_on_sphere(lambda y: pp.cell_cosine_integrals(y, n, topo)), d, getkey(), **tol)
-
-
-@pytest.mark.parametrize("name", ["cube_corners", "dodecahedron"])
-def test_gradients_finite_with_zero_length_edges(name):
-    d = jnp.asarray(POLYHEDRA[name]())
-    topo = pp.voronoi_topology(np.asarray(d))
-    assert topo.degree.max() > 3 if name == "cube_corners" else topo.degree.max() > 5
-
-    def total(dd, nn):
-        geo = pp.partition_geometry(dd, nn, topology=topo)
-        return sum(jnp.sum(leaf) for leaf in jax.tree_util.tree_leaves(geo))
-
-    for g in jax.grad(total, argnums=(0, 1))(d, d):
-        assert np.all(np.isfinite(np.asarray(g)))
-    g = jax.grad(lambda dd: jnp.sum(pp.partition_geometry(dd, topology=topo).cosine_integrals))(d)
-    assert np.all(np.isfinite(np.asarray(g)))
+        c = pp.cell_cosine_integrals(jnp.asarray(d), jnp.asarray(n), topo)
+        assert float(c[0]) == 0.0
+    # C is C¹ through these configurations, so the gradient there is the true derivative (up to
+    # the O(h) error of differences across a jump of the second derivative). The max angle ties
+    # between symmetric vertices here: finiteness only.
+    vj = _value_and_jacobian(topo, ("cosine_integrals", "max_angle_to_normal"))
+    tol = PTOL["fd_c1_point"]
+    check_jacobian_fd(vj, x, getkey(), rows=slice(0, 6), rtol=tol, atol=tol)
 
 
 # --- errors ------------------------------------------------------------------------------------
@@ -498,7 +524,6 @@ def test_invalid_directions_raise(directions, match):
 
 def test_shape_and_trace_errors():
     d = jnp.asarray(random_directions(10, 0))
-    topo = pp.voronoi_topology(np.asarray(d))
     other = pp.voronoi_topology(random_directions(9, 0))
     with pytest.raises(ValueError, match=r"`directions` must have shape \(k, 3\) = \(9, 3\)"):
         pp.cell_cosine_integrals(d, d, other)

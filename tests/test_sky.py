@@ -13,6 +13,7 @@ from probeopt.lighting import (
     OutdoorEnvironment,
     analytic_sun,
     beam_normal_irradiance,
+    horizontal_irradiance,
     kasten_young_air_mass,
     outdoor_environment,
     preetham_sky,
@@ -32,7 +33,7 @@ TOL_SKY = {
     # The equirect rasteriser normalises the disk by the same pixel sum it is integrated with;
     # the float32 image storage leaves ~1e-7 relative; the issue asks 1e-3.
     "sun_disk_integral": 1e-3,
-    # The analytic disk normalisation against a 64 × 256 local polar Gauss rule.
+    # The analytic disk normalisation against a piecewise 96 × 256 local polar Gauss rule.
     "sun_disk_analytic": 1e-6,
     # ESRA vs. Ineichen–Perez DNI (different empirical fits of the same clear sky): they agree to
     # within 10 % for T in [2, 6] and elevations >= 30° (Ineichen 2006, Solar Energy 80 468).
@@ -106,7 +107,7 @@ def test_symmetric_about_sun_vertical_plane():
     # Mirror across the vertical plane through the sun: reflect the horizontal part.
     h = jnp.array([sun[0], sun[1], 0.0]) / jnp.linalg.norm(sun[:2])
     horiz = d.at[:, 2].set(0.0)
-    mirrored = 2 * (horiz @ h)[:, None] * h - horiz + d[:, 2:3] * jnp.array([0.0, 0.0, 1.0])
+    mirrored = 2 * (horiz @ h)[:, None] * h[None] - horiz + d[:, 2:3] * jnp.array([[0.0, 0.0, 1.0]])
     np.testing.assert_allclose(preetham_sky(d, sun, 3.0), preetham_sky(mirrored, sun, 3.0),
                                rtol=1e-9, atol=1e-12)  # fmt: skip
 
@@ -120,9 +121,10 @@ def test_brightest_sky_direction_is_near_the_sun(el):
     angle = np.rad2deg(np.arccos(np.clip(float(best @ sun), -1, 1)))
     # The peak of e^{Dγ} sits at γ = 0; the horizon brightening can pull it a few degrees down.
     assert angle < 6.0, angle
-    # And the anti-solar sky is much darker than the circumsolar sky.
-    anti = jnp.array([-sun[0], -sun[1], sun[2]])
-    assert float(preetham_sky(anti, sun, 2.5) @ LUMA) < 0.3 * float(lum.max())
+    # And the darkest sky (~90° from the sun) is much darker than the circumsolar sky.
+    darkest = grid.directions[jnp.argmin(lum)]
+    assert float(lum.min()) < 0.3 * float(lum.max())
+    assert 50.0 < np.rad2deg(np.arccos(float(darkest @ sun))) < 130.0
 
 
 def test_clear_sky_is_blue_and_below_horizon_is_zero():
@@ -139,13 +141,13 @@ def test_preetham_gradients_are_finite_and_match_fd(getkey):
     sun = sun_at(10.0, 40.0)
     # Degenerate points: looking exactly at the sun (γ = 0), the zenith, the horizon.
     d = jnp.stack([sun, jnp.array([0.0, 0.0, 1.0]), jnp.array([1.0, 0.0, 0.0])])
-    g = jax.grad(lambda s: jnp.sum(preetham_sky(d, s, 3.0)))(sun)
+    g = jax.jit(jax.grad(lambda s: jnp.sum(preetham_sky(d, s, 3.0))))(sun)
     assert jnp.all(jnp.isfinite(g))
-    gd = jax.grad(lambda x: jnp.sum(preetham_sky(x, sun, 3.0)))(d)
+    gd = jax.jit(jax.grad(lambda x: jnp.sum(preetham_sky(x, sun, 3.0))))(d)
     assert jnp.all(jnp.isfinite(gd))
     probe = sun_at(100.0, 25.0)
-    check_grad_fd(lambda s: preetham_sky(probe, s, 3.0), sun, getkey())
-    check_grad_fd(lambda t: preetham_sky(probe, sun, t), jnp.asarray(3.0), getkey(), rtol=1e-5)
+    check_grad_fd(jax.jit(lambda s: preetham_sky(probe, s, 3.0)), sun, getkey())
+    check_grad_fd(jax.jit(lambda t: preetham_sky(probe, sun, t)), jnp.asarray(3.0), getkey())
 
 
 def test_jit_matches_eager_and_vmap():
@@ -159,9 +161,11 @@ def test_jit_matches_eager_and_vmap():
 
 
 def test_shape_errors():
-    with pytest.raises(ValueError, match="`directions` must have shape"):
+    # Under the test suite's jaxtyping hook the annotation check (a TypeError) fires first;
+    # without it the library's own ValueError does.
+    with pytest.raises((ValueError, TypeError), match="directions"):
         preetham_sky(jnp.zeros((4, 2)), sun_at(0.0, 30.0), 3.0)
-    with pytest.raises(ValueError, match="`sun_direction` must have shape"):
+    with pytest.raises((ValueError, TypeError), match="sun_direction"):
         preetham_sky(jnp.zeros((4, 3)), jnp.zeros(2), 3.0)
     with pytest.raises(ValueError, match="needs a `key`"):
         outdoor_environment(sun_at(0.0, 30.0), cloud_cover=0.5)
@@ -206,11 +210,12 @@ def test_global_horizontal_irradiance_at_60_degrees(t):
     """Clear-sky GHI (sun + sky on the horizontal) at 60° elevation: Ineichen–Perez (pvlib) gives
     897 W/m² at T_L = 3 and 916 W/m² at 2.5 (sea level); measured clear-sky GHI at this elevation
     lies in 700–1000 W/m² (docs/lighting.md)."""
-    env = outdoor_environment(sun_at(135.0, 60.0), turbidity=t)
+    # Turbidity as an array: one compilation of the builder for all calls.
+    env = outdoor_environment(sun_at(135.0, 60.0), turbidity=jnp.asarray(t))
     ghi = float(env.e_horizontal @ LUMA)
     assert 700.0 < ghi < 1000.0, ghi
     for el in [30.0, 60.0, 80.0]:
-        env = outdoor_environment(sun_at(135.0, el), turbidity=t)
+        env = outdoor_environment(sun_at(135.0, el), turbidity=jnp.asarray(t))
         am = pvlib.atmosphere.get_relative_airmass(90 - el, model="kastenyoung1989")
         ref = pvlib.clearsky.ineichen(90 - el, am, t, altitude=0, dni_extra=1361.0)["ghi"]
         assert abs(float(env.e_horizontal @ LUMA) / ref - 1) < TOL_SKY["ghi_vs_ineichen"]
@@ -218,10 +223,16 @@ def test_global_horizontal_irradiance_at_60_degrees(t):
 
 def test_sun_disk_analytic_normalisation(getkey):
     sun = analytic_sun(sun_at(70.0, 40.0), 3.0)
-    # A local polar Gauss rule around the sun: ψ ∈ [0, 0.6°], φ uniform.
-    x, w = np.polynomial.legendre.leggauss(64)
-    top = np.deg2rad(0.6)
-    psi, w_psi = 0.5 * top * (x + 1), 0.5 * top * w * np.sin(0.5 * top * (x + 1))
+    # A local polar Gauss rule around the sun, split where the profile's taper starts and ends
+    # (ψ = 0.9 r, 1.1 r) so each piece is smooth; φ uniform.
+    x, w = np.polynomial.legendre.leggauss(32)
+    r = np.deg2rad(0.265)
+    psi, w_psi = [], []
+    for lo, hi in [(0.0, 0.9 * r), (0.9 * r, 1.1 * r), (1.1 * r, 2 * r)]:
+        nodes = lo + 0.5 * (hi - lo) * (x + 1)
+        psi.append(nodes)
+        w_psi.append(0.5 * (hi - lo) * w * np.sin(nodes))
+    psi, w_psi = np.concatenate(psi), np.concatenate(w_psi)
     phi = 2 * np.pi * (np.arange(256) + 0.5) / 256
     s = np.asarray(sun.direction)
     e1 = np.cross(s, [0.0, 0.0, 1.0])
@@ -241,7 +252,7 @@ def test_sun_disk_analytic_normalisation(getkey):
 @pytest.mark.parametrize("az, el", [(0.0, 60.0), (97.0, 23.0), (-143.0, 5.0), (10.0, 85.0)])
 def test_envmap_sun_integral_and_brightest_pixel(az, el):
     height = 64
-    env = outdoor_environment(sun_at(az, el), turbidity=3.0)
+    env = outdoor_environment(sun_at(az, el), turbidity=jnp.asarray(3.0))
     with_sun = env.to_envmap(height).radiance.astype(jnp.float64)
     without = env.to_envmap(height, include_sun_disk=False).radiance.astype(jnp.float64)
     grid = equirect_grid(height)
@@ -260,7 +271,7 @@ def test_envmap_sun_integral_and_brightest_pixel(az, el):
 
 
 def test_analytic_sun_module_checks():
-    with pytest.raises(ValueError, match="`irradiance` must have shape"):
+    with pytest.raises((ValueError, TypeError), match="irradiance"):
         AnalyticSun(jnp.array([0.0, 0.0, 1.0]), jnp.ones(2))
     sun = AnalyticSun(jnp.array([0.0, 0.6, 0.8]), jnp.ones(3))
     np.testing.assert_allclose(sun.horizontal_irradiance(), 0.8)
@@ -272,10 +283,10 @@ def test_analytic_sun_module_checks():
 
 def test_ground_is_consistently_lit():
     env = outdoor_environment(
-        sun_at(200.0, 35.0), turbidity=4.0, ground_albedo=jnp.array([0.1, 0.2, 0.3])
+        sun_at(200.0, 35.0), turbidity=jnp.asarray(4.0), ground_albedo=jnp.array([0.1, 0.2, 0.3])
     )
     grid = equirect_grid(256)
-    sky = env.sky_radiance(grid.directions)
+    sky = eqx.filter_jit(env.sky_radiance)(grid.directions)
     e_sky = grid.integrate(sky * jnp.maximum(grid.directions[:, 2:3], 0.0))
     e_h = e_sky + env.sun.irradiance * env.sun.direction[2]
     np.testing.assert_allclose(env.e_horizontal, e_h, rtol=TOL_SKY["ground_consistency"])
@@ -285,15 +296,23 @@ def test_ground_is_consistently_lit():
 
 
 def test_quadrature_converges():
-    sun = sun_at(200.0, 35.0)
-    key = jax.random.key(1)
-    coarse = outdoor_environment(sun, cloud_cover=0.4, key=key, quadrature=(16, 32))
-    default = outdoor_environment(sun, cloud_cover=0.4, key=key)
-    fine = outdoor_environment(sun, cloud_cover=0.4, key=key, quadrature=(128, 256))
-    err_coarse = float(jnp.max(jnp.abs(coarse.e_horizontal / fine.e_horizontal - 1)))
-    err_default = float(jnp.max(jnp.abs(default.e_horizontal / fine.e_horizontal - 1)))
-    assert err_default < 0.5 * err_coarse
-    assert err_default < 0.02
+    env = outdoor_environment(
+        sun_at(200.0, 35.0), cloud_cover=jnp.asarray(0.4), key=jax.random.key(1)
+    )
+
+    @eqx.filter_jit
+    def e_sky(n):
+        grid = upper_hemisphere_grid(n, 2 * n)
+        return horizontal_irradiance(env.sky_radiance(grid.directions), grid)
+
+    fine = e_sky(128)
+    err = [float(jnp.max(jnp.abs(e_sky(n) / fine - 1))) for n in (8, 32)]
+    # The builder's default (32 × 64) resolves the cloud field to < 1 %.
+    assert err[1] < 0.25 * err[0]
+    assert err[1] < 0.01, err
+    np.testing.assert_allclose(
+        env.e_horizontal - env.sun.horizontal_irradiance(), e_sky(32), rtol=1e-12
+    )
 
 
 # -- Clouds ----------------------------------------------------------------------------------
@@ -318,10 +337,10 @@ def test_clouds_deterministic_per_key_and_cover_fraction():
 
 def test_cloudy_environment_energy():
     sun = sun_at(150.0, 50.0)
-    clear = outdoor_environment(sun, turbidity=3.0)
-    zero = outdoor_environment(sun, turbidity=3.0, cloud_cover=0.0, key=jax.random.key(5))
+    clear = outdoor_environment(sun)
+    zero = outdoor_environment(sun, cloud_cover=jnp.asarray(0.0), key=jax.random.key(5))
     np.testing.assert_allclose(zero.e_horizontal, clear.e_horizontal, rtol=1e-12)
-    overcast = outdoor_environment(sun, turbidity=3.0, cloud_cover=1.0, key=jax.random.key(5))
+    overcast = outdoor_environment(sun, cloud_cover=jnp.asarray(1.0), key=jax.random.key(5))
     assert jnp.all(overcast.sun.irradiance == 0)
     np.testing.assert_allclose(
         overcast.e_horizontal @ LUMA, 0.25 * (clear.e_horizontal @ LUMA),
@@ -332,7 +351,10 @@ def test_cloudy_environment_energy():
     np.testing.assert_allclose(z[1] / z[0], 1 / 3, rtol=1e-6)
     np.testing.assert_allclose(z[0], z[0, 0], rtol=1e-12)
     # Partial cover: sun either passes or is blocked, depending on the cloud along its line.
-    outs = [outdoor_environment(sun, cloud_cover=0.5, key=jax.random.key(k)) for k in range(6)]
+    outs = [
+        outdoor_environment(sun, cloud_cover=jnp.asarray(0.5), key=jax.random.key(k))
+        for k in range(6)
+    ]
     dens = [float(o.clouds.density(sun)) for o in outs]
     for o, c in zip(outs, dens, strict=True):
         np.testing.assert_allclose(o.sun.irradiance, (1 - c) * clear.sun.irradiance, rtol=1e-12)

@@ -8,6 +8,7 @@ from ._file import design_to_json as design_to_json
 from ._file import load_design as load_design
 from ._file import save_design as save_design
 from ._metadata import Metadata as Metadata
+from ._outdoor import outdoor_preset as outdoor_preset
 from ._presets import PRESET_NAMES as PRESET_NAMES
 from ._presets import PresetName as PresetName
 from ._presets import preset as preset

@@ -22,7 +22,9 @@ def coulomb_energy(u: np.ndarray) -> float:
     return float(np.sum(1.0 / d[iu]))
 
 
-def _energy_and_grad(flat: np.ndarray, n: int, mirror: bool) -> tuple[float, np.ndarray]:
+def _energy_and_grad(
+    flat: np.ndarray, n: int, mirror: bool, fixed: np.ndarray
+) -> tuple[float, np.ndarray]:
     p = flat.reshape(n, 3)
     r = np.linalg.norm(p, axis=-1, keepdims=True)
     u = p / r
@@ -32,6 +34,11 @@ def _energy_and_grad(flat: np.ndarray, n: int, mirror: bool) -> tuple[float, np.
     np.fill_diagonal(dist, np.inf)
     energy = 0.5 * np.sum(1.0 / dist)
     grad_y = -np.sum(diff / dist[..., None] ** 3, axis=1)
+    if len(fixed):  # charges that repel the free points but do not move
+        diff_f = y[:, None, :] - fixed[None, :, :]
+        dist_f = np.linalg.norm(diff_f, axis=-1)
+        energy += np.sum(1.0 / dist_f)
+        grad_y -= np.sum(diff_f / dist_f[..., None] ** 3, axis=1)
     grad_u = grad_y[:n] + grad_y[n:] @ _MIRROR if mirror else grad_y
     grad_p = (grad_u - u * np.sum(u * grad_u, axis=-1, keepdims=True)) / r
     return float(energy), grad_p.ravel()
@@ -45,9 +52,19 @@ def _fibonacci(n: int, upper: bool) -> np.ndarray:
     return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=-1)
 
 
-def minimal_energy_code(n: int, *, mirror: bool = False, restarts: int = 8) -> np.ndarray:
+def minimal_energy_code(
+    n: int,
+    *,
+    mirror: bool = False,
+    fixed: np.ndarray | None = None,
+    start: np.ndarray | None = None,
+    restarts: int = 8,
+) -> np.ndarray:
     """``n`` unit vectors (n, 3) minimising the Coulomb energy; on the upper hemisphere, with
     mirror images, when ``mirror`` is true. Deterministic, float64.
+
+    ``fixed`` (m, 3) are unit charges that stay where they are: the n free points spread over
+    what they leave uncovered. ``start`` (n, 3) replaces the Fibonacci starting set.
 
     The energy landscape has many local minima for larger n, so the search runs from the
     Fibonacci set and from ``restarts - 1`` jittered copies of it (a fixed seed) and keeps the
@@ -55,7 +72,8 @@ def minimal_energy_code(n: int, *, mirror: bool = False, restarts: int = 8) -> n
     """
     if n < 2:
         raise ValueError(f"`n` must be >= 2, got {n}")
-    base = _fibonacci(n, upper=mirror)
+    fixed = np.zeros((0, 3)) if fixed is None else np.asarray(fixed, dtype=np.float64)
+    base = _fibonacci(n, upper=mirror) if start is None else np.asarray(start, dtype=np.float64)
     rng = np.random.default_rng(20130521)
     best, best_energy = base, np.inf
     for attempt in range(restarts):
@@ -65,7 +83,7 @@ def minimal_energy_code(n: int, *, mirror: bool = False, restarts: int = 8) -> n
         result = scipy.optimize.minimize(
             _energy_and_grad,
             start.ravel(),
-            args=(n, mirror),
+            args=(n, mirror, fixed),
             jac=True,
             method="L-BFGS-B",
             options={"maxiter": 20_000, "gtol": 1e-12, "ftol": 1e-15},

@@ -1,1 +1,28 @@
-"""probeopt.fabricate."""
+"""probeopt.fabricate: printable probe geometry, export and simulated response.
+
+A design's k cells become three printed parts (all mm, probe frame = the design's ENU frame,
+origin at the probe centre):
+
+- the **kernel** (white): the polyhedron ∩_i {x : n_i·x ≤ r}; patch i is the disk of radius a at
+  r·n_i on face i;
+- the **tunnels**: T_i = D_i ⊕ cone(P_i), every ray from the patch through its cell, built as the
+  convex hull of the patch polygon and its translates along the cell's vertex directions;
+- the **shell** (black): the ball of radius R with a stem through the lowest Voronoi vertex, minus
+  the tunnels and the kernel cavity, split at a horizontal plane into two halves.
+
+`build_probe` sizes, builds and checks; `export_probe` writes the files; `simulate_response`
+casts rays through the meshes (see its docstring for M, leakage, loss, margin and calibration).
+"""
+
+from ._errors import FabricationError as FabricationError
+from ._export import RESPONSE_SCHEMA as RESPONSE_SCHEMA
+from ._export import TABLES_SCHEMA as TABLES_SCHEMA
+from ._export import ExportResult as ExportResult
+from ._export import export_probe as export_probe
+from ._parameters import ProbeParameters as ProbeParameters
+from ._probe import Probe as Probe
+from ._probe import build_probe as build_probe
+from ._response import Response as Response
+from ._response import calibration_matrix as calibration_matrix
+from ._response import simulate_response as simulate_response
+from ._threemf import read_3mf_materials as read_3mf_materials

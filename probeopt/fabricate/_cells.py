@@ -99,7 +99,11 @@ def distance_outside_cell(
     d_j); outside, the geodesic distance to the nearest point of the cell's boundary: an arc's
     interior (when the foot of the perpendicular falls within it) or one of its end vertices.
     """
-    inside = omega @ generator >= (omega @ others.T).max(axis=1) if len(others) else np.ones(len(omega), bool)
+    inside = (
+        omega @ generator >= (omega @ others.T).max(axis=1)
+        if len(others)
+        else np.ones(len(omega), bool)
+    )
     best = np.arccos(np.clip(omega @ polygon.T, -1.0, 1.0)).min(axis=1)
     m = len(polygon)
     for j in range(m):

@@ -31,7 +31,12 @@ class PartCheck:
 
     @property
     def ok(self) -> bool:
-        return self.manifold_status == "NoError" and self.components == 1 and self.watertight and self.is_volume
+        return (
+            self.manifold_status == "NoError"
+            and self.components == 1
+            and self.watertight
+            and self.is_volume
+        )
 
 
 def to_trimesh(solid):
@@ -39,7 +44,9 @@ def to_trimesh(solid):
     import trimesh
 
     mesh = solid.to_mesh64()
-    return trimesh.Trimesh(mesh.vert_properties[:, :3], mesh.tri_verts.astype(np.int64), process=False)
+    return trimesh.Trimesh(
+        mesh.vert_properties[:, :3], mesh.tri_verts.astype(np.int64), process=False
+    )
 
 
 def check_part(name: str, solid) -> tuple[object, PartCheck]:
@@ -78,7 +85,7 @@ def cell_directions(cells: Cells, i: int, *, inset: float = 1e-3, per_edge: int 
     centre /= np.linalg.norm(centre)
     t = np.arange(per_edge)[:, None] / per_edge
     edge = [(1 - t) * u + t * v for u, v in zip(cone, np.roll(cone, -1, axis=0), strict=True)]
-    points = np.concatenate([centre[None]] + edge)
+    points = np.concatenate([centre[None], *edge])
     points = (1 - inset) * points + inset * centre
     return points / np.linalg.norm(points, axis=1, keepdims=True)
 
@@ -89,9 +96,15 @@ def open_fraction(intersector, cells: Cells, solids: Solids, a: float, *, min_co
     fractions = np.empty(cells.k)
     for i in range(cells.k):
         n = cells.normals[i]
-        points = np.concatenate(
-            [solids.patch_centres[i][None], rim_points(solids.patch_centres[i], solids.patch_frames[i], 0.999 * a, 12)]
-        ) + 1e-3 * n
+        points = (
+            np.concatenate(
+                [
+                    solids.patch_centres[i][None],
+                    rim_points(solids.patch_centres[i], solids.patch_frames[i], 0.999 * a, 12),
+                ]
+            )
+            + 1e-3 * n
+        )
         dirs = cell_directions(cells, i)
         dirs = dirs[dirs @ n > min_cos]
         if len(dirs) == 0:
@@ -129,9 +142,7 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
         raise FabricationError(f"tunnels overlap by {overlap:.3g} mm³; lower `patch_radius_mm`")
 
     t_min = parameters.min_wall_mm
-    gaps = [
-        solids.tunnels[i].min_gap(solids.tunnels[j], 2.0 * t_min) for i, j in cells.neighbours
-    ]
+    gaps = [solids.tunnels[i].min_gap(solids.tunnels[j], 2.0 * t_min) for i, j in cells.neighbours]
     report["min_wall_between_tunnels_mm"] = float(min(gaps))
     report["wall_between_tunnels_bound_mm"] = lim.wall_between_tunnels(
         parameters.kernel_radius_mm, parameters.patch_radius_mm
@@ -161,7 +172,10 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
             raise FabricationError(f"shell material ({blocked:.3g} mm³) lies inside the tunnels")
 
     fractions = open_fraction(
-        intersector([meshes["shell_top"], meshes["shell_bottom"]]), cells, solids, parameters.patch_radius_mm
+        intersector([meshes["shell_top"], meshes["shell_bottom"]]),
+        cells,
+        solids,
+        parameters.patch_radius_mm,
     )
     report["patch_open_fraction_min"] = float(fractions.min())
     if fractions.min() < 1.0:

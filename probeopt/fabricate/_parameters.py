@@ -71,9 +71,13 @@ class ProbeParameters(eqx.Module):
                 f"r={self.kernel_radius_mm}; try R >= {2.5 * self.kernel_radius_mm:g}"
             )
         if not (isinstance(self.circle_segments, int) and self.circle_segments >= 8):
-            raise FabricationError(f"`circle_segments` must be an int >= 8, got {self.circle_segments!r}")
+            raise FabricationError(
+                f"`circle_segments` must be an int >= 8, got {self.circle_segments!r}"
+            )
         if not (isinstance(self.sphere_segments, int) and self.sphere_segments >= 16):
-            raise FabricationError(f"`sphere_segments` must be an int >= 16, got {self.sphere_segments!r}")
+            raise FabricationError(
+                f"`sphere_segments` must be an int >= 16, got {self.sphere_segments!r}"
+            )
 
     def as_dict(self) -> dict:
         """The parameters as a JSON object (the `parameters` entry of tables.json)."""

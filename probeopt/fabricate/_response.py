@@ -74,7 +74,7 @@ def simulate_response(
     margin_bound_deg: float,
     *,
     n_grid: int = 6000,
-    patch_points: int = 12,
+    patch_points: int = 8,
     margin_steps: int = 10,
 ) -> Response:
     """Cast the rays (Embree) and assemble M, B, leakage, loss, margins and Q."""
@@ -93,7 +93,9 @@ def simulate_response(
         cos = omega @ n
         front = np.flatnonzero(cos > 0)
         ideal[i, front] = weights[front] * cos[front] * (owner[front] == i)
-        points = patch_sample_points(solids.patch_centres[i], solids.patch_frames[i], a, patch_points)
+        points = patch_sample_points(
+            solids.patch_centres[i], solids.patch_frames[i], a, patch_points
+        )
         points = points + 1e-3 * n
         o = np.repeat(points, len(front), axis=0)
         d = np.tile(omega[front], (len(points), 1))
@@ -103,7 +105,9 @@ def simulate_response(
         others = np.delete(cells.directions, i, axis=0)
         outside = front[seen.any(axis=0) & (owner[front] != i)]
         if len(outside):
-            dist = distance_outside_cell(omega[outside], cells.polygons[i], cells.directions[i], others)
+            dist = distance_outside_cell(
+                omega[outside], cells.polygons[i], cells.directions[i], others
+            )
             margin[i] = math.degrees(dist.max())
         band, count = _margin_band(engine, cells, solids, i, a, margin_bound_deg, margin_steps)
         margin[i] = max(margin[i], band)
@@ -160,4 +164,8 @@ def _margin_band(engine, cells, solids, i, a, bound_deg, steps):
     escaped = ~engine.intersects_any(o, d)
     if not escaped.any():
         return 0.0, len(o)
-    return math.degrees(np.tile(theta, len(points))[escaped].max() + step), len(o)
+    # One step above the largest escaping offset, but within the analytic bound when the rays
+    # agree with it (the bound is rigorous; the step only covers the sampling).
+    largest = math.degrees(np.tile(theta, len(points))[escaped].max())
+    upper = largest + math.degrees(step)
+    return (min(upper, bound_deg) if largest <= bound_deg else upper), len(o)

@@ -66,11 +66,17 @@ class Limits:
         lo, hi = 0.0, self.inner_shell_radius
         for _ in range(60):  # 2 a_p + s √(r² + a_p²) ≤ s R_in, monotone in a_p
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if 2 * mid + s * math.hypot(r, mid) <= s * self.inner_shell_radius else (lo, mid)
+            lo, hi = (
+                (mid, hi)
+                if 2 * mid + s * math.hypot(r, mid) <= s * self.inner_shell_radius
+                else (lo, mid)
+            )
         return lo / self.polygon_factor
 
     def shell_wall(self, r: float) -> float:
-        return self.inner_shell_radius - (r + self.parameters.clearance_mm) * self.kernel.circumradius
+        return (
+            self.inner_shell_radius - (r + self.parameters.clearance_mm) * self.kernel.circumradius
+        )
 
     def wall_between_tunnels(self, r: float, a: float) -> float:
         return float((r * self.pair_alpha - a * self.polygon_factor * self.pair_beta).min())
@@ -149,10 +155,14 @@ def size_parameters(lim: Limits) -> ProbeParameters:
             raise FabricationError(
                 f"`patch_radius_mm` a={a} does not fit face {face} of the kernel at r={r:.3g} mm "
                 f"(largest fitting patch {fit:.3g} mm); try a <= {min(fit, wall):.3g}",
-                nearest=_replace(p, kernel_radius_mm=r, patch_radius_mm=round(0.99 * min(fit, wall), 3)),
+                nearest=_replace(
+                    p, kernel_radius_mm=r, patch_radius_mm=round(0.99 * min(fit, wall), 3)
+                ),
             )
         if a > wall:
-            pair = lim.pairs[int(np.argmin(r * lim.pair_alpha - a * lim.polygon_factor * lim.pair_beta))]
+            pair = lim.pairs[
+                int(np.argmin(r * lim.pair_alpha - a * lim.polygon_factor * lim.pair_beta))
+            ]
             raise FabricationError(
                 f"`patch_radius_mm` a={a} leaves the wall between the tunnels of cells "
                 f"{pair[0]} and {pair[1]} at {lim.wall_between_tunnels(r, a):.3g} mm < "

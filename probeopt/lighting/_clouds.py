@@ -59,7 +59,7 @@ class CloudLayer(eqx.Module):
         check_directions("directions", directions)
         z = jnp.maximum(directions[..., 2], 0.0)
         p = directions[..., :2] / (z + _PLANE_OFFSET)[..., None]
-        phase = p @ self.wave_vectors.T + self.phases
+        phase = p @ self.wave_vectors.T + self.phases.reshape((1,) * (p.ndim - 1) + (-1,))
         scale = jnp.sqrt(0.5 * jnp.sum(self.amplitudes**2))
         return (jnp.cos(phase) @ self.amplitudes) / scale
 

@@ -71,4 +71,5 @@ def ground_radiance(
     """
     check_directions("directions", directions)
     below = (directions[..., 2] < 0)[..., None]
-    return jnp.where(below, albedo * e_horizontal / jnp.pi, 0.0)
+    value = (albedo * e_horizontal / jnp.pi).reshape((1,) * (below.ndim - 1) + (3,))
+    return jnp.where(below, value, 0.0)

@@ -7,7 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
+from ..sphere import equirect_directions, equirect_solid_angles
 from ._clouds import CloudLayer, cloud_zenith_radiance, overcast_radiance, random_clouds
+from ._envmap import EnvMap
 from ._ground import ground_radiance, horizontal_irradiance, upper_hemisphere_grid
 from ._sky import check_directions, check_turbidity, preetham_sky, safe_normalize
 from ._sun import AnalyticSun, analytic_sun, sun_disk_radiance
@@ -62,7 +64,7 @@ class OutdoorEnvironment(eqx.Module):
             directions, self.ground_albedo, self.e_horizontal
         )
 
-    def to_envmap(self, height: int, *, include_sun_disk: bool = True):
+    def to_envmap(self, height: int, *, include_sun_disk: bool = True) -> EnvMap:
         """Rasterise to an equirect `EnvMap` of `height` rows (width 2·height), float32.
 
         Pixels are point samples of `radiance` at the pixel centres. With `include_sun_disk`, the
@@ -70,19 +72,22 @@ class OutdoorEnvironment(eqx.Module):
         one pixel (π / height), so Σ_pixels L_sun ΔΩ = E_sun exactly and the brightest pixel is
         the one nearest the sun.
         """
-        from ..sphere import equirect_directions, equirect_solid_angles
-        from ._envmap import EnvMap
+        return EnvMap(_rasterise(self, height, include_sun_disk))
 
-        directions = equirect_directions(height)
-        image = self.radiance(directions)
-        if include_sun_disk:
-            image = image + sun_disk_radiance(
-                directions,
-                self.sun,
-                solid_angles=equirect_solid_angles(height),
-                min_radius_rad=float(np.pi / height),
-            )
-        return EnvMap(image.astype(jnp.float32))
+
+@eqx.filter_jit
+def _rasterise(env, height: int, include_sun_disk: bool) -> Float[Array, "h w 3"]:
+    """Equirect image of `env.radiance` (+ the sun disk) for `to_envmap`, one XLA program."""
+    directions = equirect_directions(height)
+    image = env.radiance(directions)
+    if include_sun_disk:
+        image = image + sun_disk_radiance(
+            directions,
+            env.sun,
+            solid_angles=equirect_solid_angles(height),
+            min_radius_rad=float(np.pi / height),
+        )
+    return image.astype(jnp.float32)
 
 
 @eqx.filter_jit

@@ -21,8 +21,10 @@ _EYE = np.eye(3)
 def _face_point(size: Array, face: int, u: Array, v: Array) -> Array:
     """Points (…, 3) on `face` at face coordinates (u, v) in metres."""
     fixed, far, ua, va = FACES[face]
-    base = far * size[fixed] * jnp.asarray(_EYE[fixed])
-    return base + u[..., None] * jnp.asarray(_EYE[ua]) + v[..., None] * jnp.asarray(_EYE[va])
+    lead = (1,) * u.ndim + (3,)
+    base = (far * size[fixed] * jnp.asarray(_EYE[fixed])).reshape(lead)
+    e_u, e_v = jnp.asarray(_EYE[ua]).reshape(lead), jnp.asarray(_EYE[va]).reshape(lead)
+    return base + u[..., None] * e_u + v[..., None] * e_v
 
 
 def face_normals() -> np.ndarray:
@@ -51,8 +53,8 @@ def box_patches(
         ii, jj = np.meshgrid(grid, grid, indexing="ij")
         cu, cv = jnp.asarray(ii.reshape(-1)), jnp.asarray(jj.reshape(-1))
         centres.append(_face_point(size, f, cu * lu, cv * lv))
-        ku = (cu[:, None] + jnp.asarray(corner_uv[:, 0])) * lu
-        kv = (cv[:, None] + jnp.asarray(corner_uv[:, 1])) * lv
+        ku = (cu[:, None] + jnp.asarray(corner_uv[None, :, 0])) * lu
+        kv = (cv[:, None] + jnp.asarray(corner_uv[None, :, 1])) * lv
         corners.append(_face_point(size, f, ku, kv))
         areas.append(jnp.full(n * n, lu * lv / (n * n)))
     normals = np.repeat(face_normals(), n * n, axis=0)
@@ -113,8 +115,8 @@ def receiver_points(size: Float[Array, "3"], n: int, samples: int) -> Float[Arra
     out = []
     for f, (_, _, ua, va) in enumerate(FACES):
         ii, jj = np.meshgrid(grid, grid, indexing="ij")
-        cu = jnp.asarray(ii.reshape(-1, 1) + offs[:, 0])
-        cv = jnp.asarray(jj.reshape(-1, 1) + offs[:, 1])
+        cu = jnp.asarray(ii.reshape(-1, 1) + offs[None, :, 0])
+        cv = jnp.asarray(jj.reshape(-1, 1) + offs[None, :, 1])
         out.append(_face_point(size, f, cu * size[ua], cv * size[va]))
     return jnp.concatenate(out)
 
@@ -173,7 +175,7 @@ def exit_patch(
     """
     pos = directions > 0
     moving = directions != 0
-    bound = jnp.where(pos, size, 0.0)
+    bound = jnp.where(pos, size.reshape((1,) * (pos.ndim - 1) + (3,)), 0.0)
     t_axis = jnp.where(moving, (bound - origins) / jnp.where(moving, directions, 1.0), jnp.inf)
     axis = jnp.argmin(t_axis, axis=-1)
     t = jnp.min(t_axis, axis=-1)
@@ -204,8 +206,9 @@ def sphere_irradiance(
 
     **Returns:** E, shape `(*b, 3)`, W/m².
     """
-    delta = centres - points[..., None, :]
+    lead = (1,) * (points.ndim - 1)
+    delta = centres.reshape(lead + centres.shape) - points[..., None, :]
     d2 = jnp.sum(delta * delta, axis=-1)
     unit, _ = _safe_unit(delta)
     cos = jnp.maximum(jnp.sum(unit * normals[..., None, :], axis=-1), 0.0)
-    return jnp.pi * ((radii**2 / d2) * cos) @ radiance
+    return jnp.pi * ((radii.reshape(lead + radii.shape) ** 2 / d2) * cos) @ radiance

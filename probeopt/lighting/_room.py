@@ -7,7 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, PRNGKeyArray
 
-from ._outdoor import OutdoorEnvironment, random_outdoor_environment
+from ._envmap import EnvMap
+from ._outdoor import OutdoorEnvironment, _rasterise, random_outdoor_environment
 from ._radiosity import (
     box_patches,
     exit_patch,
@@ -17,7 +18,7 @@ from ._radiosity import (
     sphere_irradiance,
 )
 from ._sky import check_directions
-from ._sun import AnalyticSun, sun_disk_radiance
+from ._sun import AnalyticSun
 
 #: Divisor (lm/W) from the luminance of indoor emitters (cd/m²) to stored radiance. The sky's
 #: calibrated scale (`SKY_LUMINOUS_EFFICACY` = 300 on Preetham's luminance) corresponds to true
@@ -77,22 +78,10 @@ class Room(eqx.Module):
         """Radiance reaching the probe from `directions`; see `room_radiance`."""
         return room_radiance(self, directions)
 
-    def to_envmap(self, height: int, *, include_sun_disk: bool = True):
+    def to_envmap(self, height: int, *, include_sun_disk: bool = True) -> EnvMap:
         """Rasterise the probe's view to an equirect `EnvMap` of `height` rows (float32); the
         sun seen through a window is painted as in `OutdoorEnvironment.to_envmap`."""
-        from ..sphere import equirect_directions, equirect_solid_angles
-        from ._envmap import EnvMap
-
-        directions = equirect_directions(height)
-        image = room_radiance(self, directions)
-        if include_sun_disk:
-            image = image + sun_disk_radiance(
-                directions,
-                self.sun,
-                solid_angles=equirect_solid_angles(height),
-                min_radius_rad=float(np.pi / height),
-            )
-        return EnvMap(image.astype(jnp.float32))
+        return EnvMap(_rasterise(self, height, include_sun_disk))
 
 
 def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
@@ -118,11 +107,13 @@ def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, 
         room.radiosity[patch] / jnp.pi,
     )
     # Ray–sphere: |p + tω − c|² = r², t = b − √(b² − q) with b = ω·(c − p), q = |c − p|² − r².
-    delta = room.lamp_centres - room.probe
+    delta = room.lamp_centres - room.probe[None]
     b = directions @ delta.T
-    q = jnp.sum(delta * delta, axis=-1) - room.lamp_radii**2
+    lead = (1,) * (b.ndim - 1)
+    q = (jnp.sum(delta * delta, axis=-1) - room.lamp_radii**2).reshape((*lead, -1))
     disc = b * b - q
-    hit = (disc > 0) & (b > 0) & jnp.any(room.lamp_radiance > 0, axis=-1)
+    lit = jnp.any(room.lamp_radiance > 0, axis=-1).reshape((*lead, -1))
+    hit = (disc > 0) & (b > 0) & lit
     t = jnp.where(hit, b - jnp.sqrt(jnp.where(hit, disc, 0.0)), jnp.inf)
     nearest = jnp.argmin(t, axis=-1)
     any_hit = jnp.any(hit, axis=-1)[..., None]
@@ -202,7 +193,7 @@ def box_room(
     dist2 = jnp.sum(toward * toward, axis=-1, keepdims=True)
     usable = window[None, :, None] & (dist2 > 0)
     toward = jnp.where(usable, toward / jnp.sqrt(jnp.where(usable, dist2, 1.0)), 0.0)
-    out = outdoor.radiance(jnp.where(usable, toward, jnp.asarray([0.0, 0.0, 1.0])))
+    out = outdoor.radiance(jnp.where(usable, toward, jnp.asarray([[[0.0, 0.0, 1.0]]])))
     sky = jnp.pi * jnp.einsum("ij,ijc->ic", jnp.where(window[None, :], ff, 0.0), out)
     external = direct + sky
 
@@ -330,7 +321,7 @@ def random_room(
         -1,
     )
     cand = cand_lo + cand * (cand_hi - cand_lo)
-    far = jnp.linalg.norm(cand - probe, axis=-1) > radii[:, None] + 0.4
+    far = jnp.linalg.norm(cand - probe[None, None], axis=-1) > radii[:, None] + 0.4
     first = jnp.argmax(far, axis=-1)
     centres = jnp.take_along_axis(cand, first[:, None, None], axis=1)[:, 0]
     lamp_on = (jnp.arange(max_lamps) < n_lamps) & jnp.any(far, axis=-1)

@@ -61,14 +61,17 @@ _ZENITH_Y = np.array(
         [0.15346, -0.26756, 0.06670, 0.26688],
     ]
 )
-# CIE XYZ → linear Rec.709 (D65), IEC 61966-2-1; its middle row inverts Y = 0.2126 R + ….
-_XYZ_TO_REC709 = np.array(
+# Linear Rec.709 (D65) → CIE XYZ (IEC 61966-2-1) with its middle row set to the project's
+# luminance weights (docs/conventions.md; they differ from the sRGB row by < 1e-4), so that the
+# inverse maps Y exactly onto 0.2126 R + 0.7152 G + 0.0722 B.
+_REC709_TO_XYZ = np.array(
     [
-        [3.2404542, -1.5371385, -0.4985314],
-        [-0.9692660, 1.8760108, 0.0415560],
-        [0.0556434, -0.2040259, 1.0572252],
+        [0.4124564, 0.3575761, 0.1804375],
+        [0.2126, 0.7152, 0.0722],
+        [0.0193339, 0.1191920, 0.9503041],
     ]
 )
+_XYZ_TO_REC709 = np.linalg.inv(_REC709_TO_XYZ)
 
 
 def perez_coefficients(turbidity: Float[ArrayLike, ""]) -> Float[Array, "3 5"]:
@@ -143,7 +146,8 @@ def zenith_xyY(
 def xyY_to_rec709(xyY: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
     """CIE xyY → XYZ → linear Rec.709 RGB: X = x Y / y, Z = (1 − x − y) Y / y, RGB = M XYZ.
 
-    The result's Rec.709 luminance 0.2126 R + 0.7152 G + 0.0722 B equals Y.
+    M is the inverse of the IEC 61966-2-1 Rec.709 → XYZ matrix (middle row set to the project's
+    luminance weights), so the result's 0.2126 R + 0.7152 G + 0.0722 B equals Y.
 
     **Arguments:**
 

@@ -60,7 +60,7 @@ class AnalyticSun(eqx.Module):
     def irradiance_on(self, normals: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
         """E_sun · max(n · s, 0) on surfaces of unit normal n, shape `(*b, 3)`; W/m² per channel."""
         cos = jnp.maximum(normals @ self.direction, 0.0)
-        return cos[..., None] * self.irradiance
+        return cos[..., None] * self.irradiance.reshape((1,) * cos.ndim + (3,))
 
 
 def kasten_young_air_mass(elevation_rad: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
@@ -230,7 +230,7 @@ def sun_disk_radiance(
         total = jnp.sum(p * solid_angles)
         # Only a grid that misses the whole disk has total = 0; paint nothing then.
         norm = jnp.where(total > 0, total, 1.0)
-    return (p / norm)[..., None] * sun.irradiance
+    return (p / norm)[..., None] * sun.irradiance.reshape((1,) * p.ndim + (3,))
 
 
 def _np_profile(psi: np.ndarray, lo: float, hi: float) -> np.ndarray:

@@ -99,13 +99,13 @@ def cell_basis(
 ) -> CellBasis:
     """Discretise a probe on `grid`. `normals=None` uses the cells' quadrature mean directions
     normalize(Σ_j w_j a_ji ω_j), differentiable through the assignment."""
-    cells = assign_cells(directions, grid.directions, temperature)
-    a = cells.dense()
+    temperature = float(temperature)  # static: a traced τ would raise here, not silently
+    a = assign_cells(directions, grid.directions, temperature).dense()
     weights = grid.weights[:, None] * a
     if normals is None:
         normals = safe_normalize(weights.T @ grid.directions)
     cos = jnp.maximum(grid.directions @ normals.T, 0.0)
-    return CellBasis(directions, normals, weights, weights * cos, temperature)
+    return CellBasis(directions, normals, weights, weights * cos, float(temperature))
 
 
 class SHBasis(AbstractBasis):

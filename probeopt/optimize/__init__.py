@@ -1,1 +1,11 @@
-"""probeopt.optimize."""
+"""probeopt.optimize: design a probe's partition for a lighting prior (`design`), with the
+outcome and metrics in a `Solution`."""
+
+from ._design import DEFAULT_GRID_SIZE as DEFAULT_GRID_SIZE
+from ._design import default_solver as default_solver
+from ._design import design as design
+from ._objective import PENALTY_WEIGHT as PENALTY_WEIGHT
+from ._objective import Constraints as Constraints
+from ._outcome import DesignError as DesignError
+from ._outcome import Outcome as Outcome
+from ._solution import Solution as Solution

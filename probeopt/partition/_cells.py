@@ -10,17 +10,22 @@ from ._topology import Topology
 from ._vertices import vertices_impl
 
 
-def cell_polygons(
-    d: Float[Array, "k 3"], topology: Topology
+def cell_edges(
+    vertices: Float[Array, "f 3"], topology: Topology
 ) -> tuple[Float[Array, "k m 3"], Float[Array, "k m 3"]]:
     """Each cell's edges as (start, end) vertex pairs, counter-clockwise, padded with
     zero-length edges (the padding repeats the last vertex)."""
-    poly = vertices_impl(d, topology)[jnp.asarray(topology.cell_vertices)]
+    poly = vertices[jnp.asarray(topology.cell_vertices)]
     return poly, jnp.roll(poly, -1, axis=1)
 
 
-def solid_angles_impl(d: Float[Array, "k 3"], topology: Topology) -> Float[Array, " k"]:
-    a, b = cell_polygons(d, topology)
+def edges_of(d: Float[Array, "k 3"], topology: Topology) -> tuple[Array, Array]:
+    return cell_edges(vertices_impl(d, topology), topology)
+
+
+def solid_angles_impl(
+    d: Float[Array, "k 3"], a: Float[Array, "k m 3"], b: Float[Array, "k m 3"]
+) -> Float[Array, " k"]:
     g = d[:, None, :]
     # Van Oosterom & Strackee (1983): tan(Ω/2) = g·(a × b) / (1 + g·a + a·b + b·g) for the
     # spherical triangle (g, a, b). The cell is star-shaped about its generator, so the fan of
@@ -30,8 +35,9 @@ def solid_angles_impl(d: Float[Array, "k 3"], topology: Topology) -> Float[Array
     return jnp.sum(2.0 * jnp.arctan2(numer, denom), axis=1)
 
 
-def vector_irradiance_impl(d: Float[Array, "k 3"], topology: Topology) -> Float[Array, "k 3"]:
-    a, b = cell_polygons(d, topology)
+def vector_irradiance_impl(
+    a: Float[Array, "k m 3"], b: Float[Array, "k m 3"]
+) -> Float[Array, "k 3"]:
     return jnp.sum(arc_moment(a, b), axis=1)
 
 
@@ -52,7 +58,8 @@ def cell_solid_angles(
 
     **Returns:** (k,) solid angles in sr.
     """
-    return solid_angles_impl(as_directions("directions", directions, topology), topology)
+    d = as_directions("directions", directions, topology)
+    return solid_angles_impl(d, *edges_of(d, topology))
 
 
 @eqx.filter_jit
@@ -69,7 +76,8 @@ def cell_vector_irradiance(
 
     **Arguments:** as `cell_solid_angles`. **Returns:** (k, 3).
     """
-    return vector_irradiance_impl(as_directions("directions", directions, topology), topology)
+    d = as_directions("directions", directions, topology)
+    return vector_irradiance_impl(*edges_of(d, topology))
 
 
 @eqx.filter_jit
@@ -83,4 +91,4 @@ def mean_directions(directions: Float[ArrayLike, "k 3"], topology: Topology) -> 
     **Arguments:** as `cell_solid_angles`. **Returns:** (k, 3).
     """
     d = as_directions("directions", directions, topology)
-    return safe_normalize(vector_irradiance_impl(d, topology))
+    return safe_normalize(vector_irradiance_impl(*edges_of(d, topology)))

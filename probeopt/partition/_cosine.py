@@ -5,16 +5,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._cells import cell_polygons
+from ._cells import edges_of
 from ._checks import as_directions
 from ._spherical import arc_moment, dot, safe_norm, safe_normalize
 from ._topology import Topology
 
 
 def cosine_integrals_impl(
-    d: Float[Array, "k 3"], normals: Float[Array, "k 3"], topology: Topology
+    a: Float[Array, "k m 3"], b: Float[Array, "k m 3"], normals: Float[Array, "k 3"]
 ) -> Float[Array, " k"]:
-    a, b = cell_polygons(d, topology)  # edges a → b, (k, m, 3)
+    """C_i for the cell edges a → b (counter-clockwise, see `cell_edges`)."""
     m = a.shape[1]
     scale = safe_norm(normals)
     n = safe_normalize(normals)[:, None, :]
@@ -78,4 +78,4 @@ def cell_cosine_integrals(
     """
     d = as_directions("directions", directions, topology)
     n = as_directions("normals", normals, topology)
-    return cosine_integrals_impl(d, n, topology)
+    return cosine_integrals_impl(*edges_of(d, topology), n)

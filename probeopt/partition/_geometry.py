@@ -5,7 +5,7 @@ import jax
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._cells import solid_angles_impl, vector_irradiance_impl
+from ._cells import cell_edges, solid_angles_impl, vector_irradiance_impl
 from ._checks import as_directions
 from ._cosine import cosine_integrals_impl
 from ._max_angle import max_angle_impl
@@ -42,15 +42,18 @@ def _geometry(
     topology: Topology,
 ) -> PartitionGeometry:
     d = as_directions("directions", directions, topology)
-    phi = vector_irradiance_impl(d, topology)
+    # The vertices and edges once, shared by every quantity (a smaller program to compile).
+    vertices = vertices_impl(d, topology)
+    a, b = cell_edges(vertices, topology)
+    phi = vector_irradiance_impl(a, b)
     n = safe_normalize(phi) if normals is None else as_directions("normals", normals, topology)
     return PartitionGeometry(
-        vertices=vertices_impl(d, topology),
+        vertices=vertices,
         normals=n,
-        solid_angles=solid_angles_impl(d, topology),
+        solid_angles=solid_angles_impl(d, a, b),
         vector_irradiance=phi,
-        cosine_integrals=cosine_integrals_impl(d, n, topology),
-        max_angle_to_normal=max_angle_impl(d, n, topology),
+        cosine_integrals=cosine_integrals_impl(a, b, n),
+        max_angle_to_normal=max_angle_impl(a, b, n),
     )
 
 

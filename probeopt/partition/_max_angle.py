@@ -4,7 +4,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._cells import cell_polygons
+from ._cells import edges_of
 from ._checks import as_directions
 from ._spherical import arc_angle, dot, safe_norm, safe_normalize
 from ._topology import Topology
@@ -17,9 +17,9 @@ _INSIDE_SLACK = 1e-12
 
 
 def max_angle_impl(
-    d: Float[Array, "k 3"], normals: Float[Array, "k 3"], topology: Topology
+    a: Float[Array, "k m 3"], b: Float[Array, "k m 3"], normals: Float[Array, "k 3"]
 ) -> Float[Array, " k"]:
-    a, b = cell_polygons(d, topology)
+    """The max angle for the cell edges a → b (counter-clockwise, see `cell_edges`)."""
     n = safe_normalize(normals)[:, None, :]
     at_vertices = jnp.max(arc_angle(n, a), axis=1)
     # Along the great circle of an edge the angle to n peaks at the point farthest from n,
@@ -64,4 +64,4 @@ def max_angle_to_normal(
     """
     d = as_directions("directions", directions, topology)
     n = as_directions("normals", normals, topology)
-    return max_angle_impl(d, n, topology)
+    return max_angle_impl(*edges_of(d, topology), n)

@@ -30,3 +30,6 @@ from ._time import julian_day_from_jd as julian_day_from_jd
 from ._time import julian_day_from_unix as julian_day_from_unix
 from ._time import parse_time as parse_time
 from ._time import to_julian_day as to_julian_day
+from ._window import local_sun_path as local_sun_path
+from ._window import local_window as local_window
+from ._window import parse_hours as parse_hours

@@ -9,10 +9,21 @@ sin/cos of exact quadrant angles exact and bounds the error by one rounding of t
 argument (|r| <= 45°): |error| <= 1.2e-16 (absolute, relative to 1).
 """
 
+import math
+
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 _DEG = jnp.pi / 180.0
+_SIN = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))
+_COS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(10))
+
+
+def _horner(coef: tuple[float, ...], x: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    acc = coef[-1]
+    for c in coef[-2::-1]:
+        acc = acc * x + c
+    return acc
 
 
 def sincosd(x: Float[ArrayLike, "*batch"]) -> tuple[Float[Array, "*batch"], Float[Array, "*batch"]]:
@@ -27,7 +38,11 @@ def sincosd(x: Float[ArrayLike, "*batch"]) -> tuple[Float[Array, "*batch"], Floa
     r = jnp.fmod(x, 360.0)
     q = jnp.round(r / 90.0)
     r = (r - 90.0 * q) * _DEG
-    s, c = jnp.sin(r), jnp.cos(r)
+    # Taylor polynomials on |r| <= pi/4 (first omitted terms 3e-20 and 2e-18): unlike libm
+    # calls they vectorise inside XLA's fused loops.
+    r2 = r * r
+    s = r * _horner(_SIN, r2)
+    c = _horner(_COS, r2)
     # Quadrant rotation: (sin, cos) of r + 90° q.
     n = jnp.mod(q, 4.0)
     sin_x = jnp.where(n == 0, s, jnp.where(n == 1, c, jnp.where(n == 2, -s, -c)))
@@ -74,7 +89,9 @@ def atan2d(y: Float[ArrayLike, "*batch"], x: Float[ArrayLike, "*batch"]) -> Floa
     return jnp.where(origin, 0.0, jnp.arctan2(ys, xs) / _DEG)
 
 
-def safe_hypot(x: Float[ArrayLike, "*batch"], y: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch"]:
+def safe_hypot(
+    x: Float[ArrayLike, "*batch"], y: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*batch"]:
     """sqrt(x² + y²) with gradient 0 (a valid subgradient) instead of NaN at the origin."""
     r2 = jnp.square(x) + jnp.square(y)
     pos = r2 > 0.0

@@ -12,8 +12,12 @@ from ._time import JulianDay, is_concrete, julian_day_to_datetime64, to_julian_d
 
 # Validity range of the SPA (paper §1): years -2000..6000, as days since J2000.0 (proleptic
 # Gregorian, start of -2000-01-01 to the end of 6000-12-31).
-_DAY_MIN = float((np.datetime64("-2000-01-01", "D") - np.datetime64("2000-01-01", "D")).astype(int)) - 0.5
-_DAY_MAX = float((np.datetime64("6001-01-01", "D") - np.datetime64("2000-01-01", "D")).astype(int)) - 0.5
+_DAY_MIN = (
+    float((np.datetime64("-2000-01-01", "D") - np.datetime64("2000-01-01", "D")).astype(int)) - 0.5
+)
+_DAY_MAX = (
+    float((np.datetime64("6001-01-01", "D") - np.datetime64("2000-01-01", "D")).astype(int)) - 0.5
+)
 
 TimeLike = JulianDay | str | _dt.datetime | np.datetime64 | Shaped[np.ndarray, "..."] | list | tuple
 
@@ -62,7 +66,7 @@ def _first_bad_instant(t: JulianDay):
     def show(bad):
         day = np.broadcast_to(np.asarray(t.day), bad.shape)[bad].ravel()[:1]
         frac = np.broadcast_to(np.asarray(t.frac), bad.shape)[bad].ravel()[:1]
-        return julian_day_to_datetime64(JulianDay(day, frac), "us")[0]
+        return julian_day_to_datetime64(JulianDay(jnp.asarray(day), jnp.asarray(frac)), "us")[0]
 
     return show
 
@@ -98,14 +102,18 @@ def _sun_position_jit(t, lat, lon, elev, pres, temp, delta_t, delta_ut1, refr) -
     )
 
 
-def prepare_inputs(time, latitude, longitude, elevation, pressure, temperature, delta_t, delta_ut1, atmos_refract):
+def prepare_inputs(
+    time, latitude, longitude, elevation, pressure, temperature, delta_t, delta_ut1, atmos_refract
+):
     """Convert and validate the arguments of ``sun_position`` (shared with the intermediates
     helper used by the tests)."""
     check_x64()
     t = to_julian_day(time)
     t = JulianDay(_as_f64("time", t.day), _as_f64("time", t.frac))
     if t.day.shape != t.frac.shape:
-        raise ValueError(f"JulianDay `day` and `frac` must have one shape, got {t.day.shape} and {t.frac.shape}")
+        raise ValueError(
+            f"JulianDay `day` and `frac` must have one shape, got {t.day.shape} and {t.frac.shape}"
+        )
     lat = _as_f64("latitude", latitude)
     lon = _as_f64("longitude", longitude)
     elev = _as_f64("elevation", elevation)
@@ -169,6 +177,14 @@ def sun_position(
     sun exactly overhead (where the azimuth, undefined, has gradient 0).
     """
     args = prepare_inputs(
-        time, latitude, longitude, elevation, pressure, temperature, delta_t, delta_ut1, atmos_refract
+        time,
+        latitude,
+        longitude,
+        elevation,
+        pressure,
+        temperature,
+        delta_t,
+        delta_ut1,
+        atmos_refract,
     )
     return _sun_position_jit(*args)

@@ -54,23 +54,57 @@ def fast_cos(x: Float[Array, "*b"]) -> Float[Array, "*b"]:
     return -_parity_sign(q) * _sin_reduced(r)
 
 
+# pi/2 split likewise: q * _PIO2_HI is exact for integers |q| < 2^21.
+_PIO2_HI = 0.5 * _PI_HI
+_PIO2_LO = 0.5 * _PI_LO
+_SIN4 = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))
+_COS4 = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(10))
+
+
+def fast_sincos(x: Float[Array, "*b"]) -> tuple[Float[Array, "*b"], Float[Array, "*b"]]:
+    """(sin x, cos x), radians: one reduction r = x - q pi/2 ∈ [-pi/4, pi/4], Taylor polynomials
+    (first omitted terms 3e-20, 2e-18), and the quadrant q mod 4 rotates (sin r, cos r)."""
+    q = jnp.round(x * (2.0 / math.pi))
+    r = (x - q * _PIO2_HI) - q * _PIO2_LO
+    r2 = r * r
+    s = _SIN4[-1]
+    for c in _SIN4[-2::-1]:
+        s = s * r2 + c
+    s = s * r
+    c = _COS4[-1]
+    for k in _COS4[-2::-1]:
+        c = c * r2 + k
+    n = q - 4.0 * jnp.floor(0.25 * q)
+    swap = (n == 1.0) | (n == 3.0)
+    sin_x = jnp.where(swap, c, s) * jnp.where(n >= 2.0, -1.0, 1.0)
+    cos_x = jnp.where(swap, s, c) * jnp.where((n == 1.0) | (n == 2.0), -1.0, 1.0)
+    return sin_x, cos_x
+
+
 def _as_table(rows: tuple) -> np.ndarray:
     return np.asarray(rows, dtype=np.float64)
 
 
-# All 195 Earth terms stacked, with a (195, 13) matrix scattering each amplitude A into the
-# column of its series L0..L5, B0..B1, R0..R4. The term sums are then one matrix product.
+# The 195 Earth terms use only 98 distinct frequencies C. With
+# cos(B + C τ) = cos B cos Cτ - sin B sin Cτ, the 13 term sums become
+# cos(C τ) @ W_cos + sin(C τ) @ W_sin over the distinct C, with W_cos[u, k] = Σ A cos B and
+# W_sin[u, k] = -Σ A sin B over the terms of series k (L0..L5, B0..B1, R0..R4) at frequency u:
+# half the sines and cosines, and the sums become matrix products.
 _EARTH_TABLES = tuple(
     _as_table(getattr(_tables, name))
     for name in ("L0", "L1", "L2", "L3", "L4", "L5", "B0", "B1", "R0", "R1", "R2", "R3", "R4")
 )
 _EARTH = np.concatenate(_EARTH_TABLES)
-_EARTH_W = np.zeros((len(_EARTH), len(_EARTH_TABLES)))
-_EARTH_W[np.arange(len(_EARTH)), np.repeat(np.arange(len(_EARTH_TABLES)), [len(t) for t in _EARTH_TABLES])] = _EARTH[:, 0]
+_SERIES_OF_TERM = np.repeat(np.arange(len(_EARTH_TABLES)), [len(t) for t in _EARTH_TABLES])
+_FREQ, _FREQ_OF_TERM = np.unique(_EARTH[:, 2], return_inverse=True)
+_W_COS = np.zeros((len(_FREQ), len(_EARTH_TABLES)))
+_W_SIN = np.zeros((len(_FREQ), len(_EARTH_TABLES)))
+np.add.at(_W_COS, (_FREQ_OF_TERM, _SERIES_OF_TERM), _EARTH[:, 0] * np.cos(_EARTH[:, 1]))
+np.add.at(_W_SIN, (_FREQ_OF_TERM, _SERIES_OF_TERM), -_EARTH[:, 0] * np.sin(_EARTH[:, 1]))
 _NUT_Y = np.asarray(_tables.NUTATION_Y, dtype=np.float64)
 _NUT_ABCD = _as_table(_tables.NUTATION_ABCD)
-#: Instants per block: bounds the (block, 195) matrix of cosines to 25 MB.
-_BLOCK = 16384
+#: Instants per block: keeps the (block, 98) sine and cosine matrices in cache (~1.6 MB).
+_BLOCK = 1024
 
 
 def _horner(columns: list, tau: Float[Array, " n"]) -> Float[Array, " n"]:
@@ -101,12 +135,11 @@ def delaunay_arguments(jce: Float[Array, "*b"]) -> tuple[Float[Array, "*b"], ...
 
 
 def _series_block(jme: Float[Array, " n"]) -> tuple[Float[Array, " n"], ...]:
-    # Earth, Eqs. 9-11: X_k = Σ_i A_i cos(B_i + C_i τ) for the 13 series, as cos-matrix @ W.
-    # (A matrix product rather than 13 fused reductions: XLA's CPU fusion of many sibling
-    # reductions of this size loses vectorisation and runs several times slower.)
-    tau = jme[:, None]
-    cos_terms = fast_cos(jnp.asarray(_EARTH[:, 1])[None, :] + jnp.asarray(_EARTH[:, 2])[None, :] * tau)
-    sums = cos_terms @ jnp.asarray(_EARTH_W)
+    # Earth, Eqs. 9-11: X_k = Σ_i A_i cos(B_i + C_i τ) for the 13 series. (Matrix products
+    # rather than 13 fused reductions: XLA's CPU fusion of many sibling reductions of this size
+    # loses vectorisation and runs several times slower.)
+    sin_ct, cos_ct = fast_sincos(jme[:, None] * jnp.asarray(_FREQ)[None, :])
+    sums = cos_ct @ jnp.asarray(_W_COS) + sin_ct @ jnp.asarray(_W_SIN)
     cols = [sums[:, k] for k in range(len(_EARTH_TABLES))]
     l_rad = _horner(cols[0:6], jme) / 1e8
     b_rad = _horner(cols[6:8], jme) / 1e8
@@ -114,9 +147,9 @@ def _series_block(jme: Float[Array, " n"]) -> tuple[Float[Array, " n"], ...]:
     # Nutation, Eqs. 20-23, with T = JCE = 10 JME.
     jce = 10.0 * jme
     xs = jnp.stack(delaunay_arguments(jce), axis=-1)
-    arg = (xs @ jnp.asarray(_NUT_Y.T)) * (math.pi / 180.0)
-    psi = fast_sin(arg) @ jnp.asarray(_NUT_ABCD[:, 0:2])
-    eps = fast_cos(arg) @ jnp.asarray(_NUT_ABCD[:, 2:4])
+    sin_arg, cos_arg = fast_sincos((xs @ jnp.asarray(_NUT_Y.T)) * (math.pi / 180.0))
+    psi = sin_arg @ jnp.asarray(_NUT_ABCD[:, 0:2])
+    eps = cos_arg @ jnp.asarray(_NUT_ABCD[:, 2:4])
     dpsi = (psi[:, 0] + jce * psi[:, 1]) / 36e6
     deps = (eps[:, 0] + jce * eps[:, 1]) / 36e6
     return l_rad, b_rad, r, dpsi, deps

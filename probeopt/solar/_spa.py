@@ -76,7 +76,10 @@ def geocentric(jde_days: Float[Array, "*b"]) -> dict[str, Float[Array, "*b"]]:
 
 
 def sidereal_time(
-    day: Float[Array, "*b"], frac: Float[Array, "*b"], dpsi: Float[Array, "*b"], eps: Float[Array, "*b"]
+    day: Float[Array, "*b"],
+    frac: Float[Array, "*b"],
+    dpsi: Float[Array, "*b"],
+    eps: Float[Array, "*b"],
 ) -> tuple[Float[Array, "*b"], Float[Array, "*b"]]:
     """Mean and apparent sidereal time at Greenwich, ν0 and ν (deg), paper Eqs. 12-13, at UT1
     instant JD = 2451545 + day + frac.
@@ -98,14 +101,14 @@ def sidereal_time(
 
 def spa_intermediates(
     time: JulianDay,
-    latitude: Float[Array, "*b"],
-    longitude: Float[Array, "*b"],
-    elevation: Float[Array, "*b"],
-    pressure: Float[Array, "*b"],
-    temperature: Float[Array, "*b"],
-    delta_t: Float[Array, "*t"] | None,
-    delta_ut1: Float[Array, "*t"],
-    atmos_refract: Float[Array, "*b"],
+    latitude: Float[Array, "..."],
+    longitude: Float[Array, "..."],
+    elevation: Float[Array, "..."],
+    pressure: Float[Array, "..."],
+    temperature: Float[Array, "..."],
+    delta_t: Float[Array, "..."] | None,
+    delta_ut1: Float[Array, "..."],
+    atmos_refract: Float[Array, "..."],
 ) -> dict[str, Float[Array, "..."]]:
     """Every SPA intermediate, named as in the paper (JD, JDE, JC, JCE, JME, L, B, R, Theta,
     beta, delta_psi, delta_epsilon, epsilon, lambda_, nu0, nu, alpha, delta, H, xi, delta_alpha,
@@ -113,7 +116,9 @@ def spa_intermediates(
     M, E (minutes)) plus the apparent ENU direction. Time-only values have the shape of the
     time inputs; the rest the full broadcast shape. Inputs must already be float64 and
     broadcastable; ``sun_position`` is the checked public entry point."""
-    t_shape = jnp.broadcast_shapes(time.shape, jnp.shape(delta_ut1), jnp.shape(delta_t) if delta_t is not None else ())
+    t_shape = jnp.broadcast_shapes(
+        time.shape, jnp.shape(delta_ut1), jnp.shape(delta_t) if delta_t is not None else ()
+    )
     day = jnp.broadcast_to(time.day, t_shape)
     frac = jnp.broadcast_to(time.frac + delta_ut1 / 86400.0, t_shape)  # UT1 = UTC + ΔUT1
     if delta_t is None:
@@ -169,7 +174,9 @@ def spa_intermediates(
     e0s = jnp.where(above, e0, 10.0)
     s_a, c_a = sincosd(e0s + 10.3 / (e0s + 5.11))
     de = jnp.where(
-        above, (b(pressure) / 1010.0) * (283.0 / (273.0 + b(temperature))) * 1.02 * c_a / (60.0 * s_a), 0.0
+        above,
+        (b(pressure) / 1010.0) * (283.0 / (273.0 + b(temperature))) * 1.02 * c_a / (60.0 * s_a),
+        0.0,
     )
     e = e0 + de  # Eq. 43
     az = atan2d(east, north)
@@ -182,7 +189,10 @@ def spa_intermediates(
     direction = jnp.stack([c_e * east * inv, c_e * north * inv, s_e], axis=-1)
     # §A.1 equation of time, minutes, folded into (-720, 720] (in practice |E| < 17 min).
     jme = out["JME"]
-    m = _poly((280.4664567, 360007.6982779, 0.03032028, 1.0 / 49931.0, -1.0 / 15300.0, -1.0 / 2000000.0), jme)
+    m = _poly(
+        (280.4664567, 360007.6982779, 0.03032028, 1.0 / 49931.0, -1.0 / 15300.0, -1.0 / 2000000.0),
+        jme,
+    )
     _, c_eps = sincosd(out["epsilon"])
     eot = 4.0 * angnormalize(m - 0.0057183 - out["alpha"] + out["delta_psi"] * c_eps)
     out.update(

@@ -2,22 +2,24 @@
 
 The span is cut into steps; each step is represented by the sun at its midpoint and weighted by
 the hours of that step during which the sun's centre is above the horizon *with refraction*
-(apparent elevation > 0). That fraction is the part of the step where the piecewise-linear
-interpolant of the apparent elevation through the step's start, midpoint and end is positive,
-so the weights sum to the daylight duration with an error O(step²) per sunrise or sunset
-instead of O(step). Note this daylight (centre above the refracted horizon) is a few minutes
+(apparent elevation > 0). In a step with one sunrise or sunset the crossing is found by
+bisection on the SPA (to 2^-48 of a step), so the weights sum to the daylight duration
+whatever the step; a step whose ends are on the same side but whose midpoint is not (the sun
+grazing the horizon) uses the piecewise-linear interpolant through start, midpoint and end. Note this daylight (centre above the refracted horizon) is a few minutes
 shorter per day than the one between ``sun_times``' sunrise and sunset (upper limb at -0.8333°).
 Steps with zero weight are dropped. A partial step at sunrise/sunset can keep its midpoint
 slightly below the horizon (with a small weight).
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Shaped
 
-from ._position import sun_position
-from ._time import as_datetime64, parse_date
+from ._position import prepare_inputs, sun_position
+from ._spa import spa_intermediates
+from ._time import JulianDay, as_datetime64, julian_day_from_datetime64, parse_date
 
 _NS_PER_HOUR = 3_600_000_000_000
 
@@ -57,7 +59,9 @@ def _positive_fraction(y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
 def _scalar(name: str, x) -> float:
     arr = np.asarray(x, dtype=np.float64)
     if arr.ndim != 0:
-        raise ValueError(f"`{name}` must be a scalar for a sun path (one site), got shape {arr.shape}")
+        raise ValueError(
+            f"`{name}` must be a scalar for a sun path (one site), got shape {arr.shape}"
+        )
     return float(arr)
 
 
@@ -77,7 +81,30 @@ def _to_ns(t: np.ndarray, name: str) -> np.ndarray:
     return t.astype("datetime64[ns]").astype(np.int64)
 
 
-def _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, spa_kwargs) -> SunPath:
+def path_from_windows(
+    latitude,
+    longitude,
+    starts,
+    ends,
+    step_minutes,
+    *,
+    elevation=0.0,
+    pressure=1013.25,
+    temperature=12.0,
+    delta_t=None,
+    delta_ut1=0.0,
+    atmos_refract=0.5667,
+) -> SunPath:
+    """The sun path over the UTC windows [starts[i], ends[i]) (datetime64 arrays); the keywords
+    are those of ``sun_position``."""
+    kw = _kwargs(elevation, pressure, temperature, delta_t, delta_ut1, atmos_refract)
+    starts_ns, ends_ns = _to_ns(starts, "start"), _to_ns(ends, "end")
+    return _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, kw)
+
+
+def _path_from_windows(
+    latitude, longitude, starts_ns, ends_ns, step_minutes, spa_kwargs
+) -> SunPath:
     lat, lon = _scalar("latitude", latitude), _scalar("longitude", longitude)
     step = _step_ns(step_minutes)
     counts = -(-(ends_ns - starts_ns) // step)
@@ -94,6 +121,13 @@ def _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, sp
     e = np.asarray(pos.apparent_elevation)
     e0, em, e1 = e[:n], e[n : 2 * n], e[2 * n :]
     frac = 0.5 * (_positive_fraction(e0, em) + _positive_fraction(em, e1))
+    # Steps containing one sunrise or sunset: locate the crossing by bisection on the SPA itself,
+    # so the weights sum to the daylight duration to ~1e-9 h whatever the step.
+    single = (e0 > 0) != (e1 > 0)
+    if single.any():
+        rows = np.flatnonzero(single)
+        s_cross = _crossing(t0[rows], t1[rows], lat, lon, spa_kwargs)
+        frac[rows] = np.where(e0[rows] > 0, s_cross, 1.0 - s_cross)
     w = frac * (t1 - t0) / _NS_PER_HOUR
     keep = w > 0.0
     idx = n + np.flatnonzero(keep)
@@ -170,7 +204,9 @@ def sun_path_window(
     """Sun path over the hours [``start_hour``, ``end_hour``) UTC (0 <= start < end <= 24) of each
     of ``dates`` ('YYYY-MM-DD' strings or datetime64[D], one or many), concatenated."""
     if not (0.0 <= start_hour < end_hour <= 24.0):
-        raise ValueError(f"hours must satisfy 0 <= start_hour < end_hour <= 24, got {start_hour!r}, {end_hour!r}")
+        raise ValueError(
+            f"hours must satisfy 0 <= start_hour < end_hour <= 24, got {start_hour!r}, {end_hour!r}"
+        )
     d = _to_ns(parse_date(dates).reshape(-1), "dates")
     a = d + round(start_hour * _NS_PER_HOUR)
     b = d + round(end_hour * _NS_PER_HOUR)
@@ -218,7 +254,9 @@ def sun_path_dates(
     """Sun path over the whole UTC days ``start_date`` .. ``end_date``, both included."""
     d0, d1 = parse_date(start_date), parse_date(end_date)
     if d0.ndim != 0 or d1.ndim != 0 or not d1 >= d0:
-        raise ValueError(f"need single dates with end_date >= start_date, got {start_date!r}, {end_date!r}")
+        raise ValueError(
+            f"need single dates with end_date >= start_date, got {start_date!r}, {end_date!r}"
+        )
     return sun_path(
         latitude, longitude, d0.astype("datetime64[ns]"), (d1 + np.timedelta64(1, "D")).astype("datetime64[ns]"),
         step_minutes=step_minutes, elevation=elevation, pressure=pressure, temperature=temperature,

@@ -5,7 +5,7 @@ import datetime as _dt
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Bool, Float, Real, Shaped
+from jaxtyping import Array, ArrayLike, Bool, Real, Shaped
 
 from ._angles import angnormalize, sincosd
 from ._deltat import decimal_year, delta_t_espenak_meeus
@@ -55,7 +55,9 @@ def _rise_transit_set(day, lat, lon, delta_t, h0) -> dict[str, Array]:
         delta_t = delta_t_espenak_meeus(decimal_year(day - 0.5))
     delta_t = jnp.broadcast_to(delta_t, day.shape)
     g_ut = geocentric(day - 0.5 + delta_t / 86400.0)
-    _, nu = sidereal_time(day, jnp.full_like(day, -0.5), g_ut["delta_psi"], g_ut["epsilon"])  # A.2.1
+    _, nu = sidereal_time(
+        day, jnp.full_like(day, -0.5), g_ut["delta_psi"], g_ut["epsilon"]
+    )  # A.2.1
     # A.2.2: α, δ at 0 TT of the day before, the day, and the day after.
     g = geocentric(jnp.stack([day - 1.5, day - 0.5, day + 0.5]))
     alpha, delta = g["alpha"], g["delta"]
@@ -80,14 +82,19 @@ def _rise_transit_set(day, lat, lon, delta_t, h0) -> dict[str, Array]:
     h_i = angnormalize(nu_i + lon[None] - alpha_i)  # A.2.11, in (-180, 180]
     s_di, c_di = sincosd(delta_i)
     s_hi, c_hi = sincosd(h_i)
-    alt = jnp.arcsin(jnp.clip(s_lat[None] * s_di + c_lat[None] * c_di * c_hi, -1.0, 1.0)) * _RAD  # A.2.12
+    alt = (
+        jnp.arcsin(jnp.clip(s_lat[None] * s_di + c_lat[None] * c_di * c_hi, -1.0, 1.0)) * _RAD
+    )  # A.2.12
     transit = m[0] - h_i[0] / 360.0  # A.2.13
     rise = m[1] + (alt[1] - h0) / (360.0 * c_di[1] * c_lat * s_hi[1]) + shift_r  # A.2.14
     sett = m[2] + (alt[2] - h0) / (360.0 * c_di[2] * c_lat * s_hi[2]) + shift_s
-    return dict(transit=transit, sunrise=rise, sunset=sett, polar_day=polar_day, polar_night=polar_night)
+    return dict(
+        transit=transit, sunrise=rise, sunset=sett, polar_day=polar_day, polar_night=polar_night
+    )
 
 
-def _to_datetime64(date_us: np.ndarray, frac: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def _to_datetime64(date_us, frac, valid) -> np.ndarray:
+    date_us, frac, valid = np.asarray(date_us), np.asarray(frac), np.asarray(valid)
     us = np.where(valid, np.round(np.where(valid, frac, 0.0) * 86_400e6), 0.0).astype(np.int64)
     out = (date_us + us).astype("datetime64[us]")
     return np.where(valid, out, np.datetime64("NaT", "us"))
@@ -121,17 +128,25 @@ def sun_times(
     dut1 = np.asarray(delta_ut1, dtype=np.float64)
     dt = None if delta_t is None else np.asarray(delta_t, dtype=np.float64)
     if np.any(~(np.abs(lat) <= 90.0)):
-        raise ValueError(f"`latitude` must be within [-90, 90] degrees, got {lat[~(np.abs(lat) <= 90.0)].ravel()[0]}")
+        raise ValueError(
+            f"`latitude` must be within [-90, 90] degrees, got {lat[~(np.abs(lat) <= 90.0)].ravel()[0]}"
+        )
     if np.any(~(elev >= 0.0)):
-        raise ValueError(f"`elevation` must be >= 0 m for the horizon dip, got {elev[~(elev >= 0.0)].ravel()[0]}")
+        raise ValueError(
+            f"`elevation` must be >= 0 m for the horizon dip, got {elev[~(elev >= 0.0)].ravel()[0]}"
+        )
     years = d.astype("datetime64[Y]").astype(np.int64) + 1970
     if np.any((years < -2000) | (years > 6000)):
-        raise ValueError(f"`date` must be within years -2000..6000, got {d[(years < -2000) | (years > 6000)].ravel()[0]}")
+        raise ValueError(
+            f"`date` must be within years -2000..6000, got {d[(years < -2000) | (years > 6000)].ravel()[0]}"
+        )
     shapes = [np.shape(x) for x in (d, lat, lon, elev, dut1) + (() if dt is None else (dt,))]
     try:
         shape = np.broadcast_shapes(*shapes)
     except ValueError:
-        raise ValueError(f"`date`, `latitude`, `longitude`, `elevation`, `delta_t`, `delta_ut1` must broadcast, got {shapes}") from None
+        raise ValueError(
+            f"`date`, `latitude`, `longitude`, `elevation`, `delta_t`, `delta_ut1` must broadcast, got {shapes}"
+        ) from None
     d = np.broadcast_to(d, shape)
     unix_day = d.astype(np.int64)
     h0 = H0_STANDARD_DEG - DIP_DEG_PER_SQRT_M * np.sqrt(np.broadcast_to(elev, shape))
@@ -143,7 +158,9 @@ def sun_times(
         jnp.asarray(h0),
     )
     out = {k: np.asarray(v) for k, v in out.items()}
-    date_us = d.astype("datetime64[us]").astype(np.int64) - np.round(np.broadcast_to(dut1, shape) * 1e6).astype(np.int64)
+    date_us = d.astype("datetime64[us]").astype(np.int64) - np.round(
+        np.broadcast_to(dut1, shape) * 1e6
+    ).astype(np.int64)
     ok = ~(out["polar_day"] | out["polar_night"])
     return SunTimes(
         sunrise=_to_datetime64(date_us, out["sunrise"], ok),

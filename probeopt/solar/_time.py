@@ -123,7 +123,9 @@ def _datetime_to_datetime64(t: _dt.datetime) -> np.datetime64:
             "give it a tzinfo (e.g. datetime.timezone.utc)"
         )
     naive = t.replace(tzinfo=None)
-    return np.datetime64(naive, "us") - np.timedelta64(offset // _dt.timedelta(microseconds=1), "us")
+    return np.datetime64(naive, "us") - np.timedelta64(
+        offset // _dt.timedelta(microseconds=1), "us"
+    )
 
 
 def as_datetime64(time: object) -> np.ndarray:

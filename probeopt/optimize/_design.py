@@ -1,0 +1,324 @@
+"""`design`: optimise a probe's partition for a lighting prior."""
+
+import importlib.metadata
+import math
+import operator
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optimistix as optx
+from jaxtyping import PRNGKeyArray
+
+from ..design import Metadata, ProbeDesign
+from ..lighting import AbstractPrior, split_key
+from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
+from ..model._evaluate import design_metrics
+from ..sphere import SphereGrid, fibonacci_grid
+from ._objective import Constraints, Objective, register, unregister
+from ._outcome import USABLE, DesignError, Outcome
+from ._progress import Reporter
+from ._sharding import device_count, shard_rows
+from ._solution import Solution
+from ._starts import preset_starts, random_starts
+
+#: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
+DEFAULT_GRID_SIZE = 2**14
+# A closed-form check may exceed the penalised limits by this much (grid resolution).
+_ANGLE_TOLERANCE_DEG = 0.5
+_SOLID_ANGLE_TOLERANCE = 0.02
+
+
+def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
+    """Adam over `steps` with a cosine-decayed step of 0.03 mean cell spacings √(4π/k) (rad)
+    down to 5 % of it. The hard objective is piecewise constant on the grid, so solvers that
+    line-search on its value (BFGS) stall; Adam uses only the (straight-through) gradient.
+    The tolerances are 0: the schedule runs to the end, which counts as success."""
+    lr = 0.03 * math.sqrt(4 * math.pi / k)
+    schedule = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
+    return optx.OptaxMinimiser(optax.adam(schedule), rtol=0.0, atol=0.0)
+
+
+def _int(name: str, value: Any, minimum: int) -> int:
+    try:
+        as_int = operator.index(value)
+    except TypeError:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}") from None
+    if as_int < minimum:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+    return as_int
+
+
+def _key_json(key: PRNGKeyArray) -> list[int]:
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.key_data(key)
+    return np.asarray(key).ravel().tolist()
+
+
+def _versions() -> dict[str, str]:
+    def version(name):
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {name: version(name) for name in ("probeopt", "jax", "equinox", "optimistix")}
+
+
+@eqx.filter_jit
+def _solve(objective, solver, y0, args, max_steps):
+    sol = optx.minimise(
+        objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
+    )
+    return sol.value, sol.result
+
+
+@eqx.filter_jit
+def _hard_loss(prepared, grid, directions, normals, temperature):
+    from ..model._basis import cell_basis
+
+    return prepared(cell_basis(directions, normals, grid, temperature))
+
+
+def _finish(y, grid, constraints, prepared, temperature, optimize_normals):
+    """The exact design of an iterate: (outcome name, directions, normals, train loss)."""
+    from ..partition import (
+        cell_solid_angles,
+        max_angle_to_normal,
+        mean_directions,
+        voronoi_topology,
+    )
+
+    p = np.asarray(y["p"], dtype=np.float64)
+    if not np.all(np.isfinite(p)) or np.any(np.linalg.norm(p, axis=1) == 0):
+        return "nonfinite", None, None, math.inf
+    d = p / np.linalg.norm(p, axis=1, keepdims=True)
+    try:
+        topology = voronoi_topology(d)
+    except ValueError:
+        return "invalid_partition", None, None, math.inf
+    if optimize_normals:
+        q = np.asarray(y["q"], dtype=np.float64)
+        n = q / np.linalg.norm(q, axis=1, keepdims=True)
+    else:
+        n = np.asarray(mean_directions(d, topology), dtype=np.float64)
+    if not np.all(np.isfinite(n)):
+        return "nonfinite", None, None, math.inf
+    value = float(_hard_loss(prepared, grid, jnp.asarray(d), jnp.asarray(n), temperature))
+    if not math.isfinite(value):
+        return "nonfinite", d, n, math.inf
+    omega = np.asarray(cell_solid_angles(d, topology))
+    angle = np.degrees(np.asarray(max_angle_to_normal(d, n, topology)))
+    feasible = np.all(
+        omega >= constraints.min_solid_angle_sr * (1 - _SOLID_ANGLE_TOLERANCE)
+    ) and np.all(angle <= math.degrees(constraints.max_angle_rad) + _ANGLE_TOLERANCE_DEG)
+    return ("successful" if feasible else "constraint_violated"), d, n, value
+
+
+def design(
+    prior: AbstractPrior,
+    k: int,
+    *,
+    key: PRNGKeyArray,
+    loss: AbstractLoss | None = None,
+    solver: optx.AbstractMinimiser | None = None,
+    n_train: int = 256,
+    n_test: int = 256,
+    grid: SphereGrid | None = None,
+    starts: int = 2,
+    presets: bool = True,
+    min_solid_angle_sr: float | None = None,
+    max_angle_to_normal_deg: float = 80.0,
+    optimize_normals: bool = False,
+    steps: int = 300,
+    progress: bool | Callable[[dict], None] = True,
+    throw: bool = True,
+) -> Solution:
+    """Optimise the partition of a k-patch shading probe for the lighting `prior`.
+
+    Minimises the hard `loss` (default `ShadingLoss()`: the relative RMSE of diffuse shading
+    under random occluded transport) over `n_train` environments drawn from `prior` onto
+    `grid`, from several starts: every preset with k directions (when `presets`) and `starts`
+    randomly rotated and jittered Fibonacci sets. Each start runs `optx.minimise` with `solver`
+    (default `default_solver(k, steps)`, Adam) for at most `steps` steps on d_i = p_i/|p_i|,
+    with the straight-through gradient and a fabrication penalty (see `Constraints`). The
+    normals are the cells' mean directions, or optimised too with `optimize_normals`. The start
+    with the lowest training loss among those that meet the constraints exactly (closed forms)
+    wins; its metrics on `n_test` held-out environments (split "test", with fresh transport
+    functions) are reported.
+
+    **Arguments:**
+
+    - `prior`: an `AbstractPrior`. `k`: the number of patches, >= 4.
+    - `key`: a JAX PRNG key; the same key gives the same design, bit for bit on one machine.
+    - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`).
+    - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
+      rtol=1e-6, atol=1e-6)`.
+    - `n_train`, `n_test`: environments for training and for the held-out metrics.
+    - `grid`: the quadrature grid (default `fibonacci_grid(2**14)`).
+    - `starts`: the number of random starts; `presets`: whether the k-matching presets start.
+    - `min_solid_angle_sr`: the smallest allowed cell, sr (default 20 % of the mean, 0.8π/k).
+    - `max_angle_to_normal_deg`: the largest allowed angle between a cell and its patch normal,
+      degrees, in (0, 90].
+    - `optimize_normals`: optimise the patch normals as well.
+    - `steps`: the step budget per start.
+    - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
+      dict per step (see `Reporter`).
+    - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
+
+    Environment rows are split across all devices (`jax.devices()`) when there are several.
+    """
+    if not isinstance(prior, AbstractPrior):
+        raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
+    k = _int("k", k, 4)
+    loss = ShadingLoss() if loss is None else loss
+    if not isinstance(loss, AbstractLoss):
+        raise ValueError(
+            "`loss` must be a probeopt.model loss such as ShadingLoss() or RadianceLoss(), "
+            f"got {loss!r}"
+        )
+    steps = _int("steps", steps, 1)
+    if solver is None:
+        solver = default_solver(k, steps)
+        default = True
+    elif isinstance(solver, optx.AbstractMinimiser):
+        default = False
+    else:
+        raise ValueError(
+            "`solver` must be an optimistix minimiser such as "
+            f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
+        )
+    n_train = _int("n_train", n_train, 1)
+    n_test = _int("n_test", n_test, 1)
+    starts = _int("starts", starts, 0)
+    grid = fibonacci_grid(DEFAULT_GRID_SIZE) if grid is None else grid
+    if not isinstance(grid, SphereGrid):
+        raise ValueError(f"`grid` must be a SphereGrid, got {type(grid).__name__}")
+    if min_solid_angle_sr is None:
+        min_solid_angle_sr = 0.2 * 4 * math.pi / k
+    if not 0 < min_solid_angle_sr < 4 * math.pi / k:
+        raise ValueError(
+            f"`min_solid_angle_sr` must be in (0, 4π/k) = (0, {4 * math.pi / k:.4g}), "
+            f"got {min_solid_angle_sr!r}"
+        )
+    if not 0 < max_angle_to_normal_deg <= 90:
+        raise ValueError(
+            f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
+        )
+    start_list = (preset_starts(k) if presets else []) + random_starts(
+        jax.random.fold_in(key, 2), k, starts
+    )
+    if not start_list:
+        raise ValueError(f"no starts: `starts` is 0 and no preset has k = {k} directions")
+    reporter = Reporter(progress, steps)  # validates `progress` before any work
+
+    temperature = default_temperature(grid.size)
+    spacing = math.sqrt(4 * math.pi / grid.size)
+    constraints = Constraints(
+        float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
+    )
+    env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    train_envs = prior.sample(env_key, n_train, grid, split="train")
+    test_envs = prior.sample(env_key, n_test, grid, split="test")
+    train_transport = split_key(transport_key, "train")
+    prepared = loss.prepare(train_envs, grid, key=train_transport, pad_to=device_count())
+    prepared = shard_rows(prepared)
+    objective = Objective(constraints, temperature)
+
+    results = []
+    try:
+        for index, (name, d0) in enumerate(start_list):
+            history: list[float] = []
+            token = register(reporter.start(index, name, history))
+            try:
+                y0 = {"p": jnp.asarray(d0)}
+                if optimize_normals:
+                    y0["q"] = jnp.asarray(d0)
+                args = (prepared, grid, jnp.asarray(token))
+                y, result = _solve(objective, solver, y0, args, steps)
+                jax.block_until_ready(y)
+            finally:
+                unregister(token)
+            status, d, n, value = _finish(
+                y, grid, constraints, prepared, temperature, optimize_normals
+            )
+            if status == "successful" and result == optx.RESULTS.nonlinear_max_steps_reached:
+                status = "successful" if default else "max_steps_reached"
+            elif status == "successful" and result != optx.RESULTS.successful:
+                status = "nonfinite"
+            results.append((status, name, d, n, value, np.asarray(history)))
+    finally:
+        reporter.close()
+
+    rank = {"successful": 0, "max_steps_reached": 0, "constraint_violated": 1}
+    usable = [r for r in results if r[2] is not None]
+    if usable:
+        best = min(usable, key=lambda r: (rank.get(r[0], 2), r[4]))
+    else:
+        # Nothing finite to show: fall back to the first start as it was, flagged.
+        name, d0 = start_list[0]
+        worst = "nonfinite" if any(r[0] == "nonfinite" for r in results) else "invalid_partition"
+        best = (worst, name, d0, None, math.inf, results[0][5])
+    status, name, d, n, value, history = best
+
+    shading = loss if isinstance(loss, ShadingLoss) else ShadingLoss(channels=loss.channels)
+    radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
+    provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
+    train_metrics = design_metrics(
+        provisional, train_envs, grid, key=train_transport, shading=shading, radiance=radiance
+    )
+    test_metrics = design_metrics(
+        provisional,
+        test_envs,
+        grid,
+        key=split_key(transport_key, "test"),
+        shading=shading,
+        radiance=radiance,
+    )
+    summaries = tuple(
+        Metadata({"name": r[1], "train_loss": r[4] if math.isfinite(r[4]) else None,
+                  "outcome": r[0]})
+        for r in results
+    )
+    provenance = {
+        "built_by": "probeopt.optimize.design",
+        "versions": _versions(),
+        "loss": loss.describe(),
+        "key": _key_json(key),
+        "k": k,
+        "steps": steps,
+        "n_train": n_train,
+        "n_test": n_test,
+        "grid_size": grid.size,
+        "temperature_rad": temperature,
+        "start": name,
+        "starts": [dict(s) for s in summaries],
+        "optimize_normals": optimize_normals,
+        "min_solid_angle_sr": float(min_solid_angle_sr),
+        "max_angle_to_normal_deg": float(max_angle_to_normal_deg),
+        "outcome": status,
+        "train_metrics": train_metrics,
+        "test_metrics": test_metrics,
+    }
+    result_design = ProbeDesign(
+        provisional.directions,
+        provisional.normals,
+        name=f"optimized-{k}d",
+        prior=prior.describe(),
+        provenance=provenance,
+    )
+    solution = Solution(
+        result_design,
+        getattr(Outcome, status),
+        history,
+        train_metrics,
+        test_metrics,
+        summaries,
+    )
+    if throw and status not in USABLE:
+        raise DesignError(f"design failed: {Outcome[solution.outcome]}")
+    return solution

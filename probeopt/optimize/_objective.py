@@ -1,0 +1,95 @@
+"""The function the solver minimises: loss + fabrication penalty over unconstrained vectors.
+
+The iterate is y = {"p": (k, 3)} (and "q": (k, 3) when the normals are optimised too), with
+d_i = p_i/|p_i| and n_i = q_i/|q_i|, so directions stay on the sphere without constraints. The
+loss is the hard objective on the training grid with the straight-through gradient. Cell
+integrals (solid angles, cosine integrals, mean directions) are quadratures over the exact
+cells of the grid nodes, which need no topology: the Voronoi topology may change freely within
+a solve. The closed forms of `probeopt.partition` (which need a fixed topology) are used only
+after the solve, to set the normals and to check the constraints exactly.
+"""
+
+import itertools
+import math
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int, PyTree
+
+from ..model import AbstractPrepared
+from ..model._basis import CellBasis, cell_basis
+from ..partition._spherical import safe_normalize
+from ..sphere import SphereGrid
+
+#: Penalty weight μ: the losses are O(0.01–1), so a violation of a few per cent dominates.
+PENALTY_WEIGHT = 30.0
+
+
+class Constraints(eqx.Module):
+    """Fabrication limits, as a penalty μ (Σ_i relu(1 − |P_i|/Ω_min)² + Σ_i A_i / Ω̄) where
+    A_i = Σ_j w_j a_ji relu(cos θ' − n_i·ω_j) is the cell's area beyond the allowed cone,
+    weighted by depth, Ω̄ = 4π/k and θ' = θ_max − margin (the margin absorbs the grid's
+    resolution, so that the exact check after the solve passes)."""
+
+    min_solid_angle_sr: float = eqx.field(static=True)
+    max_angle_rad: float = eqx.field(static=True)
+    margin_rad: float = eqx.field(static=True)
+
+    def penalty(self, basis: CellBasis, grid: SphereGrid) -> Float[Array, ""]:
+        k = basis.directions.shape[0]
+        omega = basis.solid_angles
+        small = jnp.sum(jnp.maximum(1.0 - omega / self.min_solid_angle_sr, 0.0) ** 2)
+        cos_limit = math.cos(max(self.max_angle_rad - self.margin_rad, 0.0))
+        depth = jnp.maximum(cos_limit - grid.directions @ basis.normals.T, 0.0)
+        wide = jnp.sum(basis.weights * depth) / (4 * math.pi / k)
+        return PENALTY_WEIGHT * (small + 10.0 * wide)
+
+
+# Host-side recorders of the running solves, by token: the jitted objective reports each step
+# through a fixed module-level callback, so repeated runs reuse one compiled solve.
+_RECORDERS: dict[int, Callable[[float, float], None]] = {}
+_TOKENS = itertools.count()
+
+
+def register(recorder: Callable[[float, float], None]) -> int:
+    token = next(_TOKENS)
+    _RECORDERS[token] = recorder
+    return token
+
+
+def unregister(token: int) -> None:
+    _RECORDERS.pop(token, None)
+
+
+def _report(token, value, penalty):
+    recorder = _RECORDERS.get(int(token))
+    if recorder is not None:
+        recorder(float(value), float(penalty))
+
+
+def directions_and_normals(y: PyTree) -> tuple[Float[Array, "k 3"], Float[Array, "k 3"] | None]:
+    d = safe_normalize(y["p"])
+    n = safe_normalize(y["q"]) if "q" in y else None
+    return d, n
+
+
+class Objective(eqx.Module):
+    """fn(y, args) -> (loss + penalty, (loss, penalty)) for `optx.minimise`, with
+    args = (prepared loss, grid, recorder token)."""
+
+    constraints: Constraints
+    temperature: float = eqx.field(static=True)
+
+    def basis(self, y: PyTree, grid: SphereGrid) -> CellBasis:
+        d, n = directions_and_normals(y)
+        return cell_basis(d, n, grid, self.temperature)
+
+    def __call__(self, y: PyTree, args: tuple[AbstractPrepared, SphereGrid, Int[Array, ""]]):
+        prepared, grid, token = args
+        basis = self.basis(y, grid)
+        value = prepared(basis)
+        penalty = self.constraints.penalty(basis, grid)
+        jax.debug.callback(_report, token, value, penalty)
+        return value + penalty, (value, penalty)

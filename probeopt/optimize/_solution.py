@@ -1,0 +1,36 @@
+"""The result of a design run."""
+
+import equinox as eqx
+import numpy as np
+from jaxtyping import Float
+
+from ..design import Metadata, ProbeDesign
+from ._outcome import Outcome
+
+
+class Solution(eqx.Module):
+    """What `probeopt.optimize.design` returns.
+
+    **Fields:**
+
+    - `design`: the best `ProbeDesign` (lowest training loss among the feasible starts), with
+      `prior` = the prior's description and `provenance` recording the loss, key, sizes,
+      constraints, metrics and the probeopt/jax versions.
+    - `outcome`: an `Outcome` item; `Outcome[solution.outcome]` is its message.
+    - `history`: (steps,) the training loss (without penalty) at every step of the best start.
+    - `train_metrics`, `test_metrics`: {"radiance", "shading", "shadow"} errors (see
+      `probeopt.model.design_metrics`) on the training and the held-out environments.
+    - `starts`: one summary dict per start: name, train loss, outcome name.
+    """
+
+    design: ProbeDesign
+    outcome: Outcome
+    history: Float[np.ndarray, " steps"]
+    train_metrics: dict[str, float]
+    test_metrics: dict[str, float]
+    starts: tuple[Metadata, ...] = eqx.field(static=True)
+
+    @property
+    def message(self) -> str:
+        """The outcome's message."""
+        return Outcome[self.outcome]

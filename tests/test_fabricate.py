@@ -1,0 +1,269 @@
+"""Printable geometry: every part a watertight manifold volume, tunnels disjoint with walls of
+the minimum thickness, patches open, atomic export, 3MF materials, the marker board."""
+
+import json
+import math
+import os
+import re
+
+import cv2
+import jax
+import numpy as np
+import pytest
+import trimesh
+
+from probeopt.design import ProbeDesign, preset
+from probeopt.fabricate import (
+    TABLES_SCHEMA,
+    FabricationError,
+    ProbeParameters,
+    build_probe,
+    export_probe,
+    read_3mf_materials,
+)
+
+TOL_FAB = {
+    # manifold3d's min_gap vs the closed-form wall bound δ_ij + δ_ji (exact for the N-gon patch):
+    # never below it; above it by a few % where the two patches' points nearest the bisector
+    # plane do not face each other across it (the slab is then wider than the bound).
+    "wall_below_bound_rel": 1e-6,
+    "wall_above_bound_rel": 0.03,
+    # The printed page: points are mm × 72/25.4, written with 4 decimals.
+    "pdf_points": 1e-3,
+}
+
+QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
+
+
+def _check_parts(probe):
+    for name in ("kernel", "shell_top", "shell_bottom"):
+        solid = getattr(probe.solids, name)
+        mesh = probe.meshes[name]
+        assert solid.status().name == "NoError", name
+        assert len(solid.decompose()) == 1, name
+        assert mesh.is_watertight and mesh.is_volume, name
+        assert mesh.volume > 0
+    p = probe.parameters
+    assert probe.checks["min_wall_between_tunnels_mm"] >= p.min_wall_mm * (1 - 1e-9)
+    assert probe.checks["min_shell_wall_mm"] >= p.min_wall_mm
+    assert probe.checks["patch_open_fraction_min"] == 1.0
+    assert probe.checks["tunnel_overlap_mm3"] <= 1e-6 * p.shell_radius_mm**3
+
+
+@pytest.mark.parametrize("name", ["6d", "14d", "14d-indoor"])
+def test_presets_build(name):
+    probe = build_probe(preset(name))
+    _check_parts(probe)
+    # the stem never cuts a tunnel: it is part of the bottom shell, which lies outside them
+    assert probe.solids.stem_direction[2] <= -0.5
+    assert probe.parameters.patch_radius_mm > 0.3
+
+
+@pytest.mark.slow
+def test_preset_110d_builds(quick):
+    params = ProbeParameters(sphere_segments=64, circle_segments=12) if quick else None
+    _check_parts(build_probe(preset("110d"), params))
+
+
+def _random_designs(count, key):
+    designs = []
+    ks = [6, 12, 24, 40, 60]
+    for index, k in enumerate(jax.random.split(key, count)):
+        n = ks[index % len(ks)]
+        x = np.asarray(jax.random.normal(k, (n, 3)))
+        if index % 2 == 0:  # a jittered Fibonacci set: well spread, should build
+            i = np.arange(n) + 0.5
+            z = 1 - 2 * i / n
+            phi = np.pi * (3 - np.sqrt(5)) * i
+            base = np.stack(
+                [np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z], 1
+            )
+            x = base + 0.08 * x
+        try:
+            design = ProbeDesign(
+                x / np.linalg.norm(x, axis=1, keepdims=True), name=f"random{index}"
+            )
+        except ValueError:  # all in one hemisphere: not a design at all
+            continue
+        designs.append(design)
+    return designs
+
+
+@pytest.mark.slow
+def test_random_designs_build_or_refuse(quick):
+    built = 0
+    for design in _random_designs(3 if quick else 20, jax.random.key(7)):
+        try:
+            probe = build_probe(design, ProbeParameters(sphere_segments=64))
+        except FabricationError as e:
+            message = str(e)
+            assert message and "\n" not in message
+            continue
+        _check_parts(probe)
+        built += 1
+    assert built >= 2  # the jittered Fibonacci sets are buildable
+
+
+def test_wall_thickness_measured_matches_bound():
+    probe = build_probe(
+        preset("14d-indoor"), ProbeParameters(kernel_radius_mm=7.0, patch_radius_mm=2.0)
+    )
+    measured = probe.checks["min_wall_between_tunnels_mm"]
+    bound = probe.checks["wall_between_tunnels_bound_mm"]
+    assert measured >= bound * (1 - TOL_FAB["wall_below_bound_rel"])
+    assert measured <= bound * (1 + TOL_FAB["wall_above_bound_rel"])
+
+
+def test_kernel_face_inradius_closed_form():
+    from probeopt.fabricate._kernel import unit_kernel
+
+    # normals = directions: the inradius about n_i is min_j tan(θ_ij / 2) over neighbour faces
+    d = np.asarray(preset("14d").directions)
+    kernel = unit_kernel(d)
+    theta = np.arccos(np.clip(d @ d.T, -1, 1)) + np.eye(len(d)) * 10
+    expected = np.tan(np.minimum(theta.min(axis=1), np.pi - 1e-9) / 2)
+    np.testing.assert_allclose(kernel.inradius, expected, rtol=1e-9)
+    cube = unit_kernel(np.concatenate([np.eye(3), -np.eye(3)]))
+    assert math.isclose(cube.circumradius, math.sqrt(3), rel_tol=1e-12)
+    assert len(cube.vertices) == 8
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"shell_radius_mm": -1.0},
+        {"patch_radius_mm": 0.0},
+        {"clearance_mm": -0.1},
+        {"kernel_radius_mm": 30.0, "shell_radius_mm": 30.0},
+        {"kernel_radius_mm": float("nan")},
+    ],
+)
+def test_bad_parameters_refused(kwargs):
+    with pytest.raises(FabricationError) as info:
+        ProbeParameters(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_patch_too_large_refused_with_nearest(tmp_path):
+    design = preset("14d")
+    params = ProbeParameters(kernel_radius_mm=9.0, patch_radius_mm=6.0)
+    out = tmp_path / "probe"
+    with pytest.raises(FabricationError) as info:
+        export_probe(design, out, parameters=params)
+    assert "\n" not in str(info.value) and "try a <=" in str(info.value)
+    assert not out.exists() and list(tmp_path.iterdir()) == []  # no partial files
+    nearest = info.value.nearest
+    assert nearest is not None and nearest.patch_radius_mm < 6.0
+    _check_parts(build_probe(design, nearest))
+
+
+def test_kernel_too_large_refused():
+    with pytest.raises(FabricationError, match="shell wall"):
+        build_probe(preset("6d"), ProbeParameters(kernel_radius_mm=20.0))
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "probe"
+    return export_probe(preset("6d"), out, response=False)
+
+
+def test_export_files_and_tables(exported):
+    out = exported.out_dir
+    for name in (
+        "kernel.stl",
+        "shell_top.stl",
+        "shell_bottom.stl",
+        "probe.3mf",
+        "tables.json",
+        "marker.png",
+        "marker.pdf",
+        "preview.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    assert not (out / "response.json").exists()
+    for name in ("kernel", "shell_top", "shell_bottom"):
+        mesh = trimesh.load(out / f"{name}.stl")
+        assert mesh.is_watertight and mesh.is_volume
+    tables = json.loads((out / "tables.json").read_text())
+    assert tables["schema"] == TABLES_SCHEMA
+    assert len(tables["cells"]) == 6
+    cell = tables["cells"][0]
+    for key in (
+        "direction",
+        "normal",
+        "solid_angle_sr",
+        "cosine_integral_sr",
+        "patch_center_mm",
+        "patch_normal",
+    ):
+        assert key in cell
+    # 6d: each cell is a cube face, |P_i| = 4π/6
+    assert math.isclose(cell["solid_angle_sr"], 4 * math.pi / 6, rel_tol=1e-9)
+    r = tables["parameters"]["kernel_radius_mm"]
+    np.testing.assert_allclose(cell["patch_center_mm"], r * np.asarray(cell["normal"]), atol=1e-9)
+    pose = np.asarray(tables["probe_to_marker"])
+    rot = pose[:3, :3]
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+    assert math.isclose(np.linalg.det(rot), 1.0)
+    # the foot lands on the board plane (z = 0) at the board centre; Up is −z of the board
+    foot = np.asarray(tables["assembly"]["foot_mm"])
+    board = pose @ np.append(foot, 1.0)
+    marker = tables["marker"]
+    centre = np.array(marker["squares"]) * marker["square_mm"] / 2
+    np.testing.assert_allclose(board[:3], [*centre, 0.0], atol=1e-9)
+    np.testing.assert_allclose(rot @ [0, 0, 1], [0, 0, -1], atol=1e-12)
+
+
+def test_3mf_two_named_materials(exported):
+    path = exported.out_dir / "probe.3mf"
+    scene = trimesh.load(path)
+    assert sorted(scene.geometry) == ["kernel", "shell_bottom", "shell_top"]
+    assert all(g.is_watertight for g in scene.geometry.values())
+    assert read_3mf_materials(path) == {
+        "kernel": "kernel",
+        "shell_top": "shell",
+        "shell_bottom": "shell",
+    }
+    import zipfile
+
+    model = zipfile.ZipFile(path).read("3D/3dmodel.model").decode()
+    assert re.search(r'name="kernel" displaycolor="#FFFFFF', model)
+    assert re.search(r'name="shell" displaycolor="#141414', model)
+
+
+def test_marker_detected_and_true_scale(exported):
+    from probeopt.fabricate._marker import corner_count
+
+    image = cv2.imread(str(exported.out_dir / "marker.png"), cv2.IMREAD_GRAYSCALE)
+    assert image.shape == (2970, 2100)  # A4 at 10 px/mm
+    board = cv2.aruco.CharucoBoard(
+        (6, 8), 30.0, 21.0, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_5X5_100)
+    )
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
+    assert ids is not None and len(ids) >= corner_count() - 4
+    # corner positions at true scale: board corner (30, 30) mm + the page margin, at 10 px/mm
+    origin = np.array([15.0, 28.5])
+    expected = (board.getChessboardCorners()[ids.ravel(), :2] + origin) * 10 - 0.5
+    np.testing.assert_allclose(corners.reshape(-1, 2), expected, atol=1.5)
+    pdf = (exported.out_dir / "marker.pdf").read_bytes()
+    box = re.search(rb"/MediaBox \[0 0 ([\d.]+) ([\d.]+)\]", pdf)
+    assert abs(float(box[1]) - 210 * 72 / 25.4) < TOL_FAB["pdf_points"]
+    assert abs(float(box[2]) - 297 * 72 / 25.4) < TOL_FAB["pdf_points"]
+    start = int(re.search(rb"startxref\n(\d+)", pdf)[1])
+    assert pdf[start:].startswith(b"xref")
+    for match in re.finditer(rb"(\d{10}) 00000 n", pdf):
+        assert re.match(rb"\d+ 0 obj", pdf[int(match[1]) :])
+
+
+def test_existing_folder_refused_then_forced(tmp_path):
+    out = tmp_path / "probe"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    with pytest.raises(FileExistsError):
+        export_probe(preset("6d"), out, response=False)
+    assert (out / "keep.txt").exists()
+    result = export_probe(preset("6d"), out, response=False, force=True)
+    assert not (out / "keep.txt").exists() and (out / "kernel.stl").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["probe"]  # no staging left behind
+    assert result.out_dir == out
