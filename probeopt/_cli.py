@@ -215,23 +215,75 @@ def _prior_sun_path(design):
     return path.directions
 
 
+def _parameters(args: argparse.Namespace):
+    from probeopt.fabricate import ProbeParameters
+
+    given = {
+        "shell_radius_mm": args.radius_mm,
+        "kernel_radius_mm": args.kernel_radius_mm,
+        "patch_radius_mm": args.patch_radius_mm,
+        "min_wall_mm": args.min_wall_mm,
+        "clearance_mm": args.clearance_mm,
+    }
+    return ProbeParameters(**{k: v for k, v in given.items() if v is not None})
+
+
+def _progress(args: argparse.Namespace):
+    if getattr(args, "quiet", False) or args.json:
+        return None
+    return lambda message: sys.stderr.write(f"probeopt: {message}\n")
+
+
+def _export_summary(result) -> dict:
+    response = result.response
+    summary = {"files": sorted(result.files), "seconds": result.seconds}
+    if response is not None:
+        summary["response"] = response["summary"]
+    return summary
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.fabricate import export_probe
+
+    _enable_float64()
+    parameters = _parameters(args)
+    design = load_design(args.design)
+    result = export_probe(
+        design, args.output, parameters=parameters, force=args.force, progress=_progress(args)
+    )
+    summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}
+    if args.json:
+        _print_json(summary)
+    else:
+        sys.stdout.write(
+            f"wrote {design.name} probe to {args.output}/: {', '.join(summary['files'])}\n"
+        )
+    return 0
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
-    from probeopt.design import cell_summary, preset, save_design
+    from probeopt._atomic import atomic_folder
+    from probeopt.design import preset, save_design
+    from probeopt.fabricate import export_probe
     from probeopt.plot import partition_figure, save_figure
 
     _enable_float64()
-    out = _output_folder(args.output, force=args.force)
+    parameters = _parameters(args)
     design = preset("14d-indoor")
-    summary = cell_summary(design)
-    out.mkdir(parents=True, exist_ok=True)
-    save_design(design, out / "design.json")
-    _write_json(out / "tables.json", {"schema": "probeopt.tables/1", **summary})
-    save_figure(partition_figure(design), out / "partition.png")
-    written = ["design.json", "tables.json", "partition.png"]
+    with atomic_folder(args.output, force=args.force) as staging:
+        save_design(design, staging / "design.json")
+        save_figure(partition_figure(design), staging / "partition.png")
+        exported = export_probe(
+            design, staging / "export", parameters=parameters, progress=_progress(args)
+        )
+    files = ["design.json", "partition.png", *(f"export/{f}" for f in sorted(exported.files))]
     if args.json:
-        _print_json({"output": str(out), "design": design.name, "files": written})
+        _print_json({"output": str(args.output), "design": design.name, "files": files})
     else:
-        sys.stdout.write(f"wrote {design.name} design to {out}/: {', '.join(written)}\n")
+        sys.stdout.write(
+            f"wrote the {design.name} design and its printable probe to {args.output}/\n"
+        )
     return 0
 
 
@@ -303,7 +355,30 @@ def _build_parser() -> _Parser:
     )
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _fabrication_options(p)
+
+    p = command(
+        "export",
+        _cmd_export,
+        "Export a design as a printable probe: STL/3MF parts, tables, marker board, response.",
+    )
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _fabrication_options(p)
     return parser
+
+
+def _fabrication_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("printed probe (millimetres; unset sizes are chosen automatically)")
+    g.add_argument("--radius-mm", type=_finite, help="outer radius R of the shell (default 30)")
+    g.add_argument("--kernel-radius-mm", type=_finite, help="inradius r of the white kernel")
+    g.add_argument("--patch-radius-mm", type=_finite, help="radius a of each patch disk")
+    g.add_argument("--min-wall-mm", type=_finite, help="thinnest shell wall (default 1.2)")
+    g.add_argument("--clearance-mm", type=_finite, help="kernel-to-shell gap (default 0.2)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

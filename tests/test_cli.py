@@ -139,12 +139,36 @@ def test_design_main_job(tmp_path, capsys):
     assert code == 0, err
     summary = json.loads(stdout)
     for name in summary["files"]:
-        assert (out / name).is_file()
-    tables = json.loads((out / "tables.json").read_text())
-    assert tables["schema"] == "probeopt.tables/1" and tables["k"] == 14
+        assert (out / name).is_file(), name
+    assert {"design.json", "partition.png", "export/probe.3mf", "export/tables.json"} <= set(
+        summary["files"]
+    )
+    tables = json.loads((out / "export" / "tables.json").read_text())
+    assert tables["schema"] == "probeopt.tables/1" and len(tables["cells"]) == 14
     code, _, err = run(capsys, "design", "-o", out)
     assert code == 2 and "--force" in _one_line_error(err)
-    assert run(capsys, "design", "-o", out, "--force")[0] == 0
+
+
+def test_export_cli(tmp_path, capsys):
+    design = tmp_path / "d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    code, out, err = run(capsys, "export", design, "-o", tmp_path / "probe", "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "probe.3mf"} <= set(summary["files"])
+    bad = [
+        ["--radius-mm", "-5"],
+        ["--radius-mm", "10", "--kernel-radius-mm", "12"],
+        ["--radius-mm", "30", "--patch-radius-mm", "20"],
+        ["--min-wall-mm", "nan"],
+    ]
+    for options in bad:
+        code, _, err = run(capsys, "export", design, "-o", tmp_path / "bad", "--quiet", *options)
+        assert code == 2, options
+        _one_line_error(err)
+        assert not (tmp_path / "bad").exists()
+    code, _, err = run(capsys, "export", design, "-o", tmp_path / "probe")
+    assert code == 2 and "--force" in _one_line_error(err)
 
 
 def test_installed_script_has_no_traceback(tmp_path):

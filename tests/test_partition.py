@@ -12,24 +12,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import QUICK
 from helpers import TOL, check_grad_fd
 from scipy.integrate import quad
 from scipy.spatial import ConvexHull, SphericalVoronoi
 
 import probeopt.partition as pp
 
+# Points of the brute-force Fibonacci quadrature (the slow tests' size).
+N_QUADRATURE = 500_000 if QUICK else 2_000_000
+
 # Tolerances of this file, each with its reason (shared ones come from helpers.TOL).
 PTOL = {
     # Closed-form vertices vs scipy's: both normalised cross products in float64.
     "vertices_vs_scipy": 1e-12,
     # Lattice quadrature of a cell indicator: the error is a boundary effect, measured at
-    # ~8 N^(-3/4) sr for the worst of 24 cells, 1.4e-4 sr at N = 2e6; about 3x margin.
-    "quadrature": 4e-4,
+    # ~8 N^(-3/4) sr for the worst of 24 cells, 1.4e-4 sr at N = 2e6; about 3x margin (scaled
+    # by N^(-3/4) for the quick size).
     # Closed forms vs scipy.integrate.quad of a smooth 1D integrand: quad's own error ~1e-14.
     "quad_1d": 1e-11,
     # Max angle vs a dense boundary sampling (2000 points per edge): the sampled maximum is low
     # by O(spacing²) ~ (1e-3)² where the maximum is interior to an edge.
     "max_angle_sampled": 2e-6,
+    "quadrature": 4e-4 * (2e6 / N_QUADRATURE) ** 0.75,
     # FD across a point where C is only C¹ (a vertex on the horizon): the second derivative
     # jumps, so central differences carry an O(h) = 1e-6 error.
     "fd_c1_point": 1e-5,
@@ -308,36 +313,40 @@ def quadrature_case():
     near = _unit(mean + 0.9 * rng.normal(size=mean.shape))
     far = _unit(rng.normal(size=mean.shape))
     normals = {"mean": mean, "near": near, "far": far, "reversed": -mean}
-    quads = {n: fibonacci_quadrature(d, list(normals.values()), n) for n in (250_000, 2_000_000)}
+    sizes = (N_QUADRATURE // 8, N_QUADRATURE)
+    quads = {n: fibonacci_quadrature(d, list(normals.values()), n) for n in sizes}
     return d, topo, normals, quads
 
 
+@pytest.mark.slow
 def test_quadrature_reference_is_accurate(quadrature_case):
     d, _, _, quads = quadrature_case
-    area = quads[2_000_000][0]
+    area = quads[N_QUADRATURE][0]
     np.testing.assert_allclose(
         area, SphericalVoronoi(d).calculate_areas(), rtol=0, atol=PTOL["quadrature"]
     )
 
 
+@pytest.mark.slow
 def test_vector_irradiance_vs_quadrature(quadrature_case):
     d, topo, _, quads = quadrature_case
     phi = np.asarray(pp.cell_vector_irradiance(jnp.asarray(d), topo))
-    np.testing.assert_allclose(phi, quads[2_000_000][1], rtol=0, atol=PTOL["quadrature"])
+    np.testing.assert_allclose(phi, quads[N_QUADRATURE][1], rtol=0, atol=PTOL["quadrature"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["mean", "near", "far", "reversed"])
 def test_cosine_integrals_vs_quadrature(quadrature_case, which):
     d, topo, normals, quads = quadrature_case
     pos = list(normals).index(which)
     c = np.asarray(pp.cell_cosine_integrals(jnp.asarray(d), jnp.asarray(normals[which]), topo))
     errors = {n: np.abs(c - q[2][pos]).max() for n, q in quads.items()}
-    assert errors[2_000_000] < PTOL["quadrature"]
+    assert errors[N_QUADRATURE] < PTOL["quadrature"]
     if which == "reversed":
         assert np.all(c == 0.0)
     else:
         # The lattice error falls like N^(-3/4): 8x the points, ~4.8x smaller error.
-        assert errors[2_000_000] < errors[250_000] / 2
+        assert errors[N_QUADRATURE] < errors[N_QUADRATURE // 8] / 2
     if which == "near":  # the case must really exercise the clipping
         straddle = (
             np.ptp(

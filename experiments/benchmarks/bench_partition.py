@@ -114,7 +114,9 @@ def bench_k(k, n_batch, repeats):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="small batch, few repeats")
+    parser.add_argument(
+        "--quick", action="store_true", help="k = 14 only, small batch, few repeats"
+    )
     parser.add_argument("--batch", type=int, default=None, help="designs per batch (1000)")
     parser.add_argument("--repeats", type=int, default=None, help="timing repeats (best of)")
     args = parser.parse_args(argv)
@@ -125,7 +127,8 @@ def main(argv=None):
     print(f"JAX {jax.__version__} on {jax.devices()[0].device_kind}, float64")
     print("geometry = Voronoi vertices + solid angles + cosine integrals (mean-direction normals)")
     print("scipy    = SphericalVoronoi(d) + calculate_areas() (vertices and areas only)\n")
-    for k in (14, 110):
+    # Compilation dominates a quick run, so it compiles for k = 14 only.
+    for k in (14,) if args.quick else (14, 110):
         r = bench_k(k, n_batch, repeats)
         print(f"k = {k}: max |solid angle − scipy| = {r['err']:.1e} sr")
         print(

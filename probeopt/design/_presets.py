@@ -9,14 +9,21 @@
   plane), the lower set turned about the vertical to sit between the upper set's directions.
 - ``14d-outdoor``: finer along the day's sun path; it needs a place and a date, so it is built by
   `outdoor_preset` in the solar issue's module.
-- ``110d``: uniform, a 110-point minimal-energy code.
+- ``110d``: uniform, a 110-point minimal-energy code (energy 5413.549294, the lowest of the
+  deterministic restarts).
+
+The constructions take seconds, so their results are stored in ``presets.json`` beside this
+file; the tests rebuild each one and check it matches.
 """
 
 import functools
+import json
+import pathlib
 from typing import Literal
 
 import numpy as np
 
+from .._atomic import write_text
 from ._design import ProbeDesign
 from ._spherical_code import coulomb_energy, minimal_energy_code
 from ._validate import validate_design
@@ -43,17 +50,30 @@ def _indoor(n_up: int = 10, n_down: int = 4) -> np.ndarray:
     return np.concatenate([up, _rotate_z(down, angles[int(np.argmin(energies))])])
 
 
+_STORED = pathlib.Path(__file__).with_name("presets.json")
+
+
+def build_preset_directions(name: str) -> np.ndarray:
+    """Run the construction of preset ``name``: seconds for 110d, so `preset` reads the stored
+    result instead, which ``tests/test_design.py`` checks against this."""
+    builders = {
+        "6d": _cube,
+        "14d": lambda: minimal_energy_code(14),
+        "14d-indoor": _indoor,
+        "110d": lambda: minimal_energy_code(110),
+    }
+    return builders[name]()
+
+
+def write_stored_presets() -> None:
+    """Regenerate ``presets.json`` from the constructions."""
+    stored = {n: build_preset_directions(n).tolist() for n in ("6d", "14d", "14d-indoor", "110d")}
+    write_text(_STORED, json.dumps(stored) + "\n")
+
+
 @functools.cache
 def _preset_directions(name: str) -> np.ndarray:
-    if name == "6d":
-        return _cube()
-    if name == "14d":
-        return minimal_energy_code(14)
-    if name == "14d-indoor":
-        return _indoor()
-    if name == "110d":
-        return minimal_energy_code(110)
-    raise AssertionError(name)
+    return np.asarray(json.loads(_STORED.read_text())[name], dtype=np.float64)
 
 
 def preset(name: PresetName) -> ProbeDesign:

@@ -3,14 +3,13 @@
 import dataclasses
 import json
 import os
-import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_folder
 from ..design import ProbeDesign
 from ._parameters import ProbeParameters
 from ._probe import Probe, build_probe
@@ -79,8 +78,10 @@ def export_probe(
     say = progress if progress is not None else (lambda message: None)
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        # Checked before the minutes of work below; atomic_folder checks again when writing.
         raise FileExistsError(
-            f"`out_dir` {str(out)!r} exists and is not empty; pass force=True to replace it"
+            f"output folder {str(out)!r} exists and is not empty; pass --force (force=True) "
+            "to replace it"
         )
     seconds = {}
     say("building and checking the geometry")
@@ -100,10 +101,7 @@ def export_probe(
 
     say("writing files")
     start = time.perf_counter()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
-        os.chmod(staging, 0o755)  # mkdtemp makes it private; the result is an ordinary folder
+    with atomic_folder(out, force=force) as staging:
         meshes = probe.meshes
         for name in ("kernel", "shell_top", "shell_bottom"):
             meshes[name].export(staging / f"{name}.stl")
@@ -148,10 +146,6 @@ def export_probe(
                 cosine_integrals=simulated.cosine_integrals,
             )
             names += list(RESPONSE_FILES)
-        _move_into_place(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     seconds["write"] = time.perf_counter() - start
     return ExportResult(out, {n: out / n for n in names}, probe, result_response, seconds)
 
@@ -161,17 +155,6 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
     if not cv2.imwrite(str(path), image):
         raise OSError(f"could not write {path}")
-
-
-def _move_into_place(staging: Path, out: Path) -> None:
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-        old.rmdir()
-        os.replace(out, old)
-        os.replace(staging, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(staging, out)
 
 
 def _vec(x) -> list:

@@ -13,12 +13,12 @@ the target's folder, which then replaces the target with `os.replace`.
 import contextlib
 import io
 import os
-import tempfile
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from .._atomic import write_bytes
 from ._envmap import EnvMap
 from ._orientation import Convention, from_probeopt, to_probeopt
 
@@ -226,24 +226,11 @@ def read_hdr_image(path: str | os.PathLike) -> np.ndarray:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write `data` to `path` through a temporary file in the same folder and `os.replace`."""
-    folder = path.parent if str(path.parent) else Path(".")
+    """Write `data` to `path` atomically (see `probeopt._atomic`), errors naming the file."""
     try:
-        handle, temp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+        write_bytes(path, data)
     except OSError as error:
-        raise HDRFileError(path, f"cannot write into folder {str(folder)!r}: {error}") from error
-    try:
-        with os.fdopen(handle, "wb") as file:
-            file.write(data)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temp, path)
-    except BaseException as error:
-        with contextlib.suppress(OSError):
-            os.unlink(temp)
-        if isinstance(error, OSError):
-            raise HDRFileError(path, f"could not be written: {error}") from error
-        raise
+        raise HDRFileError(path, f"could not be written: {error}") from error
 
 
 def _encode_radiance(path: Path, image: np.ndarray) -> bytes:

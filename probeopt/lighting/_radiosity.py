@@ -79,10 +79,10 @@ def _safe_unit(v: Array) -> tuple[Array, Array]:
 
 
 def form_factor_point_polygon(
-    points: Float[Array, "*b 3"],
-    normals: Float[Array, "*b 3"],
-    polygons: Float[Array, "*b k 3"],
-) -> Float[Array, "*b"]:
+    points: Float[Array, "*#b 3"],
+    normals: Float[Array, "*#b 3"],
+    polygons: Float[Array, "*#b k 3"],
+) -> Float[Array, "..."]:
     """Exact form factor from a differential area to a planar polygon (no occlusion).
 
     Lambert's contour formula: F = |Σ_k γ_k n · (a_k × a_{k+1}) / |a_k × a_{k+1}|| / (2π), with
@@ -93,9 +93,9 @@ def form_factor_point_polygon(
 
     - `points`: x, shape `(*b, 3)`, metres.
     - `normals`: unit normals at x, shape `(*b, 3)`.
-    - `polygons`: vertices v_k in order, shape `(*b, k, 3)`.
+    - `polygons`: vertices v_k in order, shape `(*b, k, 3)`; the `*b` axes broadcast.
 
-    **Returns:** F ∈ [0, 1], shape `(*b)`.
+    **Returns:** F ∈ [0, 1], shape `(*b)` (broadcast).
     """
     a, _ = _safe_unit(polygons - points[..., None, :])
     b = jnp.roll(a, -1, axis=-2)

@@ -70,22 +70,24 @@ def _versions() -> dict[str, str]:
 
 
 @eqx.filter_jit
-def _solve(objective, solver, y0, args, max_steps):
-    sol = optx.minimise(
-        objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
-    )
-    return sol.value, sol.result
+def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
+    """All starts at once (vmapped): the environment rows are read once per step for every
+    start, which is what bounds a step's time. Returns the final iterates, the solver results
+    and the hard training loss at each final iterate."""
+
+    def one(y0, token):
+        args = (prepared, grid, token)
+        sol = optx.minimise(
+            objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
+        )
+        value = prepared(objective.basis(sol.value, grid))
+        return sol.value, sol.result, value
+
+    return jax.vmap(one)(y0, tokens)
 
 
-@eqx.filter_jit
-def _hard_loss(prepared, grid, directions, normals, temperature):
-    from ..model._basis import cell_basis
-
-    return prepared(cell_basis(directions, normals, grid, temperature))
-
-
-def _finish(y, grid, constraints, prepared, temperature, optimize_normals):
-    """The exact design of an iterate: (outcome name, directions, normals, train loss)."""
+def _check(d, n_opt, constraints):
+    """The exact (closed-form) design of an iterate: (status, normals)."""
     from ..partition import (
         cell_solid_angles,
         max_angle_to_normal,
@@ -93,30 +95,28 @@ def _finish(y, grid, constraints, prepared, temperature, optimize_normals):
         voronoi_topology,
     )
 
-    p = np.asarray(y["p"], dtype=np.float64)
-    if not np.all(np.isfinite(p)) or np.any(np.linalg.norm(p, axis=1) == 0):
-        return "nonfinite", None, None, math.inf
-    d = p / np.linalg.norm(p, axis=1, keepdims=True)
+    if not np.all(np.isfinite(d)):
+        return "nonfinite", None
     try:
         topology = voronoi_topology(d)
     except ValueError:
-        return "invalid_partition", None, None, math.inf
-    if optimize_normals:
-        q = np.asarray(y["q"], dtype=np.float64)
-        n = q / np.linalg.norm(q, axis=1, keepdims=True)
-    else:
-        n = np.asarray(mean_directions(d, topology), dtype=np.float64)
+        return "invalid_partition", None
+    n = n_opt if n_opt is not None else np.asarray(mean_directions(d, topology), np.float64)
     if not np.all(np.isfinite(n)):
-        return "nonfinite", None, None, math.inf
-    value = float(_hard_loss(prepared, grid, jnp.asarray(d), jnp.asarray(n), temperature))
-    if not math.isfinite(value):
-        return "nonfinite", d, n, math.inf
+        return "nonfinite", None
     omega = np.asarray(cell_solid_angles(d, topology))
     angle = np.degrees(np.asarray(max_angle_to_normal(d, n, topology)))
     feasible = np.all(
         omega >= constraints.min_solid_angle_sr * (1 - _SOLID_ANGLE_TOLERANCE)
     ) and np.all(angle <= math.degrees(constraints.max_angle_rad) + _ANGLE_TOLERANCE_DEG)
-    return ("successful" if feasible else "constraint_violated"), d, n, value
+    return ("successful" if feasible else "constraint_violated"), n
+
+
+def _unit_rows(x):
+    x = np.asarray(x, dtype=np.float64)
+    norm = np.linalg.norm(x, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return x / norm
 
 
 def design(
@@ -229,41 +229,63 @@ def design(
     prepared = shard_rows(prepared)
     objective = Objective(constraints, temperature)
 
-    results = []
+    histories: list[list[float]] = [[] for _ in start_list]
+    tokens = [
+        register(reporter.start(i, name, histories[i])) for i, (name, _) in enumerate(start_list)
+    ]
     try:
-        for index, (name, d0) in enumerate(start_list):
-            history: list[float] = []
-            token = register(reporter.start(index, name, history))
-            try:
-                y0 = {"p": jnp.asarray(d0)}
-                if optimize_normals:
-                    y0["q"] = jnp.asarray(d0)
-                args = (prepared, grid, jnp.asarray(token))
-                y, result = _solve(objective, solver, y0, args, steps)
-                jax.block_until_ready(y)
-            finally:
-                unregister(token)
-            status, d, n, value = _finish(
-                y, grid, constraints, prepared, temperature, optimize_normals
-            )
-            if status == "successful" and result == optx.RESULTS.nonlinear_max_steps_reached:
-                status = "successful" if default else "max_steps_reached"
-            elif status == "successful" and result != optx.RESULTS.successful:
-                status = "nonfinite"
-            results.append((status, name, d, n, value, np.asarray(history)))
+        d0 = jnp.asarray(np.stack([d for _, d in start_list]))
+        y0 = {"p": d0, "q": d0} if optimize_normals else {"p": d0}
+        y, result, values = _solve(
+            objective, solver, y0, prepared, grid, jnp.asarray(tokens), steps
+        )
+        y, values = jax.device_get((y, values))
+        ran_out = np.asarray(result == optx.RESULTS.nonlinear_max_steps_reached)
+        converged = np.asarray(result == optx.RESULTS.successful)
     finally:
+        for token in tokens:
+            unregister(token)
         reporter.close()
 
-    rank = {"successful": 0, "max_steps_reached": 0, "constraint_violated": 1}
-    usable = [r for r in results if r[2] is not None]
-    if usable:
-        best = min(usable, key=lambda r: (rank.get(r[0], 2), r[4]))
+    # Best first by training loss; the first that passes the exact checks wins.
+    directions = _unit_rows(y["p"])
+    normals = _unit_rows(y["q"]) if optimize_normals else None
+    values = np.where(np.isfinite(values), values, np.inf)
+    statuses = ["unchecked"] * len(start_list)
+    chosen = None
+    for i in np.argsort(values, kind="stable"):
+        if not np.isfinite(values[i]):
+            statuses[i] = "nonfinite"
+            continue
+        status, n = _check(directions[i], None if normals is None else normals[i], constraints)
+        statuses[i] = status
+        if status == "successful":
+            if ran_out[i] and not default:
+                statuses[i] = status = "max_steps_reached"
+            elif not (converged[i] or ran_out[i]):
+                statuses[i] = status = "nonfinite"
+        if chosen is None and status in USABLE:
+            chosen = (i, status, n)
+            break
+    if chosen is None:
+        # No start is usable: report the most telling failure on the first start as it began.
+        order = ("constraint_violated", "invalid_partition", "nonfinite")
+        status = next((s for s in order if s in statuses), "nonfinite")
+        candidates = [i for i, s in enumerate(statuses) if s == "constraint_violated"]
+        if candidates:
+            i = min(candidates, key=lambda j: values[j])
+            d = directions[i]
+            n = _check(d, None if normals is None else normals[i], constraints)[1]
+        else:
+            i, d, n = 0, np.asarray(start_list[0][1]), None
     else:
-        # Nothing finite to show: fall back to the first start as it was, flagged.
-        name, d0 = start_list[0]
-        worst = "nonfinite" if any(r[0] == "nonfinite" for r in results) else "invalid_partition"
-        best = (worst, name, d0, None, math.inf, results[0][5])
-    status, name, d, n, value, history = best
+        i, status, n = chosen
+        d = directions[i]
+    name = start_list[i][0]
+    history = np.asarray(histories[i])
+    results = [
+        (statuses[j], start_list[j][0], float(values[j])) for j in range(len(start_list))
+    ]
 
     shading = loss if isinstance(loss, ShadingLoss) else ShadingLoss(channels=loss.channels)
     radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
@@ -280,8 +302,9 @@ def design(
         radiance=radiance,
     )
     summaries = tuple(
-        Metadata({"name": r[1], "train_loss": r[4] if math.isfinite(r[4]) else None,
-                  "outcome": r[0]})
+        Metadata(
+            {"name": r[1], "train_loss": r[2] if math.isfinite(r[2]) else None, "outcome": r[0]}
+        )
         for r in results
     )
     provenance = {

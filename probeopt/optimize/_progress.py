@@ -32,17 +32,17 @@ class Reporter:
                 console=Console(stderr=True),
             )
             self._bar.start()
-        self._task = None
 
     def start(self, index: int, name: str, history: list[float]) -> Callable[[float, float], None]:
         """A recorder for start `index` that appends each step's loss to `history`."""
+        task = None
         if self._bar is not None:
-            self._task = self._bar.add_task(f"start {index} ({name})", total=self._steps, loss=0.0)
+            task = self._bar.add_task(f"start {index} ({name})", total=self._steps, loss=0.0)
 
         def record(loss: float, penalty: float) -> None:
             history.append(loss)
             if self._bar is not None:
-                self._bar.update(self._task, advance=1, loss=loss + penalty)
+                self._bar.update(task, advance=1, loss=loss + penalty)
             if self._user is not None:
                 self._user(
                     {

@@ -1,6 +1,9 @@
 """The combinatorics of a spherical Voronoi partition: Delaunay triangles and cell fans."""
 
+from collections.abc import Sequence
+
 import equinox as eqx
+import jax
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Int
 
@@ -45,7 +48,7 @@ class Topology(eqx.Module):
     _triangles: tuple[tuple[int, int, int], ...] = eqx.field(static=True)
     _cells: tuple[tuple[int, ...], ...] = eqx.field(static=True)
 
-    def __init__(self, triangles: Int[ArrayLike, "f 3"], cells: "list[list[int]]"):
+    def __init__(self, triangles: Int[ArrayLike, "f 3"], cells: Sequence[Sequence[int]]):
         """**Arguments:**
 
         - `triangles`: (F, 3) vertex indices of the oriented Delaunay triangles.
@@ -121,7 +124,7 @@ def voronoi_topology(directions: ArrayLike) -> Topology:
 
     try:
         d = np.asarray(directions, dtype=np.float64)
-    except Exception as e:  # a tracer (TracerArrayConversionError) or a non-numeric object
+    except (TypeError, ValueError, jax.errors.TracerArrayConversionError) as e:
         raise ValueError(
             "`directions` must be a concrete (k, 3) array: the topology is computed in numpy, so "
             f"compute it outside jit/vmap/grad and pass it in ({type(e).__name__})"
@@ -186,7 +189,7 @@ def voronoi_topology(directions: ArrayLike) -> Topology:
     return Topology(triangles, _cell_fans(triangles, k))
 
 
-def _cell_fans(triangles: np.ndarray, k: int) -> "list[list[int]]":
+def _cell_fans(triangles: np.ndarray, k: int) -> list[list[int]]:
     """The triangles around each direction, counter-clockwise seen from outside.
 
     In a counter-clockwise triangle (i, j, l) the corner at i spans the sector from j to l, so

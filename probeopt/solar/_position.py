@@ -110,10 +110,13 @@ def prepare_inputs(
     check_x64()
     t = to_julian_day(time)
     t = JulianDay(_as_f64("time", t.day), _as_f64("time", t.frac))
-    if t.day.shape != t.frac.shape:
+    try:
+        t_shape = jnp.broadcast_shapes(t.day.shape, t.frac.shape)
+    except ValueError:
         raise ValueError(
-            f"JulianDay `day` and `frac` must have one shape, got {t.day.shape} and {t.frac.shape}"
-        )
+            f"JulianDay `day` and `frac` must broadcast, got {t.day.shape} and {t.frac.shape}"
+        ) from None
+    t = JulianDay(jnp.broadcast_to(t.day, t_shape), jnp.broadcast_to(t.frac, t_shape))
     lat = _as_f64("latitude", latitude)
     lon = _as_f64("longitude", longitude)
     elev = _as_f64("elevation", elevation)

@@ -102,6 +102,42 @@ def path_from_windows(
     return _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, kw)
 
 
+@eqx.filter_jit
+def _bisect(day, frac0, dfrac, args):
+    lat, lon, elev, pres, temp, dt, dut1, refr = args
+
+    def above(s):
+        t = JulianDay(day, frac0 + s * dfrac)
+        return spa_intermediates(t, lat, lon, elev, pres, temp, dt, dut1, refr)["e"] > 0.0
+
+    start_up = above(jnp.zeros_like(frac0))
+
+    def step(_, lo_hi):
+        lo, hi = lo_hi
+        mid = 0.5 * (lo + hi)
+        same = above(mid) == start_up
+        return jnp.where(same, mid, lo), jnp.where(same, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, 48, step, (jnp.zeros_like(frac0), jnp.ones_like(frac0)))
+    return 0.5 * (lo + hi)
+
+
+def _crossing(t0_ns, t1_ns, lat, lon, spa_kwargs) -> np.ndarray:
+    """Fraction s ∈ (0, 1) of each step [t0, t1] at which the apparent elevation changes sign
+    (48 bisections: 2^-48 of a step). Padded to a power of two to limit recompilation."""
+    m = len(t0_ns)
+    size = max(8, 1 << (m - 1).bit_length())
+    pad = np.concatenate([np.arange(m), np.zeros(size - m, dtype=int)])
+    start = julian_day_from_datetime64(t0_ns[pad].astype("datetime64[ns]"))
+    dfrac = jnp.asarray((t1_ns - t0_ns)[pad] / 86_400e9)
+    kw = spa_kwargs
+    t, *args = prepare_inputs(
+        start, lat, lon, kw["elevation"], kw["pressure"], kw["temperature"], kw["delta_t"],
+        kw["delta_ut1"], kw["atmos_refract"],
+    )  # fmt: skip
+    return np.asarray(_bisect(t.day, t.frac, dfrac, tuple(args)))[:m]
+
+
 def _path_from_windows(
     latitude, longitude, starts_ns, ends_ns, step_minutes, spa_kwargs
 ) -> SunPath:
@@ -116,9 +152,12 @@ def _path_from_windows(
     t1 = np.minimum(t0 + step, ends_ns[win])
     tm = t0 + (t1 - t0) // 2
     instants = np.concatenate([t0, tm, t1]).astype("datetime64[ns]")
+    # Pad to a power of two so that paths of similar length share one compiled SPA.
+    size = max(64, 1 << (len(instants) - 1).bit_length())
+    instants = np.concatenate([instants, np.repeat(instants[-1:], size - len(instants))])
     pos = sun_position(instants, lat, lon, **spa_kwargs)
     n = len(t0)
-    e = np.asarray(pos.apparent_elevation)
+    e = np.asarray(pos.apparent_elevation)[: 3 * n]
     e0, em, e1 = e[:n], e[n : 2 * n], e[2 * n :]
     frac = 0.5 * (_positive_fraction(e0, em) + _positive_fraction(em, e1))
     # Steps containing one sunrise or sunset: locate the crossing by bisection on the SPA itself,

@@ -31,22 +31,23 @@ class JulianDay(eqx.Module):
     """A UTC instant (or array of them) as JD = 2451545 + ``day`` + ``frac``.
 
     ``day`` is integer-valued (days since J2000.0, 2000-01-01T12:00 UTC) and ``frac`` the day
-    fraction. Both are float64 arrays of one shape, so a ``JulianDay`` is a pytree that can be
-    traced, vmapped and differentiated (through ``frac``). Build one with
+    fraction. Both are float64 arrays that broadcast together (e.g. a scalar base ``day`` and an
+    array of offsets in ``frac``), so a ``JulianDay`` is a pytree that can be traced, vmapped and
+    differentiated (through ``frac``). Build one with
     ``julian_day_from_unix``, ``julian_day_from_jd`` or ``to_julian_day``.
     """
 
-    day: Float[Array, "*batch"]
-    frac: Float[Array, "*batch"]
+    day: Float[Array, "..."]
+    frac: Float[Array, "..."]
 
     @property
-    def jd(self) -> Float[Array, "*batch"]:
+    def jd(self) -> Float[Array, "..."]:
         """The Julian day as one float64 (40 µs resolution near the present)."""
         return (self.day + _JD_J2000) + self.frac
 
     @property
     def shape(self) -> tuple[int, ...]:
-        return jnp.shape(self.day)
+        return jnp.broadcast_shapes(jnp.shape(self.day), jnp.shape(self.frac))
 
 
 def julian_day_from_unix(unix_seconds: Real[ArrayLike, "*batch"]) -> JulianDay:

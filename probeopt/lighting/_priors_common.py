@@ -1,0 +1,88 @@
+"""Small pieces shared by the concrete priors: argument checks, per-sample keys, JSON values."""
+
+import math
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import PRNGKeyArray
+
+from ..sphere import SphereGrid
+
+
+def check_count(n: object) -> int:
+    """`n` as a positive Python int (the number of environments to draw)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"`n` must be a positive integer, got {n!r}")
+    return n
+
+
+def check_grid(grid: object) -> SphereGrid:
+    if not isinstance(grid, SphereGrid):
+        raise ValueError(f"`grid` must be a probeopt.sphere.SphereGrid, got {type(grid).__name__}")
+    return grid
+
+
+def sample_keys(key: PRNGKeyArray, n: int) -> PRNGKeyArray:
+    """Key i = fold_in(key, i): sample i depends on (key, i) only, so the first m samples of a
+    draw of n are the draw of m (a larger batch extends a smaller one)."""
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
+
+
+def check_range(
+    name: str, value: object, lo: float, hi: float, *, allow_equal: bool = True
+) -> tuple[float, float]:
+    """A (min, max) pair of finite floats with lo <= min <= max <= hi."""
+    if (
+        isinstance(value, str)
+        or not isinstance(value, Sequence)
+        or len(value) != 2
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        raise ValueError(f"`{name}` must be a pair (min, max) of numbers, got {value!r}")
+    a, b = float(value[0]), float(value[1])
+    if not (math.isfinite(a) and math.isfinite(b) and lo <= a <= b <= hi):
+        raise ValueError(f"`{name}` must satisfy {lo} <= min <= max <= {hi}, got {value!r}")
+    if not allow_equal and a == b:
+        raise ValueError(f"`{name}` must have min < max, got {value!r}")
+    return a, b
+
+
+def check_number(name: str, value: object, lo: float, hi: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"`{name}` must be a number, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"`{name}` must lie in [{lo}, {hi}], got {value!r}")
+    return v
+
+
+def check_int(name: str, value: object, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"`{name}` must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+def check_bool(name: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"`{name}` must be True or False, got {value!r}")
+    return value
+
+
+def yaw_matrix(delta_rad: jax.Array) -> jax.Array:
+    """R = [[cos δ, sin δ, 0], [−sin δ, cos δ, 0], [0, 0, 1]] in ENU: a turn about Up that adds
+    δ to the azimuth (clockwise from North), as `EnvMap.rotate_yaw`."""
+    c, s = jnp.cos(delta_rad), jnp.sin(delta_rad)
+    zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack(
+        [jnp.stack([c, s, zero]), jnp.stack([-s, c, zero]), jnp.stack([zero, zero, one])]
+    )
+
+
+def check_keys(kind: str, obj: dict, known: set[str]) -> None:
+    """Refuse keys that `describe()` never writes (typos in a hand-written prior)."""
+    unknown = sorted(set(obj) - known - {"kind"})
+    if unknown:
+        raise ValueError(
+            f"unknown keys {unknown} for a {kind!r} prior; known keys are {sorted(known)}"
+        )
