@@ -1,11 +1,18 @@
 """Test set-up: float64, strict promotion, warnings as errors (see pyproject)."""
 
 import os
+import pathlib
 
 import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+# Compilation dominates the suite's time; a persistent cache lets xdist workers and later runs
+# share compiled programs (it never changes results).
+jax.config.update(
+    "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
+)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "standard")
 

@@ -52,6 +52,8 @@ def ceiling_panel(n, radiance=30.0):
 
 
 def closed(n, albedo, emission, outdoor):
+    # One lamp that is off: the same pytree structure as `test_lamp_is_seen_directly` (one
+    # compilation per n).
     return box_room(
         SIZE,
         PROBE,
@@ -59,6 +61,9 @@ def closed(n, albedo, emission, outdoor):
         emission=emission,
         window=jnp.zeros(6 * n * n, dtype=bool),
         outdoor=outdoor,
+        lamp_centres=jnp.array([[1.0, 1.0, 1.0]]),
+        lamp_radii=jnp.array([0.1]),
+        lamp_radiance=jnp.zeros((1, 3)),
         n_per_side=n,
     )
 
@@ -77,7 +82,7 @@ def test_point_polygon_form_factor_matches_closed_form():
 
 def test_form_factor_rows_sum_to_one_and_are_nearly_reciprocal():
     n = 6
-    ff = form_factor_matrix(SIZE, n)
+    ff = jax.jit(form_factor_matrix, static_argnums=1)(SIZE, n)
     np.testing.assert_allclose(ff.sum(axis=1), 1.0, atol=TOL_ROOM["row_sum"])
     faces = patch_faces(n)
     assert jnp.all(ff[faces[:, None] == faces[None, :]] == 0)
@@ -195,9 +200,13 @@ def test_lamp_is_seen_directly(outdoor):
     )  # fmt: skip
     d = (centre[0] - PROBE) / jnp.linalg.norm(centre[0] - PROBE)
     np.testing.assert_allclose(room_radiance(room, d), [100.0, 90.0, 80.0])
-    # Lamp power 4π² r² L goes into the walls: with ρ = 0.5, Σ A B ≈ 2 × that (closed box).
+    # Lamp power Φ = 4π² r² L lands on the walls, which reflect ρ of every bounce:
+    # Σ A B = ρ Φ / (1 − ρ) in a closed box (= Φ for ρ = 0.5).
     power = 4 * np.pi**2 * 0.1**2 * np.array([100.0, 90.0, 80.0])
-    np.testing.assert_allclose(room.patch_areas @ room.radiosity, power / (1 - 0.5), rtol=0.08)
+    np.testing.assert_allclose(
+        room.patch_areas @ room.radiosity, power * 0.5 / (1 - 0.5),
+        rtol=TOL_ROOM["energy_vs_closed_box"],
+    )  # fmt: skip
 
 
 def test_random_room_is_deterministic_and_varied():

@@ -84,6 +84,7 @@ class Room(eqx.Module):
         return EnvMap(_rasterise(self, height, include_sun_disk))
 
 
+@eqx.filter_jit
 def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
     """Radiance arriving at the probe along each direction (without the sun disk).
 
@@ -106,6 +107,8 @@ def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, 
         room.outdoor.radiance(directions),
         room.radiosity[patch] / jnp.pi,
     )
+    if room.lamp_radii.shape[0] == 0:
+        return surface
     # Ray–sphere: |p + tω − c|² = r², t = b − √(b² − q) with b = ω·(c − p), q = |c − p|² − r².
     delta = room.lamp_centres - room.probe[None]
     b = directions @ delta.T

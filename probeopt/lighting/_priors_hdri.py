@@ -1,0 +1,328 @@
+"""`HDRIPrior`: the user's own HDR environment maps (files or folders of .hdr / .exr)."""
+
+import hashlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, PRNGKeyArray
+
+from ..sphere import SphereGrid, equirect_directions, equirect_solid_angles
+from ._envmap import EnvMap
+from ._io import load_envmap
+from ._orientation import Convention, _check_convention
+from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
+from ._priors_common import (
+    check_bool,
+    check_count,
+    check_grid,
+    check_int,
+    check_keys,
+    check_number,
+    sample_keys,
+    yaw_matrix,
+)
+
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+_SCANNED = (".hdr", ".exr")
+
+
+def find_hdr_files(paths: str | os.PathLike | Sequence[str | os.PathLike]) -> tuple[str, ...]:
+    """Resolve files and folders to a sorted tuple of absolute file paths.
+
+    Folders contribute their `.hdr` and `.exr` files (suffix case-insensitive, not recursive);
+    files are taken as given (any suffix `load_envmap` reads). Raises `ValueError` naming a
+    missing path or a folder without HDR files."""
+    items = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
+    if not items:
+        raise ValueError("`paths` must name at least one .hdr/.exr file or folder, got []")
+    found: set[str] = set()
+    for item in items:
+        path = Path(item).expanduser()
+        if path.is_dir():
+            hits = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in _SCANNED]
+            if not hits:
+                raise ValueError(f"folder {str(path)!r} holds no .hdr or .exr files")
+            found.update(str(p.resolve()) for p in hits)
+        elif path.is_file():
+            found.add(str(path.resolve()))
+        else:
+            raise ValueError(f"{str(path)!r} is neither a file nor a folder")
+    return tuple(sorted(found))
+
+
+def split_files(files: Sequence[str], test_fraction: float) -> tuple[tuple[int, ...], ...]:
+    """(train, test) indices into `files`: files ranked by the SHA-256 of their name (then the
+    path), the first round(test_fraction · F) (at least 1, at most F − 1) are the test split.
+    The rank depends on each file's name only, so adding files seldom moves old ones. A single
+    file serves both splits."""
+    if len(files) == 1:
+        return (0,), (0,)
+    n_test = min(len(files) - 1, max(1, round(test_fraction * len(files))))
+    rank = sorted(
+        range(len(files)),
+        key=lambda i: (hashlib.sha256(Path(files[i]).name.encode()).hexdigest(), files[i]),
+    )
+    test = tuple(sorted(rank[:n_test]))
+    return tuple(i for i in range(len(files)) if i not in test), test
+
+
+def regrid_equirect(image: np.ndarray, height: int) -> np.ndarray:
+    """Box-filter an equirect image `(H, 2H, 3)` to `(height, 2·height, 3)`, exactly.
+
+    Pixels are constant-radiance cells, so the integral over a target pixel [az0, az1] ×
+    [el0, el1] is read off the cumulative integrals along azimuth and along sin(el) (pixel
+    solid angle = Δaz · Δsin el), each piecewise linear: every target pixel gets the
+    solid-angle weighted mean of the source area it covers, and ∫ L dω is kept to rounding.
+    """
+    src = np.asarray(image, dtype=np.float64)
+    h, w = src.shape[:2]
+    if h == height:
+        return src
+
+    def resample_axis(values: np.ndarray, edges: np.ndarray, targets: np.ndarray, axis: int):
+        widths = np.diff(edges)
+        shape = [1] * values.ndim
+        shape[axis] = -1
+        cum = np.cumsum(values * widths.reshape(shape), axis=axis)
+        cum = np.concatenate([np.zeros_like(np.take(cum, [0], axis=axis)), cum], axis=axis)
+        pos = np.interp(targets, edges, np.arange(edges.size))
+        i = np.clip(np.floor(pos).astype(int), 0, edges.size - 2)
+        f = (pos - i).reshape(shape)
+        at = np.take(cum, i, axis=axis) * (1 - f) + np.take(cum, i + 1, axis=axis) * f
+        return np.diff(at, axis=axis) / np.diff(targets).reshape(shape)
+
+    # Azimuth edges increase along columns; sin(el) edges are negated so they increase too.
+    az = lambda n: 2.0 * np.pi * np.arange(n + 1) / n  # noqa: E731
+    mu = lambda n: -np.cos(np.pi * np.arange(n + 1) / n)  # noqa: E731  (−sin el of the edges)
+    out = resample_axis(src, az(w), az(2 * height), axis=1)
+    return resample_axis(out, mu(h), mu(height), axis=0)
+
+
+def extract_sun(
+    image: np.ndarray,
+    *,
+    threshold: float = 0.1,
+    max_solid_angle_sr: float = 1e-3,
+    min_contrast: float = 100.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Find a sun in an equirect image and split it off as an analytic sun.
+
+    The sun is the set of pixels with luminance Y >= `threshold` · Y_max within a few
+    sun radii of the brightest pixel, kept only if it is compact (solid angle <=
+    max(`max_solid_angle_sr`, 4 pixels)) and bright (Y_max >= `min_contrast` × the mean
+    luminance over the sphere). Around its centroid c, every pixel within the core's radius
+    plus 1.5 pixels gives up its excess over the mean radiance L_b of a ring just outside:
+    ΔL = max(L − L_b, 0). The sun is E_sun = Σ ΔΩ ΔL (W/m² per channel) in the direction of
+    the luminance-weighted centroid of ΔL, and the image keeps L − ΔL, so the image integral
+    plus E_sun equals the original integral.
+
+    **Returns:** `(image without the sun (H, W, 3), direction (3,) ENU, E_sun (3,))`, or None
+    when the image has no such sun.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    h = img.shape[0]
+    omega = np.asarray(equirect_solid_angles(h))
+    dirs = np.asarray(equirect_directions(h))
+    lum = img @ _LUMA
+    peak_at = np.unravel_index(int(np.argmax(lum)), lum.shape)
+    peak = lum[peak_at]
+    mean = float(np.sum(omega * lum) / (4.0 * np.pi))
+    if not peak > 0 or peak < min_contrast * mean:
+        return None
+    pixel = np.pi / h
+    search = 2.0 * np.sqrt(max_solid_angle_sr / np.pi) + 2.0 * pixel
+    angle = np.arccos(np.clip(dirs @ dirs[peak_at], -1.0, 1.0))
+    core = (lum >= threshold * peak) & (angle <= search)
+    if omega[core].sum() > max(max_solid_angle_sr, 4.0 * omega.max()):
+        return None
+    centre = np.sum((omega * lum)[core][:, None] * dirs[core], axis=0)
+    centre /= np.linalg.norm(centre)
+    angle = np.arccos(np.clip(dirs @ centre, -1.0, 1.0))
+    radius = angle[core].max() + 1.5 * pixel
+    region = angle <= radius
+    ring = (angle > radius) & (angle <= radius + 3.0 * pixel)
+    background = np.sum(omega[ring][:, None] * img[ring], axis=0) / omega[ring].sum()
+    excess = np.where(region[..., None], np.maximum(img - background, 0.0), 0.0)
+    irradiance = np.tensordot(omega, excess, axes=2)
+    weight = omega * (excess @ _LUMA)
+    direction = np.sum(weight[..., None] * dirs, axis=(0, 1))
+    return img - excess, direction / np.linalg.norm(direction), irradiance
+
+
+class HDRIPrior(AbstractPrior):
+    """Environments from the user's HDR maps, split into train and test by file.
+
+    Each sample picks a file of its split uniformly and, with `random_yaw`, a yaw δ uniform
+    over the map's columns (δ = 360° k / W, k uniform in 0…W − 1 at `resolution`: an exact
+    column roll, so no interpolation blur); the map turned by δ (azimuth + δ) is resampled onto
+    the grid by `EnvMap.resample` (each pixel to its nearest node, integral kept exactly).
+
+    Maps are read once here (`load_envmap` with `convention`), optionally stripped of a sun
+    (`extract_sun`, on the full-resolution map), then box-filtered to `resolution` rows
+    (`regrid_equirect`). Grids much finer than the working maps (more than about
+    resolution² / 4 nodes) leave nodes without pixels, which then take a bilinear lookup.
+    Radiance is in the files' units (relative, unless the files are calibrated).
+    """
+
+    paths: tuple[str, ...] = eqx.field(static=True)
+    train_files: tuple[int, ...] = eqx.field(static=True)
+    test_files: tuple[int, ...] = eqx.field(static=True)
+    random_yaw: bool = eqx.field(static=True)
+    convention: str = eqx.field(static=True)
+    test_fraction: float = eqx.field(static=True)
+    extract_sun: bool = eqx.field(static=True)
+    sun_threshold: float = eqx.field(static=True)
+    sun_max_solid_angle_sr: float = eqx.field(static=True)
+    sun_min_contrast: float = eqx.field(static=True)
+    resolution: int = eqx.field(static=True)
+    maps: Float[Array, "f h w 3"]
+    sun_directions: Float[Array, "f 3"]
+    sun_irradiances: Float[Array, "f 3"]
+
+    def __init__(
+        self,
+        paths: str | os.PathLike | Sequence[str | os.PathLike],
+        *,
+        random_yaw: bool = True,
+        convention: Convention = "probeopt",
+        test_fraction: float = 0.25,
+        extract_sun: bool = True,
+        sun_threshold: float = 0.1,
+        sun_max_solid_angle_sr: float = 1e-3,
+        sun_min_contrast: float = 100.0,
+        resolution: int = 128,
+    ):
+        """**Arguments:**
+
+        - `paths`: a file or folder, or a list of them (folders: their .hdr/.exr files).
+        - `random_yaw`: turn each sample about Up by a random multiple of 360°/(2·resolution).
+        - `convention`: the maps' lat-long layout (see `probeopt.lighting.to_probeopt`).
+        - `test_fraction`: share of the files held out for the test split, in (0, 1).
+        - `extract_sun`: split a compact bright sun off each map as an analytic sun.
+        - `sun_threshold`, `sun_max_solid_angle_sr`, `sun_min_contrast`: see `extract_sun`.
+        - `resolution`: rows of the working maps (even, >= 8).
+
+        **Raises:** `ValueError` naming a missing path or an empty folder, and
+        `HDRFileError` (a `ValueError`) naming a file that cannot be read.
+        """
+        self.paths = find_hdr_files(paths)
+        self.test_fraction = check_number("test_fraction", test_fraction, 0.0, 1.0)
+        if not 0.0 < self.test_fraction < 1.0:
+            raise ValueError(f"`test_fraction` must lie in (0, 1), got {test_fraction!r}")
+        self.train_files, self.test_files = split_files(self.paths, self.test_fraction)
+        self.random_yaw = check_bool("random_yaw", random_yaw)
+        self.convention = _check_convention(convention)
+        self.extract_sun = check_bool("extract_sun", extract_sun)
+        self.sun_threshold = check_number("sun_threshold", sun_threshold, 1e-6, 1.0)
+        self.sun_max_solid_angle_sr = check_number(
+            "sun_max_solid_angle_sr", sun_max_solid_angle_sr, 0.0, 0.5
+        )
+        self.sun_min_contrast = check_number("sun_min_contrast", sun_min_contrast, 1.0, 1e12)
+        self.resolution = check_int("resolution", resolution, 8)
+        if self.resolution % 2:
+            raise ValueError(f"`resolution` must be even, got {resolution!r}")
+        maps, suns = [], []
+        for path in self.paths:
+            image = np.asarray(load_envmap(path, convention=self.convention).radiance)
+            found = None
+            if self.extract_sun:
+                found = extract_sun(
+                    image,
+                    threshold=self.sun_threshold,
+                    max_solid_angle_sr=self.sun_max_solid_angle_sr,
+                    min_contrast=self.sun_min_contrast,
+                )
+            if found is None:
+                suns.append((np.array([0.0, 0.0, 1.0]), np.zeros(3)))
+            else:
+                image, direction, irradiance = found
+                suns.append((direction, irradiance))
+            maps.append(np.maximum(regrid_equirect(image, self.resolution), 0.0))
+        self.maps = jnp.asarray(np.stack(maps), dtype=jnp.float32)
+        self.sun_directions = jnp.asarray(np.stack([s[0] for s in suns]))
+        self.sun_irradiances = jnp.asarray(np.stack([s[1] for s in suns]))
+
+    def files(self, split: Split = "train") -> tuple[str, ...]:
+        """The files of `split`."""
+        split_key(jax.random.key(0), split)  # validates `split`
+        return tuple(self.paths[i] for i in (self.train_files if split == "train" else self.test_files))
+
+    def sample(
+        self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
+    ) -> EnvironmentBatch:
+        """Draw `n` environments of `split`'s files onto `grid` (radiance `(n, m, 3)` in the
+        files' units; the extracted sun, if any, as direction and normal irradiance)."""
+        key = split_key(key, split)
+        files = self.train_files if split == "train" else self.test_files
+        return _sample(self, key, check_count(n), check_grid(grid), files)
+
+    def describe(self) -> dict:
+        """The prior as JSON: `kind` "hdri", the resolved files, options and the split."""
+        shared = len(self.paths) == 1
+        suns = [
+            {"file": self.paths[i], "direction": d.tolist(), "irradiance": e.tolist()}
+            for i, (d, e) in enumerate(
+                zip(np.asarray(self.sun_directions), np.asarray(self.sun_irradiances), strict=True)
+            )
+            if e.any()
+        ]
+        return {
+            "kind": "hdri",
+            "paths": list(self.paths),
+            "random_yaw": self.random_yaw,
+            "convention": self.convention,
+            "test_fraction": self.test_fraction,
+            "extract_sun": self.extract_sun,
+            "sun_threshold": self.sun_threshold,
+            "sun_max_solid_angle_sr": self.sun_max_solid_angle_sr,
+            "sun_min_contrast": self.sun_min_contrast,
+            "resolution": self.resolution,
+            "train_files": list(self.files("train")),
+            "test_files": list(self.files("test")),
+            "suns": suns,
+            "note": (
+                "a single file: the train and test splits share it"
+                if shared
+                else f"{len(self.train_files)} train and {len(self.test_files)} test files"
+            ),
+        }
+
+    @classmethod
+    def from_json(cls, obj: dict) -> "HDRIPrior":
+        """Rebuild the prior from `describe()`'s output (the files are read again)."""
+        args = {"random_yaw", "convention", "test_fraction", "extract_sun", "sun_threshold",
+                "sun_max_solid_angle_sr", "sun_min_contrast", "resolution"}  # fmt: skip
+        check_keys("hdri", obj, args | {"paths", "train_files", "test_files", "suns", "note"})
+        if "paths" not in obj:
+            raise ValueError("an 'hdri' prior needs 'paths'")
+        return cls(obj["paths"], **{k: obj[k] for k in args if k in obj})
+
+
+@eqx.filter_jit
+def _sample(
+    prior: HDRIPrior, key: PRNGKeyArray, n: int, grid: SphereGrid, files: tuple[int, ...]
+) -> EnvironmentBatch:
+    keys = sample_keys(key, n)
+    choice = jnp.asarray(files)
+    width = prior.maps.shape[2]
+
+    def pick(k):
+        i = choice[jax.random.randint(jax.random.fold_in(k, 0), (), 0, len(files))]
+        if not prior.random_yaw:
+            return i, jnp.zeros((), int)
+        return i, jax.random.randint(jax.random.fold_in(k, 1), (), 0, width)
+
+    index, shift = jax.vmap(pick)(keys)
+    # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly.
+    # vmap keeps the pixel-to-node assignment of `resample` unbatched: computed once.
+    radiance = jax.vmap(
+        lambda i, s: EnvMap(jnp.roll(prior.maps[i], s, axis=1)).resample(grid)
+    )(index, shift)
+    delta = shift * (2.0 * jnp.pi / width)
+    direction = jax.vmap(lambda i, d: yaw_matrix(d) @ prior.sun_directions[i])(index, delta)
+    return EnvironmentBatch(radiance, direction, prior.sun_irradiances[index])
