@@ -208,8 +208,8 @@ def test_sun_below_horizon_is_dark_and_colour_reddens():
 @pytest.mark.parametrize("t", [2.5, 3.0])
 def test_global_horizontal_irradiance_at_60_degrees(t):
     """Clear-sky GHI (sun + sky on the horizontal) at 60° elevation: Ineichen–Perez (pvlib) gives
-    897 W/m² at T_L = 3 and 916 W/m² at 2.5 (sea level); measured clear-sky GHI at this elevation
-    lies in 700–1000 W/m² (docs/lighting.md)."""
+    895 W/m² at T_L = 3 and 915 W/m² at 2.5, and 783–936 W/m² over T_L ∈ [2, 6] (sea level); the
+    brief's plausible range 700–1000 W/m² encloses that (docs/lighting.md)."""
     # Turbidity as an array: one compilation of the builder for all calls.
     env = outdoor_environment(sun_at(135.0, 60.0), turbidity=jnp.asarray(t))
     ghi = float(env.e_horizontal @ LUMA)

@@ -22,6 +22,17 @@ from ._prior import AbstractPrior as AbstractPrior
 from ._prior import EnvironmentBatch as EnvironmentBatch
 from ._prior import Split as Split
 from ._prior import split_key as split_key
+from ._priors_hdri import HDRIPrior as HDRIPrior
+from ._priors_hdri import extract_sun as extract_sun
+from ._priors_hdri import find_hdr_files as find_hdr_files
+from ._priors_hdri import regrid_equirect as regrid_equirect
+from ._priors_indoor import IndoorPrior as IndoorPrior
+from ._priors_json import prior_from_json as prior_from_json
+from ._priors_render import prior_envmaps as prior_envmaps
+from ._priors_render import sample_envmap as sample_envmap
+from ._priors_render import sky_environment as sky_environment
+from ._priors_render import sky_envmap as sky_envmap
+from ._priors_sunpath import SunPathPrior as SunPathPrior
 from ._radiosity import form_factor_point_polygon as form_factor_point_polygon
 from ._room import Room as Room
 from ._room import box_room as box_room

@@ -5,9 +5,12 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import PRNGKeyArray
+from jaxtyping import Array, Key, PRNGKeyArray
 
 from ..sphere import SphereGrid
+
+#: A plain number in a signature (beartype does not treat int as a float).
+Number = float | int
 
 
 def check_count(n: object) -> int:
@@ -23,14 +26,14 @@ def check_grid(grid: object) -> SphereGrid:
     return grid
 
 
-def sample_keys(key: PRNGKeyArray, n: int) -> PRNGKeyArray:
+def sample_keys(key: PRNGKeyArray, n: int) -> Key[Array, " n"]:
     """Key i = fold_in(key, i): sample i depends on (key, i) only, so the first m samples of a
     draw of n are the draw of m (a larger batch extends a smaller one)."""
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
 
 
 def check_range(
-    name: str, value: object, lo: float, hi: float, *, allow_equal: bool = True
+    name: str, value: object, lo: Number, hi: Number, *, allow_equal: bool = True
 ) -> tuple[float, float]:
     """A (min, max) pair of finite floats with lo <= min <= max <= hi."""
     if (
@@ -48,7 +51,7 @@ def check_range(
     return a, b
 
 
-def check_number(name: str, value: object, lo: float, hi: float) -> float:
+def check_number(name: str, value: object, lo: Number, hi: Number) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"`{name}` must be a number, got {value!r}")
     v = float(value)

@@ -17,6 +17,7 @@ from ._io import load_envmap
 from ._orientation import Convention, _check_convention
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 from ._priors_common import (
+    Number,
     check_bool,
     check_count,
     check_grid,
@@ -29,6 +30,7 @@ from ._priors_common import (
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 _SCANNED = (".hdr", ".exr")
+_SUN_PIXELS = 16
 
 
 def find_hdr_files(paths: str | os.PathLike | Sequence[str | os.PathLike]) -> tuple[str, ...]:
@@ -55,7 +57,7 @@ def find_hdr_files(paths: str | os.PathLike | Sequence[str | os.PathLike]) -> tu
     return tuple(sorted(found))
 
 
-def split_files(files: Sequence[str], test_fraction: float) -> tuple[tuple[int, ...], ...]:
+def split_files(files: Sequence[str], test_fraction: Number) -> tuple[tuple[int, ...], ...]:
     """(train, test) indices into `files`: files ranked by the SHA-256 of their name (then the
     path), the first round(test_fraction · F) (at least 1, at most F − 1) are the test split.
     The rank depends on each file's name only, so adding files seldom moves old ones. A single
@@ -97,8 +99,8 @@ def regrid_equirect(image: np.ndarray, height: int) -> np.ndarray:
         return np.diff(at, axis=axis) / np.diff(targets).reshape(shape)
 
     # Azimuth edges increase along columns; sin(el) edges are negated so they increase too.
-    az = lambda n: 2.0 * np.pi * np.arange(n + 1) / n  # noqa: E731
-    mu = lambda n: -np.cos(np.pi * np.arange(n + 1) / n)  # noqa: E731  (−sin el of the edges)
+    az = lambda n: 2.0 * np.pi * np.arange(n + 1) / n
+    mu = lambda n: -np.cos(np.pi * np.arange(n + 1) / n)
     out = resample_axis(src, az(w), az(2 * height), axis=1)
     return resample_axis(out, mu(h), mu(height), axis=0)
 
@@ -106,15 +108,16 @@ def regrid_equirect(image: np.ndarray, height: int) -> np.ndarray:
 def extract_sun(
     image: np.ndarray,
     *,
-    threshold: float = 0.1,
-    max_solid_angle_sr: float = 1e-3,
-    min_contrast: float = 100.0,
+    threshold: Number = 0.1,
+    max_solid_angle_sr: Number = 1e-3,
+    min_contrast: Number = 100.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Find a sun in an equirect image and split it off as an analytic sun.
 
     The sun is the set of pixels with luminance Y >= `threshold` · Y_max within a few
     sun radii of the brightest pixel, kept only if it is compact (solid angle <=
-    max(`max_solid_angle_sr`, 4 pixels)) and bright (Y_max >= `min_contrast` × the mean
+    max(`max_solid_angle_sr`, 16 pixels of the peak's row), since a coarse map blurs the
+    0.53° disk over a few pixels) and bright (Y_max >= `min_contrast` × the mean
     luminance over the sphere). Around its centroid c, every pixel within the core's radius
     plus 1.5 pixels gives up its excess over the mean radiance L_b of a ring just outside:
     ΔL = max(L − L_b, 0). The sun is E_sun = Σ ΔΩ ΔL (W/m² per channel) in the direction of
@@ -135,10 +138,12 @@ def extract_sun(
     if not peak > 0 or peak < min_contrast * mean:
         return None
     pixel = np.pi / h
-    search = 2.0 * np.sqrt(max_solid_angle_sr / np.pi) + 2.0 * pixel
+    # On coarse maps a sun is blurred over a few pixels: allow _SUN_PIXELS of the peak's row.
+    limit = max(max_solid_angle_sr, _SUN_PIXELS * omega[peak_at[0], 0])
+    search = 2.0 * np.sqrt(limit / np.pi) + 2.0 * pixel
     angle = np.arccos(np.clip(dirs @ dirs[peak_at], -1.0, 1.0))
     core = (lum >= threshold * peak) & (angle <= search)
-    if omega[core].sum() > max(max_solid_angle_sr, 4.0 * omega.max()):
+    if omega[core].sum() > limit:
         return None
     centre = np.sum((omega * lum)[core][:, None] * dirs[core], axis=0)
     centre /= np.linalg.norm(centre)
@@ -152,6 +157,10 @@ def extract_sun(
     weight = omega * (excess @ _LUMA)
     direction = np.sum(weight[..., None] * dirs, axis=(0, 1))
     return img - excess, direction / np.linalg.norm(direction), irradiance
+
+
+# `HDRIPrior.__init__` has an `extract_sun` flag that shadows the function's name.
+_extract_sun = extract_sun
 
 
 class HDRIPrior(AbstractPrior):
@@ -190,11 +199,11 @@ class HDRIPrior(AbstractPrior):
         *,
         random_yaw: bool = True,
         convention: Convention = "probeopt",
-        test_fraction: float = 0.25,
+        test_fraction: Number = 0.25,
         extract_sun: bool = True,
-        sun_threshold: float = 0.1,
-        sun_max_solid_angle_sr: float = 1e-3,
-        sun_min_contrast: float = 100.0,
+        sun_threshold: Number = 0.1,
+        sun_max_solid_angle_sr: Number = 1e-3,
+        sun_min_contrast: Number = 100.0,
         resolution: int = 128,
     ):
         """**Arguments:**
@@ -231,7 +240,7 @@ class HDRIPrior(AbstractPrior):
             image = np.asarray(load_envmap(path, convention=self.convention).radiance)
             found = None
             if self.extract_sun:
-                found = extract_sun(
+                found = _extract_sun(
                     image,
                     threshold=self.sun_threshold,
                     max_solid_angle_sr=self.sun_max_solid_angle_sr,
@@ -250,7 +259,9 @@ class HDRIPrior(AbstractPrior):
     def files(self, split: Split = "train") -> tuple[str, ...]:
         """The files of `split`."""
         split_key(jax.random.key(0), split)  # validates `split`
-        return tuple(self.paths[i] for i in (self.train_files if split == "train" else self.test_files))
+        return tuple(
+            self.paths[i] for i in (self.train_files if split == "train" else self.test_files)
+        )
 
     def sample(
         self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
@@ -295,8 +306,16 @@ class HDRIPrior(AbstractPrior):
     @classmethod
     def from_json(cls, obj: dict) -> "HDRIPrior":
         """Rebuild the prior from `describe()`'s output (the files are read again)."""
-        args = {"random_yaw", "convention", "test_fraction", "extract_sun", "sun_threshold",
-                "sun_max_solid_angle_sr", "sun_min_contrast", "resolution"}  # fmt: skip
+        args = {
+            "random_yaw",
+            "convention",
+            "test_fraction",
+            "extract_sun",
+            "sun_threshold",
+            "sun_max_solid_angle_sr",
+            "sun_min_contrast",
+            "resolution",
+        }
         check_keys("hdri", obj, args | {"paths", "train_files", "test_files", "suns", "note"})
         if "paths" not in obj:
             raise ValueError("an 'hdri' prior needs 'paths'")
@@ -320,9 +339,9 @@ def _sample(
     index, shift = jax.vmap(pick)(keys)
     # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly.
     # vmap keeps the pixel-to-node assignment of `resample` unbatched: computed once.
-    radiance = jax.vmap(
-        lambda i, s: EnvMap(jnp.roll(prior.maps[i], s, axis=1)).resample(grid)
-    )(index, shift)
+    radiance = jax.vmap(lambda i, s: EnvMap(jnp.roll(prior.maps[i], s, axis=1)).resample(grid))(
+        index, shift
+    )
     delta = shift * (2.0 * jnp.pi / width)
     direction = jax.vmap(lambda i, d: yaw_matrix(d) @ prior.sun_directions[i])(index, delta)
     return EnvironmentBatch(radiance, direction, prior.sun_irradiances[index])

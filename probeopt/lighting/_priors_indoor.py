@@ -4,12 +4,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, PRNGKeyArray
+from jaxtyping import Array, ArrayLike, Bool, Float, Key, PRNGKeyArray
 
 from ..sphere import SphereGrid
 from ._outdoor import random_outdoor_environment
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 from ._priors_common import (
+    Number,
     check_count,
     check_grid,
     check_int,
@@ -62,14 +63,14 @@ class IndoorPrior(AbstractPrior):
         max_panels: int = 4,
         max_lamps: int = 3,
         max_windows: int = 2,
-        window_probability: float = 0.5,
-        size_range: tuple[tuple[float, float], ...] = ((3.0, 10.0), (3.0, 10.0), (2.4, 4.0)),
-        albedo_range: tuple[float, float] = (0.2, 0.85),
-        wall_margin: float = 0.5,
-        turbidity_range: tuple[float, float] = (2.0, 6.0),
-        ground_albedo_range: tuple[float, float] = (0.1, 0.35),
-        max_cloud_cover: float = 0.6,
-        min_sun_elevation_deg: float = 5.0,
+        window_probability: Number = 0.5,
+        size_range: tuple[tuple[Number, Number], ...] = ((3.0, 10.0), (3.0, 10.0), (2.4, 4.0)),
+        albedo_range: tuple[Number, Number] = (0.2, 0.85),
+        wall_margin: Number = 0.5,
+        turbidity_range: tuple[Number, Number] = (2.0, 6.0),
+        ground_albedo_range: tuple[Number, Number] = (0.1, 0.35),
+        max_cloud_cover: Number = 0.6,
+        min_sun_elevation_deg: Number = 5.0,
         batch_size: int = 16,
     ):
         """**Arguments** (all keyword-only):
@@ -92,7 +93,7 @@ class IndoorPrior(AbstractPrior):
         if self.max_panels + self.max_lamps == 0:
             raise ValueError("`max_panels` + `max_lamps` must be >= 1: a room needs a light")
         self.max_windows = check_int("max_windows", max_windows, 0)
-        self.window_probability = check_number("window_probability", window_probability, 0, 1)
+        self.window_probability = check_number("window_probability", window_probability, 0.0, 1.0)
         if self.max_windows == 0 and self.window_probability > 0:
             raise ValueError(
                 f"`window_probability` = {window_probability!r} needs `max_windows` >= 1"
@@ -111,7 +112,7 @@ class IndoorPrior(AbstractPrior):
                 f"room {tuple(r[0] for r in self.size_range)}"
             )
         self.turbidity_range = check_range("turbidity_range", turbidity_range, *TURBIDITY_RANGE)
-        self.ground_albedo_range = check_range("ground_albedo_range", ground_albedo_range, 0, 1)
+        self.ground_albedo_range = check_range("ground_albedo_range", ground_albedo_range, 0.0, 1.0)
         self.max_cloud_cover = check_number("max_cloud_cover", max_cloud_cover, 0.0, 1.0)
         self.min_sun_elevation_deg = check_number(
             "min_sun_elevation_deg", min_sun_elevation_deg, 0.0, 89.0
@@ -188,12 +189,12 @@ class IndoorPrior(AbstractPrior):
 
 
 @jax.jit
-def _window_flags(keys: PRNGKeyArray, probability: float) -> Bool[Array, " n"]:
+def _window_flags(keys: Key[Array, " n"], probability: Float[ArrayLike, ""]) -> Bool[Array, " n"]:
     return jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 0)) < probability)(keys)
 
 
 @eqx.filter_jit
-def _solve_rooms(prior: IndoorPrior, keys: PRNGKeyArray, max_windows: int) -> Room:
+def _solve_rooms(prior: IndoorPrior, keys: Key[Array, " b"], max_windows: int) -> Room:
     def one(k):
         outdoor = random_outdoor_environment(
             jax.random.fold_in(k, 1),

@@ -15,6 +15,7 @@ from ..sphere import SphereGrid
 from ._outdoor import outdoor_environment
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 from ._priors_common import (
+    Number,
     check_bool,
     check_count,
     check_grid,
@@ -142,18 +143,18 @@ class SunPathPrior(AbstractPrior):
 
     def __init__(
         self,
-        latitude: float,
-        longitude: float,
+        latitude: Number,
+        longitude: Number,
         *,
         dates: Sequence[str] | str | None = None,
         date_range: tuple[str, str] | None = None,
-        hours: tuple[float, float] | None = None,
+        hours: tuple[Number, Number] | None = None,
         tz: str = "UTC",
-        turbidity_range: tuple[float, float] = (2.0, 5.0),
-        ground_albedo_range: tuple[float, float] = (0.1, 0.3),
-        cloud_cover_range: tuple[float, float] = (0.0, 0.0),
+        turbidity_range: tuple[Number, Number] = (2.0, 5.0),
+        ground_albedo_range: tuple[Number, Number] = (0.1, 0.3),
+        cloud_cover_range: tuple[Number, Number] = (0.0, 0.0),
         random_yaw: bool = False,
-        step_minutes: float = 5.0,
+        step_minutes: Number = 5.0,
     ):
         """**Arguments:**
 
@@ -197,12 +198,14 @@ class SunPathPrior(AbstractPrior):
         _zone(tz)
         self.tz = tz
         self.turbidity_range = check_range("turbidity_range", turbidity_range, *TURBIDITY_RANGE)
-        self.ground_albedo_range = check_range("ground_albedo_range", ground_albedo_range, 0, 1)
+        self.ground_albedo_range = check_range("ground_albedo_range", ground_albedo_range, 0.0, 1.0)
         self.cloud_cover_range = check_range("cloud_cover_range", cloud_cover_range, 0.0, 1.0)
         self.random_yaw = check_bool("random_yaw", random_yaw)
         self.step_minutes = check_number("step_minutes", step_minutes, 1e-3, 60.0)
 
-        path = _daylight_path(self.latitude, self.longitude, utc_windows(days, hours, tz), step_minutes)
+        path = _daylight_path(
+            self.latitude, self.longitude, utc_windows(days, hours, tz), step_minutes
+        )
         keep = None if path is None else path["elevation_deg"] > 0.0
         if path is None or not keep.any():
             span = self.date_range if self.dates is None else self.dates
@@ -235,7 +238,9 @@ class SunPathPrior(AbstractPrior):
             message=f"{hours:.4f} h of daylight in {self.weights.shape[0]} samples",
         )
 
-    def sample_indices(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> Int[Array, " n"]:
+    def sample_indices(
+        self, key: PRNGKeyArray, n: int, *, split: Split = "train"
+    ) -> Int[Array, " n"]:
         """Which sun-path samples `sample` uses (indices into `sun_path()`), shape `(n,)`."""
         return _indices(self, split_key(key, split), check_count(n))
 
@@ -274,12 +279,28 @@ class SunPathPrior(AbstractPrior):
     def from_json(cls, obj: dict) -> "SunPathPrior":
         """Rebuild the prior from `describe()`'s output."""
         info = {"daylight_hours", "path_samples"}
-        args = {"latitude", "longitude", "dates", "date_range", "hours", "tz", "turbidity_range",
-                "ground_albedo_range", "cloud_cover_range", "random_yaw", "step_minutes"}  # fmt: skip
+        args = {
+            "latitude",
+            "longitude",
+            "dates",
+            "date_range",
+            "hours",
+            "tz",
+            "turbidity_range",
+            "ground_albedo_range",
+            "cloud_cover_range",
+            "random_yaw",
+            "step_minutes",
+        }
         check_keys("sunpath", obj, args | info)
         kwargs = {k: obj[k] for k in args if k in obj}
-        for k in ("hours", "date_range", "turbidity_range", "ground_albedo_range",
-                  "cloud_cover_range"):  # fmt: skip
+        for k in (
+            "hours",
+            "date_range",
+            "turbidity_range",
+            "ground_albedo_range",
+            "cloud_cover_range",
+        ):
             if kwargs.get(k) is not None:
                 kwargs[k] = tuple(kwargs[k])
         if "latitude" not in kwargs or "longitude" not in kwargs:
@@ -305,7 +326,7 @@ def _sample(prior: SunPathPrior, key: PRNGKeyArray, n: int, grid: SphereGrid) ->
         s = prior.directions[i]
         if prior.random_yaw:
             s = yaw_matrix(jax.random.uniform(k_y, (), maxval=2.0 * jnp.pi)) @ s
-        uniform = lambda kk, r: jax.random.uniform(kk, (), minval=r[0], maxval=r[1])  # noqa: E731
+        uniform = lambda kk, r: jax.random.uniform(kk, (), minval=r[0], maxval=r[1])
         env = outdoor_environment(
             s,
             turbidity=uniform(k_t, prior.turbidity_range),

@@ -35,7 +35,7 @@ def face_normals() -> np.ndarray:
 def box_patches(
     size: Float[Array, "3"], n: int
 ) -> tuple[Float[Array, "p 4 3"], Float[Array, "p 3"], Float[Array, "p 3"], Float[Array, " p"]]:
-    """The 6 n² patches of the box: corners (counter-clockwise seen from inside), centres, inward
+    """The 6 n² patches of the box: corners (in order around each patch), centres, inward
     normals and areas (m²).
 
     **Arguments:**

@@ -79,7 +79,8 @@ class CellBasis(AbstractBasis):
 
     def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
-        s = rows.values @ self.cosine
+        # The big product runs in the rows' dtype (float32 rows halve the memory traffic).
+        s = rows.values @ self.cosine.astype(rows.values.dtype)
         return s + self.sun_measurement(rows) if sun else s
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
@@ -126,7 +127,7 @@ class SHBasis(AbstractBasis):
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
         """c_lm = σ_l (Σ_j w_j L_j Y_lm(ω_j) + E Y_lm(s)): the sun projected as a delta."""
-        c = rows.values @ self.weights
+        c = rows.values @ self.weights.astype(rows.values.dtype)
         if sun:
             c = c + rows.sun_irradiance[:, None] * self.at(rows.sun_direction)
         return c * self.window

@@ -142,7 +142,7 @@ class PreparedRadiance(AbstractPrepared):
     def per_row(self, basis):
         rows = self.rows
         c = basis.coefficients(rows, sun=self.with_sun)
-        proj = rows.values @ basis.weights
+        proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
             proj = proj + rows.sun_irradiance[:, None] * basis.at(rows.sun_direction)
         err2 = basis.quadratic(c) - 2 * jnp.sum(c * proj, axis=1) + self.norm2
@@ -220,7 +220,8 @@ class PreparedShading(AbstractPrepared):
 
     def per_row(self, basis):
         c = basis.coefficients(self.rows)
-        cell_transport = self.transport @ basis.weights  # (M, k): ∫ T_m B_i
+        # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
+        cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
         err2 = (c @ cell_transport.T - self.truth) ** 2
         mse_all = jnp.mean(err2, axis=1)
         mse_occ = safe_divide(err2 @ self.occluded, jnp.sum(self.occluded))

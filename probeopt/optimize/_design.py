@@ -15,7 +15,7 @@ import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
 from ..design import Metadata, ProbeDesign
-from ..lighting import AbstractPrior, split_key
+from ..lighting import AbstractPrior, EnvironmentBatch, split_key
 from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
 from ..model._evaluate import design_metrics
 from ..sphere import SphereGrid, fibonacci_grid
@@ -225,7 +225,14 @@ def design(
     train_envs = prior.sample(env_key, n_train, grid, split="train")
     test_envs = prior.sample(env_key, n_test, grid, split="test")
     train_transport = split_key(transport_key, "train")
-    prepared = loss.prepare(train_envs, grid, key=train_transport, pad_to=device_count())
+    # The training products run in float32: half the memory traffic of float64, and the loss
+    # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
+    train32 = EnvironmentBatch(
+        jnp.asarray(train_envs.radiance, jnp.float32),
+        train_envs.sun_direction,
+        train_envs.sun_irradiance,
+    )
+    prepared = loss.prepare(train32, grid, key=train_transport, pad_to=device_count())
     prepared = shard_rows(prepared)
     objective = Objective(constraints, temperature)
 

@@ -25,13 +25,17 @@ from ..sphere import SphereGrid
 
 #: Penalty weight μ: the losses are O(0.01–1), so a violation of a few per cent dominates.
 PENALTY_WEIGHT = 30.0
+# cos 88°: the covering limit that keeps the generators out of any single hemisphere.
+_COVER_COS = math.cos(math.radians(88.0))
 
 
 class Constraints(eqx.Module):
     """Fabrication limits, as a penalty μ (Σ_i relu(1 − |P_i|/Ω_min)² + Σ_i A_i / Ω̄) where
     A_i = Σ_j w_j a_ji relu(cos θ' − n_i·ω_j) is the cell's area beyond the allowed cone,
     weighted by depth, Ω̄ = 4π/k and θ' = θ_max − margin (the margin absorbs the grid's
-    resolution, so that the exact check after the solve passes)."""
+    resolution, so that the exact check after the solve passes); plus the same depth term for
+    directions farther than 88° from every generator, which keeps the generators out of any
+    one hemisphere (else the cells are not a valid partition: `voronoi_topology`)."""
 
     min_solid_angle_sr: float = eqx.field(static=True)
     max_angle_rad: float = eqx.field(static=True)
@@ -44,7 +48,12 @@ class Constraints(eqx.Module):
         cos_limit = math.cos(max(self.max_angle_rad - self.margin_rad, 0.0))
         depth = jnp.maximum(cos_limit - grid.directions @ basis.normals.T, 0.0)
         wide = jnp.sum(basis.weights * depth) / (4 * math.pi / k)
-        return PENALTY_WEIGHT * (small + 10.0 * wide)
+        # A valid partition needs generators on every side (not all in one hemisphere): every
+        # direction within 88° of its nearest generator.
+        nearest = jnp.max(grid.directions @ basis.directions.T, axis=1)
+        gap = jnp.maximum(_COVER_COS - nearest, 0.0)
+        uncovered = jnp.sum(grid.weights * gap) / (4 * math.pi / k)
+        return PENALTY_WEIGHT * (small + 10.0 * (wide + uncovered))
 
 
 # Host-side recorders of the running solves, by token: the jitted objective reports each step

@@ -3,6 +3,8 @@
 Figures are built with `matplotlib.figure.Figure` directly (no pyplot state, no display).
 """
 
+from ._comparison import comparison_figure as comparison_figure
+from ._gallery import prior_gallery as prior_gallery
 from ._partition import cell_edges as cell_edges
 from ._partition import partition_figure as partition_figure
 from ._partition import plot_partition_3d as plot_partition_3d

@@ -131,7 +131,8 @@ def prepare_inputs(
     except ValueError:
         raise ValueError(
             "`time`, `latitude`, `longitude`, `elevation`, `pressure`, `temperature`, `delta_t`, "
-            f"`delta_ut1` and `atmos_refract` must broadcast together, got shapes {[jnp.shape(a) for a in args]}"
+            "`delta_ut1` and `atmos_refract` must broadcast together, got shapes "
+            f"{[jnp.shape(a) for a in args]}"
         ) from None
     t = _validate_time(t)
     lat = _check("latitude", lat, ~(jnp.abs(lat) <= 90.0), "within [-90, 90] degrees")
@@ -170,9 +171,9 @@ def sun_position(
       geometric elevation is >= -(0.26667 + atmos_refract), i.e. the upper limb is up.
 
     Accuracy: the SPA's stated ±0.0003° (years -2000..6000); this float64 implementation
-    reproduces the reference algorithm to ~1e-9° (max 1e-6° against pvlib over 1e4 random
-    cases), given exact UT1. A 1 s error in UT1 moves the sun by ~0.004°, so sub-0.001°
-    agreement with an ephemeris needs ``delta_ut1``.
+    reproduces the reference algorithm to < 1e-7° in zenith and < 1e-6° in azimuth away from
+    the zenith (against pvlib over 1e4 random cases), given exact UT1. A 1 s error in UT1
+    moves the sun by ~0.004°, so sub-0.001° agreement with an ephemeris needs ``delta_ut1``.
 
     Values are checked eagerly when concrete (ValueError naming the argument and value) and
     with ``eqx.error_if`` under jit. Differentiable in ``time`` (as a ``JulianDay``) and in the

@@ -6,7 +6,8 @@ is evaluated at the time's shape; the topocentric part at the full broadcast sha
 
 Stated accuracy: ±0.0003° in zenith and azimuth for years -2000..6000 (the paper's bound, set by
 its truncated VSOP87 series). The implementation itself matches pvlib's float64 reference to
-~1e-9° (tests/test_solar.py), with Julian-day resolution of 10 ps (see ``_time``).
+< 1e-7° in zenith (tests/test_solar.py; the residual is pvlib's single-float Julian day, 20 µs),
+with a Julian-day resolution of 10 ps here (see ``_time``).
 
 Time scales: the hour angle follows UT1 = UTC + ΔUT1 at 360.9856°/day, so a 1 s error in UT1
 moves the sun by ~0.004°; agreement with an ephemeris to better than 0.001° therefore needs ΔUT1
@@ -133,7 +134,7 @@ def spa_intermediates(
     )  # fmt: skip
 
     shape = jnp.broadcast_shapes(t_shape, latitude.shape, longitude.shape, elevation.shape,
-                                 pressure.shape, temperature.shape, atmos_refract.shape)  # fmt: skip
+                           pressure.shape, temperature.shape, atmos_refract.shape)  # fmt: skip
 
     def b(x):
         return jnp.broadcast_to(x, shape)
@@ -153,7 +154,7 @@ def spa_intermediates(
     s_d, c_d = sincosd(delta)
     den = c_d - x * s_xi * c_h
     dalpha = atan2d(-x * s_xi * s_h, den)  # Eq. 37, parallax in right ascension
-    s_da, c_da = sincosd(dalpha)
+    _, c_da = sincosd(dalpha)
     delta_p = atan2d((s_d - y * s_xi) * c_da, den)  # Eq. 39, topocentric declination
     h_p = angnormalize(h - dalpha)  # Eq. 40, topocentric local hour angle
     # Eqs. 41-46 through the topocentric ENU unit vector: elevation = atan2(up, horizontal)
@@ -196,7 +197,8 @@ def spa_intermediates(
     _, c_eps = sincosd(out["epsilon"])
     eot = 4.0 * angnormalize(m - 0.0057183 - out["alpha"] + out["delta_psi"] * c_eps)
     out.update(
-        H=h, xi=xi, u=u, x=x, y=y, delta_alpha=dalpha, alpha_prime=alpha + dalpha, delta_prime=delta_p,
+        H=h, xi=xi, u=u, x=x, y=y, delta_alpha=dalpha, alpha_prime=alpha + dalpha,
+        delta_prime=delta_p,
         H_prime=h_p, e0=e0, delta_e=de, e=e, theta=90.0 - e, theta0=90.0 - e0, Phi=az,
         Gamma=jnp.mod(az - 180.0, 360.0), M=m, E=eot, direction=direction,
     )  # fmt: skip

@@ -5,7 +5,8 @@ the hours of that step during which the sun's centre is above the horizon *with 
 (apparent elevation > 0). In a step with one sunrise or sunset the crossing is found by
 bisection on the SPA (to 2^-48 of a step), so the weights sum to the daylight duration
 whatever the step; a step whose ends are on the same side but whose midpoint is not (the sun
-grazing the horizon) uses the piecewise-linear interpolant through start, midpoint and end. Note this daylight (centre above the refracted horizon) is a few minutes
+grazing the horizon) uses the piecewise-linear interpolant through start, midpoint and end.
+Note this daylight (centre above the refracted horizon) is a few minutes
 shorter per day than the one between ``sun_times``' sunrise and sunset (upper limb at -0.8333°).
 Steps with zero weight are dropped. A partial step at sunrise/sunset can keep its midpoint
 slightly below the horizon (with a small weight).
@@ -76,7 +77,8 @@ def _to_ns(t: np.ndarray, name: str) -> np.ndarray:
     t = np.asarray(t)
     if np.any((t.astype("datetime64[us]") < lo) | (t.astype("datetime64[us]") >= hi)):
         raise ValueError(
-            f"`{name}` must lie within 1678..2261 for a sun path (times are datetime64[ns]), got {t}"
+            f"`{name}` must lie within 1678..2261 for a sun path (times are datetime64[ns]), "
+            f"got {t}"
         )
     return t.astype("datetime64[ns]").astype(np.int64)
 
@@ -176,7 +178,8 @@ def _path_from_windows(
         message = f"{hours:.4f} h of daylight (apparent elevation > 0) in {int(keep.sum())} samples"
     else:
         message = (
-            f"no daylight: the sun stays below the horizon (apparent elevation <= 0) over the whole "
+            "no daylight: the sun stays below the horizon (apparent elevation <= 0) over the "
+            "whole "
             f"span at latitude {lat}°, longitude {lon}° (polar night)"
         )
     return SunPath(
@@ -297,7 +300,8 @@ def sun_path_dates(
             f"need single dates with end_date >= start_date, got {start_date!r}, {end_date!r}"
         )
     return sun_path(
-        latitude, longitude, d0.astype("datetime64[ns]"), (d1 + np.timedelta64(1, "D")).astype("datetime64[ns]"),
+        latitude, longitude, d0.astype("datetime64[ns]"),
+        (d1 + np.timedelta64(1, "D")).astype("datetime64[ns]"),
         step_minutes=step_minutes, elevation=elevation, pressure=pressure, temperature=temperature,
         delta_t=delta_t, delta_ut1=delta_ut1, atmos_refract=atmos_refract,
     )  # fmt: skip

@@ -129,7 +129,8 @@ def sun_times(
     dt = None if delta_t is None else np.asarray(delta_t, dtype=np.float64)
     if np.any(~(np.abs(lat) <= 90.0)):
         raise ValueError(
-            f"`latitude` must be within [-90, 90] degrees, got {lat[~(np.abs(lat) <= 90.0)].ravel()[0]}"
+            "`latitude` must be within [-90, 90] degrees, got "
+            f"{lat[~(np.abs(lat) <= 90.0)].ravel()[0]}"
         )
     if np.any(~(elev >= 0.0)):
         raise ValueError(
@@ -138,14 +139,16 @@ def sun_times(
     years = d.astype("datetime64[Y]").astype(np.int64) + 1970
     if np.any((years < -2000) | (years > 6000)):
         raise ValueError(
-            f"`date` must be within years -2000..6000, got {d[(years < -2000) | (years > 6000)].ravel()[0]}"
+            "`date` must be within years -2000..6000, got "
+            f"{d[(years < -2000) | (years > 6000)].ravel()[0]}"
         )
     shapes = [np.shape(x) for x in (d, lat, lon, elev, dut1) + (() if dt is None else (dt,))]
     try:
         shape = np.broadcast_shapes(*shapes)
     except ValueError:
         raise ValueError(
-            f"`date`, `latitude`, `longitude`, `elevation`, `delta_t`, `delta_ut1` must broadcast, got {shapes}"
+            "`date`, `latitude`, `longitude`, `elevation`, `delta_t`, `delta_ut1` must "
+            f"broadcast, got {shapes}"
         ) from None
     d = np.broadcast_to(d, shape)
     unix_day = d.astype(np.int64)

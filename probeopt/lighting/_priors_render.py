@@ -1,0 +1,159 @@
+"""Pictures of lighting environments: a prior's samples and the sky at a site and time, as
+`EnvMap`s with the analytic sun painted in (for previews, galleries and the CLI)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+
+from ..sphere import SphereGrid, equirect_directions, equirect_grid, equirect_solid_angles
+from ._envmap import EnvMap
+from ._outdoor import OutdoorEnvironment, outdoor_environment
+from ._prior import AbstractPrior, EnvironmentBatch, Split
+from ._priors_common import check_count, check_int
+from ._sun import AnalyticSun, sun_disk_radiance
+
+
+@eqx.filter_jit
+def _nearest_nodes(height: int, nodes: Float[Array, "m 3"]) -> Array:
+    return jax.lax.map(lambda row: jnp.argmax(row @ nodes.T, axis=-1), equirect_directions(height))
+
+
+def sample_envmap(
+    batch: EnvironmentBatch,
+    i: int,
+    *,
+    height: int,
+    grid: SphereGrid | None = None,
+    include_sun_disk: bool = True,
+) -> EnvMap:
+    """Environment `i` of `batch` as an equirect `EnvMap` of `height` rows.
+
+    Without `grid` the batch must have been sampled on `probeopt.sphere.equirect_grid(height)`
+    (its n = 2·height² values are the pixels). With `grid` (the grid it was sampled on) each
+    pixel takes the value of its nearest node. With `include_sun_disk` the analytic sun is
+    painted by `sun_disk_radiance` with a one-pixel blur (π/height), so the pixels' integral of
+    the disk equals the sun's normal irradiance.
+
+    **Arguments:**
+
+    - `batch`: an `EnvironmentBatch` (radiance `(b, n, 3)`).
+    - `i`: which environment, 0 <= i < b.
+    - `height`: rows of the image (width 2·height), keyword-only like the rest.
+    - `grid`: the `SphereGrid` of the batch, or None for an equirect grid of `height`.
+    - `include_sun_disk`: paint the sun.
+
+    **Returns:** an `EnvMap` (float32, W·sr⁻¹·m⁻² where the prior is physical).
+    """
+    height = check_int("height", height, 1)
+    if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < batch.size:
+        raise ValueError(f"`i` must be an index into the batch of {batch.size}, got {i!r}")
+    values = batch.radiance[i]
+    if grid is None:
+        if values.shape[0] != 2 * height * height:
+            raise ValueError(
+                f"the batch has {values.shape[0]} directions, not the 2·height² = "
+                f"{2 * height * height} of equirect_grid({height}); pass the `grid` it was "
+                "sampled on"
+            )
+        image = values.reshape(height, 2 * height, 3)
+    else:
+        if grid.size != values.shape[0]:
+            raise ValueError(
+                f"`grid` has {grid.size} nodes but the batch has {values.shape[0]} directions"
+            )
+        image = values[_nearest_nodes(height, grid.directions)]
+    if include_sun_disk:
+        sun = AnalyticSun(batch.sun_direction[i], batch.sun_irradiance[i])
+        image = image + sun_disk_radiance(
+            equirect_directions(height),
+            sun,
+            solid_angles=equirect_solid_angles(height),
+            min_radius_rad=float(jnp.pi / height),
+        )
+    return EnvMap(jnp.maximum(image, 0.0))
+
+
+def prior_envmaps(
+    prior: AbstractPrior,
+    key: PRNGKeyArray,
+    n: int,
+    *,
+    height: int = 64,
+    split: Split = "train",
+    include_sun_disk: bool = True,
+) -> list[EnvMap]:
+    """`n` samples of `prior` (from `key`, `split`) as `EnvMap`s of `height` rows, sampled
+    directly at the pixel centres (`equirect_grid(height)`) with the sun painted in."""
+    n = check_count(n)
+    height = check_int("height", height, 1)
+    batch = prior.sample(key, n, equirect_grid(height), split=split)
+    return [
+        sample_envmap(batch, i, height=height, include_sun_disk=include_sun_disk) for i in range(n)
+    ]
+
+
+def sky_environment(
+    latitude: float,
+    longitude: float,
+    time: object,
+    *,
+    turbidity: Float[ArrayLike, ""] = 3.0,
+    ground_albedo: Float[ArrayLike, ""] = 0.2,
+    cloud_cover: Float[ArrayLike, ""] = 0.0,
+    key: PRNGKeyArray | None = None,
+) -> OutdoorEnvironment:
+    """The outdoor environment at a site and instant: the sun from `probeopt.solar.sun_position`
+    (NREL SPA, apparent direction), then `outdoor_environment`.
+
+    **Arguments:**
+
+    - `latitude`, `longitude`: degrees, North and East positive.
+    - `time`: one UTC instant (ISO-8601 with Z or an offset, an aware datetime, datetime64).
+    - `turbidity`, `ground_albedo`, `cloud_cover`: as `outdoor_environment` (keyword-only).
+    - `key`: PRNG key of the cloud field (None: `jax.random.key(0)`).
+
+    **Returns:** an `OutdoorEnvironment` (a sun below the horizon has zero irradiance and the
+    sky fades out over civil twilight).
+    """
+    from ..solar import sun_position
+
+    position = sun_position(time, latitude, longitude)
+    direction = position.direction
+    if direction.shape != (3,):
+        raise ValueError(
+            f"`time` must be a single instant, got an array of shape {direction.shape[:-1]}"
+        )
+    return outdoor_environment(
+        direction,
+        turbidity=turbidity,
+        ground_albedo=ground_albedo,
+        cloud_cover=cloud_cover,
+        key=jax.random.key(0) if key is None else key,
+    )
+
+
+def sky_envmap(
+    latitude: float,
+    longitude: float,
+    time: object,
+    *,
+    turbidity: Float[ArrayLike, ""] = 3.0,
+    ground_albedo: Float[ArrayLike, ""] = 0.2,
+    cloud_cover: Float[ArrayLike, ""] = 0.0,
+    key: PRNGKeyArray | None = None,
+    height: int = 256,
+    include_sun_disk: bool = True,
+) -> EnvMap:
+    """`sky_environment(...)` rasterised to an `EnvMap` of `height` rows, with the sun disk
+    painted so that its pixels integrate to the sun's normal irradiance (W/m²)."""
+    env = sky_environment(
+        latitude,
+        longitude,
+        time,
+        turbidity=turbidity,
+        ground_albedo=ground_albedo,
+        cloud_cover=cloud_cover,
+        key=key,
+    )
+    return env.to_envmap(check_int("height", height, 1), include_sun_disk=include_sun_disk)

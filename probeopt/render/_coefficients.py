@@ -1,0 +1,89 @@
+"""Lighting coefficients a method measures from an environment, and its reconstruction L̂."""
+
+import dataclasses
+import os
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..design import ProbeDesign
+from ..model import probe_coefficients, reconstruct, sh_coefficients
+from ..sphere import sh_evaluate
+from ._environment import Lighting
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulatedResponse:
+    """A printed probe's simulated response (from `probeopt.fabricate.simulate_response` or
+    the exported ``response.npz``): `matrix` M (k, n), `calibration` Q (k, k), the grid
+    `directions` (n, 3) ENU and `weights` (n,) sr, and the exact `cosine_integrals` C_i (k,)."""
+
+    matrix: np.ndarray
+    calibration: np.ndarray
+    directions: np.ndarray
+    weights: np.ndarray
+    cosine_integrals: np.ndarray
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "SimulatedResponse":
+        """Read an exported ``response.npz``; `ValueError` naming the file when it is not one."""
+        path = os.fspath(path)
+        try:
+            with np.load(path) as data:
+                fields = {f.name: np.asarray(data[f.name]) for f in dataclasses.fields(cls)}
+        except Exception as error:
+            raise ValueError(f"cannot read probe response {path!r}: {error}") from None
+        return cls(**fields)
+
+    @classmethod
+    def from_response(cls, response) -> "SimulatedResponse":
+        """From a `probeopt.fabricate.Response`."""
+        return cls(**{f.name: np.asarray(getattr(response, f.name)) for f in dataclasses.fields(cls)})
+
+
+def measured_probe_coefficients(
+    design: ProbeDesign, lighting: Lighting, *, response: SimulatedResponse | None = None
+) -> np.ndarray:
+    """The cell radiances L_i (k, 3), W·sr⁻¹·m⁻², a probe of `design` infers under `lighting`.
+
+    Ideal (no `response`): `probeopt.model.probe_coefficients` on the sky map's pixel grid,
+    L_i = S_i / (ρ/π C_i), the sun added exactly. Through a simulated `response`: the printed
+    patches read S_i ∝ Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*} (j* the response grid node
+    nearest the sun), calibrated as L_i = (Q S)_i / C_i (the factor ρ/π cancels).
+    """
+    if response is None:
+        envs, grid = lighting.batch()
+        return np.asarray(probe_coefficients(design, envs, grid)[0], dtype=np.float64)
+    m, q = np.asarray(response.matrix), np.asarray(response.calibration)
+    if m.shape[0] != design.k or q.shape != (design.k, design.k):
+        raise ValueError(
+            f"the probe response is for k = {m.shape[0]} patches, the design {design.name!r} "
+            f"has k = {design.k}"
+        )
+    s = m @ lighting.radiance(np.asarray(response.directions, dtype=np.float64))
+    if lighting.has_sun:
+        sun = np.asarray(lighting.sun.direction, dtype=np.float64)
+        j = int(np.argmax(response.directions @ sun))
+        s = s + np.outer(m[:, j] / response.weights[j], np.asarray(lighting.sun.irradiance))
+    c = np.asarray(response.cosine_integrals, dtype=np.float64)
+    return (q @ s) / c[:, None]
+
+
+def measured_sh_coefficients(lighting: Lighting, *, lmax: int = 4) -> np.ndarray:
+    """SH coefficients c_lm (s, 3) of the lighting, the sun as a delta (`sh_coefficients`)."""
+    envs, grid = lighting.batch()
+    return np.asarray(sh_coefficients(envs, grid, lmax=lmax)[0], dtype=np.float64)
+
+
+def probe_reconstruction(
+    design: ProbeDesign, coefficients: np.ndarray, directions: np.ndarray
+) -> np.ndarray:
+    """L̂(ω) = L_{i(ω)} at directions (..., 3) → (..., 3): the environment as the probe sees it."""
+    flat = jnp.asarray(directions.reshape(-1, 3))
+    out = reconstruct(design, jnp.asarray(coefficients)[None], flat)[0]
+    return np.asarray(out).reshape(directions.shape)
+
+
+def sh_reconstruction(coefficients: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Σ_lm c_lm Y_lm(ω) at directions (..., 3) → (..., 3) (may ring negative)."""
+    return np.asarray(sh_evaluate(jnp.asarray(coefficients), jnp.asarray(directions)))
