@@ -338,7 +338,7 @@ def test_hdri_random_yaw(hdri_folder, grid):
     # The yaw turns the sun and the map together: the brightest remaining feature (the tree,
     # at the sun's azimuth) stays under the sun; yaw leaves elevations alone.
     s = np.asarray(b.sun_direction)
-    assert np.allclose(s[:, 2], np.sin(np.radians(SUN_EL)), atol=1e-6)
+    assert np.allclose(s[:, 2], np.asarray(a.sun_direction)[:, 2], rtol=0, atol=1e-12)
     assert np.ptp(np.degrees(np.arctan2(s[:, 0], s[:, 1]))) > 30
     brightest = np.asarray(grid.directions)[np.argmax(np.asarray(b.radiance).sum(-1), axis=1)]
     az = lambda v: np.degrees(np.arctan2(v[..., 0], v[..., 1]))

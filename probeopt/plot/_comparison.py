@@ -47,7 +47,9 @@ def comparison_figure(
     r0, r1, c0, c1 = crop
     shown = [e for e in errors if e is not None]
     if error_max is None:
-        error_max = float(np.percentile(np.concatenate([e.ravel() for e in shown]), 99)) if shown else 1.0
+        error_max = (
+            float(np.percentile(np.concatenate([e.ravel() for e in shown]), 99)) if shown else 1.0
+        )
         error_max = error_max if error_max > 0 else 1.0
     h, w = renders[0].shape[:2]
     fig = Figure(figsize=(column_inches * q, column_inches * (2 + h / w) + 0.6))

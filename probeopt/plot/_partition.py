@@ -1,6 +1,7 @@
 """Maps of a design's partition: the equirect map and a 3D view."""
 
 import numpy as np
+from jaxtyping import ArrayLike, Float
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -52,7 +53,7 @@ def _plot_polyline_equirect(ax: Axes, points: np.ndarray, **kwargs) -> None:
 
 
 def plot_partition_map(
-    design: ProbeDesign, *, ax: Axes | None = None, sun_path: np.ndarray | None = None
+    design: ProbeDesign, *, ax: Axes | None = None, sun_path: Float[ArrayLike, "n 3"] | None = None
 ) -> Axes:
     """Draw the partition on an equirect map in the project's convention.
 
@@ -115,7 +116,9 @@ def plot_partition_3d(design: ProbeDesign, *, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def partition_figure(design: ProbeDesign, *, sun_path: np.ndarray | None = None) -> Figure:
+def partition_figure(
+    design: ProbeDesign, *, sun_path: Float[ArrayLike, "n 3"] | None = None
+) -> Figure:
     """A figure with the equirect map and the 3D view of ``design``'s partition."""
     fig = Figure(figsize=(13, 4.8), layout="constrained")
     grid = fig.add_gridspec(1, 3)

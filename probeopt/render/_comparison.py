@@ -1,0 +1,291 @@
+"""`render_comparison`: ground truth, probe designs and SH-25 rendered side by side."""
+
+import dataclasses
+import json
+import os
+import re
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+from jaxtyping import PRNGKeyArray
+
+from .._atomic import write_text
+from ..design import ProbeDesign
+from ..prt import ProbeBasis, SHBasis
+from ..prt._transport import progress_bar
+from ..sphere import equirect_directions
+from ._camera import Camera
+from ._coefficients import (
+    SimulatedResponse,
+    measured_probe_coefficients,
+    measured_sh_coefficients,
+    probe_reconstruction,
+    sh_reconstruction,
+)
+from ._environment import as_lighting
+from ._gbuffer import background_image, sun_facing_and_visible
+from ._images import exposure_scale, tonemap, write_exr, write_png
+from ._metrics import (
+    edge_sharpness,
+    relative_rmse,
+    shadow_boundary,
+    shadow_crop,
+    shadow_mask,
+)
+from ._scene import Scene
+from ._transport import pixel_transport
+from ._view import View, make_view, render_ground_truth
+
+GROUND_TRUTH = "ground truth"
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^a-z0-9.]+", "-", name.lower()).strip("-") or "method"
+
+
+@dataclasses.dataclass(frozen=True)
+class ComparisonResult:
+    """The renders of one comparison, their errors and what each method saw.
+
+    - `methods`: q names, the ground truth first.
+    - `images`: name → (H, W, 3) linear RGB radiance, W·sr⁻¹·m⁻² (background included).
+    - `reconstructions`: name → (h, 2h, 3) the environment as the method sees it (L̂ for a
+      probe, the SH-25 expansion, the true lighting with the sun disk for the ground truth).
+    - `metrics`: name → {"relative_rmse", "shadow_rmse", "edge_sharpness", "render_seconds"}.
+    - `surface`, `shadow`: (H, W) bool masks (metrics are over surface pixels; see
+      `probeopt.render._metrics` for the shadow mask); `crop`: (row0, row1, col0, col1).
+    - `info`: the settings and timings (JSON-ready).
+    """
+
+    methods: tuple[str, ...]
+    images: dict[str, np.ndarray]
+    reconstructions: dict[str, np.ndarray]
+    metrics: dict[str, dict[str, float]]
+    surface: np.ndarray
+    shadow: np.ndarray
+    crop: tuple[int, int, int, int]
+    info: dict
+
+    def error_map(self, name: str) -> np.ndarray:
+        """(H, W) |Y(I) − Y(G)| / mean_surface Y(G), zero on the background."""
+        g = self.images[self.methods[0]] @ _LUMA
+        mean = float(np.mean(g[self.surface])) if self.surface.any() else 1.0
+        return np.where(self.surface, np.abs(self.images[name] @ _LUMA - g), 0.0) / mean
+
+    def exposure(self) -> float:
+        """The common exposure: the ground truth's log-average surface luminance to 0.18."""
+        return exposure_scale(self.images[self.methods[0]], self.surface)
+
+    def figure(self):
+        """The comparison figure (`probeopt.plot.comparison_figure`)."""
+        from ..plot import comparison_figure
+
+        k = self.exposure()
+        renders = [tonemap(self.images[m], k) for m in self.methods]
+        env_k = exposure_scale(self.reconstructions[self.methods[0]])
+        insets = [tonemap(self.reconstructions[m], env_k) for m in self.methods]
+        errors = [None] + [self.error_map(m) for m in self.methods[1:]]
+        metrics = [None] + [self.metrics[m] for m in self.methods[1:]]
+        return comparison_figure(
+            list(self.methods), renders, insets, crop=self.crop, errors=errors, metrics=metrics
+        )
+
+    def write(self, out_dir: str | os.PathLike) -> dict[str, Path]:
+        """Write `<method>.exr` (linear float32) and `<method>.png` (tone-mapped with the common
+        exposure) per method, `comparison.png` (the figure), `metrics.json` and `metrics.md`
+        into `out_dir` (created if needed); each file atomically. Returns name → path."""
+        from ..plot import save_figure
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        k = self.exposure()
+        written: dict[str, Path] = {}
+        for m in self.methods:
+            slug = _slug(m)
+            write_exr(out / f"{slug}.exr", self.images[m])
+            write_png(out / f"{slug}.png", tonemap(self.images[m], k))
+            written[f"{slug}.exr"] = out / f"{slug}.exr"
+            written[f"{slug}.png"] = out / f"{slug}.png"
+        save_figure(self.figure(), out / "comparison.png")
+        written["comparison.png"] = out / "comparison.png"
+        report = {"methods": list(self.methods), "metrics": self.metrics, "info": self.info}
+        write_text(out / "metrics.json", json.dumps(report, indent=1, allow_nan=True) + "\n")
+        write_text(out / "metrics.md", self.markdown())
+        written["metrics.json"] = out / "metrics.json"
+        written["metrics.md"] = out / "metrics.md"
+        return written
+
+    def markdown(self) -> str:
+        """The metrics as a Markdown table."""
+        lines = [
+            f"# Render comparison: {self.info.get('scene', '')}",
+            "",
+            f"{self.info.get('width')}x{self.info.get('height')} pixels, ground truth "
+            f"{self.info.get('spp')} spp, {self.info.get('bounces')} bounce(s); shadow pixels: "
+            f"{int(self.shadow.sum())}.",
+            "",
+            "| method | relative RMSE | shadow RMSE | edge sharpness | render s |",
+            "|---|---|---|---|---|",
+        ]
+        for m in self.methods[1:]:
+            v = self.metrics[m]
+            lines.append(
+                f"| {m} | {v['relative_rmse']:.4f} | {v['shadow_rmse']:.4f} | "
+                f"{v['edge_sharpness']:.3f} | {v['render_seconds']:.3f} |"
+            )
+        return "\n".join(lines) + "\n"
+
+
+def _methods(designs, include_sh: bool):
+    """[(name, design or None for SH)], SH-25 placed before the first design with k > 25."""
+    if isinstance(designs, ProbeDesign):
+        designs = [designs]
+    items = list(designs.items()) if isinstance(designs, Mapping) else [(d.name, d) for d in designs]
+    for name, d in items:
+        if not isinstance(d, ProbeDesign):
+            raise ValueError(f"design {name!r} must be a ProbeDesign, got {type(d).__name__}")
+    names = [n for n, _ in items]
+    if len(set(names)) != len(names) or GROUND_TRUTH in names or "SH-25" in names:
+        raise ValueError(f"design names must be distinct and not reserved, got {names}")
+    out: list[tuple[str, ProbeDesign | None]] = list(items)
+    if include_sh:
+        at = next((i for i, (_, d) in enumerate(out) if d.k > 25), len(out))
+        out.insert(at, ("SH-25", None))
+    return out
+
+
+def render_comparison(
+    designs: Sequence[ProbeDesign] | Mapping[str, ProbeDesign] | ProbeDesign,
+    scene: "Scene | str | os.PathLike",
+    environment,
+    *,
+    spp: int = 256,
+    size: int | tuple[int, int] = (256, 256),
+    key: PRNGKeyArray,
+    include_sh: bool = True,
+    progress=None,
+    bounces: int = 0,
+    n_directions: int = 256,
+    responses: Mapping[str, "SimulatedResponse | str | os.PathLike"] | None = None,
+    grid=None,
+    camera: Camera | None = None,
+    sun_disk: bool = True,
+) -> ComparisonResult:
+    """Render `scene` under `environment` with Monte Carlo (the ground truth) and with PRT
+    from each method's coefficients, and measure the errors.
+
+    Each probe design's coefficients are the cell radiances L_i it measures from the same
+    lighting (ideal, or through a simulated printed response with its calibration when
+    `responses[name]` is given: a `SimulatedResponse` or a ``response.npz`` path); SH-25's are
+    the l ≤ 4 projection (the sun as a delta). The PRT transport is computed once at the
+    pixels' hit points for all methods (`n_directions` visibility rays per pixel) and each
+    render is ρ t(x)·c. With `bounces` = 0 (the default, like for like) both the ground truth
+    and PRT are direct lighting with shadows; with `bounces` > 0 the ground truth follows the
+    paths and PRT adds per-vertex interreflection transport.
+
+    **Arguments:**
+
+    - `designs`: probe designs (a sequence named by `design.name`, or name → design).
+    - `scene`: a `Scene`, "poles", "blob" or a mesh path (`scene_from_mesh`).
+    - `environment`: an `EnvMap`, an `EnvironmentBatch` (member 0; pass its `grid`), an
+      `OutdoorEnvironment`, a `Room` or a `Lighting` (see `as_lighting`).
+    - `spp`: ground-truth samples per pixel; `size`: (width, height) pixels.
+    - `key`: a JAX PRNG key (Monte Carlo and transport rays); results are deterministic in it.
+    - `include_sh`: add SH-25; `progress`: None/False, True (rich progress bars) or a
+      `rich.progress.Progress` (a task for the ground truth's passes and for the transport).
+    - `camera`: overrides the scene's default camera; `sun_disk`: paint the sun in the
+      background.
+
+    **Returns:** a `ComparisonResult`; `.write(out_dir)` writes the images, figure and metrics.
+    """
+    methods = _methods(designs, include_sh)
+    responses = dict(responses or {})
+    unknown = set(responses) - {n for n, d in methods if d is not None}
+    if unknown:
+        raise ValueError(f"`responses` names designs that are not given: {sorted(unknown)}")
+    lighting = as_lighting(environment, grid=grid)
+    k_mc, k_prt = jax.random.split(key)
+    info: dict = {"spp": spp, "bounces": bounces, "n_directions": n_directions}
+    start = time.perf_counter()
+    view: View = make_view(scene, size=size, camera=camera)
+    info.update(scene=view.scene.name, width=view.camera.width, height=view.camera.height)
+    info["primary_seconds"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    with progress_bar(progress, spp, "ground truth") as advance:
+        truth = render_ground_truth(
+            view,
+            lighting,
+            spp=spp,
+            key=k_mc,
+            bounces=bounces,
+            sun_disk=sun_disk,
+            progress=lambda done, total: advance(1),
+        )
+    info["ground_truth_seconds"] = time.perf_counter() - start
+
+    coefficients, bases, previews = [], [], {}
+    d = np.asarray(equirect_directions(64))
+    truth_env = lighting.background(d.reshape(-1, 3), sun_disk=True).reshape(d.shape)
+    previews[GROUND_TRUTH] = truth_env
+    for name, design in methods:
+        if design is None:
+            c = measured_sh_coefficients(lighting, lmax=4)
+            bases.append(SHBasis(4))
+            previews[name] = sh_reconstruction(c, d)
+        else:
+            response = responses.get(name)
+            if response is not None and not isinstance(response, SimulatedResponse):
+                response = SimulatedResponse.load(response)
+            c = measured_probe_coefficients(design, lighting, response=response)
+            bases.append(ProbeBasis(design))
+            previews[name] = probe_reconstruction(design, c, d)
+        coefficients.append(c)
+
+    start = time.perf_counter()
+    transport = pixel_transport(
+        view.scene,
+        view.tracer,
+        view.gbuffer,
+        tuple(bases),
+        n_directions=n_directions,
+        bounces=bounces,
+        key=k_prt,
+        progress=progress,
+    )
+    info["transport_seconds"] = time.perf_counter() - start
+
+    surface = view.surface
+    cos, visible = sun_facing_and_visible(view.gbuffer, lighting, view.tracer)
+    shadow = shadow_mask(view.gbuffer, lighting, truth, cos, visible) & surface
+    band = shadow_boundary(shadow, surface)
+    background = background_image(view.gbuffer, lighting, sun_disk=sun_disk)
+    images = {GROUND_TRUTH: truth}
+    metrics: dict[str, dict[str, float]] = {}
+    for i, (name, _) in enumerate(methods):
+        start = time.perf_counter()
+        values = transport.radiance(i, coefficients[i])
+        seconds = time.perf_counter() - start
+        image = view.gbuffer.image(values, 0.0) + background
+        images[name] = image
+        metrics[name] = {
+            "relative_rmse": relative_rmse(image, truth, surface),
+            "shadow_rmse": relative_rmse(image, truth, shadow),
+            "edge_sharpness": edge_sharpness(image, truth, band),
+            "render_seconds": seconds,
+        }
+    names = (GROUND_TRUTH,) + tuple(n for n, _ in methods)
+    return ComparisonResult(
+        methods=names,
+        images=images,
+        reconstructions=previews,
+        metrics=metrics,
+        surface=surface,
+        shadow=shadow,
+        crop=shadow_crop(band, surface),
+        info=info,
+    )
