@@ -287,6 +287,167 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- lighting priors (shared by prior preview, optimize, evaluate, render, design) ---------
+
+
+def _add_prior_options(
+    p: argparse.ArgumentParser, *, default: str | None = None, required: bool = True
+) -> None:
+    g = p.add_argument_group("lighting prior")
+    g.add_argument(
+        "--prior",
+        choices=("indoor", "sunpath", "hdri"),
+        default=default,
+        required=required and default is None,
+        help=f"the prior (default {default})" if default else "the prior",
+    )
+    g.add_argument("--lat", type=_latitude, help="sunpath: latitude, degrees north")
+    g.add_argument("--lon", type=_finite, help="sunpath: longitude, degrees east")
+    g.add_argument("--date", action="append", help="sunpath: a day YYYY-MM-DD (repeatable)")
+    g.add_argument("--dates", help="sunpath: a date range FIRST..LAST (both included)")
+    g.add_argument("--hours", help="sunpath: clock hours H0-H1 in --tz (default: all daylight)")
+    g.add_argument("--tz", default="UTC", help="sunpath: IANA time zone of the dates and hours")
+    g.add_argument("--hdri", type=_path, action="append", help="hdri: a folder or file of maps")
+
+
+def _prior_from_args(args: argparse.Namespace):
+    from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
+
+    sun_options = {
+        "--lat": args.lat,
+        "--lon": args.lon,
+        "--date": args.date,
+        "--dates": args.dates,
+        "--hours": args.hours,
+    }
+    given_sun = [flag for flag, value in sun_options.items() if value is not None]
+    if args.prior != "sunpath" and given_sun:
+        raise UsageError(f"{given_sun[0]} only applies to --prior sunpath")
+    if args.prior != "hdri" and args.hdri:
+        raise UsageError("--hdri only applies to --prior hdri")
+    if args.prior == "indoor":
+        return IndoorPrior()
+    if args.prior == "hdri":
+        if not args.hdri:
+            raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
+        return HDRIPrior([str(p) for p in args.hdri])
+    missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
+    if missing:
+        raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")
+    if args.date and args.dates:
+        raise UsageError("give --date or --dates, not both")
+    if not args.date and not args.dates:
+        raise UsageError("--prior sunpath needs --date YYYY-MM-DD or --dates FIRST..LAST")
+    date_range = None
+    if args.dates:
+        first, sep, last = args.dates.partition("..")
+        if not sep:
+            raise UsageError(f"--dates must look like FIRST..LAST, got {args.dates!r}")
+        date_range = (first, last)
+    hours = None if args.hours is None else _hours(args.hours)
+    return SunPathPrior(
+        args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=args.tz
+    )
+
+
+def _key(seed: int):
+    import jax
+
+    return jax.random.key(seed)
+
+
+def _cmd_sky(args: argparse.Namespace) -> int:
+    from probeopt.lighting import save_envmap, sky_envmap
+    from probeopt.solar import parse_time
+
+    _enable_float64()
+    if args.output.suffix.lower() not in {".exr", ".hdr"}:
+        raise UsageError(f"output {str(args.output)!r} must end in .exr or .hdr")
+    env = sky_envmap(
+        args.lat,
+        args.lon,
+        parse_time(args.time),
+        turbidity=args.turbidity,
+        ground_albedo=args.ground_albedo,
+        height=args.height,
+    )
+    save_envmap(args.output, env)
+    return 0
+
+
+def _cmd_prior_preview(args: argparse.Namespace) -> int:
+    from probeopt.plot import prior_gallery, save_figure
+
+    _enable_float64()
+    if args.n < 1:
+        raise UsageError(f"-n must be >= 1, got {args.n}")
+    if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
+        raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
+    prior = _prior_from_args(args)
+    save_figure(prior_gallery(prior, _key(args.seed), args.n, height=args.height), args.output)
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"size must look like WxH, e.g. 256x256, got {text!r}"
+        ) from None
+    if not (8 <= w <= 8192 and 8 <= h <= 8192):
+        raise argparse.ArgumentTypeError(f"size must be within 8..8192 pixels a side, got {text}")
+    return w, h
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import jax
+
+    from probeopt._atomic import atomic_folder
+    from probeopt.design import load_design
+    from probeopt.lighting import load_envmap
+    from probeopt.render import render_comparison
+
+    _enable_float64()
+    if args.env is not None and args.prior is not None:
+        raise UsageError("give --env FILE or --prior ..., not both")
+    if args.env is None and args.prior is None:
+        raise UsageError("give --env FILE (an .exr/.hdr map) or --prior ... --sample N")
+    designs = {}
+    for path in args.designs:
+        design = load_design(path)
+        name = design.name if design.name not in designs else f"{design.name} ({path.stem})"
+        designs[name] = design
+    key = _key(args.seed)
+    grid = None
+    if args.env is not None:
+        environment = load_envmap(args.env)
+    else:
+        from probeopt.sphere import fibonacci_grid
+
+        prior = _prior_from_args(args)
+        grid = fibonacci_grid(2**14)
+        batch = prior.sample(jax.random.fold_in(key, args.sample), 1, grid, split="test")
+        environment = batch
+    result = render_comparison(
+        designs,
+        args.scene,
+        environment,
+        spp=args.spp,
+        size=args.size,
+        key=key,
+        grid=grid,
+        progress=None if args.quiet else True,
+    )
+    with atomic_folder(args.output, force=args.force) as staging:
+        result.write(staging)
+    if args.json:
+        _print_json({"output": str(args.output), "metrics": result.metrics})
+    else:
+        sys.stdout.write(result.markdown() + "\n")
+    return 0
+
+
 # --- parser ---------------------------------------------------------------------------------
 
 
@@ -357,6 +518,45 @@ def _build_parser() -> _Parser:
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     _fabrication_options(p)
+
+    p = command("sky", _cmd_sky, "Write a clear-sky environment map (Preetham sky, SPA sun).")
+    p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
+    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--time", required=True, help="the instant, ISO-8601 with Z or an offset")
+    p.add_argument("--turbidity", type=_finite, default=3.0, help="Preetham turbidity (1.7-10)")
+    p.add_argument("--ground-albedo", type=_finite, default=0.2, help="ground albedo (0-1)")
+    p.add_argument("--height", type=int, default=256, help="map height in pixels (width 2x)")
+    p.add_argument("-o", "--output", type=_path, required=True, help="map to write (.exr/.hdr)")
+
+    p = command("prior", None, "Lighting priors.")
+    prior_sub = p.add_subparsers(dest="prior_command", required=True, parser_class=_Parser)
+    q = prior_sub.add_parser(
+        "preview", help="a gallery of samples", description="Write a gallery of prior samples."
+    )
+    q.set_defaults(handler=_cmd_prior_preview)
+    _add_prior_options(q)
+    q.add_argument("-n", type=int, default=16, help="number of samples (default 16)")
+    q.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    q.add_argument("--height", type=int, default=64, help="height of each sample image")
+    q.add_argument("-o", "--output", type=_path, required=True, help="gallery image (.png)")
+
+    p = command(
+        "render",
+        _cmd_render,
+        "Render a scene with Monte Carlo ground truth and PRT from designs and SH-25.",
+    )
+    p.add_argument("designs", type=_path, nargs="+", help="probeopt.design/1 JSON files")
+    p.add_argument("--scene", default="poles", help="poles, blob, or a mesh file")
+    p.add_argument("--env", type=_path, help="an environment map (.exr/.hdr/.npy)")
+    _add_prior_options(p, required=False)
+    p.add_argument("--sample", type=int, default=0, help="which held-out prior sample")
+    p.add_argument("--spp", type=int, default=64, help="Monte Carlo samples per pixel")
+    p.add_argument("--size", type=_size, default=(256, 256), help="image size WxH")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable metrics")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
 
     p = command(
         "export",

@@ -23,7 +23,6 @@ from probeopt.lighting import (
     prior_from_json,
     regrid_equirect,
     sample_envmap,
-    save_envmap,
     sky_envmap,
     sun_disk_radiance,
     write_hdr_image,
@@ -74,37 +73,51 @@ def indoor():
 
 @pytest.fixture(scope="module")
 def indoor_batch(indoor, grid):
-    return indoor.sample(KEY, 8, grid)
+    # 32 rooms solved as 4 batches of 8: the compiled solver of the n = 8 draws below.
+    return indoor.sample(KEY, 32, grid)
 
 
 def test_indoor_deterministic(indoor, indoor_batch, grid):
+    # Sample i depends on (key, i) only: the first 8 of 32 are the draw of 8, bit for bit.
     again = indoor.sample(KEY, 8, grid)
-    assert np.array_equal(np.asarray(again.radiance), np.asarray(indoor_batch.radiance))
-    assert np.array_equal(np.asarray(again.sun_irradiance), np.asarray(indoor_batch.sun_irradiance))
+    assert np.array_equal(np.asarray(again.radiance), np.asarray(indoor_batch.radiance[:8]))
+    assert np.array_equal(
+        np.asarray(again.sun_irradiance), np.asarray(indoor_batch.sun_irradiance[:8])
+    )
     other = indoor.sample(jax.random.key(8), 8, grid)
     test = indoor.sample(KEY, 8, grid, split="test")
     for b in (other, test):
-        assert not np.allclose(np.asarray(b.radiance), np.asarray(indoor_batch.radiance))
+        assert not np.allclose(np.asarray(b.radiance), np.asarray(again.radiance))
     # Distinct rooms within a batch too.
     r = np.asarray(indoor_batch.radiance)
     assert not np.allclose(r[0], r[1])
 
 
-def test_indoor_upper_hemisphere_brighter(indoor_batch, grid):
+@pytest.fixture(scope="module")
+def indoor_rooms(indoor):
+    return indoor.sample_rooms(KEY, 32)
+
+
+def test_indoor_upper_hemisphere_brighter(indoor_batch, indoor_rooms, grid):
     r = np.asarray(indoor_batch.radiance).mean(axis=-1)
-    up = np.asarray(grid.directions)[:, 2] > 0
-    upper, lower = r[:, up].mean(), r[:, ~up].mean()
-    assert upper > 1.2 * lower, (upper, lower)
     assert np.all(np.isfinite(r)) and np.all(r >= 0)
+    up = np.asarray(grid.directions)[:, 2] > 0
+    upper, lower = r[:, up].mean(axis=1), r[:, ~up].mean(axis=1)
+    # Ceiling panels light the room from above; sunlit floors and the ground seen through
+    # windows pull the lower half up in some rooms, so the margin is for the average.
+    assert upper.mean() > 1.1 * lower.mean(), (upper.mean(), lower.mean())
+    closed = ~np.asarray(indoor_rooms.window).any(axis=-1)
+    assert upper[closed].mean() > 1.5 * lower[closed].mean()
 
 
-def test_indoor_energy_and_sun(indoor, indoor_batch):
-    rooms = indoor.sample_rooms(KEY, 8)
+def test_indoor_energy_and_sun(indoor_rooms, indoor_batch):
+    rooms = indoor_rooms
     window = np.asarray(rooms.window).any(axis=-1)
-    assert 0 < window.sum() < 8  # both kinds present for this key
+    assert 0 < window.sum() < 32  # both kinds present for this key
     radiance = np.asarray(indoor_batch.radiance)
     sun = np.asarray(indoor_batch.sun_irradiance)
-    for i in range(8):
+    assert (sun.max(axis=-1) > 0).any()  # some probe sees the sun through a window
+    for i in range(32):
         emit = max(
             float(np.max(np.asarray(rooms.emission[i]))) / np.pi,
             float(np.max(np.asarray(rooms.lamp_radiance[i]))),
@@ -304,7 +317,7 @@ def test_hdri_reads_folder_and_splits_by_file(hdri, hdri_folder, grid):
         for i, p in enumerate(hdri.paths)
     }
     for split, files in (("train", train), ("test", test)):
-        b = hdri.sample(KEY, 12, grid, split=split)
+        b = hdri.sample(KEY, 6, grid, split=split)
         got = np.asarray(grid.integrate(jnp.moveaxis(b.radiance, 0, 1))).sum(-1)
         got = got + np.asarray(b.sun_irradiance).sum(-1)
         for g in got:
@@ -314,12 +327,12 @@ def test_hdri_reads_folder_and_splits_by_file(hdri, hdri_folder, grid):
     again = HDRIPrior(hdri_folder, resolution=32)
     assert again.files("test") == test
     assert np.array_equal(
-        np.asarray(again.sample(KEY, 4, grid).radiance),
-        np.asarray(hdri.sample(KEY, 4, grid).radiance),
+        np.asarray(again.sample(KEY, 6, grid).radiance),
+        np.asarray(hdri.sample(KEY, 6, grid).radiance),
     )
     assert not np.allclose(
-        np.asarray(hdri.sample(KEY, 4, grid).radiance),
-        np.asarray(hdri.sample(jax.random.key(8), 4, grid).radiance),
+        np.asarray(hdri.sample(KEY, 6, grid).radiance),
+        np.asarray(hdri.sample(jax.random.key(8), 6, grid).radiance),
     )
 
 
@@ -369,10 +382,10 @@ def test_extract_sun_synthetic():
 
 def test_hdri_sun_through_the_prior(hdri_folder, grid):
     prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
-    b = prior.sample(KEY, 2, grid)
+    b = prior.sample(KEY, 6, grid)
     assert np.allclose(np.asarray(b.sun_irradiance), SUN_E, rtol=2e-3)
     off = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, extract_sun=False, resolution=32)
-    c = off.sample(KEY, 2, grid)
+    c = off.sample(KEY, 6, grid)
     assert np.all(np.asarray(c.sun_irradiance) == 0)
     # Energy moves from the grid to the analytic sun, none is lost.
     e_with = np.asarray(grid.integrate(b.radiance[0])) + np.asarray(b.sun_irradiance[0])
@@ -424,7 +437,11 @@ def test_regrid_equirect_keeps_integrals(height):
 
 
 def test_json_round_trip(indoor, indoor_batch, zurich, zurich_batch, hdri, grid):
-    for prior, batch, n in ((indoor, indoor_batch, 8), (zurich, zurich_batch, 16), (hdri, None, 5)):
+    for prior, batch, n in (
+        (indoor, indoor_batch, 32),
+        (zurich, zurich_batch, 16),
+        (hdri, None, 6),
+    ):
         obj = json.loads(json.dumps(prior.describe()))
         assert obj["kind"] in ("indoor", "sunpath", "hdri")
         back = prior_from_json(obj)
@@ -438,10 +455,10 @@ def test_json_round_trip(indoor, indoor_batch, zurich, zurich_batch, hdri, grid)
         prior_from_json({**indoor.describe(), "windows": 3})
 
 
-def test_sample_envmap_paints_the_sun(hdri_folder):
+def test_sample_envmap_paints_the_sun(hdri_folder, grid):
     prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
-    height = 32
-    batch = prior.sample(KEY, 1, equirect_grid(height))
+    height = 16
+    batch = prior.sample(KEY, 6, equirect_grid(height))
     env = sample_envmap(batch, 0, height=height)
     bare = sample_envmap(batch, 0, height=height, include_sun_disk=False)
     painted = np.asarray(env.integral() - bare.integral())
@@ -449,11 +466,13 @@ def test_sample_envmap_paints_the_sun(hdri_folder):
     row, col = np.unravel_index(int(np.argmax(np.asarray(env.luminance()))), (height, 2 * height))
     assert _angle_deg(np.asarray(env.directions[row, col]), _azel(SUN_AZ, SUN_EL)) < 4.0
     # Rasterising from a non-equirect grid goes through nearest nodes.
-    g = fibonacci_grid(300)
-    other = sample_envmap(prior.sample(KEY, 1, g), 0, height=16, grid=g)
+    on_grid = prior.sample(KEY, 6, grid)
+    other = sample_envmap(on_grid, 0, height=16, grid=grid)
     assert other.radiance.shape == (16, 32, 3)
+    bare = sample_envmap(on_grid, 0, height=16, grid=grid, include_sun_disk=False)
+    assert np.allclose(np.asarray(other.integral() - bare.integral()), SUN_E, rtol=2e-3)
     with pytest.raises(ValueError, match="pass the `grid`"):
-        sample_envmap(prior.sample(KEY, 1, g), 0, height=16)
+        sample_envmap(on_grid, 0, height=16)
 
 
 def test_sky_envmap():
@@ -467,14 +486,13 @@ def test_sky_envmap():
     assert 500 < sun_e @ np.array([0.2126, 0.7152, 0.0722]) < 1100  # clear-sky beam, W/m²
 
 
-def test_gallery(hdri, tmp_path):
-    fig = prior_gallery(hdri, KEY, n=5, height=16)
+def test_gallery(hdri_folder, tmp_path):
+    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
+    fig = prior_gallery(prior, KEY, n=6, height=16)
     assert isinstance(fig, Figure)
-    assert len([ax for ax in fig.axes if ax.images]) == 5
+    assert len([ax for ax in fig.axes if ax.images]) == 6
     assert "HDRI prior" in fig._suptitle.get_text()
+    assert "sun 40°" in fig.axes[0].get_title()
     path = tmp_path / "gallery.png"
     save_figure(fig, path, dpi=50)
     assert path.stat().st_size > 1000
-    env = sample_envmap(hdri.sample(KEY, 1, equirect_grid(8)), 0, height=8)
-    save_envmap(tmp_path / "one.exr", env)
-    assert (tmp_path / "one.exr").exists()

@@ -9,7 +9,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, PRNGKeyArray
+from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ..sphere import SphereGrid, equirect_directions, equirect_solid_angles
 from ._envmap import EnvMap
@@ -270,7 +270,16 @@ class HDRIPrior(AbstractPrior):
         files' units; the extracted sun, if any, as direction and normal irradiance)."""
         key = split_key(key, split)
         files = self.train_files if split == "train" else self.test_files
-        return _sample(self, key, check_count(n), check_grid(grid), files)
+        return _sample(
+            self.maps,
+            self.sun_directions,
+            self.sun_irradiances,
+            jnp.asarray(files),
+            self.random_yaw,
+            key,
+            check_count(n),
+            check_grid(grid),
+        )
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "hdri", the resolved files, options and the split."""
@@ -322,26 +331,34 @@ class HDRIPrior(AbstractPrior):
         return cls(obj["paths"], **{k: obj[k] for k in args if k in obj})
 
 
+# Only arrays and the yaw flag reach the compiled sampler: priors over the same number of
+# maps share one compilation whatever their files, splits and options.
 @eqx.filter_jit
 def _sample(
-    prior: HDRIPrior, key: PRNGKeyArray, n: int, grid: SphereGrid, files: tuple[int, ...]
+    maps: Float[Array, "f h w 3"],
+    sun_directions: Float[Array, "f 3"],
+    sun_irradiances: Float[Array, "f 3"],
+    files: Int[Array, " s"],
+    random_yaw: bool,
+    key: PRNGKeyArray,
+    n: int,
+    grid: SphereGrid,
 ) -> EnvironmentBatch:
     keys = sample_keys(key, n)
-    choice = jnp.asarray(files)
-    width = prior.maps.shape[2]
+    width = maps.shape[2]
 
     def pick(k):
-        i = choice[jax.random.randint(jax.random.fold_in(k, 0), (), 0, len(files))]
-        if not prior.random_yaw:
+        i = files[jax.random.randint(jax.random.fold_in(k, 0), (), 0, files.shape[0])]
+        if not random_yaw:
             return i, jnp.zeros((), int)
         return i, jax.random.randint(jax.random.fold_in(k, 1), (), 0, width)
 
     index, shift = jax.vmap(pick)(keys)
     # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly.
     # vmap keeps the pixel-to-node assignment of `resample` unbatched: computed once.
-    radiance = jax.vmap(lambda i, s: EnvMap(jnp.roll(prior.maps[i], s, axis=1)).resample(grid))(
+    radiance = jax.vmap(lambda i, s: EnvMap(jnp.roll(maps[i], s, axis=1)).resample(grid))(
         index, shift
     )
     delta = shift * (2.0 * jnp.pi / width)
-    direction = jax.vmap(lambda i, d: yaw_matrix(d) @ prior.sun_directions[i])(index, delta)
-    return EnvironmentBatch(radiance, direction, prior.sun_irradiances[index])
+    direction = jax.vmap(lambda i, d: yaw_matrix(d) @ sun_directions[i])(index, delta)
+    return EnvironmentBatch(radiance, direction, sun_irradiances[index])

@@ -124,11 +124,10 @@ class IndoorPrior(AbstractPrior):
         keys = sample_keys(split_key(key, split), check_count(n))
         return np.asarray(_window_flags(keys, self.window_probability))
 
-    def sample_rooms(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> Room:
-        """The `n` solved rooms behind `sample` (a `Room` whose array leaves have a leading
-        axis of size `n`), e.g. to inspect their geometry or check their energy balance."""
-        n = check_count(n)
-        keys = sample_keys(split_key(key, split), n)
+    def _batches(self, key: PRNGKeyArray, n: int, split: Split, view):
+        """Solve the `n` rooms in batches of one static shape; apply `view` to each batch and
+        reassemble the results in sample order."""
+        keys = sample_keys(split_key(key, split), check_count(n))
         flags = np.asarray(_window_flags(keys, self.window_probability))
         chunk = min(self.batch_size, 1 << (n - 1).bit_length())
         parts, order = [], []
@@ -136,16 +135,21 @@ class IndoorPrior(AbstractPrior):
             idx = np.flatnonzero(flags == allowed)
             if idx.size == 0:
                 continue
-            # Pad each group to whole chunks so one compiled batch shape serves every n.
+            # Pad each group to whole batches so one compiled shape serves every n.
             padded = np.concatenate([idx, np.full((-idx.size) % chunk, idx[0])])
             for start in range(0, padded.size, chunk):
                 take = padded[start : start + chunk]
                 rooms = _solve_rooms(self, keys[take], self.max_windows if allowed else 0)
                 keep = min(chunk, idx.size - start)
-                parts.append(jax.tree.map(lambda a, k=keep: a[:k], rooms))
+                parts.append(jax.tree.map(lambda a, k=keep: a[:k], view(rooms)))
                 order.append(take[:keep])
         rank = np.argsort(np.concatenate(order))
         return jax.tree.map(lambda *a: jnp.concatenate(a)[rank], *parts)
+
+    def sample_rooms(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> Room:
+        """The `n` solved rooms behind `sample` (a `Room` whose array leaves have a leading
+        axis of size `n`), e.g. to inspect their geometry or check their energy balance."""
+        return self._batches(key, n, split, lambda rooms: rooms)
 
     def sample(
         self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
@@ -153,7 +157,7 @@ class IndoorPrior(AbstractPrior):
         """Draw `n` indoor environments onto `grid`: radiance `(n, m, 3)` (W·sr⁻¹·m⁻²) seen
         from each room's probe, and the sun where the probe sees it through a window."""
         grid = check_grid(grid)
-        return _view(self.sample_rooms(key, n, split=split), grid)
+        return self._batches(key, n, split, lambda rooms: _view(rooms, grid))
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "indoor" and every constructor argument."""
@@ -224,5 +228,5 @@ def _view(rooms: Room, grid: SphereGrid) -> EnvironmentBatch:
         sun = room.sun
         return room_radiance(room, grid.directions), sun.direction, sun.irradiance
 
-    radiance, direction, irradiance = jax.lax.map(one, rooms, batch_size=8)
+    radiance, direction, irradiance = jax.vmap(one)(rooms)
     return EnvironmentBatch(radiance, direction, irradiance)

@@ -242,7 +242,7 @@ class SunPathPrior(AbstractPrior):
         self, key: PRNGKeyArray, n: int, *, split: Split = "train"
     ) -> Int[Array, " n"]:
         """Which sun-path samples `sample` uses (indices into `sun_path()`), shape `(n,)`."""
-        return _indices(self, split_key(key, split), check_count(n))
+        return _indices(self.weights, split_key(key, split), check_count(n))
 
     def sample_times(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> np.ndarray:
         """The UTC instants (`datetime64[ns]`, shape `(n,)`) of the samples `sample` draws."""
@@ -254,7 +254,18 @@ class SunPathPrior(AbstractPrior):
     ) -> EnvironmentBatch:
         """Draw `n` outdoor environments onto `grid` (radiance `(n, m, 3)` W·sr⁻¹·m⁻², the sun
         as direction and normal irradiance), from the `split` stream of `key`."""
-        return _sample(self, split_key(key, split), check_count(n), check_grid(grid))
+        ranges = jnp.asarray(
+            [self.turbidity_range, self.ground_albedo_range, self.cloud_cover_range]
+        )
+        return _sample(
+            self.directions,
+            self.weights,
+            ranges,
+            self.random_yaw,
+            split_key(key, split),
+            check_count(n),
+            check_grid(grid),
+        )
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "sunpath" and every constructor argument."""
@@ -308,32 +319,39 @@ class SunPathPrior(AbstractPrior):
         return cls(kwargs.pop("latitude"), kwargs.pop("longitude"), **kwargs)
 
 
-def _indices(prior: SunPathPrior, key: PRNGKeyArray, n: int) -> Int[Array, " n"]:
+def _indices(weights: Float[Array, " m"], key: PRNGKeyArray, n: int) -> Int[Array, " n"]:
     # Inverse CDF of the time weights; the per-sample key is folded so index i only depends
     # on (key, i), as the rest of the sample.
-    cdf = jnp.cumsum(prior.weights)
+    cdf = jnp.cumsum(weights)
     keys = sample_keys(key, n)
     u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 0)))(keys) * cdf[-1]
     return jnp.clip(jnp.searchsorted(cdf, u, side="right"), 0, cdf.shape[0] - 1)
 
 
+# Only arrays and the yaw flag reach the compiled sampler, so priors that differ in site,
+# dates or ranges but not in array shapes share one compilation.
 @eqx.filter_jit
-def _sample(prior: SunPathPrior, key: PRNGKeyArray, n: int, grid: SphereGrid) -> EnvironmentBatch:
-    index = _indices(prior, key, n)
+def _sample(
+    directions: Float[Array, "m 3"],
+    weights: Float[Array, " m"],
+    ranges: Float[Array, "3 2"],
+    random_yaw: bool,
+    key: PRNGKeyArray,
+    n: int,
+    grid: SphereGrid,
+) -> EnvironmentBatch:
+    index = _indices(weights, key, n)
 
     def one(k, i):
         k_t, k_a, k_n, k_c, k_y = jax.random.split(jax.random.fold_in(k, 1), 5)
-        s = prior.directions[i]
-        if prior.random_yaw:
+        s = directions[i]
+        if random_yaw:
             s = yaw_matrix(jax.random.uniform(k_y, (), maxval=2.0 * jnp.pi)) @ s
-        uniform = lambda kk, r: jax.random.uniform(kk, (), minval=r[0], maxval=r[1])
-        env = outdoor_environment(
-            s,
-            turbidity=uniform(k_t, prior.turbidity_range),
-            ground_albedo=uniform(k_a, prior.ground_albedo_range),
-            cloud_cover=uniform(k_n, prior.cloud_cover_range),
-            key=k_c,
+        t, a, c = (
+            jax.random.uniform(kk, (), minval=r[0], maxval=r[1])
+            for kk, r in zip((k_t, k_a, k_n), ranges, strict=True)
         )
+        env = outdoor_environment(s, turbidity=t, ground_albedo=a, cloud_cover=c, key=k_c)
         return env.radiance(grid.directions), env.sun.direction, env.sun.irradiance
 
     radiance, direction, irradiance = jax.vmap(one)(sample_keys(key, n), index)

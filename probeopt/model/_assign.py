@@ -50,24 +50,35 @@ def default_temperature(n: int) -> float:
 
 
 class CellAssignment(eqx.Module):
-    """The cells of p points: candidate indices and straight-through weights.
+    """The cells of p points: candidate cells and straight-through weights.
 
     - `index`: (p, c) candidate cells, nearest first (ties to the lower index, as
       `probeopt.partition.hard_assignment`).
     - `weight`: (p, c) weights whose value is the one-hot hard assignment (1 on the nearest) and
       whose gradient is the soft surrogate's.
+    - `nearest_dot`: (p,) d_{i(ω)}·ω for the nearest generator (differentiable).
     - `k`: the number of cells.
     """
 
     index: Int[Array, "p c"]
     weight: Float[Array, "p c"]
+    nearest_dot: Float[Array, " p"]
     k: int = eqx.field(static=True)
+
+    def gather(self, table: Float[Array, "k d"]) -> Float[Array, "p c d"]:
+        """table[index]: each candidate's row of a per-cell table."""
+        return table[self.index]
+
+    def densify(self, values: Float[Array, "p c"]) -> Float[Array, "p k"]:
+        """Scatter per-candidate `values` into a (p, k) matrix."""
+        rows = jnp.arange(self.index.shape[0])[:, None]
+        return (
+            jnp.zeros((self.index.shape[0], self.k), values.dtype).at[rows, self.index].add(values)
+        )
 
     def dense(self) -> Float[Array, "p k"]:
         """The (p, k) assignment matrix a_ji."""
-        p = self.index.shape[0]
-        rows = jnp.arange(p)[:, None]
-        return jnp.zeros((p, self.k), self.weight.dtype).at[rows, self.index].add(self.weight)
+        return self.densify(self.weight)
 
 
 def _nearest(dots: Float[Array, "p k"], c: int) -> Int[Array, "p c"]:
@@ -93,14 +104,28 @@ def assign_cells(
     c = min(CANDIDATES, k)
     index = _nearest(jax.lax.stop_gradient(points @ directions.T), c)
     d = directions[index]  # (p, c, 3)
-    diff = d[:, :, None, :] - d[:, None, :, :]  # (p, c, c, 3): d_a − d_b
-    num = jnp.einsum("pabx,px->pab", diff, points)
-    den = jnp.sqrt(jnp.sum(diff * diff, axis=-1) + _COINCIDENT_CHORD**2)
-    # The diagonal a = b has x = 0 for every a: a constant shift, which the softmax ignores.
-    logits = jnp.sum(jax.nn.log_sigmoid(num / den / temperature), axis=-1)
-    soft = jax.nn.softmax(logits, axis=-1)
+    g = jnp.einsum("pcx,px->pc", d, points)  # d_a·ω
+    # σ_a ∝ Π_{b≠a} s_ab with s_ab = sigmoid(x_ab/τ) and s_ba = 1 − s_ab: one sigmoid per
+    # pair a < b and no logarithms (the nearest cell's product is >= 1/4, so no underflow).
+    factors = [[None] * c for _ in range(c)]
+    for a in range(c):
+        for b in range(a + 1, c):
+            diff = d[:, a] - d[:, b]
+            chord = jnp.sqrt(jnp.sum(diff * diff, axis=-1) + _COINCIDENT_CHORD**2)
+            s_ab = jax.nn.sigmoid((g[:, a] - g[:, b]) / chord / temperature)
+            factors[a][b], factors[b][a] = s_ab, 1.0 - s_ab
+    products = []
+    for a in range(c):
+        p = jnp.ones_like(g[:, 0])
+        for b in range(c):
+            if b != a:
+                p = p * factors[a][b]
+        products.append(p)
+    unnormalised = jnp.stack(products, axis=-1)
+    soft = unnormalised / jnp.sum(unnormalised, axis=-1, keepdims=True)
     hard = jnp.zeros_like(soft).at[:, 0].set(1.0)
-    return CellAssignment(index, hard + (soft - jax.lax.stop_gradient(soft)), k)
+    weight = hard + (soft - jax.lax.stop_gradient(soft))
+    return CellAssignment(index, weight, g[:, 0], k)
 
 
 def hard_cells(directions: Float[Array, "k 3"], points: Float[Array, "p 3"]) -> Int[Array, " p"]:

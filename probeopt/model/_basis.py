@@ -15,7 +15,7 @@ from jaxtyping import Array, Float
 
 from ..partition._spherical import safe_normalize
 from ..sphere import SphereGrid, sh_basis
-from ._assign import assign_cells
+from ._assign import CellAssignment, assign_cells
 from ._rows import Rows
 
 
@@ -49,12 +49,14 @@ class CellBasis(AbstractBasis):
 
     - `weights`: (n, k) w_j a_ji, the straight-through cell assignment times the grid weight.
     - `cosine`: (n, k) w_j a_ji (n_i·ω_j)⁺.
+    - `cells`: the sparse assignment (each node's 3 candidate cells) behind both.
     """
 
     directions: Float[Array, "k 3"]
     normals: Float[Array, "k 3"]
     weights: Float[Array, "n k"]
     cosine: Float[Array, "n k"]
+    cells: CellAssignment
     temperature: float = eqx.field(static=True)
 
     @property
@@ -73,9 +75,8 @@ class CellBasis(AbstractBasis):
     def sun_measurement(self, rows: Rows) -> Float[Array, "r k"]:
         """E (n_i·s)⁺ [s ∈ P_i]: the sun's exact term of S_i / (ρ/π)."""
         cells = assign_cells(self.directions, rows.sun_direction, self.temperature)
-        cos = jnp.einsum("rcx,rx->rc", self.normals[cells.index], rows.sun_direction)
-        cells = eqx.tree_at(lambda a: a.weight, cells, cells.weight * jnp.maximum(cos, 0.0))
-        return rows.sun_irradiance[:, None] * cells.dense()
+        cos = jnp.einsum("rcx,rx->rc", cells.gather(self.normals), rows.sun_direction)
+        return rows.sun_irradiance[:, None] * cells.densify(cells.weight * jnp.maximum(cos, 0.0))
 
     def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
@@ -86,7 +87,7 @@ class CellBasis(AbstractBasis):
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """L_i = S_i / (ρ/π C_i), with the quadrature C_i of the same rule as S_i (so a
         constant L gives L_i = L exactly); 0 for a cell with no grid node."""
-        return safe_divide(self.measurement(rows, sun=sun), self.cosine_integrals)
+        return safe_divide(self.measurement(rows, sun=sun), self.cosine_integrals[None, :])
 
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         return (c * c) @ self.solid_angles
@@ -101,12 +102,15 @@ def cell_basis(
     """Discretise a probe on `grid`. `normals=None` uses the cells' quadrature mean directions
     normalize(Σ_j w_j a_ji ω_j), differentiable through the assignment."""
     temperature = float(temperature)  # static: a traced τ would raise here, not silently
-    a = assign_cells(directions, grid.directions, temperature).dense()
-    weights = grid.weights[:, None] * a
+    cells = assign_cells(directions, grid.directions, temperature)
+    # Per-candidate (n, 3) work, densified once: a node has weight in at most 3 cells.
+    w = grid.weights[:, None] * cells.weight
+    weights = cells.densify(w)
     if normals is None:
         normals = safe_normalize(weights.T @ grid.directions)
-    cos = jnp.maximum(grid.directions @ normals.T, 0.0)
-    return CellBasis(directions, normals, weights, weights * cos, float(temperature))
+    cos = jnp.einsum("ncx,nx->nc", cells.gather(normals), grid.directions)
+    cosine = cells.densify(w * jnp.maximum(cos, 0.0))
+    return CellBasis(directions, normals, weights, cosine, cells, temperature)
 
 
 class SHBasis(AbstractBasis):
@@ -130,7 +134,7 @@ class SHBasis(AbstractBasis):
         c = rows.values @ self.weights.astype(rows.values.dtype)
         if sun:
             c = c + rows.sun_irradiance[:, None] * self.at(rows.sun_direction)
-        return c * self.window
+        return c * self.window[None, :]
 
     def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
         gram = self.weights.T @ self.values

@@ -2,6 +2,7 @@
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
@@ -114,5 +115,5 @@ def sh_metrics(
     (windowed by `window`/`width`, see `sh_window`)."""
     shading = ShadingLoss() if shading is None else check_loss(shading)
     radiance = RadianceLoss() if radiance is None else check_loss(radiance)
-    basis = _SH(sh_window(lmax, window, width), lmax)
+    basis = _SH(jnp.asarray(sh_window(lmax, window, width)), lmax)
     return _floats(_metrics(basis, envs, grid, key, shading, radiance))

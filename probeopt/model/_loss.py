@@ -193,9 +193,9 @@ class ShadingLoss(AbstractLoss):
         batch = self.transport.sample(key, self.n_transport)
         t_grid = batch(grid.directions).astype(rows.values.dtype)  # (M, n)
         e = rows.sun_irradiance[:, None]
-        truth = rows.values @ (t_grid * grid.weights).T + e * batch(rows.sun_direction).T
+        truth = rows.values @ (t_grid * grid.weights[None, :]).T + e * batch(rows.sun_direction).T
         u_grid = batch.unshadowed(grid.directions)
-        lit = rows.values @ (u_grid * grid.weights).T + e * batch.unshadowed(rows.sun_direction).T
+        lit = rows.values @ (u_grid * grid.weights[None, :]).T + e * batch.unshadowed(rows.sun_direction).T
         occluded = batch.occluded.astype(t_grid.dtype)
         metric = "shading" if self.subset == "all" else "shadow"
         return PreparedShading(rows, t_grid, truth, jnp.mean(lit, axis=1), occluded, metric)
@@ -242,4 +242,3 @@ def check_loss(loss: object) -> AbstractLoss:
             f"got {loss!r}"
         )
     return loss
-

@@ -94,7 +94,7 @@ def probe_coefficients(
 
         topology = voronoi_topology(np.asarray(design.directions))
         c = cell_cosine_integrals(design.directions, design.normals, topology)
-    return safe_divide(s, c[:, None])
+    return safe_divide(s, c[None, :, None])
 
 
 @eqx.filter_jit

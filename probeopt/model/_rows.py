@@ -79,7 +79,9 @@ def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:
     return jnp.sum(jnp.where(w > 0, per_row, 0.0) * w) / jnp.sum(w)
 
 
-def unrow(per_row: Float[Array, "r *rest"], b: int, channels: Channels) -> Float[Array, "b *rest 3"]:
+def unrow(
+    per_row: Float[Array, "r *rest"], b: int, channels: Channels
+) -> Float[Array, "b *rest 3"]:
     """Undo `as_rows` for an RGB per-row quantity: (3b, *rest) → (b, *rest, 3)."""
     x = per_row[: 3 * b].reshape(b, 3, *per_row.shape[1:])
     return jnp.moveaxis(x, 1, -1)

@@ -3,6 +3,7 @@
 from typing import Literal
 
 import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
@@ -71,4 +72,5 @@ def sh_coefficients(
         raise ValueError(
             f"`envs` was sampled on {envs.radiance.shape[1]} directions but `grid` has {grid.size}"
         )
-    return _sh_coefficients(envs, grid, sh_window(lmax, window, width), check_lmax(lmax))
+    window_factors = jnp.asarray(sh_window(lmax, window, width))
+    return _sh_coefficients(envs, grid, window_factors, check_lmax(lmax))

@@ -290,9 +290,7 @@ def design(
         d = directions[i]
     name = start_list[i][0]
     history = np.asarray(histories[i])
-    results = [
-        (statuses[j], start_list[j][0], float(values[j])) for j in range(len(start_list))
-    ]
+    results = [(statuses[j], start_list[j][0], float(values[j])) for j in range(len(start_list))]
 
     shading = loss if isinstance(loss, ShadingLoss) else ShadingLoss(channels=loss.channels)
     radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)

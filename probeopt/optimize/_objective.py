@@ -45,15 +45,16 @@ class Constraints(eqx.Module):
         k = basis.directions.shape[0]
         omega = basis.solid_angles
         small = jnp.sum(jnp.maximum(1.0 - omega / self.min_solid_angle_sr, 0.0) ** 2)
+        # Over each node's candidate cells only: the weights vanish elsewhere.
+        cells = basis.cells
         cos_limit = math.cos(max(self.max_angle_rad - self.margin_rad, 0.0))
-        depth = jnp.maximum(cos_limit - grid.directions @ basis.normals.T, 0.0)
-        wide = jnp.sum(basis.weights * depth) / (4 * math.pi / k)
+        cos = jnp.einsum("ncx,nx->nc", cells.gather(basis.normals), grid.directions)
+        depth = jnp.maximum(cos_limit - cos, 0.0)
+        wide = jnp.sum(grid.weights[:, None] * cells.weight * depth)
         # A valid partition needs generators on every side (not all in one hemisphere): every
         # direction within 88° of its nearest generator.
-        nearest = jnp.max(grid.directions @ basis.directions.T, axis=1)
-        gap = jnp.maximum(_COVER_COS - nearest, 0.0)
-        uncovered = jnp.sum(grid.weights * gap) / (4 * math.pi / k)
-        return PENALTY_WEIGHT * (small + 10.0 * (wide + uncovered))
+        uncovered = grid.weights @ jnp.maximum(_COVER_COS - cells.nearest_dot, 0.0)
+        return PENALTY_WEIGHT * (small + 10.0 * (wide + uncovered) / (4 * math.pi / k))
 
 
 # Host-side recorders of the running solves, by token: the jitted objective reports each step

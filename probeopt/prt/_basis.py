@@ -96,7 +96,8 @@ class ProbeBasis(AbstractBasis):
     def estimate(self, directions, visible, unshadowed):
         v, s = visible.shape
         d = np.asarray(self.directions)
-        index = np.argmax(directions.reshape(-1, 3) @ d.T, axis=1).reshape(v, s)
+        # A stacked (3-D) matmul: numpy's own loop, much faster than BLAS for inner size 3.
+        index = np.argmax(np.matmul(directions, d.T), axis=-1)
         k = self.size
         flat = (np.arange(v)[:, None] * k + index).ravel()
         count = np.bincount(flat, minlength=v * k).reshape(v, k)
@@ -174,13 +175,13 @@ class SHBasis(AbstractBasis):
 
     def unshadowed(self, normals: Float[Array, "v 3"]) -> Float[Array, "v m"]:
         a = cosine_lobe_sh(self.lmax)
-        per = np.concatenate([np.full(2 * l + 1, a[l]) for l in range(self.lmax + 1)])
+        per = np.concatenate([np.full(2 * deg + 1, a[deg]) for deg in range(self.lmax + 1)])
         n = jnp.asarray(normals)
         return sh_basis(n, self.lmax) * jnp.asarray(per[None, :] / np.pi, dtype=n.dtype)
 
     def estimate(self, directions, visible, unshadowed):
         v, s = visible.shape
-        y = np.asarray(self.evaluate(directions.reshape(-1, 3))).reshape(v, s, -1)
+        y = np.asarray(self.evaluate(jnp.asarray(directions.reshape(-1, 3)))).reshape(v, s, -1)
         return np.einsum("vs,vsm->vm", visible.astype(y.dtype), y) / s
 
     def describe(self) -> dict:

@@ -65,7 +65,11 @@ def spherical_triangle_rule(tri: np.ndarray, order: int, levels: int):
     sub = sub[order_idx]
     a, b, c = sub[:, 0], sub[:, 1], sub[:, 2]
     normal = np.cross(b - a, c - a)
-    p = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :] + w[None, :, None] * (c - a)[:, None, :]
+    p = (
+        a[:, None, :]
+        + u[None, :, None] * (b - a)[:, None, :]
+        + w[None, :, None] * (c - a)[:, None, :]
+    )
     r = np.linalg.norm(p, axis=-1)
     weights = jac[None, :] * np.einsum("snx,sx->sn", p, normal) / r**3
     return (p / r[..., None]).reshape(-1, 3), weights.reshape(-1)

@@ -19,24 +19,28 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, t2
 
 
-def cosine_fibonacci(normals: np.ndarray, count: int, shifts: np.ndarray) -> np.ndarray:
+def cosine_fibonacci(
+    normals: np.ndarray, count: int, jitter: float, angles: np.ndarray
+) -> np.ndarray:
     """``count`` directions per normal, distributed with density (n·ω)/π on its hemisphere.
 
-    Sample j of point p is the Fibonacci lattice point (u_j, φ_j) = (frac((j + ½)/s + a_p),
-    2π frac(j/Φ + b_p)) with the point's Cranley–Patterson shift (a_p, b_p) = ``shifts[p]``,
-    mapped to the unit disk at radius √u_j and lifted to the hemisphere (Malley's method), so
-    ω = √u cos φ t1 + √u sin φ t2 + √(1 − u) n. The lattice stratifies the hemisphere, and the
-    shift makes the estimate unbiased and decorrelates neighbouring points.
+    Sample j is the Fibonacci lattice point (u_j, φ_j) = (frac((j + ½)/s + a), 2π j/Φ), mapped
+    to the unit disk at radius √u_j and lifted to the hemisphere (Malley's method):
+    ω = √u cos φ t1' + √u sin φ t2' + √(1 − u) n, with the tangent frame of each point turned
+    about n by its own angle β_p (``angles``). The shift a (``jitter``, shared) and the
+    rotations are uniform random, so every sample has the cosine density exactly (the estimate
+    is unbiased) while the lattice stratifies the hemisphere. The directions are one batched
+    matrix product of the shared local set with the per-point frames.
 
-    **Arguments:** `normals` (v, 3) unit ENU; `count` s; `shifts` (v, 2) in [0, 1).
-    **Returns:** (v, s, 3) unit directions.
+    **Arguments:** `normals` (v, 3) unit ENU; `count` s; `jitter` a in [0, 1); `angles` (v,) β
+    in radians. **Returns:** (v, s, 3) unit directions.
     """
     j = np.arange(count, dtype=np.float64)
-    u = np.mod((j[None, :] + 0.5) / count + shifts[:, :1], 1.0)
-    phi = 2.0 * np.pi * np.mod(j[None, :] * _INV_GOLDEN + shifts[:, 1:], 1.0)
+    u = np.mod((j + 0.5) / count + jitter, 1.0)
+    phi = 2.0 * np.pi * np.mod(j * _INV_GOLDEN, 1.0)
     r = np.sqrt(u)
-    x, y, z = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.clip(1.0 - u, 0.0, None))
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.clip(1.0 - u, 0.0, None))], -1)
     t1, t2 = tangent_frames(normals)
-    return (
-        x[..., None] * t1[:, None, :] + y[..., None] * t2[:, None, :] + z[..., None] * normals[:, None, :]
-    )
+    cb, sb = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    frames = np.stack([cb * t1 + sb * t2, cb * t2 - sb * t1, normals], axis=1)  # (v, 3, 3)
+    return np.matmul(local[None], frames)

@@ -37,9 +37,7 @@ def _npz_bytes(**arrays) -> bytes:
     return buffer.getvalue()
 
 
-def save_transport_npz(
-    transport: Transport, path: "str | os.PathLike[str]", *, basis=None
-) -> Path:
+def save_transport_npz(transport: Transport, path: "str | os.PathLike[str]", *, basis=None) -> Path:
     """Write ``transport`` to ``path`` (.npz, atomically): `points` (v, 3), `normals` (v, 3),
     `bounces` (b, v, m) float64, and `meta`, a JSON string with the schema
     ``probeopt.transport/1`` and, when given, ``basis.describe()``."""

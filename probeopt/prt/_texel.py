@@ -103,6 +103,4 @@ def texel_transport(
 def save_texel_npz(texel: TexelTransport, path: "str | os.PathLike[str]") -> Path:
     """Write ``transport`` (b, H, W, m) float32 and ``mask`` (H, W) to ``path`` (atomically)."""
     image, mask = texel.image()
-    return atomic_write_bytes(
-        path, _npz_bytes(transport=image.astype(np.float32), mask=mask)
-    )
+    return atomic_write_bytes(path, _npz_bytes(transport=image.astype(np.float32), mask=mask))

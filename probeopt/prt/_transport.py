@@ -1,7 +1,5 @@
 """Transport precomputation: t_m(x) = (1/π) ∫ V(x, ω)(n·ω)⁺ B_m(ω) dω, plus interreflections."""
 
-import contextlib
-from collections.abc import Callable, Iterator
 
 import equinox as eqx
 import jax
@@ -9,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
+from .._progress import progress_bar
 from ._basis import AbstractBasis
 from ._bounces import Gather, hit_barycentrics
 from ._mesh import check_manifold, intersector
@@ -34,7 +33,7 @@ class Transport(eqx.Module):
     bounces: Float[Array, "b v m"]
 
     def __check_init__(self):
-        b, v, _ = self.bounces.shape
+        v = self.bounces.shape[1]
         if self.points.shape != (v, 3) or self.normals.shape != (v, 3):
             raise ValueError(
                 f"`points` and `normals` must have shape ({v}, 3) to match `bounces` "
@@ -49,11 +48,11 @@ class Transport(eqx.Module):
 
     def radiance(
         self,
-        coefficients: Float[ArrayLike, "m *c"],
+        coefficients: Float[ArrayLike, " m *c"],
         *,
         albedo: float | Float[ArrayLike, "..."] = 1.0,
         scene_albedo: float | Float[ArrayLike, "..."] = 0.0,
-    ) -> Float[Array, "v *c"]:
+    ) -> Float[Array, "v ..."]:
         """Outgoing radiance L_o(x) = ρ Σ_j ρ_s^j Σ_m t_{j,m}(x) c_m.
 
         **Arguments:**
@@ -92,26 +91,6 @@ class Transport(eqx.Module):
         if rho.shape == (v, 3):
             return rho * (out if out.ndim == 2 else out[:, None])
         raise ValueError(f"`albedo` must be a scalar, (3,), ({v},) or ({v}, 3), got {rho.shape}")
-
-
-@contextlib.contextmanager
-def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[int], None]]:
-    """A `rich.progress` bar (``progress=True``, or a caller's `rich.progress.Progress`), or
-    nothing (None/False). Yields ``advance(n)``."""
-    if progress is None or progress is False:
-        yield lambda n: None
-        return
-    from rich.progress import Progress
-
-    if progress is True:
-        with Progress(transient=True) as bar:
-            task = bar.add_task(description, total=total)
-            yield lambda n: bar.advance(task, n)
-    elif isinstance(progress, Progress):
-        task = progress.add_task(description, total=total)
-        yield lambda n: progress.advance(task, n)
-    else:
-        raise ValueError(f"`progress` must be None, a bool or a rich Progress, got {progress!r}")
 
 
 def _as_points(name: str, x, default) -> np.ndarray:
@@ -208,13 +187,14 @@ def precompute_transport(
         else:
             raise ValueError(f"`ground` must be None, a height or a Trimesh, got {ground!r}")
 
-    direct = np.asarray(basis.unshadowed(jnp.asarray(n)), dtype=np.float64)
+    direct = np.array(basis.unshadowed(jnp.asarray(n)), dtype=np.float64)
     if not shadowed:
         return Transport(jnp.asarray(p), jnp.asarray(n), jnp.asarray(direct[None]))
 
     engine = intersector(occluder)
     epsilon = ray_offset * float(np.linalg.norm(mesh.bounds[1] - mesh.bounds[0]))
-    shifts = np.asarray(jax.random.uniform(key, (p.shape[0], 2)), dtype=np.float64)
+    shifts = np.asarray(jax.random.uniform(key, (p.shape[0] + 1,)), dtype=np.float64)
+    jitter, angles = shifts[0], 2.0 * np.pi * shifts[1:]
     faces = np.asarray(mesh.faces)
     face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
     gather = Gather(p.shape[0], len(vertices), n_directions) if bounces else None
@@ -222,7 +202,7 @@ def precompute_transport(
     with progress_bar(progress, p.shape[0], "transport") as advance:
         for start in range(0, p.shape[0], step):
             sl = slice(start, min(start + step, p.shape[0]))
-            dirs = cosine_fibonacci(n[sl], n_directions, shifts[sl])
+            dirs = cosine_fibonacci(n[sl], n_directions, jitter, angles[sl])
             o = np.repeat(p[sl] + epsilon * n[sl], n_directions, axis=0)
             d = dirs.reshape(-1, 3)
             blocked_ground = np.zeros(len(d), dtype=bool)
@@ -234,8 +214,9 @@ def precompute_transport(
             else:
                 tri = np.asarray(engine.intersects_first(o, d))
                 hit = tri >= 0
-                _gather_hits(gather, tri, o, d, start, n_directions, vertices, faces,
-                             face_normals, plane)
+                _gather_hits(
+                    gather, tri, o, d, start, n_directions, vertices, faces, face_normals, plane
+                )
             visible = ~(hit | blocked_ground)
             direct[sl] = basis.estimate(dirs, visible.reshape(dirs.shape[:2]), direct[sl])
             advance(sl.stop - sl.start)

@@ -1,8 +1,10 @@
 """The pinhole camera: primary rays in the ENU world frame."""
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import ArrayLike, Float, Real
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
@@ -32,19 +34,19 @@ class Camera(eqx.Module):
     - `width`, `height`: image size in pixels (static).
     """
 
-    position: Float[Array, "3"]
-    look_at: Float[Array, "3"]
-    up: Float[Array, "3"]
+    position: Float[np.ndarray, "3"]
+    look_at: Float[np.ndarray, "3"]
+    up: Float[np.ndarray, "3"]
     fov_deg: float = eqx.field(static=True)
     width: int = eqx.field(static=True)
     height: int = eqx.field(static=True)
 
     def __init__(
         self,
-        position: Float[ArrayLike, "3"],
-        look_at: Float[ArrayLike, "3"],
+        position: Real[ArrayLike, "3"] | Sequence[float | int],
+        look_at: Real[ArrayLike, "3"] | Sequence[float | int],
         *,
-        up: Float[ArrayLike, "3"] = (0.0, 0.0, 1.0),
+        up: Real[ArrayLike, "3"] | Sequence[float | int] = (0.0, 0.0, 1.0),
         fov_deg: float = 40.0,
         width: int = 256,
         height: int = 256,

@@ -38,7 +38,8 @@ class SimulatedResponse:
     @classmethod
     def from_response(cls, response) -> "SimulatedResponse":
         """From a `probeopt.fabricate.Response`."""
-        return cls(**{f.name: np.asarray(getattr(response, f.name)) for f in dataclasses.fields(cls)})
+        names = [f.name for f in dataclasses.fields(cls)]
+        return cls(**{name: np.asarray(getattr(response, name)) for name in names})
 
 
 def measured_probe_coefficients(

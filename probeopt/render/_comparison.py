@@ -13,9 +13,9 @@ import numpy as np
 from jaxtyping import PRNGKeyArray
 
 from .._atomic import write_text
+from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..prt import ProbeBasis, SHBasis
-from ..prt._transport import progress_bar
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (
@@ -144,7 +144,10 @@ def _methods(designs, include_sh: bool):
     """[(name, design or None for SH)], SH-25 placed before the first design with k > 25."""
     if isinstance(designs, ProbeDesign):
         designs = [designs]
-    items = list(designs.items()) if isinstance(designs, Mapping) else [(d.name, d) for d in designs]
+    if isinstance(designs, Mapping):
+        items = list(designs.items())
+    else:
+        items = [(d.name, d) for d in designs]
     for name, d in items:
         if not isinstance(d, ProbeDesign):
             raise ValueError(f"design {name!r} must be a ProbeDesign, got {type(d).__name__}")
@@ -278,7 +281,7 @@ def render_comparison(
             "edge_sharpness": edge_sharpness(image, truth, band),
             "render_seconds": seconds,
         }
-    names = (GROUND_TRUTH,) + tuple(n for n, _ in methods)
+    names = (GROUND_TRUTH, *(n for n, _ in methods))
     return ComparisonResult(
         methods=names,
         images=images,

@@ -1,5 +1,7 @@
 """The lighting a render sees: a sky map without the sun disk plus an analytic sun."""
 
+import os
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -68,6 +70,8 @@ def as_lighting(
     """Turn what a user has into a `Lighting`.
 
     - a `Lighting`: returned as it is;
+    - a path: read with `probeopt.lighting.load_envmap` (an `HDRFileError`, a `ValueError`, for
+      a bad file, e.g. one whose width is not twice its height), then as an `EnvMap`;
     - an `EnvMap` (a sun painted in its pixels is split off as an analytic sun by the HDRI
       prior's `extract_sun` when `extract_sun`, so Monte Carlo samples it explicitly);
     - an `EnvironmentBatch` with its `grid`: member `index`, the sky taken to an equirect map of
@@ -79,6 +83,10 @@ def as_lighting(
     """
     if isinstance(environment, Lighting):
         return environment
+    if isinstance(environment, str | os.PathLike):
+        from ..lighting import load_envmap
+
+        environment = load_envmap(environment)
     if isinstance(environment, EnvMap):
         if extract_sun:
             from ..lighting._priors_hdri import extract_sun as split_sun
@@ -116,7 +124,6 @@ def as_lighting(
         "`environment` must be an EnvMap, an EnvironmentBatch (with its grid), an "
         f"OutdoorEnvironment, a Room or a Lighting, got {type(environment).__name__}"
     )
-
 
 
 def bilinear_lookup(image: np.ndarray, directions: np.ndarray) -> np.ndarray:

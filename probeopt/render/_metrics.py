@@ -75,9 +75,7 @@ def shadow_boundary(mask: np.ndarray, surface: np.ndarray) -> np.ndarray:
     return ndimage.binary_dilation(edge) & surface
 
 
-def edge_sharpness(
-    image: np.ndarray, reference: np.ndarray, band: np.ndarray
-) -> float:
+def edge_sharpness(image: np.ndarray, reference: np.ndarray, band: np.ndarray) -> float:
     """Mean |∇Y| of `image` over `band` divided by that of `reference` (NaN if either is 0)."""
     if not band.any():
         return float("nan")

@@ -58,9 +58,11 @@ def cone_directions(rng: np.random.Generator, axis: np.ndarray, half_angle: floa
     phi = 2.0 * math.pi * u[:, 1]
     axes = np.broadcast_to(axis, (m, 3))
     t, b = orthonormal_frames(axes)
-    return (sin_t * np.cos(phi))[:, None] * t + (sin_t * np.sin(phi))[:, None] * b + cos_t[
-        :, None
-    ] * axes
+    return (
+        (sin_t * np.cos(phi))[:, None] * t
+        + (sin_t * np.sin(phi))[:, None] * b
+        + cos_t[:, None] * axes
+    )
 
 
 def _one_pass(rng, tracer, lighting, albedo_of, points, normals, albedo, bounces, sun):

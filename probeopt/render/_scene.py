@@ -81,7 +81,7 @@ def _assemble(objects, *, ground_half, ground_albedo, smooth_objects, camera, na
     import trimesh
 
     ground, g_albedo = _ground(ground_half, 24, ground_albedo)
-    parts = [(ground, g_albedo)] + list(objects)
+    parts = [(ground, g_albedo), *objects]
     mesh = trimesh.util.concatenate([m for m, _ in parts])
     albedo = np.concatenate([np.full(len(m.faces), a) for m, a in parts])
     owner = np.concatenate([np.full(len(m.faces), i) for i, (m, _) in enumerate(parts)])
@@ -93,7 +93,7 @@ def _default_camera(centre: np.ndarray, size: float) -> Camera:
     """A view from the South-South-East, 30° above the horizon, framing an object of `size`."""
     az, el = math.radians(160.0), math.radians(30.0)
     view = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
-    distance = 2.4 * size / math.tan(math.radians(20.0))
+    distance = 1.25 * size / math.tan(math.radians(20.0))
     return Camera(centre + distance * view, centre, fov_deg=40.0)
 
 
@@ -107,7 +107,7 @@ def poles_scene(*, albedo: float = 0.7, ground_albedo: float = 0.5) -> Scene:
         pole = trimesh.creation.cylinder(radius=0.03, height=h, sections=24)
         pole.apply_translation((x, y, 0.5 * h))
         objects.append((pole, albedo))
-    camera = _default_camera(np.array([0.0, 0.0, 0.35]), 1.3)
+    camera = _default_camera(np.array([-0.3, 0.4, 0.3]), 1.6)
     return _assemble(
         objects,
         ground_half=4.0,
@@ -133,7 +133,8 @@ def _gyroid_ball(radius: float, period: float, thickness: float, edge: float):
         return min(radius - sqrt(x * x + y * y + z * z), (thickness - abs(g)) / w)
 
     r = radius + 2 * edge
-    solid = manifold3d.Manifold.level_set(sdf, [-r, -r, -2 * edge, r, r, 2 * radius + 2 * edge], edge)
+    bounds = [-r, -r, -2 * edge, r, r, 2 * radius + 2 * edge]
+    solid = manifold3d.Manifold.level_set(sdf, bounds, edge)
     out = solid.to_mesh()
     mesh = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts))
     # The level set's lowest vertex sits just above z = 0; stand it on the ground.
@@ -145,7 +146,7 @@ def blob_scene(*, albedo: float = 0.7, ground_albedo: float = 0.5, edge: float =
     """A gyroid ball of radius 1 (period 0.9) on a ground square of side 12; `edge` sets the
     level set's triangle size (0.05: about 56 000 triangles, under a second)."""
     mesh = _gyroid_ball(1.0, 0.9, 0.9, edge)
-    camera = _default_camera(np.array([0.0, 0.0, 0.9]), 1.0)
+    camera = _default_camera(np.array([0.0, 0.0, 0.9]), 1.8)
     return _assemble(
         [(mesh, albedo)],
         ground_half=6.0,

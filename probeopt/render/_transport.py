@@ -43,7 +43,9 @@ class StackedBasis(AbstractBasis):
         return jnp.concatenate([p.evaluate(directions) for p in self.parts], axis=-1)
 
     def unshadowed(self, normals):
-        return jnp.concatenate([p.unshadowed(normals) for p in self.parts], axis=-1)
+        # A writable float64 NumPy array: the transport fills its rows in place.
+        parts = [np.asarray(p.unshadowed(normals), dtype=np.float64) for p in self.parts]
+        return np.concatenate(parts, axis=-1)
 
     def estimate(self, directions, visible, unshadowed):
         o = self.offsets
@@ -149,4 +151,3 @@ def pixel_transport(
         terms = _interpolate(tracer, gbuffer, np.asarray(vertex.bounces[1:]))
         indirect = tuple(terms[:, :, offsets[i] : offsets[i + 1]] for i in range(len(bases)))
     return PixelTransport(direct, indirect, gbuffer.albedo[hit].astype(float), rho_s)
-

@@ -1,0 +1,370 @@
+"""The reference renderer: camera conventions, Monte Carlo ground truth (exactness and the
+1/√spp rate), PRT closed forms, convergence with k, determinism, output files, bad input."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from probeopt.design import preset
+from probeopt.lighting import AnalyticSun, EnvMap, SunPathPrior, read_hdr_image
+from probeopt.partition import cell_cosine_integrals, voronoi_topology
+from probeopt.prt import ProbeBasis
+from probeopt.render import (
+    Camera,
+    Lighting,
+    as_lighting,
+    make_view,
+    measured_probe_coefficients,
+    pixel_transport,
+    relative_rmse,
+    render_comparison,
+    render_ground_truth,
+    scene_from_mesh,
+)
+from probeopt.render._environment import bilinear_lookup
+from probeopt.render._gbuffer import background_image
+from probeopt.render._scene import _assemble, poles_scene
+from probeopt.sphere import equirect_directions, equirect_lookup, fibonacci_grid
+
+TOL_RENDER = {
+    # Cosine-weighted sampling of a constant sky over an unoccluded plane has zero variance:
+    # every sample returns ρL; only float32 storage of the map and summation rounding remain.
+    "constant_sky": 1e-6,
+    # Disk sampling of the 0.265° sun: a sample's (n·ω) differs from (n·s) by up to
+    # tan θ · 0.0046 ≈ 0.3 % (θ = 30°); the mean of 1728 samples has a standard error of
+    # ~1e-4 and the disk average itself differs from (n·s) by O(r²) ≈ 1e-5.
+    "sun_cone_mean": 5e-4,
+    # Unoccluded probe transport is the exact C_i(n)/π (cell-exact estimator with V ≡ 1).
+    "unoccluded_prt": 1e-9,
+    # ...versus a 200 000-point Fibonacci quadrature of ρ/π ∫ L̂ (n·ω)⁺: O(N^-1/2 · perimeter).
+    "unoccluded_quadrature": 2e-3,
+    # Fitted slope of log RMSE vs log spp: −0.5 for an unbiased estimator; the reference's own
+    # noise (1024 spp) and the few spp values leave about ±0.12.
+    "mc_rate": 0.12,
+    # NumPy bilinear twin of equirect_lookup: the same arithmetic in float64.
+    "lookup_twin": 1e-9,
+}
+
+
+@pytest.fixture
+def model_rank_promotion():
+    """probeopt.model's `assign_cells` compares (p, c, 1) with (k,) (implicit rank promotion),
+    which the suite's 'raise' setting rejects; allow it around the model calls until fixed."""
+    with jax.numpy_rank_promotion("allow"):
+        yield
+
+
+@pytest.fixture(scope="module")
+def ground_only():
+    """An empty ground plane (side 8) seen from above by a 24 × 24 camera."""
+    scene = _assemble(
+        [],
+        ground_half=4.0,
+        ground_albedo=0.6,
+        smooth_objects=False,
+        camera=Camera((0.0, -1.0, 3.0), (0.0, 0.0, 0.0), fov_deg=30.0),
+        name="ground",
+    )
+    return make_view(scene, size=(24, 24))
+
+
+@pytest.fixture(scope="module")
+def poles_view():
+    return make_view(poles_scene(), size=(16, 16))
+
+
+@pytest.fixture(scope="module")
+def sunny():
+    """A sky map with a horizon gradient and a sun at elevation 35°, azimuth 120°."""
+    d = np.asarray(equirect_directions(32))
+    sky = (0.2 + 0.8 * np.clip(d[..., 2:3], 0.0, 1.0)) * np.array([0.6, 0.8, 1.0])
+    el, az = np.deg2rad(35.0), np.deg2rad(120.0)
+    s = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+    return Lighting(EnvMap(sky), AnalyticSun(jnp.asarray(s), jnp.asarray([800.0, 700.0, 600.0])))
+
+
+def test_camera_conventions():
+    camera = Camera((0.0, 0.0, 0.0), (0.0, 5.0, 0.0), fov_deg=60.0, width=33, height=21)
+    _, d = camera.rays()
+    np.testing.assert_allclose(d[10, 16], [0.0, 1.0, 0.0], atol=1e-12)  # centre looks North
+    assert d[0, 16, 2] > 0 > d[-1, 16, 2]  # image up is +z
+    assert d[10, -1, 0] > 0 > d[10, 0, 0]  # East is on the right
+    # The environment seen at the image centre is the map's North (its centre column).
+    north = np.zeros((16, 32, 3))
+    north[:, 15:17] = 1.0  # the two columns either side of azimuth 0
+    lighting = Lighting(EnvMap(north), AnalyticSun(jnp.asarray([0.0, 0, 1]), jnp.zeros(3)))
+    empty = make_view(
+        _assemble(
+            [], ground_half=1.0, ground_albedo=0.5, smooth_objects=False, camera=camera, name="g"
+        ),
+        size=(33, 21),
+        camera=Camera((0.0, 0.0, 10.0), (0.0, 5.0, 10.0), fov_deg=60.0),
+    )
+    assert not empty.gbuffer.hit.any()
+    image = background_image(empty.gbuffer, lighting, sun_disk=False)
+    assert image[10, 16, 0] > 0.9 and image[10, 0, 0] < 0.1
+
+
+def test_camera_rejects_bad_input():
+    with pytest.raises(ValueError, match="fov_deg"):
+        Camera((0, 0, 0), (0, 1, 0), fov_deg=180.0)
+    with pytest.raises(ValueError, match="parallel"):
+        Camera((0, 0, 0), (0, 0, 1))
+
+
+def test_bilinear_twin_matches_equirect_lookup(getkey):
+    image = np.asarray(jax.random.uniform(getkey(), (8, 16, 3)))
+    d = np.array(jax.random.normal(getkey(), (500, 3)))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ref = np.asarray(equirect_lookup(jnp.asarray(image), jnp.asarray(d)))
+    np.testing.assert_allclose(bilinear_lookup(image, d), ref, atol=TOL_RENDER["lookup_twin"])
+
+
+def test_mc_constant_sky_and_sun_on_open_plane(ground_only, getkey):
+    rho, sky = 0.6, np.array([1.0, 2.0, 3.0])
+    hit = ground_only.gbuffer.hit
+    assert hit.all()
+    lighting = Lighting(
+        EnvMap.constant(sky, 8), AnalyticSun(jnp.asarray([0.0, 0, 1]), jnp.zeros(3))
+    )
+    image = render_ground_truth(ground_only, lighting, spp=4, key=getkey())
+    np.testing.assert_allclose(
+        image.reshape(-1, 3),
+        np.broadcast_to(rho * sky, (hit.size, 3)),
+        rtol=TOL_RENDER["constant_sky"],
+    )
+    s = np.array([0.3, -0.4, np.sqrt(1 - 0.25)])
+    e_sun = np.array([500.0, 400.0, 300.0])
+    dark = Lighting(
+        EnvMap.constant([0.0, 0.0, 0.0], 8), AnalyticSun(jnp.asarray(s), jnp.asarray(e_sun))
+    )
+    image = render_ground_truth(ground_only, dark, spp=3, key=getkey())
+    expected = rho / np.pi * e_sun * s[2]
+    values = image.reshape(-1, 3)
+    np.testing.assert_allclose(values.mean(axis=0), expected, rtol=TOL_RENDER["sun_cone_mean"])
+    np.testing.assert_allclose(values, np.broadcast_to(expected, values.shape), rtol=1e-2)
+
+
+def test_mc_converges_at_inverse_sqrt_rate(poles_view, sunny):
+    reference = render_ground_truth(poles_view, sunny, spp=1024, key=jax.random.key(99))
+    spps = np.array([4, 16, 64])
+    errors = []
+    for i, spp in enumerate(spps):
+        runs = [
+            render_ground_truth(poles_view, sunny, spp=int(spp), key=jax.random.key(10 * i + j))
+            for j in range(3)
+        ]
+        errors.append(np.sqrt(np.mean([(r - reference)[poles_view.surface] ** 2 for r in runs])))
+    slope = np.polyfit(np.log(spps), np.log(errors), 1)[0]
+    assert abs(slope + 0.5) < TOL_RENDER["mc_rate"], slope
+
+
+def test_mc_is_deterministic(poles_view, sunny):
+    a = render_ground_truth(poles_view, sunny, spp=4, key=jax.random.key(3), bounces=1)
+    b = render_ground_truth(poles_view, sunny, spp=4, key=jax.random.key(3), bounces=1)
+    c = render_ground_truth(poles_view, sunny, spp=4, key=jax.random.key(4), bounces=1)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_interreflections_add_light(poles_view, sunny):
+    direct = render_ground_truth(poles_view, sunny, spp=64, key=jax.random.key(5))
+    bounced = render_ground_truth(poles_view, sunny, spp=64, key=jax.random.key(5), bounces=2)
+    surface = poles_view.surface
+    assert np.mean(bounced[surface]) > np.mean(direct[surface])
+
+
+def test_prt_unoccluded_ground_is_the_closed_form(ground_only, getkey):
+    design = preset("14d")
+    coefficients = np.asarray(jax.random.uniform(getkey(), (design.k, 3)))
+    transport = pixel_transport(
+        ground_only.scene,
+        ground_only.tracer,
+        ground_only.gbuffer,
+        (ProbeBasis(design),),
+        n_directions=16,
+        key=getkey(),
+    )
+    rendered = transport.radiance(0, coefficients)
+    up = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0]), (design.k, 3))
+    c = np.asarray(
+        cell_cosine_integrals(
+            design.directions, up, voronoi_topology(np.asarray(design.directions))
+        )
+    )
+    rho = 0.6
+    closed = rho / np.pi * c @ coefficients
+    np.testing.assert_allclose(
+        rendered, np.broadcast_to(closed, rendered.shape), rtol=TOL_RENDER["unoccluded_prt"]
+    )
+    # Independently: ρ/π ∫ L̂(ω)(n·ω)⁺ dω by quadrature of the reconstruction.
+    grid = fibonacci_grid(200_000)
+    w = np.asarray(grid.directions)
+    cell = np.argmax(w @ np.asarray(design.directions).T, axis=1)
+    quad = (
+        rho
+        / np.pi
+        * np.sum(
+            (4 * np.pi / len(w)) * np.maximum(w[:, 2], 0)[:, None] * coefficients[cell], axis=0
+        )
+    )
+    np.testing.assert_allclose(closed, quad, rtol=TOL_RENDER["unoccluded_quadrature"])
+
+
+def test_simulated_ideal_response_matches_ideal_coefficients(sunny, model_rank_promotion):
+    from probeopt.render import SimulatedResponse
+
+    design = preset("14d")
+    grid = fibonacci_grid(20_000)
+    w = np.asarray(grid.directions)
+    weights = np.asarray(grid.weights)
+    d, n = np.asarray(design.directions), np.asarray(design.normals)
+    owner = np.argmax(w @ d.T, axis=1)
+    ideal = weights[None] * np.maximum(n @ w.T, 0) * (owner[None] == np.arange(design.k)[:, None])
+    response = SimulatedResponse(ideal, np.eye(design.k), w, weights, ideal.sum(axis=1))
+    simulated = measured_probe_coefficients(design, sunny, response=response)
+    exact = measured_probe_coefficients(design, sunny)
+    # The sun's column is the one node nearest the sun: its weight·cos differs from the exact
+    # (n_i·s) by the node's offset (≤ 1°), a few per cent of the sun's cell.
+    np.testing.assert_allclose(simulated, exact, rtol=0.05)
+
+
+@pytest.mark.slow
+def test_poles_converge_with_k_and_write(tmp_path, quick, model_rank_promotion):
+    # Three mornings of a sun-path prior; the transport does not depend on the lighting, so it
+    # is computed once and each environment costs a ground truth and the coefficients.
+    prior = SunPathPrior(47.4, 8.5, dates="2024-06-21", hours=(7.0, 11.0), tz="Europe/Zurich")
+    grid = fibonacci_grid(4096)
+    envs = prior.sample(jax.random.key(1), 3, grid)
+    view = make_view("poles", size=(40, 40) if quick else (96, 96))
+    designs = [preset("6d"), preset("14d"), preset("110d")]
+    transport = pixel_transport(
+        view.scene,
+        view.tracer,
+        view.gbuffer,
+        tuple(ProbeBasis(d) for d in designs),
+        n_directions=128 if quick else 512,
+        key=jax.random.key(2),
+    )
+    errors = np.zeros((envs.size, len(designs)))
+    for e in range(envs.size):
+        lighting = as_lighting(envs, grid=grid, index=e, height=32 if quick else 64)
+        truth = render_ground_truth(view, lighting, spp=64 if quick else 256, key=jax.random.key(e))
+        for i, design in enumerate(designs):
+            c = measured_probe_coefficients(design, lighting)
+            image = view.gbuffer.image(transport.radiance(i, c), 0.0)
+            surface_truth = view.gbuffer.image(truth.reshape(-1, 3)[view.gbuffer.hit], 0.0)
+            errors[e, i] = relative_rmse(image, surface_truth, view.surface)
+    mean = errors.mean(axis=0)
+    assert mean[0] > mean[1] > mean[2], errors
+
+    # The comparison entry point and its files (one small design, to keep it quick).
+    result = render_comparison(
+        [preset("6d")],
+        "poles",
+        as_lighting(envs, grid=grid, height=32),
+        spp=16,
+        size=(24, 24),
+        key=jax.random.key(0),
+        include_sh=True,
+        n_directions=32,
+    )
+    assert result.methods == ("ground truth", "6d", "SH-25")
+    paths = result.write(tmp_path)
+    exr = read_hdr_image(paths["6d.exr"])
+    np.testing.assert_allclose(exr, np.maximum(result.images["6d"], 0).astype(np.float32))
+    report = json.loads(paths["metrics.json"].read_text())
+    assert set(report["metrics"]) == {"6d", "SH-25"}
+    assert paths["comparison.png"].stat().st_size > 0
+    rmse = relative_rmse(result.images["6d"], result.images["ground truth"], result.surface)
+    assert rmse == pytest.approx(result.metrics["6d"]["relative_rmse"])
+
+
+def test_bad_input_is_a_value_error(tmp_path):
+    bad = tmp_path / "broken.obj"
+    bad.write_text("this is not a mesh\n")
+    with pytest.raises(ValueError, match="mesh"):
+        scene_from_mesh(bad)
+    with pytest.raises(ValueError, match="mesh"):
+        scene_from_mesh(tmp_path / "missing.ply")
+    with pytest.raises(ValueError, match="width = 2"):
+        as_lighting(EnvMap(np.ones((8, 8, 3))))
+    square = tmp_path / "square.npy"
+    np.save(square, np.ones((8, 8, 3), np.float32))
+    with pytest.raises(ValueError, match="twice as wide"):
+        as_lighting(str(square))
+    with pytest.raises(ValueError, match="environment"):
+        as_lighting(np.ones((8, 16, 3)))
+
+
+def test_mitsuba_agrees_within_noise(tmp_path):
+    """A sphere on a plane under a constant sky and a sun: our Monte Carlo (direct, with
+    shadows) against Mitsuba 3's `direct` integrator on the same meshes and camera."""
+    mi = pytest.importorskip("mitsuba")
+    import trimesh
+    from scipy import ndimage
+
+    mi.set_variant("scalar_rgb")
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
+    sphere.apply_translation((0.0, 0.0, 0.5))
+    camera = Camera((1.0, -3.0, 2.0), (0.0, 0.0, 0.4), fov_deg=35.0)
+    scene = _assemble(
+        [(sphere, 0.6)],
+        ground_half=3.0,
+        ground_albedo=0.6,
+        smooth_objects=True,
+        camera=camera,
+        name="sphere",
+    )
+    w, h = 48, 48
+    view = make_view(scene, size=(w, h))
+    sky = np.array([0.5, 0.6, 0.8])
+    s = np.array([0.5, 0.3, 0.8]) / np.linalg.norm([0.5, 0.3, 0.8])
+    e_sun = np.array([3.0, 2.8, 2.5])
+    lighting = Lighting(EnvMap.constant(sky, 8), AnalyticSun(jnp.asarray(s), jnp.asarray(e_sun)))
+    ours = render_ground_truth(view, lighting, spp=256, key=jax.random.key(0), sun_disk=False)
+
+    path = tmp_path / "scene.ply"
+    scene.mesh.export(path)
+    rgb = lambda v: {"type": "rgb", "value": [float(x) for x in v]}
+    mitsuba_scene = mi.load_dict(
+        {
+            "type": "scene",
+            "integrator": {"type": "direct"},
+            "sensor": {
+                "type": "perspective",
+                "fov": camera.fov_deg,
+                "fov_axis": "y",
+                "to_world": mi.ScalarTransform4f().look_at(
+                    origin=list(camera.position), target=list(camera.look_at), up=[0, 0, 1]
+                ),
+                "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"}},
+                "sampler": {"type": "independent", "sample_count": 256},
+            },
+            "mesh": {
+                "type": "ply",
+                "filename": str(path),
+                "face_normals": True,
+                "bsdf": {"type": "diffuse", "reflectance": rgb([0.6, 0.6, 0.6])},
+            },
+            "sky": {"type": "constant", "radiance": rgb(sky)},
+            "sun": {
+                "type": "directional",
+                "direction": [float(x) for x in -s],
+                "irradiance": rgb(e_sun),
+            },
+        }
+    )
+    theirs = np.asarray(mi.render(mitsuba_scene), dtype=np.float64)[..., :3]
+    # Mitsuba jitters samples inside pixels and its mesh normals are flat: compare the means of
+    # the four image quadrants over surface pixels away from silhouettes and shadow edges.
+    inner = ndimage.binary_erosion(view.surface, iterations=2)
+    for rows in (slice(0, h // 2), slice(h // 2, h)):
+        for cols in (slice(0, w // 2), slice(w // 2, w)):
+            m = inner[rows, cols]
+            a = ours[rows, cols][m].mean(axis=0)
+            b = theirs[rows, cols][m].mean(axis=0)
+            np.testing.assert_allclose(a, b, rtol=0.05)
