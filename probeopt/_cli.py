@@ -262,28 +262,155 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _loss(name: str):
+    from probeopt.model import RadianceLoss, ShadingLoss
+
+    return ShadingLoss() if name == "shading" else RadianceLoss()
+
+
+def _run_optimize(args: argparse.Namespace, prior):
+    from probeopt.optimize import design
+
+    if args.k < 4:
+        raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
+    if args.steps < 1:
+        raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    return design(
+        prior,
+        args.k,
+        key=_key(args.seed),
+        loss=_loss(args.loss),
+        steps=args.steps,
+        n_train=args.n_train,
+        progress=not (args.quiet or args.json),
+    )
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from probeopt.design import save_design
+
+    _enable_float64()
+    prior = _prior_from_args(args)
+    solution = _run_optimize(args, prior)
+    save_design(solution.design, args.output)
+    summary = {
+        "output": str(args.output),
+        "k": solution.design.k,
+        "outcome": solution.message,
+        "train": solution.train_metrics,
+        "test": solution.test_metrics,
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        t = solution.test_metrics
+        sys.stdout.write(
+            f"wrote {args.output}: k = {solution.design.k}; held-out errors: shading "
+            f"{100 * t['shading']:.2f} %, shadow {100 * t['shadow']:.2f} %, radiance "
+            f"{100 * t['radiance']:.2f} %\n"
+        )
+    return 0
+
+
+def _sh_list(text: str) -> list[int]:
+    lmax = []
+    for part in text.split(","):
+        try:
+            n = int(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"--sh takes counts like 25 or 9,25, got {text!r}"
+            ) from None
+        root = round(n**0.5)
+        if n != 0 and (root * root != n or root < 1):
+            raise argparse.ArgumentTypeError(f"--sh counts must be squares (9, 16, 25), got {n}")
+        if n:
+            lmax.append(root - 1)
+    return lmax
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.lighting import prior_from_json
+    from probeopt.optimize import compare_designs, table_markdown
+
+    _enable_float64()
+    designs = {}
+    for path in args.designs:
+        design = load_design(path)
+        designs[design.name if design.name not in designs else f"{design.name} ({path})"] = design
+    if args.prior is not None:
+        prior = _prior_from_args(args)
+    else:
+        recorded = [d.prior for d in designs.values() if d.prior is not None]
+        if not recorded:
+            raise UsageError("give --prior: none of the designs records the prior it was made for")
+        prior = prior_from_json(recorded[0].to_json())
+    rows = compare_designs(designs, prior, key=_key(args.seed), n=args.n, sh_lmax=args.sh)
+    if args.json:
+        _print_json({"prior": prior.describe(), "rows": rows})
+    else:
+        sys.stdout.write(table_markdown(rows) + "\n")
+    return 0
+
+
+def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
+    """The presets the main job compares its optimized design with."""
+    from probeopt.design import outdoor_preset, preset
+
+    names = {14: ["14d", "14d-indoor"], 6: ["6d"], 110: ["110d"]}.get(k, [])
+    out = {name: preset(name) for name in names}
+    if k == 14 and prior_args.prior == "sunpath" and prior_args.date:
+        out["14d-outdoor"] = outdoor_preset(
+            prior_args.lat, prior_args.lon, prior_args.date[0], tz=prior_args.tz
+        )
+    out.setdefault("14d", preset("14d"))
+    return out
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
-    from probeopt._atomic import atomic_folder
-    from probeopt.design import preset, save_design
+    from probeopt._atomic import atomic_folder, write_text
+    from probeopt.design import save_design
     from probeopt.fabricate import export_probe
-    from probeopt.plot import partition_figure, save_figure
+    from probeopt.optimize import compare_designs, table_markdown
+    from probeopt.plot import partition_figure, plot_loss_history, save_figure
 
     _enable_float64()
     parameters = _parameters(args)
-    design = preset("14d-indoor")
+    prior = _prior_from_args(args)
+    say = _progress(args) or (lambda message: None)
+    # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
+    _output_folder(args.output, force=args.force)
+    say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
+    solution = _run_optimize(args, prior)
+    design = solution.design
+    say("evaluating against the presets and SH-25 on held-out samples")
+    methods = {"optimized": design, **_comparison_presets(args, args.k)}
+    rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=args.n_test)
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
-        save_figure(partition_figure(design), staging / "partition.png")
-        exported = export_probe(
-            design, staging / "export", parameters=parameters, progress=_progress(args)
+        _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})
+        write_text(staging / "evaluation.md", table_markdown(rows) + "\n")
+        save_figure(
+            partition_figure(design, sun_path=_prior_sun_path(design)), staging / "partition.png"
         )
-    files = ["design.json", "partition.png", *(f"export/{f}" for f in sorted(exported.files))]
+        save_figure(plot_loss_history(solution.history).figure, staging / "loss_history.png")
+        say("exporting the printable probe")
+        exported = export_probe(design, staging / "export", parameters=parameters, progress=say)
+    files = [
+        "design.json",
+        "evaluation.json",
+        "evaluation.md",
+        "partition.png",
+        "loss_history.png",
+        *(f"export/{f}" for f in sorted(exported.files)),
+    ]
     if args.json:
-        _print_json({"output": str(args.output), "design": design.name, "files": files})
+        _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
+                     "files": files})  # fmt: skip
     else:
-        sys.stdout.write(
-            f"wrote the {design.name} design and its printable probe to {args.output}/\n"
-        )
+        sys.stdout.write(table_markdown(rows) + "\n")
+        sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
     return 0
 
 
@@ -517,7 +644,29 @@ def _build_parser() -> _Parser:
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _add_prior_options(p, default="indoor")
+    _optimize_options(p, default_k=14)
+    p.add_argument("--n-test", type=int, default=128, help="held-out samples for the table")
     _fabrication_options(p)
+
+    p = command("optimize", _cmd_optimize, "Optimize a design's partition for a lighting prior.")
+    _add_prior_options(p)
+    _optimize_options(p, default_k=None)
+    p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = command(
+        "evaluate",
+        _cmd_evaluate,
+        "Compare designs and SH on held-out prior samples (radiance, shading, shadow errors).",
+    )
+    p.add_argument("designs", type=_path, nargs="+", help="probeopt.design/1 JSON files")
+    _add_prior_options(p, required=False)
+    p.add_argument("--sh", type=_sh_list, default=[4], help="SH baselines by count (default 25)")
+    p.add_argument("-n", type=int, default=256, help="held-out samples (default 256)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the held-out samples")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("sky", _cmd_sky, "Write a clear-sky environment map (Preetham sky, SPA sun).")
     p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
@@ -570,6 +719,18 @@ def _build_parser() -> _Parser:
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     _fabrication_options(p)
     return parser
+
+
+def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> None:
+    g = p.add_argument_group("optimizer")
+    if default_k is None:
+        g.add_argument("--k", type=int, required=True, help="number of patches (>= 4)")
+    else:
+        g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
+    g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
+    g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
+    g.add_argument("--steps", type=int, default=300, help="optimizer steps per start")
+    g.add_argument("--n-train", type=int, default=256, help="training environments")
 
 
 def _fabrication_options(p: argparse.ArgumentParser) -> None:

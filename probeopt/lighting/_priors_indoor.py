@@ -59,7 +59,7 @@ class IndoorPrior(AbstractPrior):
     def __init__(
         self,
         *,
-        n_per_side: int = 8,
+        n_per_side: int = 6,
         max_panels: int = 4,
         max_lamps: int = 3,
         max_windows: int = 2,

@@ -1,6 +1,9 @@
 """probeopt.optimize: design a probe's partition for a lighting prior (`design`), with the
 outcome and metrics in a `Solution`."""
 
+from ._compare import METRICS as METRICS
+from ._compare import compare_designs as compare_designs
+from ._compare import table_markdown as table_markdown
 from ._design import DEFAULT_GRID_SIZE as DEFAULT_GRID_SIZE
 from ._design import default_solver as default_solver
 from ._design import design as design

@@ -5,6 +5,7 @@ Figures are built with `matplotlib.figure.Figure` directly (no pyplot state, no 
 
 from ._comparison import comparison_figure as comparison_figure
 from ._gallery import prior_gallery as prior_gallery
+from ._history import plot_loss_history as plot_loss_history
 from ._partition import cell_edges as cell_edges
 from ._partition import partition_figure as partition_figure
 from ._partition import plot_partition_3d as plot_partition_3d

@@ -1,0 +1,255 @@
+"""probeopt.optimize.design: outcomes, determinism, constraints, sharding and acceptance."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import jaxtyping
+import numpy as np
+import optax
+import optimistix as optx
+import pytest
+from test_model import IndoorPrior, SmoothPrior, SunPathPrior
+
+from probeopt.design import preset, validate_design
+from probeopt.lighting import split_key
+from probeopt.model import RadianceLoss, ShadingLoss, design_metrics
+from probeopt.optimize import DesignError, Outcome, Solution, design
+from probeopt.sphere import fibonacci_grid
+
+TOL_OPTIMIZE = {
+    # Sharded vs one device, loss and gradient at a fixed design in float64: the row sums are
+    # split in two partial sums, a few ulps of a sum of ~30 terms.
+    "sharded_loss": 1e-12,
+    # Sharded vs one device after a short design run: float32 training products reorder, the
+    # iterates drift by ~1e-7 per step over 10 Adam steps.
+    "sharded_design": 1e-4,
+    # The brief's acceptance targets, on the test priors (held-out shading error).
+    "sun_path_improvement": 0.30,
+}
+
+SMALL = dict(n_train=16, n_test=16, steps=12, starts=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return fibonacci_grid(1024)
+
+
+@pytest.fixture
+def no_runtime_typecheck():
+    jaxtyping.config.update("jaxtyping_disable", True)
+    try:
+        yield
+    finally:
+        jaxtyping.config.update("jaxtyping_disable", False)
+
+
+def test_design_returns_a_documented_solution(grid):
+    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
+    assert isinstance(sol, Solution)
+    assert sol.outcome == Outcome.successful
+    assert "schedule" in sol.message
+    assert sol.history.shape == (12,) and np.all(np.isfinite(sol.history))
+    assert sol.history[-1] < sol.history[0]
+    for metrics in (sol.train_metrics, sol.test_metrics):
+        assert set(metrics) == {"radiance", "shading", "shadow"}
+        assert all(np.isfinite(v) and v > 0 for v in metrics.values())
+    d = sol.design
+    validate_design(d)
+    assert d.k == 6 and d.prior == {"type": "test-smooth", "sun_irradiance": 20.0}
+    p = d.provenance
+    assert p["loss"]["type"] == "ShadingLoss" and p["k"] == 6 and p["steps"] == 12
+    assert set(p["versions"]) >= {"probeopt", "jax"}
+    assert p["test_metrics"] == sol.test_metrics
+    assert [s["name"] for s in sol.starts] == ["6d", "random-0"]
+    # The reported metrics are the hard objective of the returned design.
+    env_key, transport_key = jax.random.fold_in(jax.random.key(0), 0), jax.random.fold_in(
+        jax.random.key(0), 1
+    )
+    test_envs = SmoothPrior().sample(env_key, 16, grid, split="test")
+    again = design_metrics(d, test_envs, grid, key=split_key(transport_key, "test"))
+    np.testing.assert_allclose(again["shading"], sol.test_metrics["shading"], rtol=1e-12)
+
+
+def test_same_key_gives_the_same_design_bit_for_bit(grid):
+    a = design(SmoothPrior(), 6, key=jax.random.key(7), grid=grid, **SMALL)
+    b = design(SmoothPrior(), 6, key=jax.random.key(7), grid=grid, **SMALL)
+    c = design(SmoothPrior(), 6, key=jax.random.key(8), grid=grid, **SMALL)
+    np.testing.assert_array_equal(np.asarray(a.design.directions), np.asarray(b.design.directions))
+    np.testing.assert_array_equal(a.history, b.history)
+    assert not np.array_equal(np.asarray(a.design.directions), np.asarray(c.design.directions))
+
+
+def test_bad_input_is_a_value_error(grid, no_runtime_typecheck):
+    key = jax.random.key(0)
+    prior = SmoothPrior()
+    cases = [
+        (dict(k=3), "`k` must be an integer >= 4"),
+        (dict(loss="shading"), "`loss` must be a probeopt.model loss"),
+        (dict(solver="adam"), "`solver` must be an optimistix minimiser"),
+        (dict(progress="yes"), "`progress`"),
+        (dict(steps=0), "`steps`"),
+        (dict(min_solid_angle_sr=5.0), "`min_solid_angle_sr`"),
+        (dict(max_angle_to_normal_deg=120.0), "`max_angle_to_normal_deg`"),
+        (dict(k=7, presets=True, starts=0), "no starts"),
+    ]
+    for kwargs, message in cases:
+        args = {**SMALL, "k": 6, **kwargs}
+        k = args.pop("k")
+        with pytest.raises(ValueError, match=message):
+            design(prior, k, key=key, grid=grid, **args)
+    with pytest.raises(ValueError, match="`prior`"):
+        design("indoor", 6, key=key, grid=grid, **SMALL)
+
+
+def test_infeasible_constraints_raise_or_report(grid):
+    kwargs = {**SMALL, "max_angle_to_normal_deg": 20.0}  # 6 cells cannot fit 20° cones
+    with pytest.raises(DesignError, match="fabrication constraints"):
+        design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **kwargs)
+    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, throw=False, **kwargs)
+    assert sol.outcome == Outcome.constraint_violated
+    assert all(s["outcome"] == "constraint_violated" for s in sol.starts)
+
+
+def test_progress_callable_and_disabled(grid, monkeypatch):
+    import rich.progress
+
+    def no_bar(*args, **kwargs):
+        raise AssertionError("a progress bar was created with progress=False")
+
+    monkeypatch.setattr(rich.progress, "Progress", no_bar)
+    seen = []
+    kwargs = {**SMALL, "progress": seen.append}
+    design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **kwargs)
+    assert len(seen) == 2 * 12  # two starts (6d and one random) × 12 steps
+    assert {s["name"] for s in seen} == {"6d", "random-0"}
+    assert all(np.isfinite(s["loss"]) for s in seen)
+    design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)  # progress=False
+
+
+def test_custom_solver_loss_and_normals(grid):
+    solver = optx.OptaxMinimiser(optax.adam(3e-2), rtol=1e-9, atol=1e-9)
+    sol = design(
+        SmoothPrior(),
+        6,
+        key=jax.random.key(1),
+        grid=grid,
+        solver=solver,
+        loss=RadianceLoss(),
+        optimize_normals=True,
+        **SMALL,
+    )
+    assert sol.outcome == Outcome.max_steps_reached  # a tolerance that 12 steps cannot meet
+    normals = np.asarray(sol.design.normals)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, rtol=1e-12)
+    assert sol.design.provenance["loss"]["type"] == "RadianceLoss"
+
+
+_SHARDED_SCRIPT = """
+import json, os, sys
+import jax
+jax.config.update("jax_enable_x64", True)
+sys.path.insert(0, {tests!r})
+import jax.numpy as jnp
+import numpy as np
+from test_model import SmoothPrior
+from probeopt.model import ShadingLoss
+from probeopt.optimize import design
+from probeopt.optimize._objective import Constraints, Objective
+from probeopt.optimize._sharding import shard_rows
+from probeopt.sphere import fibonacci_grid
+
+grid = fibonacci_grid(1024)
+envs = SmoothPrior().sample(jax.random.key(1), 15, grid)  # odd: the rows need padding
+loss = ShadingLoss(n_transport=16)
+objective = Objective(Constraints(0.2, 1.4, 0.05), 0.08)
+y = {{"p": jnp.asarray(np.random.default_rng(0).standard_normal((6, 3)))}}
+def value_and_grad(prepared):
+    f = lambda y: objective(y, (prepared, grid, jnp.asarray(-1)))[0]
+    return jax.jit(jax.value_and_grad(f))(y)
+plain = loss.prepare(envs, grid, key=jax.random.key(2), pad_to=2)
+v1, g1 = value_and_grad(plain)
+sharded = shard_rows(plain)
+v2, g2 = value_and_grad(sharded)
+sol = design(SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_test=8,
+             steps=10, starts=1, progress=False)
+print(json.dumps({{
+    "devices": jax.device_count(),
+    "rows_sharded": len(sharded.rows.values.sharding.device_set),
+    "loss_diff": abs(float(v1) - float(v2)),
+    "grad_diff": float(jnp.max(jnp.abs(g1["p"] - g2["p"]))),
+    "directions": np.asarray(sol.design.directions).tolist(),
+    "history": sol.history.tolist(),
+}}))
+"""
+
+
+def test_sharded_run_matches_one_device(grid):
+    tests = str(pathlib.Path(__file__).parent)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    out = subprocess.run(
+        [sys.executable, "-c", _SHARDED_SCRIPT.format(tests=tests)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["devices"] == 2 and result["rows_sharded"] == 2
+    assert result["loss_diff"] <= TOL_OPTIMIZE["sharded_loss"]
+    assert result["grad_diff"] <= TOL_OPTIMIZE["sharded_loss"]
+    one = design(
+        SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_test=8, steps=10,
+        starts=1, progress=False,
+    )
+    assert jax.device_count() == 1
+    np.testing.assert_allclose(
+        result["directions"], one.design.directions, atol=TOL_OPTIMIZE["sharded_design"]
+    )
+    assert len(result["history"]) == 10  # one report per step, not one per device
+
+
+def _held_out_shading(prior, d, grid, key, n):
+    env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    envs = prior.sample(env_key, n, grid, split="test")
+    return design_metrics(d, envs, grid, key=split_key(transport_key, "test"))["shading"]
+
+
+@pytest.mark.slow
+def test_acceptance_sun_path_beats_14d(quick):
+    """The brief's target: >= 30 % lower held-out shading error than 14d on a sun-path prior."""
+    grid = fibonacci_grid(4096 if quick else 2**14)
+    n, steps = (64, 80) if quick else (256, 200)
+    key = jax.random.key(11)
+    sol = design(
+        SunPathPrior(), 14, key=key, grid=grid, n_train=n, n_test=n, steps=steps, starts=1,
+        progress=False,
+    )
+    baseline = _held_out_shading(SunPathPrior(), preset("14d"), grid, key, n)
+    assert sol.test_metrics["shading"] <= (1 - TOL_OPTIMIZE["sun_path_improvement"]) * baseline
+
+
+@pytest.mark.slow
+def test_acceptance_indoor_beats_presets(quick):
+    grid = fibonacci_grid(4096 if quick else 2**14)
+    n, steps = (64, 80) if quick else (256, 200)
+    key = jax.random.key(12)
+    sol = design(
+        IndoorPrior(), 14, key=key, grid=grid, n_train=n, n_test=n, steps=steps, starts=1,
+        progress=False,
+    )
+    for name in ("14d", "14d-indoor"):
+        baseline = _held_out_shading(IndoorPrior(), preset(name), grid, key, n)
+        assert sol.test_metrics["shading"] < baseline, name
+
+
+def test_solution_outcome_is_an_enumeration(grid):
+    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
+    assert bool(jnp.asarray(sol.outcome == Outcome.successful))
+    assert Outcome[Outcome.nonfinite].startswith("the loss or the design")
