@@ -15,6 +15,9 @@ from probeopt._cli import main
 from probeopt.design import SCHEMA
 
 
+SUNPATH = ["--prior", "sunpath", "--lat", "47.3769", "--lon", "8.5417", "--date", "2026-06-21"]
+
+
 def run(capsys, *argv):
     code = main(list(map(str, argv)))
     out, err = capsys.readouterr()
@@ -135,17 +138,27 @@ def test_plot_writes_png(tmp_path, capsys):
 
 def test_design_main_job(tmp_path, capsys):
     out = tmp_path / "job"
-    code, stdout, err = run(capsys, "design", "-o", out, "--json")
+    # The sun-path prior samples fastest; the default (indoor) is exercised by the Quick start.
+    small = [*SUNPATH, "--k", "6", "--steps", "3", "--n-train", "4", "--n-test", "4"]
+    code, stdout, err = run(capsys, "design", "-o", out, "--json", *small)
     assert code == 0, err
     summary = json.loads(stdout)
     for name in summary["files"]:
         assert (out / name).is_file(), name
-    assert {"design.json", "partition.png", "export/probe.3mf", "export/tables.json"} <= set(
-        summary["files"]
-    )
+    assert {
+        "design.json",
+        "evaluation.md",
+        "partition.png",
+        "loss_history.png",
+        "export/probe.3mf",
+        "export/tables.json",
+    } <= set(summary["files"])
+    assert [r["method"] for r in summary["rows"]][-1] == "SH-25"
     tables = json.loads((out / "export" / "tables.json").read_text())
-    assert tables["schema"] == "probeopt.tables/1" and len(tables["cells"]) == 14
-    code, _, err = run(capsys, "design", "-o", out)
+    assert tables["schema"] == "probeopt.tables/1" and len(tables["cells"]) == 6
+    design = json.loads((out / "design.json").read_text())
+    assert design["prior"]["kind"] == "sunpath" and "seed" in json.dumps(design["provenance"])
+    code, _, err = run(capsys, "design", "-o", out, *small)
     assert code == 2 and "--force" in _one_line_error(err)
 
 
@@ -249,3 +262,94 @@ def test_outdoor_preset_cli_and_plot(tmp_path, capsys):
     code, _, err = run(capsys, "preset", "14d", "--lat", "47", "-o", tmp_path / "x.json")
     assert code == 2 and "only applies" in _one_line_error(err)
     assert not (tmp_path / "night.json").exists() and not (tmp_path / "x.json").exists()
+
+
+# --- lighting, optimize, evaluate, render ---------------------------------------------------
+
+
+def test_sky_writes_a_map_with_the_sun_where_the_spa_puts_it(tmp_path, capsys):
+    from probeopt.lighting import load_envmap
+    from probeopt.solar import sun_position
+
+    path = tmp_path / "sky.exr"
+    time = "2026-06-21T10:00:00Z"
+    argv = ["sky", "--lat", "47.3769", "--lon", "8.5417", "--time", time, "--height", "64"]
+    assert run(capsys, *argv, "-o", path)[0] == 0
+    radiance = np.asarray(load_envmap(path).radiance).sum(axis=-1)
+    row, col = np.unravel_index(np.argmax(radiance), radiance.shape)
+    sun = sun_position(time, 47.3769, 8.5417)
+    az = (float(sun.azimuth) + 180.0) % 360.0 - 180.0
+    expected = (90.0 - float(sun.apparent_elevation)) / 180 * 64 - 0.5, (az + 180) / 360 * 128 - 0.5
+    assert abs(row - expected[0]) <= 1 and abs(col - expected[1]) <= 1
+    code, _, err = run(capsys, *argv, "-o", tmp_path / "sky.png")
+    assert code == 2 and ".exr" in _one_line_error(err)
+
+
+def test_prior_preview(tmp_path, capsys):
+    code, _, err = run(capsys, "prior", "preview", *SUNPATH, "-n", "2", "-o", tmp_path / "g.png")
+    assert code == 0, err
+    assert (tmp_path / "g.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--prior", "sunpath", "--lat", "47"], "--lon"),
+        (["--prior", "sunpath", "--lat", "47", "--lon", "8"], "--date"),
+        (["--prior", "indoor", "--lat", "47"], "only applies"),
+        (["--prior", "indoor", "--hdri", "x"], "only applies"),
+        (["--prior", "hdri"], "--hdri"),
+        (["--prior", "moon"], "invalid choice"),
+    ],
+)
+def test_prior_options_errors(tmp_path, capsys, argv, message):
+    code, _, err = run(capsys, "prior", "preview", *argv, "-o", tmp_path / "g.png")
+    assert code == 2 and message in _one_line_error(err)
+    assert not (tmp_path / "g.png").exists()
+
+
+def test_hdri_folder_without_maps(tmp_path, capsys):
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "notes.txt").write_text("no maps here")
+    argv = ["--prior", "hdri", "--hdri", tmp_path / "maps", "--k", "6"]
+    code, _, err = run(capsys, "optimize", *argv, "-o", tmp_path / "d.json")
+    assert code == 2 and "maps" in _one_line_error(err)
+
+
+def test_optimize_then_evaluate(tmp_path, capsys):
+    out = tmp_path / "opt.json"
+    small = ["--k", "6", "--steps", "3", "--n-train", "4", "--quiet"]
+    code, _, err = run(capsys, "optimize", *SUNPATH, *small, "-o", out)
+    assert code == 0, err
+    design = json.loads(out.read_text())
+    assert design["prior"]["kind"] == "sunpath" and len(design["directions"]) == 6
+    preset_path = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", preset_path)
+    # Without --prior, evaluate uses the prior recorded in the optimized design.
+    code, stdout, err = run(capsys, "evaluate", out, preset_path, "-n", "4", "--json")
+    assert code == 0, err
+    rows = json.loads(stdout)["rows"]
+    assert [r["method"] for r in rows][-1] == "SH-25" and len(rows) == 3
+    for r in rows:
+        assert all(np.isfinite(r[m]) and r[m] >= 0 for m in ("radiance", "shading", "shadow"))
+    code, _, err = run(capsys, "evaluate", preset_path, "-n", "4")
+    assert code == 2 and "--prior" in _one_line_error(err)
+    code, _, err = run(capsys, "optimize", *SUNPATH, "--k", "3", "-o", tmp_path / "x.json")
+    assert code == 2 and "--k" in _one_line_error(err)
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_render(tmp_path, capsys):
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    argv = ["render", design, "--scene", "poles", *SUNPATH, "--spp", "2", "--size", "24x24"]
+    code, _, err = run(capsys, *argv, "--quiet", "-o", tmp_path / "r")
+    assert code == 0, err
+    assert (tmp_path / "r" / "comparison.png").is_file()
+    assert (tmp_path / "r" / "metrics.json").is_file()
+    code, _, err = run(capsys, "render", design, "-o", tmp_path / "r2")
+    assert code == 2 and "--env" in _one_line_error(err)
+    code, _, err = run(capsys, "render", design, "--scene", tmp_path / "nope.obj", *SUNPATH,
+                       "--quiet", "-o", tmp_path / "r3")  # fmt: skip
+    assert code == 2 and "nope.obj" in _one_line_error(err)
+    assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()

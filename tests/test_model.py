@@ -5,8 +5,8 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 import jaxtyping
+import numpy as np
 import pytest
 from helpers import random_directions
 
@@ -16,6 +16,7 @@ from probeopt.model import (
     RadianceLoss,
     RandomOccluders,
     ShadingLoss,
+    basis_coefficients,
     design_metrics,
     measure,
     probe_coefficients,
@@ -154,6 +155,15 @@ def test_piecewise_constant_environment_is_reconstructed_exactly(getkey):
     for channels in ("luminance", "rgb"):
         err = RadianceLoss(channels=channels)(design, envs, grid)
         assert abs(float(err)) <= TOL_MODEL["piecewise_exact"]
+    # In the orthonormal basis b_i = [ω ∈ P_i]/√|P_i| (exact |P_i|): Σ_i (L_i √|P_i|)² = ∫ L̂².
+    from probeopt.partition import cell_solid_angles, voronoi_topology
+
+    omega = cell_solid_angles(design.directions, voronoi_topology(np.asarray(design.directions)))
+    np.testing.assert_allclose(
+        jnp.sum(basis_coefficients(design, coeffs) ** 2, axis=1),
+        jnp.einsum("i,bic->bc", omega, coeffs**2),
+        rtol=TOL_MODEL["rounding"],
+    )
     # ...and a non-constant environment is not.
     wavy = EnvironmentBatch.without_sun(envs.radiance * (1.5 + grid.directions[None, :, :1]))
     assert float(RadianceLoss()(design, wavy, grid)) > 1e-3
@@ -288,8 +298,10 @@ def test_radiance_loss_matches_brute_force(getkey):
     # Exclude: reconstruct from the sky alone.
     sky_only = EnvironmentBatch.without_sun(envs.radiance)
     l_hat = _brute_force_reconstruction(design, sky_only, grid)
-    err = [np.sum(w[:, None] * (l_hat[b] - sky[b]) ** 2) / np.sum(w[:, None] * sky[b] ** 2)
-           for b in range(3)]
+    err = [
+        np.sum(w[:, None] * (l_hat[b] - sky[b]) ** 2) / np.sum(w[:, None] * sky[b] ** 2)
+        for b in range(3)
+    ]
     value = float(RadianceLoss(channels="rgb")(design, envs, grid))
     # rgb averages per channel; the brute force above pools channels, so compare per channel.
     per_channel = [
@@ -318,9 +330,13 @@ def test_gradient_matches_fine_finite_differences(getkey, quick, which):
     """The straight-through gradient on the training grid against central differences of the
     hard objective on a 32x finer grid, the step (0.015) 3x (quick) or 4x the fine spacing."""
     k = 6 if quick else 8
-    coarse, fine = (fibonacci_grid(2**13), fibonacci_grid(2**18)) if quick else (
-        fibonacci_grid(2**14),
-        fibonacci_grid(2**19),
+    coarse, fine = (
+        (fibonacci_grid(2**13), fibonacci_grid(2**18))
+        if quick
+        else (
+            fibonacci_grid(2**14),
+            fibonacci_grid(2**19),
+        )
     )
     loss = ShadingLoss(n_transport=32) if which == "shading" else RadianceLoss()
     key, env_key = getkey(), getkey()
@@ -357,17 +373,22 @@ def test_loss_gradient_is_finite_at_degenerate_designs(getkey):
     p[1::3, 2] = p[1::3, 0] + 1e-9 * rng.standard_normal(p[1::3, 0].shape)
     p[0::5, 3] = 0.0
     p = jnp.asarray(p)
-    for prepared in (
-        ShadingLoss(n_transport=8).prepare(envs, grid, key=getkey()),
-        RadianceLoss(sun="disk").prepare(envs, grid),
-    ):
-        for fixed in (False, True):
+    shading = ShadingLoss(n_transport=8).prepare(envs, grid, key=getkey())
+    radiance = RadianceLoss(sun="disk").prepare(envs, grid)
 
-            def f(p, prepared=prepared, fixed=fixed):
-                return _hard_objective(p, prepared, grid, 0.05, p if fixed else None)
+    def all_losses(p):
+        # Every loss, with mean-direction and with fixed (possibly zero) normals, in one jit.
+        return jnp.stack(
+            [
+                _hard_objective(p, prepared, grid, 0.05, normals)
+                for prepared in (shading, radiance)
+                for normals in (None, p)
+            ]
+        )
 
-            v, g = jax.jit(jax.vmap(jax.value_and_grad(f)))(p)
-            assert np.all(np.isfinite(np.asarray(v))) and np.all(np.isfinite(np.asarray(g)))
+    values, grads = jax.jit(jax.vmap(lambda p: (all_losses(p), jax.jacrev(all_losses)(p))))(p)
+    assert values.shape == (100, 4) and grads.shape == (100, 4, 6, 3)
+    assert np.all(np.isfinite(np.asarray(values))) and np.all(np.isfinite(np.asarray(grads)))
 
 
 # --- Transformations and errors ---------------------------------------------------------------
@@ -383,9 +404,9 @@ def test_jit_matches_eager_and_vmap_matches_loop(getkey):
     prepared = eqx.filter_jit(loss.prepare)(envs, grid, key=key)
     with jax.disable_jit():
         eager = prepared(cell_basis(design.directions, design.normals, grid, 0.05))
-    jitted = eqx.filter_jit(
-        lambda p: p(cell_basis(design.directions, design.normals, grid, 0.05))
-    )(prepared)
+    jitted = eqx.filter_jit(lambda p: p(cell_basis(design.directions, design.normals, grid, 0.05)))(
+        prepared
+    )
     np.testing.assert_allclose(jitted, eager, rtol=TOL_MODEL["jit_vs_eager"])
 
     # vmap over environments: the batch loss is the mean of single-environment losses.

@@ -68,8 +68,9 @@ def test_design_returns_a_documented_solution(grid):
     assert p["test_metrics"] == sol.test_metrics
     assert [s["name"] for s in sol.starts] == ["6d", "random-0"]
     # The reported metrics are the hard objective of the returned design.
-    env_key, transport_key = jax.random.fold_in(jax.random.key(0), 0), jax.random.fold_in(
-        jax.random.key(0), 1
+    env_key, transport_key = (
+        jax.random.fold_in(jax.random.key(0), 0),
+        jax.random.fold_in(jax.random.key(0), 1),
     )
     test_envs = SmoothPrior().sample(env_key, 16, grid, split="test")
     again = design_metrics(d, test_envs, grid, key=split_key(transport_key, "test"))
@@ -176,8 +177,8 @@ plain = loss.prepare(envs, grid, key=jax.random.key(2), pad_to=2)
 v1, g1 = value_and_grad(plain)
 sharded = shard_rows(plain)
 v2, g2 = value_and_grad(sharded)
-sol = design(SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_test=8,
-             steps=10, starts=1, progress=False)
+sol = design(SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_test=16,
+             steps=12, starts=1, progress=False)
 print(json.dumps({{
     "devices": jax.device_count(),
     "rows_sharded": len(sharded.rows.values.sharding.device_set),
@@ -204,15 +205,13 @@ def test_sharded_run_matches_one_device(grid):
     assert result["devices"] == 2 and result["rows_sharded"] == 2
     assert result["loss_diff"] <= TOL_OPTIMIZE["sharded_loss"]
     assert result["grad_diff"] <= TOL_OPTIMIZE["sharded_loss"]
-    one = design(
-        SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_test=8, steps=10,
-        starts=1, progress=False,
-    )
+    # n_train=15 as in the script: one device needs no padding, two devices pad to 16.
+    one = design(SmoothPrior(), 6, key=jax.random.key(3), grid=grid, **{**SMALL, "n_train": 15})
     assert jax.device_count() == 1
     np.testing.assert_allclose(
         result["directions"], one.design.directions, atol=TOL_OPTIMIZE["sharded_design"]
     )
-    assert len(result["history"]) == 10  # one report per step, not one per device
+    assert len(result["history"]) == 12  # one report per step, not one per device
 
 
 def _held_out_shading(prior, d, grid, key, n):
@@ -228,7 +227,14 @@ def test_acceptance_sun_path_beats_14d(quick):
     n, steps = (64, 80) if quick else (256, 200)
     key = jax.random.key(11)
     sol = design(
-        SunPathPrior(), 14, key=key, grid=grid, n_train=n, n_test=n, steps=steps, starts=1,
+        SunPathPrior(),
+        14,
+        key=key,
+        grid=grid,
+        n_train=n,
+        n_test=n,
+        steps=steps,
+        starts=1,
         progress=False,
     )
     baseline = _held_out_shading(SunPathPrior(), preset("14d"), grid, key, n)
@@ -241,12 +247,43 @@ def test_acceptance_indoor_beats_presets(quick):
     n, steps = (64, 80) if quick else (256, 200)
     key = jax.random.key(12)
     sol = design(
-        IndoorPrior(), 14, key=key, grid=grid, n_train=n, n_test=n, steps=steps, starts=1,
+        IndoorPrior(),
+        14,
+        key=key,
+        grid=grid,
+        n_train=n,
+        n_test=n,
+        steps=steps,
+        starts=1,
         progress=False,
     )
     for name in ("14d", "14d-indoor"):
         baseline = _held_out_shading(IndoorPrior(), preset(name), grid, key, n)
         assert sol.test_metrics["shading"] < baseline, name
+
+
+def test_objective_is_finite_over_100_degenerate_starts(grid):
+    """The full objective (loss + fabrication penalty) and its gradient stay finite over 100
+    random starts, a third with coincident and a third with near-coincident directions, some
+    with zero vectors, for mean-direction and optimised normals."""
+    from probeopt.optimize._objective import Constraints, Objective
+
+    envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
+    prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
+    objective = Objective(Constraints(0.2, np.radians(80.0), 0.05), 0.08)
+    rng = np.random.default_rng(1)
+    p = rng.standard_normal((100, 6, 3))
+    p[0::3, 1] = p[0::3, 0]
+    p[1::3, 2] = p[1::3, 0] + 1e-10 * rng.standard_normal(p[1::3, 0].shape)
+    p[0::7, 4] = 0.0
+    p = jnp.asarray(p)
+    args = (prepared, grid, jnp.asarray(-1))  # token -1: no recorder
+
+    def f(p):
+        return objective({"p": p}, args)[0] + objective({"p": p, "q": p[::-1]}, args)[0]
+
+    values, grads = jax.jit(jax.vmap(jax.value_and_grad(f)))(p)
+    assert np.all(np.isfinite(np.asarray(values))) and np.all(np.isfinite(np.asarray(grads)))
 
 
 def test_solution_outcome_is_an_enumeration(grid):

@@ -66,9 +66,12 @@ def tunnel(cells: Cells, i: int, p: ProbeParameters, reach: float):
     cone = clip_polygon(cells.polygons[i], n)
     if len(cone) < 3:
         raise FabricationError(f"cell {i} lies entirely behind its patch normal")
-    centre = cone.sum(axis=0)
-    centre /= np.linalg.norm(centre)
-    cos_rho = float((cone @ centre).min())
+    # The tunnel's axis: of the patch normal, the cell's generator and the vertex mean, the one
+    # that keeps the clipped cell in the narrowest cone (the vertex mean alone is a poor axis
+    # for lune-like cells, whose vertices can lie on opposite sides of it).
+    mean = cone.sum(axis=0)
+    axes = [n, cells.directions[i], mean / max(np.linalg.norm(mean), 1e-300)]
+    cos_rho = max(float((cone @ axis).min()) for axis in axes)
     if cos_rho < 0.05:
         raise FabricationError(
             f"cell {i} spans {math.degrees(2 * math.acos(max(cos_rho, -1))):.0f}° (a tunnel "

@@ -195,7 +195,10 @@ class ShadingLoss(AbstractLoss):
         e = rows.sun_irradiance[:, None]
         truth = rows.values @ (t_grid * grid.weights[None, :]).T + e * batch(rows.sun_direction).T
         u_grid = batch.unshadowed(grid.directions)
-        lit = rows.values @ (u_grid * grid.weights[None, :]).T + e * batch.unshadowed(rows.sun_direction).T
+        lit = (
+            rows.values @ (u_grid * grid.weights[None, :]).T
+            + e * batch.unshadowed(rows.sun_direction).T
+        )
         occluded = batch.occluded.astype(t_grid.dtype)
         metric = "shading" if self.subset == "all" else "shadow"
         return PreparedShading(rows, t_grid, truth, jnp.mean(lit, axis=1), occluded, metric)

@@ -80,7 +80,7 @@ def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:
 
 
 def unrow(
-    per_row: Float[Array, "r *rest"], b: int, channels: Channels
+    per_row: Float[Array, " r *rest"], b: int, channels: Channels
 ) -> Float[Array, "b *rest 3"]:
     """Undo `as_rows` for an RGB per-row quantity: (3b, *rest) → (b, *rest, 3)."""
     x = per_row[: 3 * b].reshape(b, 3, *per_row.shape[1:])

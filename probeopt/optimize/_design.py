@@ -134,7 +134,7 @@ def design(
     min_solid_angle_sr: float | None = None,
     max_angle_to_normal_deg: float = 80.0,
     optimize_normals: bool = False,
-    steps: int = 300,
+    steps: int = 200,
     progress: bool | Callable[[dict], None] = True,
     throw: bool = True,
 ) -> Solution:

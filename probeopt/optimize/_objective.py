@@ -41,6 +41,12 @@ class Constraints(eqx.Module):
     max_angle_rad: float = eqx.field(static=True)
     margin_rad: float = eqx.field(static=True)
 
+    def __init__(self, min_solid_angle_sr: float, max_angle_rad: float, margin_rad: float):
+        # Python floats: static fields must hash, and numpy scalars would warn as arrays.
+        self.min_solid_angle_sr = float(min_solid_angle_sr)
+        self.max_angle_rad = float(max_angle_rad)
+        self.margin_rad = float(margin_rad)
+
     def penalty(self, basis: CellBasis, grid: SphereGrid) -> Float[Array, ""]:
         k = basis.directions.shape[0]
         omega = basis.solid_angles

@@ -1,0 +1,191 @@
+"""The ``probeopt`` command line: a thin face over the library.
+
+Each command parses its arguments, calls the library and prints a result. Bad input exits with
+code 2 and one line on stderr that names the value and what was expected; no traceback, and no
+output file is left behind (every file is written atomically, after all checks pass).
+"""
+
+import argparse
+import pathlib
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from typing import NoReturn
+
+from ._common import EXIT_USAGE, UsageError, _finite, _latitude, _path, _sh_list, _size
+from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
+from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
+from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
+from ._options import _add_prior_options, _fabrication_options, _optimize_options
+from ._render import _cmd_render
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message} (see --help)")
+
+
+def _build_parser() -> _Parser:
+    from probeopt import __version__
+
+    parser = _Parser(
+        prog="probeopt",
+        description="Design, optimize and export 3D-printable shading probes.",
+    )
+    parser.add_argument("--version", action="version", version=f"probeopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def command(
+        name: str, handler: Callable[[argparse.Namespace], int] | None, help: str
+    ) -> _Parser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.set_defaults(handler=handler)
+        return p
+
+    from probeopt.design import PRESET_NAMES
+
+    p = command("preset", _cmd_preset, "Write one of the paper's preset designs to a file.")
+    p.add_argument("name", choices=PRESET_NAMES, help="the preset")
+    p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--lat", type=_latitude, help="14d-outdoor: latitude, degrees north")
+    p.add_argument("--lon", type=_finite, help="14d-outdoor: longitude, degrees east")
+    p.add_argument("--date", help="14d-outdoor: the day, YYYY-MM-DD")
+    p.add_argument(
+        "--hours", help="14d-outdoor: clock hours H0-H1 in --tz (default: the whole daylight)"
+    )
+    p.add_argument("--tz", default="UTC", help="IANA time zone of --hours (default UTC)")
+
+    p = command("sun", _cmd_sun, "Solar position by the NREL SPA (degrees; azimuth from North).")
+    p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
+    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--elevation", type=_finite, default=0.0, help="site elevation, m")
+    p.add_argument("--pressure", type=_finite, default=1013.25, help="pressure, hPa")
+    p.add_argument("--temperature", type=_finite, default=12.0, help="temperature, °C")
+    p.add_argument(
+        "--delta-t", type=_finite, default=None, help="ΔT = TT − UT1, s (default: model)"
+    )
+    p.add_argument("--delta-ut1", type=_finite, default=0.0, help="ΔUT1 = UT1 − UTC, s")
+    p.add_argument("--time", action="append", help="an instant, ISO-8601 with Z or offset")
+    p.add_argument("--date", help="every --step minutes over this UTC day, YYYY-MM-DD")
+    p.add_argument("--step", type=_finite, default=None, help="minutes between --date samples")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("info", _cmd_info, "Print the partition geometry of a design file.")
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("plot", _cmd_plot, "Plot a design's partition: an equirect map and a 3D view.")
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("-o", "--output", type=_path, required=True, help="image to write (.png)")
+
+    p = command(
+        "design",
+        _cmd_design,
+        "The main job: make a probe design for a lighting prior and export it to a folder.",
+    )
+    p.add_argument(
+        "-o", "--output", type=_path, default=pathlib.Path("probe-design"), help="output folder"
+    )
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _add_prior_options(p, default="indoor")
+    _optimize_options(p, default_k=14)
+    p.add_argument("--n-test", type=int, default=128, help="held-out samples for the table")
+    _fabrication_options(p)
+
+    p = command("optimize", _cmd_optimize, "Optimize a design's partition for a lighting prior.")
+    _add_prior_options(p)
+    _optimize_options(p, default_k=None)
+    p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = command(
+        "evaluate",
+        _cmd_evaluate,
+        "Compare designs and SH on held-out prior samples (radiance, shading, shadow errors).",
+    )
+    p.add_argument("designs", type=_path, nargs="+", help="probeopt.design/1 JSON files")
+    _add_prior_options(p, required=False)
+    p.add_argument("--sh", type=_sh_list, default=[4], help="SH baselines by count (default 25)")
+    p.add_argument("-n", type=int, default=256, help="held-out samples (default 256)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the held-out samples")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("sky", _cmd_sky, "Write a clear-sky environment map (Preetham sky, SPA sun).")
+    p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
+    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--time", required=True, help="the instant, ISO-8601 with Z or an offset")
+    p.add_argument("--turbidity", type=_finite, default=3.0, help="Preetham turbidity (1.7-10)")
+    p.add_argument("--ground-albedo", type=_finite, default=0.2, help="ground albedo (0-1)")
+    p.add_argument("--height", type=int, default=256, help="map height in pixels (width 2x)")
+    p.add_argument("-o", "--output", type=_path, required=True, help="map to write (.exr/.hdr)")
+
+    p = command("prior", None, "Lighting priors.")
+    prior_sub = p.add_subparsers(dest="prior_command", required=True, parser_class=_Parser)
+    q = prior_sub.add_parser(
+        "preview", help="a gallery of samples", description="Write a gallery of prior samples."
+    )
+    q.set_defaults(handler=_cmd_prior_preview)
+    _add_prior_options(q)
+    q.add_argument("-n", type=int, default=16, help="number of samples (default 16)")
+    q.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    q.add_argument("--height", type=int, default=64, help="height of each sample image")
+    q.add_argument("-o", "--output", type=_path, required=True, help="gallery image (.png)")
+
+    p = command(
+        "render",
+        _cmd_render,
+        "Render a scene with Monte Carlo ground truth and PRT from designs and SH-25.",
+    )
+    p.add_argument("designs", type=_path, nargs="+", help="probeopt.design/1 JSON files")
+    p.add_argument("--scene", default="poles", help="poles, blob, or a mesh file")
+    p.add_argument("--env", type=_path, help="an environment map (.exr/.hdr/.npy)")
+    _add_prior_options(p, required=False)
+    p.add_argument("--sample", type=int, default=0, help="which held-out prior sample")
+    p.add_argument("--spp", type=int, default=64, help="Monte Carlo samples per pixel")
+    p.add_argument("--size", type=_size, default=(256, 256), help="image size WxH")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable metrics")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    p = command(
+        "export",
+        _cmd_export,
+        "Export a design as a printable probe: STL/3MF parts, tables, marker board, response.",
+    )
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _fabrication_options(p)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``probeopt`` script. Returns the exit code."""
+    try:
+        args = _build_parser().parse_args(argv)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            code = args.handler(args)
+        for w in caught:
+            sys.stderr.write(f"probeopt: warning: {w.message}\n")
+        return code
+    except UsageError as e:
+        sys.stderr.write(f"{e}\n")
+        return EXIT_USAGE
+    except (ValueError, OSError) as e:
+        sys.stderr.write(f"probeopt: error: {_one_line(e)}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write("probeopt: interrupted\n")
+        return 130
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__

@@ -1,0 +1,7 @@
+"""`python -m probeopt._cli`."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

@@ -1,0 +1,112 @@
+"""Commands on design files: preset, info, plot, export."""
+
+import argparse
+import sys
+
+from ._common import UsageError, _enable_float64, _hours, _print_json, _progress
+from ._options import _parameters
+
+
+def _cmd_preset(args: argparse.Namespace) -> int:
+    from probeopt.design import outdoor_preset, preset, save_design
+
+    _enable_float64()
+    place = {"--lat": args.lat, "--lon": args.lon, "--date": args.date}
+    if args.name == "14d-outdoor":
+        missing = [flag for flag, value in place.items() if value is None]
+        if missing:
+            raise UsageError(f"preset 14d-outdoor needs {', '.join(missing)} (the sun path's day)")
+        hours = None if args.hours is None else _hours(args.hours)
+        design = outdoor_preset(args.lat, args.lon, args.date, hours=hours, tz=args.tz)
+    else:
+        given = [flag for flag, value in place.items() if value is not None]
+        if given or args.hours is not None:
+            raise UsageError(f"{', '.join(given or ['--hours'])} only applies to 14d-outdoor")
+        design = preset(args.name)
+    save_design(design, args.output)
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from probeopt.design import cell_summary, load_design
+
+    _enable_float64()
+    summary = cell_summary(load_design(args.design))
+    if args.json:
+        _print_json(summary)
+        return 0
+    out = [
+        f"{summary['name']}: k = {summary['k']}, "
+        f"total solid angle = {summary['total_solid_angle_sr']:.12f} sr",
+        f"{'cell':>4}  {'az°':>7} {'el°':>6}  {'|P_i| sr':>9}  {'C_i sr':>9}  {'max∠n°':>7}",
+    ]
+    import numpy as np
+
+    for i, cell in enumerate(summary["cells"]):
+        x, y, z = cell["direction"]
+        az = np.degrees(np.arctan2(x, y)) % 360.0
+        el = np.degrees(np.arcsin(np.clip(z, -1.0, 1.0)))
+        out.append(
+            f"{i:>4}  {az:7.2f} {el:6.2f}  {cell['solid_angle_sr']:9.5f}  "
+            f"{cell['cosine_integral_sr']:9.5f}  {cell['max_angle_to_normal_deg']:7.2f}"
+        )
+    sys.stdout.write("\n".join(out) + "\n")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.plot import partition_figure, save_figure
+
+    _enable_float64()
+    if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
+        raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
+    design = load_design(args.design)
+    save_figure(partition_figure(design, sun_path=_prior_sun_path(design)), args.output)
+    return 0
+
+
+def _prior_sun_path(design):
+    """The sun path of a design's sun-path prior (ENU directions), or None."""
+    prior = design.prior
+    if prior is None or prior.get("kind") != "sunpath":
+        return None
+    from probeopt.solar import local_sun_path
+
+    hours = prior.get("hours")
+    path = local_sun_path(
+        prior["latitude"],
+        prior["longitude"],
+        list(prior["dates"]),
+        hours=None if hours is None else tuple(hours),
+        tz=prior.get("tz", "UTC"),
+    )
+    return path.directions
+
+
+def _export_summary(result) -> dict:
+    response = result.response
+    summary = {"files": sorted(result.files), "seconds": result.seconds}
+    if response is not None:
+        summary["response"] = response["summary"]
+    return summary
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.fabricate import export_probe
+
+    _enable_float64()
+    parameters = _parameters(args)
+    design = load_design(args.design)
+    result = export_probe(
+        design, args.output, parameters=parameters, force=args.force, progress=_progress(args)
+    )
+    summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}
+    if args.json:
+        _print_json(summary)
+    else:
+        sys.stdout.write(
+            f"wrote {design.name} probe to {args.output}/: {', '.join(summary['files'])}\n"
+        )
+    return 0

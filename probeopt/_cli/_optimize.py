@@ -1,0 +1,159 @@
+"""Commands that optimize and compare designs: optimize, evaluate, and the main job, design."""
+
+import argparse
+import sys
+
+from ._common import (
+    UsageError,
+    _enable_float64,
+    _key,
+    _output_folder,
+    _print_json,
+    _progress,
+    _write_json,
+)
+from ._geometry import _prior_sun_path
+from ._options import _loss, _parameters, _prior_from_args
+
+
+def _run_optimize(args: argparse.Namespace, prior):
+    """Run the optimizer and return (solution, design); the design's provenance gains the
+    command-line seed and loss, so the file says how to make it again."""
+    from probeopt.design import ProbeDesign
+    from probeopt.optimize import design
+
+    if args.k < 4:
+        raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
+    if args.steps < 1:
+        raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    solution = design(
+        prior,
+        args.k,
+        key=_key(args.seed),
+        loss=_loss(args.loss),
+        steps=args.steps,
+        n_train=args.n_train,
+        progress=not (args.quiet or args.json),
+    )
+    made = solution.design
+    provenance = {
+        **made.provenance.to_json(),
+        "seed": args.seed,
+        "loss_name": args.loss,
+        "steps": args.steps,
+        "n_train": args.n_train,
+    }
+    result = ProbeDesign(
+        made.directions, made.normals, name=made.name, prior=made.prior, provenance=provenance
+    )
+    return solution, result
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from probeopt.design import save_design
+
+    _enable_float64()
+    prior = _prior_from_args(args)
+    solution, made = _run_optimize(args, prior)
+    save_design(made, args.output)
+    summary = {
+        "output": str(args.output),
+        "k": made.k,
+        "outcome": solution.message,
+        "train": solution.train_metrics,
+        "test": solution.test_metrics,
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        t = solution.test_metrics
+        sys.stdout.write(
+            f"wrote {args.output}: k = {made.k}; held-out errors: shading "
+            f"{100 * t['shading']:.2f} %, shadow {100 * t['shadow']:.2f} %, radiance "
+            f"{100 * t['radiance']:.2f} %\n"
+        )
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from probeopt.design import load_design
+    from probeopt.lighting import prior_from_json
+    from probeopt.optimize import compare_designs, table_markdown
+
+    _enable_float64()
+    designs = {}
+    for path in args.designs:
+        design = load_design(path)
+        designs[design.name if design.name not in designs else f"{design.name} ({path})"] = design
+    if args.prior is not None:
+        prior = _prior_from_args(args)
+    else:
+        recorded = [d.prior for d in designs.values() if d.prior is not None]
+        if not recorded:
+            raise UsageError("give --prior: none of the designs records the prior it was made for")
+        prior = prior_from_json(recorded[0].to_json())
+    rows = compare_designs(designs, prior, key=_key(args.seed), n=args.n, sh_lmax=args.sh)
+    if args.json:
+        _print_json({"prior": prior.describe(), "rows": rows})
+    else:
+        sys.stdout.write(table_markdown(rows) + "\n")
+    return 0
+
+
+def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
+    """The presets the main job compares its optimized design with."""
+    from probeopt.design import outdoor_preset, preset
+
+    names = {14: ["14d", "14d-indoor"], 6: ["6d"], 110: ["110d"]}.get(k, [])
+    out = {name: preset(name) for name in names}
+    if k == 14 and prior_args.prior == "sunpath" and prior_args.date:
+        out["14d-outdoor"] = outdoor_preset(
+            prior_args.lat, prior_args.lon, prior_args.date[0], tz=prior_args.tz
+        )
+    out.setdefault("14d", preset("14d"))
+    return out
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from probeopt._atomic import atomic_folder, write_text
+    from probeopt.design import save_design
+    from probeopt.fabricate import export_probe
+    from probeopt.optimize import compare_designs, table_markdown
+    from probeopt.plot import partition_figure, plot_loss_history, save_figure
+
+    _enable_float64()
+    parameters = _parameters(args)
+    prior = _prior_from_args(args)
+    say = _progress(args) or (lambda message: None)
+    # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
+    _output_folder(args.output, force=args.force)
+    say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
+    solution, design = _run_optimize(args, prior)
+    say("evaluating against the presets and SH-25 on held-out samples")
+    methods = {"optimized": design, **_comparison_presets(args, args.k)}
+    rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=args.n_test)
+    with atomic_folder(args.output, force=args.force) as staging:
+        save_design(design, staging / "design.json")
+        _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})
+        write_text(staging / "evaluation.md", table_markdown(rows) + "\n")
+        save_figure(
+            partition_figure(design, sun_path=_prior_sun_path(design)), staging / "partition.png"
+        )
+        save_figure(plot_loss_history(solution.history).figure, staging / "loss_history.png")
+        say("exporting the printable probe")
+        exported = export_probe(design, staging / "export", parameters=parameters, progress=say)
+    files = [
+        "design.json",
+        "evaluation.json",
+        "evaluation.md",
+        "partition.png",
+        "loss_history.png",
+        *(f"export/{f}" for f in sorted(exported.files)),
+    ]
+    if args.json:
+        _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
+                     "files": files})  # fmt: skip
+    else:
+        sys.stdout.write(table_markdown(rows) + "\n")
+        sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
+    return 0

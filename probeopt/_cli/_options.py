@@ -1,0 +1,105 @@
+"""Option groups shared by several commands, and the library objects they build."""
+
+import argparse
+
+from ._common import UsageError, _finite, _hours, _latitude, _path
+
+
+def _add_prior_options(
+    p: argparse.ArgumentParser, *, default: str | None = None, required: bool = True
+) -> None:
+    g = p.add_argument_group("lighting prior")
+    g.add_argument(
+        "--prior",
+        choices=("indoor", "sunpath", "hdri"),
+        default=default,
+        required=required and default is None,
+        help=f"the prior (default {default})" if default else "the prior",
+    )
+    g.add_argument("--lat", type=_latitude, help="sunpath: latitude, degrees north")
+    g.add_argument("--lon", type=_finite, help="sunpath: longitude, degrees east")
+    g.add_argument("--date", action="append", help="sunpath: a day YYYY-MM-DD (repeatable)")
+    g.add_argument("--dates", help="sunpath: a date range FIRST..LAST (both included)")
+    g.add_argument("--hours", help="sunpath: clock hours H0-H1 in --tz (default: all daylight)")
+    g.add_argument("--tz", default="UTC", help="sunpath: IANA time zone of the dates and hours")
+    g.add_argument("--hdri", type=_path, action="append", help="hdri: a folder or file of maps")
+
+
+def _prior_from_args(args: argparse.Namespace):
+    from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
+
+    sun_options = {
+        "--lat": args.lat,
+        "--lon": args.lon,
+        "--date": args.date,
+        "--dates": args.dates,
+        "--hours": args.hours,
+    }
+    given_sun = [flag for flag, value in sun_options.items() if value is not None]
+    if args.prior != "sunpath" and given_sun:
+        raise UsageError(f"{given_sun[0]} only applies to --prior sunpath")
+    if args.prior != "hdri" and args.hdri:
+        raise UsageError("--hdri only applies to --prior hdri")
+    if args.prior == "indoor":
+        return IndoorPrior()
+    if args.prior == "hdri":
+        if not args.hdri:
+            raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
+        return HDRIPrior([str(p) for p in args.hdri])
+    missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
+    if missing:
+        raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")
+    if args.date and args.dates:
+        raise UsageError("give --date or --dates, not both")
+    if not args.date and not args.dates:
+        raise UsageError("--prior sunpath needs --date YYYY-MM-DD or --dates FIRST..LAST")
+    date_range = None
+    if args.dates:
+        first, sep, last = args.dates.partition("..")
+        if not sep:
+            raise UsageError(f"--dates must look like FIRST..LAST, got {args.dates!r}")
+        date_range = (first, last)
+    hours = None if args.hours is None else _hours(args.hours)
+    return SunPathPrior(
+        args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=args.tz
+    )
+
+
+def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> None:
+    g = p.add_argument_group("optimizer")
+    if default_k is None:
+        g.add_argument("--k", type=int, required=True, help="number of patches (>= 4)")
+    else:
+        g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
+    g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
+    g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
+    g.add_argument("--steps", type=int, default=300, help="optimizer steps per start")
+    g.add_argument("--n-train", type=int, default=256, help="training environments")
+
+
+def _fabrication_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("printed probe (millimetres; unset sizes are chosen automatically)")
+    g.add_argument("--radius-mm", type=_finite, help="outer radius R of the shell (default 30)")
+    g.add_argument("--kernel-radius-mm", type=_finite, help="inradius r of the white kernel")
+    g.add_argument("--patch-radius-mm", type=_finite, help="radius a of each patch disk")
+    g.add_argument("--min-wall-mm", type=_finite, help="thinnest shell wall (default 1.2)")
+    g.add_argument("--clearance-mm", type=_finite, help="kernel-to-shell gap (default 0.2)")
+
+
+def _parameters(args: argparse.Namespace):
+    from probeopt.fabricate import ProbeParameters
+
+    given = {
+        "shell_radius_mm": args.radius_mm,
+        "kernel_radius_mm": args.kernel_radius_mm,
+        "patch_radius_mm": args.patch_radius_mm,
+        "min_wall_mm": args.min_wall_mm,
+        "clearance_mm": args.clearance_mm,
+    }
+    return ProbeParameters(**{k: v for k, v in given.items() if v is not None})
+
+
+def _loss(name: str):
+    from probeopt.model import RadianceLoss, ShadingLoss
+
+    return ShadingLoss() if name == "shading" else RadianceLoss()
