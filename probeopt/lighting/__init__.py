@@ -12,6 +12,7 @@ from ._io import load_envmap as load_envmap
 from ._io import read_hdr_image as read_hdr_image
 from ._io import save_envmap as save_envmap
 from ._io import write_hdr_image as write_hdr_image
+from ._io import write_png as write_png
 from ._orientation import engine_to_enu as engine_to_enu
 from ._orientation import from_probeopt as from_probeopt
 from ._orientation import to_probeopt as to_probeopt

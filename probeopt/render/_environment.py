@@ -89,7 +89,7 @@ def as_lighting(
         environment = load_envmap(environment)
     if isinstance(environment, EnvMap):
         if extract_sun:
-            from ..lighting._priors_hdri import extract_sun as split_sun
+            from ..lighting import extract_sun as split_sun
 
             found = split_sun(np.asarray(environment.radiance))
             if found is not None:

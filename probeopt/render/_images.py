@@ -33,6 +33,6 @@ def write_exr(path: str | os.PathLike, image: np.ndarray) -> None:
 
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """An 8-bit sRGB (h, w, 3) PNG, atomically (`probeopt.lighting`'s writer)."""
-    from ..lighting._io import write_png as _write
+    from ..lighting import write_png as _write
 
     _write(path, image)
