@@ -49,14 +49,6 @@ TOL_RENDER = {
 }
 
 
-@pytest.fixture
-def model_rank_promotion():
-    """probeopt.model's `assign_cells` compares (p, c, 1) with (k,) (implicit rank promotion),
-    which the suite's 'raise' setting rejects; allow it around the model calls until fixed."""
-    with jax.numpy_rank_promotion("allow"):
-        yield
-
-
 @pytest.fixture(scope="module")
 def ground_only():
     """An empty ground plane (side 8) seen from above by a 24 × 24 camera."""
@@ -214,7 +206,7 @@ def test_prt_unoccluded_ground_is_the_closed_form(ground_only, getkey):
     np.testing.assert_allclose(closed, quad, rtol=TOL_RENDER["unoccluded_quadrature"])
 
 
-def test_simulated_ideal_response_matches_ideal_coefficients(sunny, model_rank_promotion):
+def test_simulated_ideal_response_matches_ideal_coefficients(sunny):
     from probeopt.render import SimulatedResponse
 
     design = preset("14d")
@@ -233,7 +225,7 @@ def test_simulated_ideal_response_matches_ideal_coefficients(sunny, model_rank_p
 
 
 @pytest.mark.slow
-def test_poles_converge_with_k_and_write(tmp_path, quick, model_rank_promotion):
+def test_poles_converge_with_k_and_write(tmp_path, quick):
     # Three mornings of a sun-path prior; the transport does not depend on the lighting, so it
     # is computed once and each environment costs a ground truth and the coefficients.
     prior = SunPathPrior(47.4, 8.5, dates="2024-06-21", hours=(7.0, 11.0), tz="Europe/Zurich")

@@ -1,0 +1,77 @@
+"""The acceptance tables of the optimizer: optimized k = 14 designs against the paper's presets
+and SH-25, on held-out samples of the prior they were optimized for.
+
+1. Sun-path prior at Zürich (47.3769 N, 8.5417 E) on 21 June, whole daylight.
+2. Indoor prior (procedural rooms with radiosity).
+
+Writes ``tables.md`` and ``tables.json`` to the output folder. Seeds are fixed.
+
+    python experiments/design_tables.py -o out/tables [--quick]
+"""
+
+import argparse
+import json
+import pathlib
+import time
+
+import jax
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--output", type=pathlib.Path, default=pathlib.Path("out/tables"))
+    parser.add_argument("--quick", action="store_true", help="small sizes (CI)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    jax.config.update("jax_enable_x64", True)
+
+    from probeopt.design import outdoor_preset, preset
+    from probeopt.lighting import IndoorPrior, SunPathPrior
+    from probeopt.optimize import compare_designs, design, table_markdown
+
+    n_train, n_test, steps = (16, 16, 20) if args.quick else (256, 256, 200)
+    cases = {
+        "sunpath": (
+            "Sun-path prior, Zürich (47.3769 N, 8.5417 E), 21 June, whole daylight",
+            SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"]),
+            {"14d-outdoor": outdoor_preset(47.3769, 8.5417, "2026-06-21")},
+        ),
+        "indoor": ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), {}),
+    }
+    key = jax.random.key(args.seed)
+    report, results = [], {}
+    for name, (title, prior, extra) in cases.items():
+        start = time.perf_counter()
+        solution = design(prior, 14, key=key, n_train=n_train, steps=steps, progress=False)
+        seconds = time.perf_counter() - start
+        methods = {"optimized": solution.design, "14d": preset("14d")}
+        methods["14d-indoor"] = preset("14d-indoor")
+        methods.update(extra)
+        rows = compare_designs(methods, prior, key=jax.random.fold_in(key, 1), n=n_test)
+        by = {r["method"]: r for r in rows}
+        gain = 1.0 - by["optimized"]["shading"] / by["14d"]["shading"]
+        results[name] = {
+            "title": title,
+            "rows": rows,
+            "design_seconds": seconds,
+            "gain_vs_14d": gain,
+        }
+        report += [
+            f"### {title}",
+            "",
+            table_markdown(rows),
+            "",
+            f"Optimized vs `14d`: {100 * gain:.1f} % lower held-out shading error "
+            f"({n_train} training and {n_test} held-out environments; design took {seconds:.0f} s "
+            "including compilation).",
+            "",
+        ]
+    args.output.mkdir(parents=True, exist_ok=True)
+    (args.output / "tables.md").write_text("\n".join(report))
+    (args.output / "tables.json").write_text(json.dumps(results, indent=1))
+    print("\n".join(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
