@@ -169,6 +169,11 @@ def test_export_cli(tmp_path, capsys):
     assert code == 0, err
     summary = json.loads(out)
     assert {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "probe.3mf"} <= set(summary["files"])
+    # The PRT tables sit beside the geometry, merged into the same tables.json.
+    assert {"tables.npz", "cells_equirect.png", "prt_shading.glsl"} <= set(summary["files"])
+    tables = json.loads((tmp_path / "probe" / "tables.json").read_text())
+    assert {"sh_projection", "engines", "conversion"} <= set(tables)
+    assert {"patch_center_mm", "polygon"} <= set(tables["cells"][0])
     bad = [
         ["--radius-mm", "-5"],
         ["--radius-mm", "10", "--kernel-radius-mm", "12"],

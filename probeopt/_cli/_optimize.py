@@ -12,7 +12,7 @@ from ._common import (
     _progress,
     _write_json,
 )
-from ._geometry import _prior_sun_path
+from ._geometry import _prior_sun_path, export_with_tables
 from ._options import _loss, _parameters, _prior_from_args
 
 
@@ -117,7 +117,6 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
 def _cmd_design(args: argparse.Namespace) -> int:
     from probeopt._atomic import atomic_folder, write_text
     from probeopt.design import save_design
-    from probeopt.fabricate import export_probe
     from probeopt.optimize import compare_designs, table_markdown
     from probeopt.plot import partition_figure, plot_loss_history, save_figure
 
@@ -141,14 +140,16 @@ def _cmd_design(args: argparse.Namespace) -> int:
         )
         save_figure(plot_loss_history(solution.history).figure, staging / "loss_history.png")
         say("exporting the printable probe")
-        exported = export_probe(design, staging / "export", parameters=parameters, progress=say)
+        _, exported = export_with_tables(
+            design, staging / "export", parameters=parameters, force=False, progress=say
+        )
     files = [
         "design.json",
         "evaluation.json",
         "evaluation.md",
         "partition.png",
         "loss_history.png",
-        *(f"export/{f}" for f in sorted(exported.files)),
+        *(f"export/{f}" for f in exported),
     ]
     if args.json:
         _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
