@@ -14,7 +14,6 @@ from test_design import BAD_FILES
 from probeopt._cli import main
 from probeopt.design import SCHEMA
 
-
 SUNPATH = ["--prior", "sunpath", "--lat", "47.3769", "--lon", "8.5417", "--date", "2026-06-21"]
 
 

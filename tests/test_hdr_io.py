@@ -294,5 +294,5 @@ def test_write_refuses_bad_pixels_and_half_overflow(tmp_path):
 
 
 def test_write_into_missing_folder(tmp_path):
-    with pytest.raises(HDRFileError, match="could not be written.*does not exist"):
+    with pytest.raises(HDRFileError, match=r"could not be written.*does not exist"):
         write_hdr_image(tmp_path / "no" / "such" / "x.exr", _image())

@@ -1,6 +1,5 @@
 """Transport precomputation: t_m(x) = (1/π) ∫ V(x, ω)(n·ω)⁺ B_m(ω) dω, plus interreflections."""
 
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
