@@ -145,6 +145,9 @@ def _build_parser() -> _Parser:
     _add_prior_options(p, required=False)
     p.add_argument("--sample", type=int, default=0, help="which held-out prior sample")
     p.add_argument("--spp", type=int, default=64, help="Monte Carlo samples per pixel")
+    p.add_argument(
+        "--rays", type=int, default=512, help="visibility rays per pixel for PRT transport"
+    )
     p.add_argument("--size", type=_size, default=(256, 256), help="image size WxH")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")

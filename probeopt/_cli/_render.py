@@ -44,6 +44,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         size=args.size,
         key=key,
         grid=grid,
+        n_directions=args.rays,
         progress=None if args.quiet else True,
     )
     with atomic_folder(args.output, force=args.force) as staging:
