@@ -357,3 +357,35 @@ def test_render(tmp_path, capsys):
                        "--quiet", "-o", tmp_path / "r3")  # fmt: skip
     assert code == 2 and "nope.obj" in _one_line_error(err)
     assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()
+
+
+def test_bad_environment_files_exit_2(tmp_path, capsys):
+    from probeopt.lighting import write_hdr_image
+
+    good = np.ones((8, 16, 3), np.float32)
+    write_hdr_image(tmp_path / "good.exr", good)
+    data = (tmp_path / "good.exr").read_bytes()
+    cases = {
+        "truncated.exr": data[: len(data) // 2],
+        "garbage.hdr": b"not an image at all",
+        "notes.png": b"\x89PNG\r\n\x1a\n",
+    }
+    for name, content in cases.items():
+        (tmp_path / name).write_bytes(content)
+    write_hdr_image(tmp_path / "square.exr", np.ones((8, 8, 3), np.float32))
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    for name in [*cases, "square.exr"]:
+        code, _, err = run(capsys, "render", design, "--env", tmp_path / name, "--quiet",
+                           "-o", tmp_path / "out")  # fmt: skip
+        assert code == 2, name
+        assert name in _one_line_error(err)
+        folder = tmp_path / "maps"
+        folder.mkdir(exist_ok=True)
+        (folder / name).write_bytes((tmp_path / name).read_bytes())
+        code, _, err = run(capsys, "prior", "preview", "--prior", "hdri", "--hdri", folder,
+                           "-n", "1", "-o", tmp_path / "g.png")  # fmt: skip
+        assert code == 2, name
+        _one_line_error(err)
+        (folder / name).unlink()
+    assert not (tmp_path / "out").exists() and not (tmp_path / "g.png").exists()
