@@ -1,48 +1,19 @@
 """Benchmark: wall time of `probeopt.optimize.design(...)`, compilation included, for a
-sun-path-like prior at k = 14 and k = 110, with the default sizes (2^14 grid, 256 training
+sun-path prior at k = 14 and k = 110, with the default sizes (2^14 grid, 256 training
 and 256 held-out environments, the default steps); also the held-out shading error against the
 k-matching preset's, on the same environments and transport functions.
 
     python experiments/benchmarks/bench_design.py [--quick]
 
 Targets (2-core machine): k = 14 within 60 s, k = 110 within 5 min. --quick runs 30 steps.
-The prior is a small stand-in defined here (a gradient sky and a sun on one day's arc at 45° N),
-so the benchmark does not depend on probeopt.lighting's concrete priors.
+The prior is the real sun-path prior of `probeopt optimize --prior sunpath` at Zürich on
+21 June (whole daylight); its sampling (SPA, sky model) is inside the timed region.
 """
 
 import argparse
-import math
 import time
 
 import jax
-import jax.numpy as jnp
-
-
-def _sun_path_prior():
-    from probeopt.lighting import AbstractPrior, EnvironmentBatch, split_key
-
-    class SunPath(AbstractPrior):
-        def sample(self, key, n, grid, *, split="train"):
-            kh, kd, kc = jax.random.split(split_key(key, split), 3)
-            lat = math.radians(45.0)
-            hour = jax.random.uniform(kh, (n,), minval=-1.3, maxval=1.3)
-            dec = jax.random.uniform(kd, (n,), minval=-0.17, maxval=0.17)
-            east = -jnp.cos(dec) * jnp.sin(hour)
-            north = jnp.sin(dec) * jnp.cos(lat) - jnp.cos(dec) * jnp.cos(hour) * jnp.sin(lat)
-            up = jnp.sin(dec) * jnp.sin(lat) + jnp.cos(dec) * jnp.cos(hour) * jnp.cos(lat)
-            s = jnp.stack([east, north, up], -1)
-            z = grid.directions[:, 2][:, None]
-            circumsolar = 3.0 * jnp.exp(4 * (grid.directions @ s.T - 1))
-            sky = jnp.where(z > 0, 20.0 * (1.0 + 0.5 * (1 - z) + circumsolar), 5.0).T
-            cloud = jax.random.uniform(kc, (n, 1), minval=0.3, maxval=1.0)
-            e = jnp.where(up[:, None] > 0, 900.0 * jnp.maximum(up, 0)[:, None] ** 0.3 * cloud, 0)
-            rgb = jnp.asarray([[[0.8, 0.9, 1.2]]])
-            return EnvironmentBatch(sky[..., None] * rgb, s, e * jnp.ones((1, 3)))
-
-        def describe(self):
-            return {"type": "bench-sunpath"}
-
-    return SunPath()
 
 
 def main() -> None:
@@ -53,11 +24,12 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.design import preset
-    from probeopt.lighting import split_key
+    from probeopt.lighting import SunPathPrior, split_key
     from probeopt.model import design_metrics
     from probeopt.optimize import design
 
-    prior = _sun_path_prior()
+    # What `probeopt optimize --prior sunpath --lat 47.3769 --lon 8.5417 --date 2026-06-21` builds.
+    prior = SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"])
     for k in args.k:
         kwargs = dict(steps=30, n_train=64, n_test=64) if args.quick else {}
         key = jax.random.key(0)

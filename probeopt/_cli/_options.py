@@ -73,7 +73,7 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
         g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
     g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
-    g.add_argument("--steps", type=int, default=300, help="optimizer steps per start")
+    g.add_argument("--steps", type=int, default=200, help="optimizer steps per start")
     g.add_argument("--n-train", type=int, default=256, help="training environments")
 
 
