@@ -27,7 +27,6 @@ from ._priors_common import (
 )
 from ._sky import TURBIDITY_RANGE
 
-_NS_PER_HOUR = 3_600_000_000_000
 _UTC = _dt.UTC
 
 
@@ -71,39 +70,23 @@ def utc_windows(
     return out
 
 
-def _utc_pieces(windows) -> dict[tuple[int, int], list[str]]:
-    """Cut windows at UTC midnights; group the pieces by their (start, end) within the UTC day
-    (ns) so that one `sun_path_window` call covers every date of a group."""
-    groups: dict[tuple[int, int], list[str]] = {}
-    for start, end in windows:
-        t = start
-        while t < end:
-            day = _dt.datetime.combine(t.date(), _dt.time(0), tzinfo=_UTC)
-            stop = min(end, day + _dt.timedelta(days=1))
-            a = round((t - day).total_seconds() * 1e9)
-            b = round((stop - day).total_seconds() * 1e9)
-            groups.setdefault((a, b), []).append(t.date().isoformat())
-            t = stop
-    return groups
-
-
 def _daylight_path(latitude, longitude, windows, step_minutes):
-    """The concatenated `probeopt.solar.SunPath` of the windows, in time order, as numpy."""
-    from ..solar import sun_path_window
+    """The `probeopt.solar.SunPath` over the UTC windows, in time order, as numpy (None when the
+    sun never rises in them)."""
+    from ..solar import sun_path_windows
 
-    parts = []
-    for (a, b), days in _utc_pieces(windows).items():
-        path = sun_path_window(
-            latitude, longitude, days, a / _NS_PER_HOUR, b / _NS_PER_HOUR, step_minutes=step_minutes
-        )
-        if path.has_daylight:
-            parts.append(path)
-    if not parts:
+    if not windows:
         return None
-    fields = ("directions", "weights", "elevation_deg", "azimuth_deg")
-    times = np.concatenate([p.times.astype("datetime64[ns]").astype(np.int64) for p in parts])
+    starts, ends = (
+        np.array([np.datetime64(w[i].replace(tzinfo=None), "ns") for w in windows]) for i in (0, 1)
+    )
+    path = sun_path_windows(latitude, longitude, starts, ends, step_minutes=step_minutes)
+    if not path.has_daylight:
+        return None
+    times = path.times.astype("datetime64[ns]").astype(np.int64)
     order = np.argsort(times, kind="stable")
-    out = {f: np.concatenate([np.asarray(getattr(p, f)) for p in parts])[order] for f in fields}
+    fields = ("directions", "weights", "elevation_deg", "azimuth_deg")
+    out = {f: np.asarray(getattr(path, f))[order] for f in fields}
     out["times_ns"] = times[order]
     return out
 

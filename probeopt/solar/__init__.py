@@ -20,6 +20,7 @@ from ._sunpath import sun_path as sun_path
 from ._sunpath import sun_path_dates as sun_path_dates
 from ._sunpath import sun_path_day as sun_path_day
 from ._sunpath import sun_path_window as sun_path_window
+from ._sunpath import sun_path_windows as sun_path_windows
 from ._sunpath import sun_path_year as sun_path_year
 from ._suntimes import SunTimes as SunTimes
 from ._suntimes import sun_times as sun_times

@@ -83,7 +83,7 @@ def _to_ns(t: np.ndarray, name: str) -> np.ndarray:
     return t.astype("datetime64[ns]").astype(np.int64)
 
 
-def path_from_windows(
+def sun_path_windows(
     latitude,
     longitude,
     starts,
@@ -97,8 +97,9 @@ def path_from_windows(
     delta_ut1=0.0,
     atmos_refract=0.5667,
 ) -> SunPath:
-    """The sun path over the UTC windows [starts[i], ends[i]) (datetime64 arrays); the keywords
-    are those of ``sun_position``."""
+    """The sun path over the UTC windows [starts[i], ends[i]) (datetime64 arrays, one site),
+    concatenated, in steps of ``step_minutes`` from each window's start; the keywords are those
+    of ``sun_position``."""
     kw = _kwargs(elevation, pressure, temperature, delta_t, delta_ut1, atmos_refract)
     starts_ns, ends_ns = _to_ns(starts, "start"), _to_ns(ends, "end")
     return _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, kw)

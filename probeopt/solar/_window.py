@@ -79,7 +79,7 @@ def local_sun_path(
 
     Returns a `SunPath`; ``spa_kwargs`` are those of `sun_position` (elevation, pressure, ...).
     """
-    from ._sunpath import path_from_windows
+    from ._sunpath import sun_path_windows
 
     days = parse_date(dates).reshape(-1)
     if days.size == 0:
@@ -87,4 +87,4 @@ def local_sun_path(
     windows = [local_window(d, longitude, hours=hours, tz=tz) for d in days]
     starts = np.array([w[0] for w in windows])
     ends = np.array([w[1] for w in windows])
-    return path_from_windows(latitude, longitude, starts, ends, step_minutes, **spa_kwargs)
+    return sun_path_windows(latitude, longitude, starts, ends, step_minutes, **spa_kwargs)
