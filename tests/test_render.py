@@ -46,6 +46,14 @@ TOL_RENDER = {
     "mc_rate": 0.12,
     # NumPy bilinear twin of equirect_lookup: the same arithmetic in float64.
     "lookup_twin": 1e-9,
+    # Shadow centre on a ring, degrees: MC's shadow is sharp (the 0.27° sun radius, 0.5° ring
+    # steps, a 48-gon pole); PRT's is the occluded part of the sun's cell, whose centroid is
+    # off the sun by a fraction of the 110d cell radius (~11°).
+    "shadow_azimuth_mc": 0.5,
+    "shadow_azimuth_prt": 4.0,
+    # Integrated ring darkness vs the shadow's angular width (relative): the faceted pole,
+    # 0.5° ring steps and the cell's spread of elevations (its shadow lengths) at ~5 %.
+    "shadow_mass": 0.1,
 }
 
 
@@ -224,35 +232,11 @@ def test_simulated_ideal_response_matches_ideal_coefficients(sunny):
     np.testing.assert_allclose(simulated, exact, rtol=0.05)
 
 
-@pytest.mark.slow
-def test_poles_converge_with_k_and_write(tmp_path, quick):
-    # Three mornings of a sun-path prior; the transport does not depend on the lighting, so it
-    # is computed once and each environment costs a ground truth and the coefficients.
+def test_comparison_writes_its_files(tmp_path):
+    # Convergence with k is tests/test_prt_convergence.py (experiments/prt_convergence.py).
     prior = SunPathPrior(47.4, 8.5, dates="2024-06-21", hours=(7.0, 11.0), tz="Europe/Zurich")
     grid = fibonacci_grid(4096)
-    envs = prior.sample(jax.random.key(1), 3, grid)
-    view = make_view("poles", size=(40, 40) if quick else (96, 96))
-    designs = [preset("6d"), preset("14d"), preset("110d")]
-    transport = pixel_transport(
-        view.scene,
-        view.tracer,
-        view.gbuffer,
-        tuple(ProbeBasis(d) for d in designs),
-        n_directions=128 if quick else 512,
-        key=jax.random.key(2),
-    )
-    errors = np.zeros((envs.size, len(designs)))
-    for e in range(envs.size):
-        lighting = as_lighting(envs, grid=grid, index=e, height=32 if quick else 64)
-        truth = render_ground_truth(view, lighting, spp=64 if quick else 256, key=jax.random.key(e))
-        for i, design in enumerate(designs):
-            c = measured_probe_coefficients(design, lighting)
-            image = view.gbuffer.image(transport.radiance(i, c), 0.0)
-            surface_truth = view.gbuffer.image(truth.reshape(-1, 3)[view.gbuffer.hit], 0.0)
-            errors[e, i] = relative_rmse(image, surface_truth, view.surface)
-    mean = errors.mean(axis=0)
-    assert mean[0] > mean[1] > mean[2], errors
-
+    envs = prior.sample(jax.random.key(1), 1, grid)
     # The comparison entry point and its files (one small design, to keep it quick).
     result = render_comparison(
         [preset("6d")],
@@ -360,3 +344,58 @@ def test_mitsuba_agrees_within_noise(tmp_path):
             a = ours[rows, cols][m].mean(axis=0)
             b = theirs[rows, cols][m].mean(axis=0)
             np.testing.assert_allclose(a, b, rtol=0.05)
+
+
+def _ring_darkness(values, unshadowed, azimuths):
+    """Circular-mean azimuth (degrees) and integral (radians) of the darkness
+    1 − L/L_unshadowed along a ring of points."""
+    dark = np.clip(1.0 - values / unshadowed, 0.0, None)
+    z = np.sum(dark * np.exp(1j * azimuths))
+    return np.degrees(np.angle(z)) % 360.0, float(np.sum(dark) * (azimuths[1] - azimuths[0]))
+
+
+def test_shadow_direction_agrees_between_monte_carlo_and_prt(getkey):
+    """One pole under a single directional sun (az 120°, el 35°, black sky): on rings of ground
+    points around the pole the shadow's centre lies at the sun's azimuth + 180° (clockwise from
+    North, ENU) in the Monte Carlo ground truth and in PRT with the finest preset (110d), and
+    the PRT shadow carries the same integrated darkness: it is the truth's shadow blurred over
+    the sun's cell (radius ~11°), not moved or stretched."""
+    import trimesh
+
+    from probeopt.prt import precompute_transport
+    from probeopt.render import monte_carlo_radiance
+
+    pole = trimesh.creation.cylinder(radius=0.05, height=1.0, sections=48)
+    pole.apply_translation((0.0, 0.0, 0.5))
+    camera = Camera((0.0, -4.0, 3.0), (0.0, 0.0, 0.0))
+    scene = _assemble([(pole, 0.7)], ground_half=4.0, ground_albedo=0.5, smooth_objects=False,
+                      camera=camera, name="pole")  # fmt: skip
+    view = make_view(scene, size=(8, 8))
+    az_sun, el = np.deg2rad(120.0), np.deg2rad(35.0)
+    s = np.array([np.sin(az_sun) * np.cos(el), np.cos(az_sun) * np.cos(el), np.sin(el)])
+    lighting = Lighting(
+        EnvMap.constant([0.0, 0.0, 0.0], 16), AnalyticSun(jnp.asarray(s), jnp.full(3, 1000.0))
+    )
+    azimuths = np.deg2rad(np.arange(720) * 0.5)
+    design = preset("110d")
+    basis = ProbeBasis(design)
+    c = measured_probe_coefficients(design, lighting)
+    for radius in (0.5, 0.75):  # inside the shadow of every direction of the sun's cell
+        # Ground points on the ring, azimuth clockwise from North: (sin az, cos az).
+        p = np.stack([radius * np.sin(azimuths), radius * np.cos(azimuths), np.zeros(720)], -1)
+        n = np.tile([0.0, 0.0, 1.0], (720, 1))
+        mc = monte_carlo_radiance(view.tracer, lighting, scene.face_albedo, p, n,
+                                  np.full(720, 0.5), spp=8, key=getkey())[:, 0]  # fmt: skip
+        transport = precompute_transport(scene.mesh, basis, points=p, normals=n,
+                                         n_directions=1024, key=getkey())  # fmt: skip
+        prt = 0.5 * np.asarray(transport.radiance(c))[:, 0]
+        unshadowed = 0.5 * float(np.asarray(basis.unshadowed(jnp.asarray(n[:1])))[0] @ c[:, 0])
+        az_mc, mass_mc = _ring_darkness(mc, 0.5 / np.pi * 1000.0 * s[2], azimuths)
+        az_prt, mass_prt = _ring_darkness(prt, unshadowed, azimuths)
+        expect = (np.degrees(az_sun) + 180.0) % 360.0
+        assert abs(az_mc - expect) < TOL_RENDER["shadow_azimuth_mc"], (radius, az_mc)
+        assert abs(az_prt - expect) < TOL_RENDER["shadow_azimuth_prt"], (radius, az_prt)
+        # The shadow's angular width on the ring, 2·asin(0.05/r), carried by both.
+        width = 2.0 * np.arcsin(0.05 / radius)
+        assert abs(mass_mc - width) < TOL_RENDER["shadow_mass"] * width, (radius, mass_mc)
+        assert abs(mass_prt - mass_mc) < TOL_RENDER["shadow_mass"] * width, (radius, mass_prt)

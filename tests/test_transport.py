@@ -29,6 +29,13 @@ TOL_TRANSPORT = {
     # Open-sphere interreflection vs the sphere form-factor series f(1 − f)^j with the measured
     # f (the faceted opening moves f itself by ~0.5 %): observed ~1e-3 per bounce.
     "sphere_bounce_rel": 0.01,
+    # A fully occluded cell under per-cell sampling: t_i = (C_i(n) − Ĉ_i)/π with Ĉ_i the
+    # stratified estimate of ∫(n·ω)⁺ over the cell (~40 samples for 14d at s = 512): ~0.5 %
+    # of C_i/π ≈ 0.07, observed ≤ 3.5e-3 per cell.
+    "cells_occluded_abs": 1e-2,
+    # A 500 000-node Fibonacci quadrature of the wall's visibility per cell: the wall's and the
+    # cells' edges make the integrand discontinuous, O(N^-3/4) ≈ 1e-4 per cell.
+    "wall_quadrature": 2e-4,
 }
 
 
@@ -148,18 +155,27 @@ def test_sh_closed_form_vs_grid_l4():
     np.testing.assert_allclose(got, ref, atol=TOL_TRANSPORT["sh_unshadowed_vs_grid"])
 
 
-@pytest.mark.parametrize("cell_exact", [True, False])
-def test_occluding_plane_gives_zero(design, cell_exact, getkey):
+@pytest.mark.parametrize(
+    ("sampling", "cell_exact"), [("cosine", True), ("cosine", False), ("cells", True)]
+)
+def test_occluding_plane_gives_zero(design, sampling, cell_exact, getkey):
     plane = trimesh.Trimesh(
         [[-100, -100, 1], [100, -100, 1], [100, 100, 1], [-100, 100, 1]], [[0, 2, 1], [0, 3, 2]]
     )
     points = np.array([[0.0, 0, 0], [3, -2, 0.5]])
     normals = np.array([[0.0, 0, 1], [0, 0, 1]])
-    for basis in (prt.ProbeBasis(design, cell_exact=cell_exact), prt.SHBasis(2)):
+    probe = prt.ProbeBasis(design, sampling=sampling, cell_exact=cell_exact)
+    for basis in (probe, prt.SHBasis(2)):
         tr = prt.precompute_transport(
             plane, basis, points=points, normals=normals, n_directions=512, key=getkey()
         )
-        assert np.all(np.asarray(tr.bounces) == 0.0)
+        t = np.asarray(tr.bounces)
+        if sampling == "cells" and basis is probe:
+            # The control variate leaves C_i(n) minus its stratified estimate, unbiased.
+            assert np.abs(t).max() < TOL_TRANSPORT["cells_occluded_abs"]
+            assert abs(t.sum()) < TOL_TRANSPORT["cells_occluded_abs"]
+        else:
+            assert np.all(t == 0.0)
 
 
 def _quadrature_transport(generators, normal, visible, n=2_000_000):
@@ -365,3 +381,142 @@ def test_progress_bar(probe, getkey):
     with Progress(disable=True) as bar:
         prt.precompute_transport(sphere, probe, n_directions=8, key=getkey(), progress=bar)
         assert bar.tasks[0].completed == len(sphere.vertices)
+
+
+def test_cell_layout_tiles_each_cell(design):
+    from probeopt.partition import cell_solid_angles
+
+    probe = prt.ProbeBasis(design, sampling="cells")
+    layout = probe.layout(512)
+    rng = np.random.default_rng(0)
+    d = layout.directions(rng.random((64, 2)))
+    # Every sample lies in its own cell, and the weights tile each cell exactly.
+    inside = np.argmax(d @ np.asarray(design.directions).T, axis=-1) == layout.cell[None]
+    assert inside.all()
+    areas = np.asarray(cell_solid_angles(design.directions, probe.topology))
+    np.testing.assert_allclose(np.bincount(layout.cell, layout.weight), areas, rtol=1e-12)
+    assert probe.n_samples(np.eye(3), 512) == layout.size and abs(layout.size - 1024) < 0.05 * 1024
+    # Uniform within the cell: Σ w f(ω) over random shifts averages to ∫_{P_i} f, here
+    # f = (n·ω)⁺ for a tilted n, whose integral is the closed form C_i(n).
+    n = _unit([0.3, -0.5, 0.8])
+    f = np.maximum(d @ n, 0.0) * layout.weight[None]
+    per_cell = np.add.reduceat(f, layout.starts, axis=1)
+    exact = np.pi * np.asarray(probe.unshadowed(jax.numpy.asarray(n[None])))[0]
+    stderr = per_cell.std(axis=0) / np.sqrt(len(f)) + 1e-15
+    assert np.all(np.abs(per_cell.mean(axis=0) - exact) < 5 * stderr + 1e-12)
+
+
+def _wall(x, half_width, height):
+    """The wall x = `x`, |y| <= `half_width`, 0 <= z <= `height`, and its visibility from the
+    origin (True where a direction misses it)."""
+    mesh = trimesh.Trimesh(
+        [
+            [x, -half_width, 0],
+            [x, half_width, 0],
+            [x, half_width, height],
+            [x, -half_width, height],
+        ],
+        [[0, 1, 2], [0, 2, 3]],
+    )
+
+    def visible(g):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = x / g[:, 0]
+            hit = (g[:, 0] > 0) & (np.abs(t * g[:, 1]) <= half_width) & (t * g[:, 2] <= height)
+        return ~hit
+
+    return mesh, visible
+
+
+def _copies_transport(mesh, basis, s, key, copies=48):
+    points = np.zeros((copies, 3))
+    normals = np.tile([0.0, 0.0, 1.0], (copies, 1))
+    t = prt.precompute_transport(mesh, basis, points=points, normals=normals, n_directions=s,
+                                 key=key)  # fmt: skip
+    return np.asarray(t.bounces[0])
+
+
+def test_cell_sampling_is_unbiased(getkey):
+    """A point beside a wall that covers parts of several cells: 48 independent copies of the
+    per-cell estimate average to the brute-force transport, and unoccluded cells are exact."""
+    d = preset("110d")
+    wall, visible = _wall(0.4, 0.3, 1.0)
+    ref = _quadrature_transport(np.asarray(d.directions), np.array([0, 0, 1.0]), visible, 500_000)
+    t = _copies_transport(wall, prt.ProbeBasis(d, sampling="cells"), 256, getkey())
+    stderr = t.std(axis=0, ddof=1) / np.sqrt(len(t))
+    assert np.all(np.abs(t.mean(axis=0) - ref) <= 4.5 * stderr + TOL_TRANSPORT["wall_quadrature"])
+    exact = np.asarray(prt.ProbeBasis(d).unshadowed(jax.numpy.array([[0, 0, 1.0]])))[0]
+    free = stderr == 0
+    assert 0 < free.sum() < d.k
+    np.testing.assert_allclose(
+        t[:, free], np.broadcast_to(exact[free], t[:, free].shape), rtol=1e-12
+    )
+
+
+def test_cell_sampling_reduces_variance_near_the_horizon(getkey):
+    """A low wall (elevations 0–10°) shadows cells near the horizon, where cosine-weighted rays
+    are sparse: at the same number of cast rays the per-cell samples' relative variance
+    Σ_i Var(t_i)/t_i,unshadowed² is lower (measured 0.27 against 0.45, 128 copies; in the
+    zenith cells it is the other way round: see `ProbeBasis`)."""
+    d = preset("110d")
+    wall, _ = _wall(2.0, 1.5, 0.35)
+    cells = prt.ProbeBasis(d, sampling="cells")
+    up = np.array([[0.0, 0.0, 1.0]])
+    cast = int(np.sum(cells.sample(up, 512, np.full((1, 2), 0.5))[0] @ up[0] > 0))
+    exact = np.asarray(cells.unshadowed(jax.numpy.asarray(up)))[0]
+    relative = {}
+    for basis, s in ((cells, 512), (prt.ProbeBasis(d, sampling="cosine"), cast)):
+        t = _copies_transport(wall, basis, s, getkey(), copies=128)
+        relative[basis.sampling] = float(
+            np.sum(t.var(axis=0, ddof=1)[exact > 0] / exact[exact > 0] ** 2)
+        )
+    assert relative["cells"] < 0.8 * relative["cosine"], relative
+
+
+def test_transport_cli(tmp_path, capsys):
+    from probeopt._cli import main
+    from probeopt.design import save_design
+
+    save_design(preset("6d"), tmp_path / "d.json")
+    sphere = trimesh.creation.icosphere(1)
+    sphere.apply_translation([0, 0, 1.0])
+    sphere.export(tmp_path / "s.ply")
+    out = tmp_path / "out"
+    args = ["transport", str(tmp_path / "d.json"), str(tmp_path / "s.ply"), "--ground", "0"]
+    args += ["--rays", "32"]
+    assert main([*args, "--bounces", "1", "--sh", "9", "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    names = ["transport-sh9.glb", "transport-sh9.npz", "transport.glb", "transport.npz"]
+    assert summary["files"] == names and sorted(p.name for p in out.iterdir()) == names
+    # The files hold what the API computes with the same key (seed 0, basis 0).
+    mesh = prt.load_mesh(tmp_path / "s.ply")
+    key = jax.random.fold_in(jax.random.key(0), 0)
+    ref = prt.precompute_transport(mesh, prt.ProbeBasis(preset("6d")), ground=0.0, bounces=1,
+                                   n_directions=32, key=key)  # fmt: skip
+    back = prt.load_transport_npz(out / "transport.npz")
+    np.testing.assert_array_equal(np.asarray(back.bounces), np.asarray(ref.bounces))
+    doc, _ = _read_glb(out / "transport.glb")
+    assert doc["meshes"][0]["extras"]["probeopt"]["m"] == 6
+    # Bad input: exit 2, one line on stderr, and nothing written.
+    (tmp_path / "bad.obj").write_text("not a mesh\n")
+    nonmanifold = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]],
+                                  [[0, 1, 2], [1, 0, 3], [0, 1, 4]], process=False)  # fmt: skip
+    nonmanifold.export(tmp_path / "nm.ply")
+    design = "transport", str(tmp_path / "d.json")
+    cases = [
+        ([*design, str(tmp_path / "bad.obj")], "bad.obj"),
+        ([*design, str(tmp_path / "missing.ply")], "missing.ply"),
+        ([*design, str(tmp_path / "nm.ply"), "--bounces", "1"], "not manifold"),
+        ([*design, str(tmp_path / "s.ply"), "--rays", "0"], "--rays"),
+        ([*design, str(tmp_path / "s.ply"), "--bounces", "-1"], "--bounces"),
+        ([*design, str(tmp_path / "s.ply"), "--ground", "nan"], "finite"),
+        ([*design, str(tmp_path / "s.ply"), "--texels", "8"], "UV"),
+    ]
+    for argv, message in cases:
+        target = tmp_path / "never"
+        assert main([*argv, "-o", str(target)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err, err
+        assert not target.exists()
+    assert main([*args, "-o", str(out)]) == 2  # a non-empty folder without --force
+    assert "--force" in capsys.readouterr().err

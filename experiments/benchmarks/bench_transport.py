@@ -2,8 +2,10 @@
 
 Both run in this process on the same rays' worth of work: the baseline casts the same number of
 rays (random directions from the same origins) straight through trimesh's Embree intersector;
-the transport run adds direction generation, ray setup and the probe basis's cell-exact
-estimate. Prints rays/s of each and their ratio (target >= 50 %).
+the transport run adds direction generation, ray setup and the probe basis's estimate
+(``--sampling cosine``: the shared cosine lattice and the cell-exact ratio, the default;
+``cells``: per-cell stratified samples and the control variate). Prints rays/s of each and
+their ratio (target >= 50 %).
 
     python experiments/benchmarks/bench_transport.py [--quick]
 """
@@ -21,6 +23,8 @@ def main() -> None:
     parser.add_argument("--subdivisions", type=int, default=None, help="icosphere level")
     parser.add_argument("--directions", type=int, default=256, help="rays per point")
     parser.add_argument("--design", default="14d")
+    parser.add_argument("--sampling", choices=("cosine", "cells"), default="cosine",
+                        help="ProbeBasis sampling (cells: per-cell stratified)")  # fmt: skip
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
     import trimesh
@@ -36,10 +40,13 @@ def main() -> None:
     mesh = trimesh.util.concatenate(
         [mesh, trimesh.creation.box([4, 4, 0.2]).apply_translation([0, 0, -1.3])]
     )
-    basis = prt.ProbeBasis(preset(args.design))
+    basis = prt.ProbeBasis(preset(args.design), sampling=args.sampling)
     s = args.directions
     v = len(mesh.vertices)
-    rays = v * s
+    # The rays transport actually casts: the samples above each point's tangent plane.
+    n = np.asarray(mesh.vertex_normals)
+    shifts = np.random.default_rng(0).random((v, 2))
+    rays = int(np.sum(np.einsum("vsx,vx->vs", basis.sample(n, s, shifts), n) > 0))
     # Warm up the compiled closed form (unshadowed C_i(n)) outside the timing.
     prt.precompute_transport(mesh, basis, n_directions=1, key=jax.random.key(0))
 
@@ -47,7 +54,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     d = rng.standard_normal((rays, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.repeat(mesh.vertices + 3e-4 * mesh.vertex_normals, s, axis=0)
+    o = np.repeat(mesh.vertices + 3e-4 * mesh.vertex_normals, -(-rays // v), axis=0)[:rays]
     start = time.perf_counter()
     step = 1 << 18
     for i in range(0, rays, step):
@@ -57,7 +64,7 @@ def main() -> None:
     start = time.perf_counter()
     prt.precompute_transport(mesh, basis, n_directions=s, key=jax.random.key(1))
     full = time.perf_counter() - start
-    print(f"mesh: {v} vertices, {len(mesh.faces)} faces; {rays} rays ({s} per vertex)")
+    print(f"mesh: {v} vertices, {len(mesh.faces)} faces; {rays} rays ({rays / v:.0f} per vertex)")
     print(f"raw embree intersects_any : {rays / raw / 1e6:7.3f} Mrays/s ({raw:.2f} s)")
     print(f"precompute_transport      : {rays / full / 1e6:7.3f} Mrays/s ({full:.2f} s)")
     print(f"ratio transport / raw     : {raw / full:7.1%} (target >= 50 %)")

@@ -1,11 +1,13 @@
 """Lighting bases for PRT: L(ω) ≈ Σ_m c_m B_m(ω), the probe's cells and real SH.
 
 Each basis knows its exact unshadowed transport t_m(n) = (1/π) ∫ (n·ω)⁺ B_m(ω) dω (a closed
-form) and how to estimate the shadowed transport from cosine-weighted direction samples.
+form), which visibility rays it wants (`sample`) and how to estimate the shadowed transport from
+them (`estimate`): per-cell stratified rays for the probe, cosine-weighted ones for SH.
 """
 
 import abc
 import math
+from typing import Literal
 
 import equinox as eqx
 import jax
@@ -16,6 +18,8 @@ from jaxtyping import Array, Bool, Float
 from ..design import ProbeDesign
 from ..partition import Topology, cell_cosine_integrals, voronoi_topology
 from ..sphere import sh_basis, sh_count
+from ._sampling import cosine_fibonacci
+from ._stratified import CellLayout, cell_layout
 
 
 class AbstractBasis(eqx.Module):
@@ -37,14 +41,29 @@ class AbstractBasis(eqx.Module):
         normals (v, 3); dimensionless for the probe, sr^½ for SH."""
 
     @abc.abstractmethod
+    def n_samples(self, normals: Float[np.ndarray, "v 3"], count: int) -> int:
+        """The number of sample directions s (the row width) `sample` returns for these unit
+        ENU `normals` (v, 3) and a budget of about `count` rays over a hemisphere."""
+
+    @abc.abstractmethod
+    def sample(
+        self, normals: Float[np.ndarray, "v 3"], count: int, shifts: Float[np.ndarray, "v 2"]
+    ) -> Float[np.ndarray, "v s 3"]:
+        """Visibility sample directions (v, s, 3), s = `n_samples(count)`, about unit ENU
+        `normals` (v, 3), randomised by the per-point uniform `shifts` (v, 2) in [0, 1).
+        Samples with (n·ω) <= 0 (such as zero padding) are not cast: they count as blocked."""
+
+    @abc.abstractmethod
     def estimate(
         self,
+        normals: Float[np.ndarray, "v 3"],
         directions: Float[np.ndarray, "v s 3"],
         visible: Bool[np.ndarray, "v s"],
         unshadowed: Float[np.ndarray, "v m"],
+        count: int,
     ) -> Float[np.ndarray, "v m"]:
-        """The shadowed transport t_m = (1/π) ∫ V (n·ω)⁺ B_m dω from s cosine-weighted samples
-        ω (pdf (n·ω)/π) per point with visibility V, given the exact `unshadowed` transport."""
+        """The shadowed transport t_m = (1/π) ∫ V (n·ω)⁺ B_m dω from the samples `sample` made
+        for `count` with their visibility V, given the exact `unshadowed` transport."""
 
     @abc.abstractmethod
     def describe(self) -> dict:
@@ -58,24 +77,48 @@ class ProbeBasis(AbstractBasis):
     **Arguments:**
 
     - `design`: a `ProbeDesign` (only its directions matter here: the cells are the basis).
-    - `cell_exact`: estimate the shadowed transport as t_i = C_i(n)/π · (visible fraction of
-      the samples that fall in P_i), with C_i(n) = ∫_{P_i}(n·ω)⁺dω exact; it is exact for a
-      fully visible or fully occluded cell, and its variance is that of the visible fraction
-      only (a cell that receives no sample takes the point's overall visible fraction). With
-      ``False``: the plain estimate t_i = (1/s) Σ_j V_j [ω_j ∈ P_i], unbiased.
+    - `sampling`: how the shadowed transport is sampled.
+
+      - ``"cosine"`` (default): one cosine-weighted Fibonacci set shared by all cells;
+        `cell_exact` then picks the estimator. Measured on the `poles` scene (110d, 48² pixels,
+        against 8192 rays) this is the lower-noise choice for suns above ~20°: 512 rays give
+        0.7–2.6 % image noise against 1.6–3.2 % for ``"cells"``.
+      - ``"cells"``: every cell gets its own stratified samples, uniform in solid
+        angle inside P_i (about `count`/2π per sr, at least one per fan triangle), and the
+        estimate t_i = (1/π)[C_i(n) − Σ_j w_j (1 − V_j)(n·ω_j)⁺] uses the exact
+        C_i(n) = ∫_{P_i}(n·ω)⁺dω as a control variate: unbiased, exact for an unoccluded cell,
+        and every cell gets the same density whatever its angle to n (see
+        `probeopt.prt._stratified`): better for light near the horizon of the surface (a
+        12.6° sun: 3.3 % noise against 4.2 %), worse elsewhere, since it gives up the cosine's
+        importance sampling.
+
+    - `cell_exact` (``"cosine"`` only): t_i = C_i(n)/π · (visible fraction of the samples that
+      fall in P_i), exact for a fully visible or fully occluded cell (a cell that receives no
+      sample takes the point's overall visible fraction); with ``False`` the plain estimate
+      t_i = (1/s) Σ_j V_j [ω_j ∈ P_i], unbiased.
     """
 
     directions: Float[Array, "k 3"]
     topology: Topology
     name: str = eqx.field(static=True)
+    sampling: Literal["cells", "cosine"] = eqx.field(static=True)
     cell_exact: bool = eqx.field(static=True)
 
-    def __init__(self, design: ProbeDesign, *, cell_exact: bool = True):
+    def __init__(
+        self,
+        design: ProbeDesign,
+        *,
+        sampling: Literal["cells", "cosine"] = "cosine",
+        cell_exact: bool = True,
+    ):
         if not isinstance(design, ProbeDesign):
             raise ValueError(f"`design` must be a ProbeDesign, got {type(design).__name__}")
+        if sampling not in ("cells", "cosine"):
+            raise ValueError(f"`sampling` must be 'cells' or 'cosine', got {sampling!r}")
         self.directions = jnp.asarray(design.directions)
         self.topology = voronoi_topology(np.asarray(design.directions, dtype=np.float64))
         self.name = design.name
+        self.sampling = sampling
         self.cell_exact = bool(cell_exact)
 
     @property
@@ -93,19 +136,33 @@ class ProbeBasis(AbstractBasis):
     def unshadowed(self, normals: Float[Array, "v 3"]) -> Float[Array, "v m"]:
         return _probe_unshadowed(self.directions, jnp.asarray(normals), self.topology)
 
-    def estimate(self, directions, visible, unshadowed):
+    def layout(self, count: int) -> CellLayout:
+        """The per-cell sample layout for a budget of `count` rays per hemisphere."""
+        return cell_layout(np.asarray(self.directions, dtype=np.float64), count)
+
+    def n_samples(self, normals, count):
+        return self.layout(count).size if self.sampling == "cells" else count
+
+    def sample(self, normals, count, shifts):
+        if self.sampling == "cells":
+            return self.layout(count).directions(shifts)
+        return cosine_fibonacci(normals, count, shifts[:, 0], 2.0 * np.pi * shifts[:, 1])
+
+    def estimate(self, normals, directions, visible, unshadowed, count):
+        if self.sampling == "cells":
+            return self.layout(count).estimate(normals, directions, visible, unshadowed)
         v, s = visible.shape
         d = np.asarray(self.directions)
         # A stacked (3-D) matmul: numpy's own loop, much faster than BLAS for inner size 3.
         index = np.argmax(np.matmul(directions, d.T), axis=-1)
         k = self.size
         flat = (np.arange(v)[:, None] * k + index).ravel()
-        count = np.bincount(flat, minlength=v * k).reshape(v, k)
+        count_in = np.bincount(flat, minlength=v * k).reshape(v, k)
         seen = np.bincount(flat, weights=visible.ravel(), minlength=v * k).reshape(v, k)
         if not self.cell_exact:
             return seen / s
         overall = visible.mean(axis=1, keepdims=True)
-        fraction = np.where(count > 0, seen / np.maximum(count, 1), overall)
+        fraction = np.where(count_in > 0, seen / np.maximum(count_in, 1), overall)
         return unshadowed * fraction
 
     def describe(self) -> dict:
@@ -115,6 +172,7 @@ class ProbeBasis(AbstractBasis):
             "k": self.size,
             "directions": np.asarray(self.directions).tolist(),
             "coefficients": "cell radiances L_i (W sr^-1 m^-2)",
+            "sampling": self.sampling,
         }
 
 
@@ -156,7 +214,8 @@ class SHBasis(AbstractBasis):
     B_lm = Y_lm, with coefficients c_lm = ∫ L Y_lm dω (W·sr⁻½·m⁻²).
 
     The unshadowed transport is the Funk–Hecke closed form t_lm(n) = (Â_l/π) Y_lm(n)
-    (`cosine_lobe_sh`); the shadowed one is the plain estimate t_lm = (1/s) Σ_j V_j Y_lm(ω_j).
+    (`cosine_lobe_sh`); the shadowed one is the plain estimate t_lm = (1/s) Σ_j V_j Y_lm(ω_j)
+    over s cosine-weighted Fibonacci directions.
     """
 
     lmax: int = eqx.field(static=True)
@@ -179,7 +238,13 @@ class SHBasis(AbstractBasis):
         n = jnp.asarray(normals)
         return sh_basis(n, self.lmax) * jnp.asarray(per[None, :] / np.pi, dtype=n.dtype)
 
-    def estimate(self, directions, visible, unshadowed):
+    def n_samples(self, normals, count):
+        return count
+
+    def sample(self, normals, count, shifts):
+        return cosine_fibonacci(normals, count, shifts[:, 0], 2.0 * np.pi * shifts[:, 1])
+
+    def estimate(self, normals, directions, visible, unshadowed, count):
         v, s = visible.shape
         y = np.asarray(self.evaluate(jnp.asarray(directions.reshape(-1, 3)))).reshape(v, s, -1)
         return np.einsum("vs,vsm->vm", visible.astype(y.dtype), y) / s

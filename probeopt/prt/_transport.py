@@ -119,12 +119,14 @@ def precompute_transport(
 
     Direct: t_{0,m}(x) = (1/π) ∫ V(x, ω)(n·ω)⁺ B_m(ω) dω. Unshadowed (``shadowed=False``) it is
     the basis's closed form (exact: C_i(n)/π for the probe, (Â_l/π) Y_lm(n) for SH). Shadowed,
-    V is found by casting s = ``n_directions`` rays per point (Embree `intersects_any`) along
-    cosine-weighted Fibonacci directions with a per-point random shift (from ``key``), and the
-    basis estimates t from them (see `ProbeBasis` for the cell-exact ratio estimate).
+    V is found by casting rays (Embree `intersects_any`) along the directions the basis asks for
+    (`AbstractBasis.sample`: per-cell stratified samples for `ProbeBasis`, about s =
+    ``n_directions`` per hemisphere; s cosine-weighted Fibonacci directions for `SHBasis`), each
+    point's set randomised by its own shift from ``key``, and the basis estimates t from them.
 
-    Interreflections (Sloan, Kautz & Snyder 2002): bounce j + 1 gathers bounce j over the same
-    rays, t_{j+1}(x) = (1/s) Σ_{rays hitting the mesh's front side at y} t_j(y), with t_j(y)
+    Interreflections (Sloan, Kautz & Snyder 2002): bounce j + 1 gathers bounce j over s
+    cosine-weighted rays per point (cast for the gather),
+    t_{j+1}(x) = (1/s) Σ_{rays hitting the mesh's front side at y} t_j(y), with t_j(y)
     interpolated from the hit triangle's vertices (barycentrics), which needs ``points`` to be
     the mesh vertices and the mesh to be an oriented manifold. Hits on the back side of a face
     and on the ``ground`` occluder contribute nothing (they are black).
@@ -140,7 +142,7 @@ def precompute_transport(
       from each point), or a `trimesh.Trimesh` added as an extra black occluder.
     - `shadowed`: cast rays for visibility (needed for ``bounces > 0``).
     - `bounces`: the number of interreflection terms b − 1 >= 0.
-    - `n_directions`: rays per point s.
+    - `n_directions`: the ray budget s per point (per hemisphere; see the basis).
     - `key`: a JAX PRNG key; the result is a deterministic function of it.
     - `progress`: None/False, True (a rich progress bar), or a `rich.progress.Progress`.
     - `ray_offset`: ray origins move x + ε n with ε = ``ray_offset`` × the mesh's bounding-box
@@ -192,32 +194,30 @@ def precompute_transport(
 
     engine = intersector(occluder)
     epsilon = ray_offset * float(np.linalg.norm(mesh.bounds[1] - mesh.bounds[0]))
-    shifts = np.asarray(jax.random.uniform(key, (p.shape[0] + 1,)), dtype=np.float64)
-    jitter, angles = shifts[0], 2.0 * np.pi * shifts[1:]
+    # Per-point uniforms: columns 0-1 randomise the basis's samples, 2-3 the gather's.
+    shifts = np.asarray(jax.random.uniform(key, (p.shape[0], 4)), dtype=np.float64)
     faces = np.asarray(mesh.faces)
     face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
     gather = Gather(p.shape[0], len(vertices), n_directions) if bounces else None
-    step = max(1, CHUNK_RAYS // n_directions)
+    # Batch size from the row width at a few points (widths vary little with the normal).
+    per_point = basis.n_samples(n[:64], n_directions) + (n_directions if bounces else 0)
+    step = max(1, CHUNK_RAYS // per_point)
     with progress_bar(progress, p.shape[0], "transport") as advance:
         for start in range(0, p.shape[0], step):
             sl = slice(start, min(start + step, p.shape[0]))
-            dirs = cosine_fibonacci(n[sl], n_directions, jitter, angles[sl])
-            o = np.repeat(p[sl] + epsilon * n[sl], n_directions, axis=0)
-            d = dirs.reshape(-1, 3)
-            blocked_ground = np.zeros(len(d), dtype=bool)
-            if plane is not None:
-                above = o[:, 2] >= plane
-                blocked_ground = np.where(above, d[:, 2] < 0.0, d[:, 2] > 0.0)
-            if gather is None:
-                hit = engine.intersects_any(o, d)
-            else:
+            dirs = basis.sample(n[sl], n_directions, shifts[sl, :2])
+            visible = _visible(engine, p[sl] + epsilon * n[sl], n[sl], dirs, plane)
+            direct[sl] = basis.estimate(n[sl], dirs, visible, direct[sl], n_directions)
+            if gather is not None:
+                cosine = cosine_fibonacci(
+                    n[sl], n_directions, shifts[sl, 2], 2.0 * np.pi * shifts[sl, 3]
+                )
+                o = np.repeat(p[sl] + epsilon * n[sl], n_directions, axis=0)
+                d = cosine.reshape(-1, 3)
                 tri = np.asarray(engine.intersects_first(o, d))
-                hit = tri >= 0
                 _gather_hits(
                     gather, tri, o, d, start, n_directions, vertices, faces, face_normals, plane
                 )
-            visible = ~(hit | blocked_ground)
-            direct[sl] = basis.estimate(dirs, visible.reshape(dirs.shape[:2]), direct[sl])
             advance(sl.stop - sl.start)
     terms = [direct]
     if gather is not None:
@@ -225,6 +225,27 @@ def precompute_transport(
         for _ in range(bounces):
             terms.append(np.asarray(w @ terms[-1]))
     return Transport(jnp.asarray(p), jnp.asarray(n), jnp.asarray(np.stack(terms)))
+
+
+def _visible(engine, origins, normals, dirs, plane) -> np.ndarray:
+    """(v, s) bool: the ray from each origin (v, 3) along dirs (v, s, 3) escapes the occluder
+    and the ground plane; only rays above the point's tangent plane are cast (the others are
+    reported blocked, and every estimator weighs them by (n·ω)⁺ = 0 or never makes them)."""
+    v, s, _ = dirs.shape
+    up = np.einsum("vsx,vx->vs", dirs, normals) > 0.0
+    if up.all():  # cosine samples: no compaction needed
+        d, o = dirs.reshape(-1, 3), np.repeat(origins, s, axis=0)
+    else:
+        rows, cols = np.nonzero(up)
+        d, o = dirs[rows, cols], origins[rows]
+    hit = np.asarray(engine.intersects_any(o, d), dtype=bool) if len(d) else np.zeros(0, bool)
+    if plane is not None:
+        hit |= np.where(o[:, 2] >= plane, d[:, 2] < 0.0, d[:, 2] > 0.0)
+    if up.all():
+        return ~hit.reshape(v, s)
+    visible = np.zeros((v, s), dtype=bool)
+    visible[rows, cols] = ~hit
+    return visible
 
 
 def _gather_hits(gather, tri, o, d, start, s, vertices, faces, face_normals, plane):

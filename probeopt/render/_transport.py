@@ -3,8 +3,9 @@
 Shading a pixel whose primary ray hits x (normal n, albedo ρ) is L_o(x) = ρ Σ_m t_m(x) c_m with
 the direct transport t_m(x) = (1/π) ∫ V(x, ω)(n·ω)⁺ B_m(ω) dω (`probeopt.prt`). The transport
 is precomputed once per image at the pixels' own hit points (so shadows are as sharp as the
-pixel grid), for every method's basis from the same visibility rays (`StackedBasis`), and a
-render is then one matrix product per method.
+pixel grid), for every method's basis in one batch of visibility rays (`StackedBasis`: each
+basis casts the samples it stratifies for itself), and a render is then one matrix product per
+method.
 
 Interreflections (optional, `bounces` > 0): the indirect terms t_j (j ≥ 1) vary slowly over
 surfaces, so they are precomputed per mesh vertex (`probeopt.prt.precompute_transport` with the
@@ -24,9 +25,13 @@ from ..prt import AbstractBasis, precompute_transport
 from ._gbuffer import GBuffer
 from ._scene import Scene
 
+#: Offsets added to a point's shifts for part q of a stack (mod 1): decorrelated rays per part.
+_PART_SHIFT = np.array([2.0 / (1.0 + 5.0**0.5), 2.0**0.5 - 1.0])
+
 
 class StackedBasis(AbstractBasis):
-    """The concatenation of several bases (B_1, ..., B_q): one set of rays estimates all."""
+    """The concatenation of several bases (B_1, ..., B_q): each part casts its own samples
+    (its `sample`), all in one batch of rays."""
 
     parts: tuple[AbstractBasis, ...]
 
@@ -39,6 +44,11 @@ class StackedBasis(AbstractBasis):
         """Column offsets (q + 1,) of the parts."""
         return np.concatenate([[0], np.cumsum([p.size for p in self.parts])]).astype(int)
 
+    def sample_offsets(self, normals, count: int) -> np.ndarray:
+        """Sample offsets (q + 1,) of the parts along the samples axis."""
+        sizes = [p.n_samples(normals, count) for p in self.parts]
+        return np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+
     def evaluate(self, directions):
         return jnp.concatenate([p.evaluate(directions) for p in self.parts], axis=-1)
 
@@ -47,11 +57,29 @@ class StackedBasis(AbstractBasis):
         parts = [np.asarray(p.unshadowed(normals), dtype=np.float64) for p in self.parts]
         return np.concatenate(parts, axis=-1)
 
-    def estimate(self, directions, visible, unshadowed):
-        o = self.offsets
+    def n_samples(self, normals, count):
+        return int(self.sample_offsets(normals, count)[-1])
+
+    def sample(self, normals, count, shifts):
         return np.concatenate(
             [
-                p.estimate(directions, visible, unshadowed[:, o[i] : o[i + 1]])
+                p.sample(normals, count, np.mod(shifts + q * _PART_SHIFT, 1.0))
+                for q, p in enumerate(self.parts)
+            ],
+            axis=1,
+        )
+
+    def estimate(self, normals, directions, visible, unshadowed, count):
+        o, j = self.offsets, self.sample_offsets(normals, count)
+        return np.concatenate(
+            [
+                p.estimate(
+                    normals,
+                    directions[:, j[i] : j[i + 1]],
+                    visible[:, j[i] : j[i + 1]],
+                    unshadowed[:, o[i] : o[i + 1]],
+                    count,
+                )
                 for i, p in enumerate(self.parts)
             ],
             axis=-1,
@@ -114,8 +142,9 @@ def pixel_transport(
     key: PRNGKeyArray,
     progress=None,
 ) -> PixelTransport:
-    """Precompute the shadowed transport of every basis at the hits of `gbuffer` (one set of
-    `n_directions` visibility rays per pixel for all bases) and, with `bounces` > 0, the
+    """Precompute the shadowed transport of every basis at the hits of `gbuffer` (a budget of
+    `n_directions` visibility rays per pixel and hemisphere for each basis, `AbstractBasis.sample`)
+    and, with `bounces` > 0, the
     interreflection terms per vertex (`vertex_directions` rays) interpolated to the pixels."""
     stacked = StackedBasis(tuple(bases))
     offsets = stacked.offsets

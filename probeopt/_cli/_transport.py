@@ -1,0 +1,116 @@
+"""The transport command: PRT transport of a user mesh for a probe design (and SH)."""
+
+import argparse
+import sys
+
+from ._common import UsageError, _enable_float64, _key, _print_json
+
+
+def _count(name: str, lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be within {lo}..{hi}, got {value}")
+        return value
+
+    return parse
+
+
+def _add_transport_options(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``probeopt transport`` (registered in `probeopt._cli`)."""
+    from ._common import _finite, _path, _sh_list
+
+    p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
+    p.add_argument("mesh", type=_path, help="a mesh file (OBJ, PLY, GLB/glTF, STL, ...), ENU z-up")
+    p.add_argument("--ground", type=_finite, help="a black ground plane at this height z")
+    p.add_argument("--bounces", type=_count("--bounces", 0, 16), default=0,
+                   help="interreflection bounces (needs a manifold mesh)")  # fmt: skip
+    p.add_argument("--scene-albedo", type=_finite, default=0.5,
+                   help="scene albedo ρ_s packed into the glTF (default 0.5)")  # fmt: skip
+    p.add_argument("--rays", type=_count("--rays", 1, 65536), default=256,
+                   help="visibility rays per point (default 256)")  # fmt: skip
+    p.add_argument("--sh", type=_sh_list, default=[], help="also SH transport, e.g. 25 or 9,25")
+    p.add_argument("--texels", type=_count("--texels", 1, 8192),
+                   help="also per-texel transport at RES x RES (the mesh needs UVs)")  # fmt: skip
+    p.add_argument("--unshadowed", action="store_true", help="no visibility rays (closed form)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rays")
+    p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _cmd_transport(args: argparse.Namespace) -> int:
+    import jax
+
+    from probeopt._atomic import atomic_folder
+    from probeopt.design import load_design
+    from probeopt.prt import (
+        ProbeBasis,
+        SHBasis,
+        check_manifold,
+        load_mesh,
+        precompute_transport,
+        save_texel_npz,
+        save_transport_gltf,
+        save_transport_npz,
+        texel_transport,
+    )
+
+    _enable_float64()
+    if not 0.0 <= args.scene_albedo < 1.0:
+        raise UsageError(f"--scene-albedo must lie in [0, 1), got {args.scene_albedo}")
+    if args.bounces and args.unshadowed:
+        raise UsageError("--bounces needs visibility rays; drop --unshadowed")
+    design = load_design(args.design)
+    mesh = load_mesh(args.mesh)
+    if args.bounces:
+        check_manifold(mesh, name=f"mesh {str(args.mesh)!r}")
+    has_uv = getattr(mesh.visual, "uv", None) is not None
+    if args.texels and not has_uv:
+        raise UsageError(f"--texels needs a mesh with UV coordinates; {str(args.mesh)!r} has none")
+    bases = {"probe": ProbeBasis(design)}
+    bases.update({f"sh{(lmax + 1) ** 2}": SHBasis(lmax) for lmax in args.sh})
+    options = {
+        "ground": args.ground,
+        "shadowed": not args.unshadowed,
+        "n_directions": args.rays,
+        "progress": None if (args.quiet or args.json) else True,
+    }
+    key = _key(args.seed)
+    files = []
+    with atomic_folder(args.output, force=args.force) as staging:
+        for i, (label, basis) in enumerate(bases.items()):
+            stem = "transport" if label == "probe" else f"transport-{label}"
+            k = jax.random.fold_in(key, i)
+            transport = precompute_transport(mesh, basis, bounces=args.bounces, key=k, **options)
+            save_transport_npz(transport, staging / f"{stem}.npz", basis=basis)
+            save_transport_gltf(mesh, transport, staging / f"{stem}.glb",
+                                scene_albedo=args.scene_albedo, basis=basis)  # fmt: skip
+            files += [f"{stem}.npz", f"{stem}.glb"]
+            if args.texels:
+                texel = texel_transport(mesh, basis, args.texels, key=k, **options)
+                name = "texels.npz" if label == "probe" else f"texels-{label}.npz"
+                save_texel_npz(texel, staging / name)
+                files.append(name)
+    summary = {
+        "output": str(args.output),
+        "design": design.name,
+        "mesh": str(args.mesh),
+        "vertices": len(mesh.vertices),
+        "faces": len(mesh.faces),
+        "rays": 0 if args.unshadowed else args.rays,
+        "bounces": args.bounces,
+        "files": sorted(files),
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        sys.stdout.write(
+            f"wrote transport of {design.name} on {summary['vertices']} vertices to "
+            f"{args.output}/: {', '.join(summary['files'])}\n"
+        )
+    return 0
