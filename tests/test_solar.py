@@ -489,6 +489,99 @@ def test_angle_helpers():
     assert float(solar.angdiff(359.0, 1.0)) == 2.0 and float(solar.angdiff(1e9, 1e9 + 90.0)) == 90.0
 
 
+def test_bounded_angle_helpers():
+    # The SPA's fmod-free reductions agree with the exact public ones wherever |x| < 2^52.
+    from probeopt.solar import _angles
+
+    sincosd_bounded, angnormalize_bounded, mod360_bounded = (
+        jax.jit(f) for f in (_angles.sincosd_bounded, _angles.angnormalize_bounded,
+                             _angles.mod360_bounded)
+    )  # fmt: skip
+
+    rng = np.random.default_rng(5)
+    x = np.concatenate([rng.uniform(-1e3, 1e3, 2000), rng.uniform(-1e15, 1e15, 2000),
+                        90.0 * np.arange(-8, 9), [45.0, -45.0, 135.0, 1e15 + 45.0]])  # fmt: skip
+    for ours, exact in zip(sincosd_bounded(x), solar.sincosd(x), strict=True):
+        np.testing.assert_allclose(np.asarray(ours), np.asarray(exact), rtol=0, atol=2.3e-16)
+    s, c = sincosd_bounded(90.0 * np.arange(-8, 9))
+    np.testing.assert_array_equal(np.asarray(s), np.tile([0.0, 1.0, 0.0, -1.0], 5)[:17] * 1.0)
+    np.testing.assert_array_equal(np.asarray(c), np.tile([1.0, 0.0, -1.0, 0.0], 5)[:17] * 1.0)
+    cases = np.array([540.0, -180.0, 180.0, 359.75, -1e12 - 0.25, 1e15 + 1.0, 123456789.123,
+                      -0.0, 4e15 + 0.5, -359.999999999])  # fmt: skip
+    for xi, gi in zip(cases, np.asarray(angnormalize_bounded(cases)), strict=True):
+        r = Fraction(float(xi)) % 360  # exact
+        assert Fraction(float(gi)) == (r - 360 if r > 180 else r), (xi, gi)
+    for xi, gi in zip(cases, np.asarray(mod360_bounded(cases)), strict=True):
+        assert Fraction(float(gi)) == Fraction(float(xi)) % 360, (xi, gi)
+    assert float(mod360_bounded(-1e-20)) == 0.0  # 360 - 1e-20 rounds to 360, folded into [0, 360)
+
+
+def test_fast_trig_and_atan2():
+    from probeopt.solar import _angles, _series
+
+    atan2_rad, fast_sin, fast_cos = (
+        jax.jit(f) for f in (_angles.atan2_rad, _series.fast_sin, _series.fast_cos)
+    )
+
+    rng = np.random.default_rng(6)
+    x = np.concatenate([rng.uniform(-7e5, 7e5, 20000), rng.uniform(-10, 10, 20000)])
+    np.testing.assert_allclose(
+        np.asarray(fast_sin(jnp.asarray(x))), np.sin(x), rtol=0, atol=2.3e-16
+    )
+    np.testing.assert_allclose(
+        np.asarray(fast_cos(jnp.asarray(x))), np.cos(x), rtol=0, atol=2.3e-16
+    )
+    n = 40000
+    y = rng.standard_normal(n) * 10.0 ** rng.uniform(-12, 12, n)
+    xx = rng.standard_normal(n) * 10.0 ** rng.uniform(-12, 12, n)
+    y[:500], xx[500:1000] = xx[:500] * rng.choice([-1.0, 1.0], 500), 0.0  # octant edges, axes
+    y[1000:1100] = 0.0
+    ours, ref = np.asarray(atan2_rad(jnp.asarray(y), jnp.asarray(xx))), np.arctan2(y, xx)
+    assert np.all(np.abs(ours - ref) <= 3 * np.spacing(np.abs(ref))), np.abs(ours - ref).max()
+    # Signed zeros count as positive, so the range is (-pi, pi]; the axes are exact.
+    got = atan2_rad(
+        jnp.array([0.0, -0.0, 0.0, -0.0, 1.0, -1.0]), jnp.array([1.0, 1.0, -1.0, -1.0, 0.0, 0.0])
+    )
+    np.testing.assert_array_equal(np.asarray(got), [0.0, 0.0, np.pi, np.pi, np.pi / 2, -np.pi / 2])
+    g = jax.grad(lambda v: atan2_rad(v[0], v[1]))(jnp.array([0.3, -0.7]))
+    np.testing.assert_allclose(np.asarray(g), [-0.7 / 0.58, -0.3 / 0.58], rtol=1e-15)
+
+
+def test_series_vs_extended_precision():
+    # L, B, R and the nutation against the same tables summed in x87 extended precision (64-bit
+    # significand), over years -2000..6000: the float64 evaluation loses only rounding.
+    from probeopt.solar import _tables
+    from probeopt.solar._series import earth_and_nutation
+
+    ld = np.longdouble
+    if np.finfo(ld).eps > 1e-18:
+        pytest.skip("numpy.longdouble is not an extended type on this platform")
+    rng = np.random.default_rng(7)
+    jme = np.concatenate([rng.uniform(-0.4, 0.4, 1500), [0.003792781991685]])
+    ours = [np.asarray(o) for o in earth_and_nutation(jnp.asarray(jme))]
+    t = jme.astype(ld)
+    groups = [("L0", "L1", "L2", "L3", "L4", "L5"), ("B0", "B1"), ("R0", "R1", "R2", "R3", "R4")]
+    # Rounding of the sums: L reaches 2500 rad (ulp 4.5e-13), R is ~1 AU (ulp 2.2e-16).
+    for o, (names, tol) in enumerate(zip(groups, (2e-12, 1e-16, 1e-14), strict=True)):
+        total = np.zeros_like(t)
+        for k, name in enumerate(names):
+            tab = np.array(getattr(_tables, name), dtype=ld)
+            total += (tab[:, :1] * np.cos(tab[:, 1:2] + tab[:, 2:3] * t)).sum(0) * t**k
+        assert np.abs(ours[o] - total / ld(1e8)).max() < tol, names[0]
+    jce = (10.0 * jme).astype(ld)
+    coef = [(297.85036, 445267.111480, -0.0019142, 1 / ld(189474)),
+            (357.52772, 35999.050340, -0.0001603, -1 / ld(300000)),
+            (134.96298, 477198.867398, 0.0086972, 1 / ld(56250)),
+            (93.27191, 483202.017538, -0.0036825, 1 / ld(327270)),
+            (125.04452, -1934.136261, 0.0020708, 1 / ld(450000))]  # fmt: skip
+    xs = np.stack([ld(a) + jce * (ld(b) + jce * (ld(c) + jce * d)) for a, b, c, d in coef])
+    arg = (np.array(_tables.NUTATION_Y, dtype=ld) @ xs) * (ld(np.pi) / 180)  # pi's 1e-17 error
+    abcd = np.array(_tables.NUTATION_ABCD, dtype=ld)  # shifts |arg| < 3e5 by < 3e-12 rad: fine
+    dpsi = ((abcd[:, :1] + abcd[:, 1:2] * jce) * np.sin(arg)).sum(0) / 36000000
+    deps = ((abcd[:, 2:3] + abcd[:, 3:4] * jce) * np.cos(arg)).sum(0) / 36000000
+    assert np.abs(ours[3] - dpsi).max() < 1e-13 and np.abs(ours[4] - deps).max() < 1e-13
+
+
 def test_extreme_years_and_default_delta_t():
     t = ["-2000-01-01T12:00Z", "0001-06-01T00:00Z", "6000-12-31T12:00Z"]
     pos = solar.sun_position(t, 30.0, 30.0)

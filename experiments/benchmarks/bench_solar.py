@@ -6,10 +6,15 @@ warm-up call (compile time reported separately) and ``pvlib.solarposition.spa_py
 (the method ``get_solarposition`` calls 'nrel_numpy'), then prints positions/s, the speed ratio
 and the largest zenith/azimuth differences. ``--quick`` uses N = 10^4.
 
+The ratio is of wall times in one process. XLA may run ours on several threads, pvlib runs on
+one, so the CPU times (all threads) are printed as well, with the load average: on a busy
+machine the wall ratio falls towards the CPU-time ratio.
+
     python experiments/benchmarks/bench_solar.py [--quick] [--n N] [--repeat R]
 """
 
 import argparse
+import os
 import time
 
 import jax
@@ -59,35 +64,47 @@ def main() -> None:
     t0 = time.perf_counter()
     pos = ours()
     first = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         pos = ours()
         runs.append(time.perf_counter() - t0)
-    ours_s = min(runs)
+        cpu.append(time.process_time() - c0)
+    ours_s, ours_cpu = min(runs), min(cpu)
 
     index = pd.DatetimeIndex((c["unix"] * 1e9).astype(np.int64), tz="UTC")
-    pv_runs = []
+    pv_runs, pv_cpu = [], []
     for _ in range(max(1, args.repeat if n <= 10**5 else 1)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ref = pvlib.solarposition.spa_python(
             index, c["lat"], c["lon"], altitude=c["elev"], pressure=c["pres"] * 100.0,
             temperature=c["temp"], delta_t=c["delta_t"], how="numpy",
         )  # fmt: skip
         pv_runs.append(time.perf_counter() - t0)
-    pv_s = min(pv_runs)
+        pv_cpu.append(time.process_time() - c0)
+    pv_s, pv_cpu_s = min(pv_runs), min(pv_cpu)
 
     dz = np.abs(np.asarray(pos.apparent_zenith) - ref["apparent_zenith"].to_numpy())
     daz = np.abs((np.asarray(pos.azimuth) - ref["azimuth"].to_numpy() + 180.0) % 360.0 - 180.0)
-    sin_z = np.sin(np.radians(ref["zenith"].to_numpy()))
-    print(f"device: {jax.devices()[0].platform}, N = {n}")
+    z_ref = ref["zenith"].to_numpy()
+    sin_z = np.sin(np.radians(z_ref))
+    # The tests' azimuth criterion: a position difference d moves the azimuth by d / sin z.
+    az_bad = int(np.sum((z_ref >= 1e-4) & (daz > np.maximum(1e-6, 2e-7 / sin_z))))
+    load = os.getloadavg()
+    print(f"device: {jax.devices()[0].platform}, N = {n}, load average {load[0]:.2f} "
+          f"{load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
     print(f"compile + first call: {first - ours_s:.2f} s (first call {first:.2f} s)")
     print(f"probeopt.solar: {ours_s:.4f} s  -> {n / ours_s:,.0f} positions/s")
     print(f"pvlib numpy:    {pv_s:.4f} s  -> {n / pv_s:,.0f} positions/s")
     print(f"speed ratio (pvlib time / ours): {pv_s / ours_s:.1f}x")
+    print(
+        f"CPU time, all threads: ours {ours_cpu:.4f} s, pvlib {pv_cpu_s:.4f} s "
+        f"(ratio {pv_cpu_s / ours_cpu:.1f}x)"
+    )
     print(f"max |Δ apparent zenith| = {dz.max():.2e} deg")
     print(
-        f"max |Δ azimuth| = {daz.max():.2e} deg (max |Δaz|·sin z = {(daz * sin_z).max():.2e} deg)"
+        f"max |Δ azimuth| = {daz.max():.2e} deg (max |Δaz|·sin z = {(daz * sin_z).max():.2e} deg; "
+        f"{az_bad} cases above max(1e-6, 2e-7 / sin z))"
     )
 
 

@@ -1,13 +1,15 @@
 """The periodic series of the SPA: Earth heliocentric L, B, R (paper §3.2) and the nutation
 Δψ, Δε (§3.4), evaluated with a vectorisable sine.
 
-Why a custom sine: the series take ~320 sines and cosines per instant, which is the whole cost
-of the algorithm. XLA on CPU lowers float64 ``cos`` to a scalar libm call inside fused loops;
-the polynomial below vectorises and is ~5x faster, with the same accuracy (max error 2.2e-16
-against ``numpy.cos`` for |x| <= 1e5 rad; the series' arguments stay below 7e5 rad for
-years -2000..6000).
+Why a custom sine: the series take ~310 sines and cosines per instant (186 Earth terms, 63
+nutation terms each as a sine and a cosine), which is most of the cost of the algorithm. XLA on
+CPU lowers float64 ``cos`` to a scalar libm call inside fused loops; the polynomial below
+vectorises and is ~10x faster, with the same accuracy (max error 2.2e-16 against
+``numpy.cos`` for |x| <= 1e5 rad; the series' arguments stay below 7e5 rad for years
+-2000..6000).
 """
 
+import itertools
 import math
 
 import jax
@@ -16,6 +18,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _tables
+from ._angles import mod360_bounded
 
 # pi split for Cody-Waite reduction: _PI_HI has 32 significant bits, so m * _PI_HI is exact for
 # half-integers |m| < 2^20 (|x| < 3.3e6 rad); _PI_LO carries the next 53 bits (rest: 7e-27).
@@ -54,64 +57,45 @@ def fast_cos(x: Float[Array, "*b"]) -> Float[Array, "*b"]:
     return -_parity_sign(q) * _sin_reduced(r)
 
 
-# pi/2 split likewise: q * _PIO2_HI is exact for integers |q| < 2^21.
-_PIO2_HI = 0.5 * _PI_HI
-_PIO2_LO = 0.5 * _PI_LO
-_SIN4 = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))
-_COS4 = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(10))
-
-
-def fast_sincos(x: Float[Array, "*b"]) -> tuple[Float[Array, "*b"], Float[Array, "*b"]]:
-    """(sin x, cos x), radians: one reduction r = x - q pi/2 ∈ [-pi/4, pi/4], Taylor polynomials
-    (first omitted terms 3e-20, 2e-18), and the quadrant q mod 4 rotates (sin r, cos r)."""
-    q = jnp.round(x * (2.0 / math.pi))
-    r = (x - q * _PIO2_HI) - q * _PIO2_LO
-    r2 = r * r
-    s = _SIN4[-1]
-    for c in _SIN4[-2::-1]:
-        s = s * r2 + c
-    s = s * r
-    c = _COS4[-1]
-    for k in _COS4[-2::-1]:
-        c = c * r2 + k
-    n = q - 4.0 * jnp.floor(0.25 * q)
-    swap = (n == 1.0) | (n == 3.0)
-    sin_x = jnp.where(swap, c, s) * jnp.where(n >= 2.0, -1.0, 1.0)
-    cos_x = jnp.where(swap, s, c) * jnp.where((n == 1.0) | (n == 2.0), -1.0, 1.0)
-    return sin_x, cos_x
-
-
 def _as_table(rows: tuple) -> np.ndarray:
     return np.asarray(rows, dtype=np.float64)
 
 
-# The 195 Earth terms use only 98 distinct frequencies C. With
-# cos(B + C τ) = cos B cos Cτ - sin B sin Cτ, the 13 term sums become
-# cos(C τ) @ W_cos + sin(C τ) @ W_sin over the distinct C, with W_cos[u, k] = Σ A cos B and
-# W_sin[u, k] = -Σ A sin B over the terms of series k (L0..L5, B0..B1, R0..R4) at frequency u:
-# half the sines and cosines, and the sums become matrix products.
+# One row per Earth term, series after series (L0..L5, B0..B1, R0..R4): A (1e-8 rad or AU),
+# B (rad), C (rad per millennium).
 _EARTH_TABLES = tuple(
     _as_table(getattr(_tables, name))
     for name in ("L0", "L1", "L2", "L3", "L4", "L5", "B0", "B1", "R0", "R1", "R2", "R3", "R4")
 )
 _EARTH = np.concatenate(_EARTH_TABLES)
-_SERIES_OF_TERM = np.repeat(np.arange(len(_EARTH_TABLES)), [len(t) for t in _EARTH_TABLES])
-_FREQ, _FREQ_OF_TERM = np.unique(_EARTH[:, 2], return_inverse=True)
-_W_COS = np.zeros((len(_FREQ), len(_EARTH_TABLES)))
-_W_SIN = np.zeros((len(_FREQ), len(_EARTH_TABLES)))
-np.add.at(_W_COS, (_FREQ_OF_TERM, _SERIES_OF_TERM), _EARTH[:, 0] * np.cos(_EARTH[:, 1]))
-np.add.at(_W_SIN, (_FREQ_OF_TERM, _SERIES_OF_TERM), -_EARTH[:, 0] * np.sin(_EARTH[:, 1]))
+# Output (0 = L, 1 = B, 2 = R) and power of τ of each term.
+_OUT = np.repeat([0] * 6 + [1] * 2 + [2] * 5, [len(t) for t in _EARTH_TABLES])
+_POW = np.repeat([0, 1, 2, 3, 4, 5, 0, 1, 0, 1, 2, 3, 4], [len(t) for t in _EARTH_TABLES])
+# The nine terms with C = 0 (L0's 1.75347046 rad, L1's 6283.3 rad per millennium, R0's 1.0001 AU,
+# ...) are a polynomial in τ, kept out of the periodic sums so that these sums stay small
+# (|Σ| < 0.05) and round at 1e-17: _SECULAR[o, k] = Σ A cos B over them, 1e-8 units.
+_SECULAR = np.zeros((3, 6))
+_IS_SEC = _EARTH[:, 2] == 0.0
+np.add.at(_SECULAR, (_OUT[_IS_SEC], _POW[_IS_SEC]), _EARTH[_IS_SEC, 0] * np.cos(_EARTH[_IS_SEC, 1]))
+# The 186 periodic terms sorted by power of τ (rows b_k..b_k+1 have power k), and for each
+# power k the (3, terms) weights A / 1e8 that sum its cosines into (L_k, B_k, R_k).
+_ORDER = np.argsort(_POW, kind="stable")
+_ORDER = _ORDER[~_IS_SEC[_ORDER]]
+_PERIODIC = _EARTH[_ORDER]
+_POW_BOUNDS = np.searchsorted(_POW[_ORDER], np.arange(7))
+
+
+def _power_weights(a: int, b: int) -> np.ndarray:
+    w = np.zeros((3, b - a))
+    w[_OUT[_ORDER[a:b]], np.arange(b - a)] = _PERIODIC[a:b, 0] / 1e8
+    return w
+
+
+_POW_WEIGHTS = [_power_weights(int(a), int(b)) for a, b in itertools.pairwise(_POW_BOUNDS)]
 _NUT_Y = np.asarray(_tables.NUTATION_Y, dtype=np.float64)
 _NUT_ABCD = _as_table(_tables.NUTATION_ABCD)
-#: Instants per block: keeps the (block, 98) sine and cosine matrices in cache (~1.6 MB).
+#: Instants per block: keeps the (186, block) and (63, block) term matrices in cache (~2.5 MB).
 _BLOCK = 1024
-
-
-def _horner(columns: list, tau: Float[Array, " n"]) -> Float[Array, " n"]:
-    acc = columns[-1]
-    for col in columns[-2::-1]:
-        acc = acc * tau + col
-    return acc
 
 
 def _poly(coef: tuple[float, ...], t: Float[Array, "*b"]) -> Float[Array, "*b"]:
@@ -135,24 +119,36 @@ def delaunay_arguments(jce: Float[Array, "*b"]) -> tuple[Float[Array, "*b"], ...
 
 
 def _series_block(jme: Float[Array, " n"]) -> tuple[Float[Array, " n"], ...]:
-    # Earth, Eqs. 9-11: X_k = Σ_i A_i cos(B_i + C_i τ) for the 13 series. (Matrix products
-    # rather than 13 fused reductions: XLA's CPU fusion of many sibling reductions of this size
-    # loses vectorisation and runs several times slower.)
-    sin_ct, cos_ct = fast_sincos(jme[:, None] * jnp.asarray(_FREQ)[None, :])
-    sums = cos_ct @ jnp.asarray(_W_COS) + sin_ct @ jnp.asarray(_W_SIN)
-    cols = [sums[:, k] for k in range(len(_EARTH_TABLES))]
-    l_rad = _horner(cols[0:6], jme) / 1e8
-    b_rad = _horner(cols[6:8], jme) / 1e8
-    r = _horner(cols[8:13], jme) / 1e8
-    # Nutation, Eqs. 20-23, with T = JCE = 10 JME.
+    # Layout: terms along the rows and instants along the columns, so that each sum over terms
+    # is a (3, terms) @ (terms, n) product (XLA's CPU reductions across rows are several times
+    # slower), and each cosine is one single-output polynomial: XLA's CPU backend does not fuse
+    # sibling outputs, so a shared sin/cos reduction would be computed twice anyway, and 186
+    # cosines of B + C τ cost less than 98 sines and cosines of C τ recombined by a dense
+    # 13-column product.
+    # Earth, Eqs. 9-11: X_k = Σ_i A_i cos(B_i + C_i τ), then L = Σ_k L_k τ^k (Horner), etc.
+    terms = fast_cos(jnp.asarray(_PERIODIC[:, 1:2]) + jnp.asarray(_PERIODIC[:, 2:3]) * jme[None, :])
+    acc = None
+    for k in range(5, -1, -1):
+        a, b = _POW_BOUNDS[k], _POW_BOUNDS[k + 1]
+        col = jnp.asarray(_SECULAR[:, k : k + 1] / 1e8)
+        if b > a:
+            col = col + jnp.asarray(_POW_WEIGHTS[k]) @ terms[a:b]
+        acc = col if acc is None else acc * jme[None, :] + col
+    # Nutation, Eqs. 20-23, with T = JCE = 10 JME. The Delaunay arguments are reduced mod 360°
+    # first (exactly), so that Σ_j Y_ij X_j stays below 5400° and converts to radians with a
+    # rounding error of ~1e-13° at any year. The barrier keeps XLA from fusing the five
+    # polynomials into the (63, 5) product, which then recomputes them for each of the 63 rows
+    # (measured: twice the cost of the whole nutation).
     jce = 10.0 * jme
-    xs = jnp.stack(delaunay_arguments(jce), axis=-1)
-    sin_arg, cos_arg = fast_sincos((xs @ jnp.asarray(_NUT_Y.T)) * (math.pi / 180.0))
-    psi = sin_arg @ jnp.asarray(_NUT_ABCD[:, 0:2])
-    eps = cos_arg @ jnp.asarray(_NUT_ABCD[:, 2:4])
-    dpsi = (psi[:, 0] + jce * psi[:, 1]) / 36e6
-    deps = (eps[:, 0] + jce * eps[:, 1]) / 36e6
-    return l_rad, b_rad, r, dpsi, deps
+    xs = jax.lax.optimization_barrier(
+        jnp.stack([mod360_bounded(x) for x in delaunay_arguments(jce)])
+    )
+    arg = (jnp.asarray(_NUT_Y) @ xs) * (math.pi / 180.0)
+    psi = jnp.asarray(_NUT_ABCD[:, 0:2].T) @ fast_sin(arg)  # (Σ a_i sin, Σ b_i sin)
+    eps = jnp.asarray(_NUT_ABCD[:, 2:4].T) @ fast_cos(arg)  # (Σ c_i cos, Σ d_i cos)
+    dpsi = (psi[0] + jce * psi[1]) / 36e6
+    deps = (eps[0] + jce * eps[1]) / 36e6
+    return acc[0], acc[1], acc[2], dpsi, deps
 
 
 def earth_and_nutation(jme: Float[Array, "*b"]) -> tuple[Float[Array, "*b"], ...]:

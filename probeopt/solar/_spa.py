@@ -19,7 +19,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._angles import angnormalize, atan2d, safe_hypot, sincosd
+from ._angles import (
+    angnormalize_bounded,
+    atan2_rad,
+    atan2d,
+    mod360_bounded,
+    safe_hypot,
+    sincosd_bounded,
+)
 from ._deltat import decimal_year, delta_t_espenak_meeus
 from ._series import delaunay_arguments, earth_and_nutation
 from ._time import JulianDay
@@ -51,9 +58,9 @@ def geocentric(jde_days: Float[Array, "*b"]) -> dict[str, Float[Array, "*b"]]:
     jce = jde_days / 36525.0  # Eq. 6
     jme = jce / 10.0  # Eq. 7
     l_rad, b_rad, r, dpsi, deps = earth_and_nutation(jme)  # Eqs. 9-11, 20-23
-    l_deg = jnp.mod(l_rad * _RAD, 360.0)
+    l_deg = mod360_bounded(l_rad * _RAD)
     b_deg = b_rad * _RAD
-    theta = jnp.mod(l_deg + 180.0, 360.0)  # Eq. 13
+    theta = mod360_bounded(l_deg + 180.0)  # Eq. 13
     beta = -b_deg  # Eq. 14
     xs = delaunay_arguments(jce)  # Eqs. 15-19 (exposed; the series recompute them)
     u = jme / 10.0
@@ -63,12 +70,17 @@ def geocentric(jde_days: Float[Array, "*b"]) -> dict[str, Float[Array, "*b"]]:
     eps = eps0 / 3600.0 + deps  # Eq. 25
     dtau = -20.4898 / (3600.0 * r)  # Eq. 26
     lam = theta + dpsi + dtau  # Eq. 27
-    s_lam, c_lam = sincosd(lam)
-    s_eps, c_eps = sincosd(eps)
-    s_beta, c_beta = sincosd(beta)
-    alpha = jnp.mod(atan2d(s_lam * c_eps - (s_beta / c_beta) * s_eps, c_lam), 360.0)  # Eq. 28
-    # Eq. 30; arcsin is well conditioned here because |δ| < 24°.
-    delta = jnp.arcsin(s_beta * c_eps + c_beta * s_eps * s_lam) * _RAD
+    s_lam, c_lam = sincosd_bounded(lam)
+    s_eps, c_eps = sincosd_bounded(eps)
+    s_beta, c_beta = sincosd_bounded(beta)
+    # Eqs. 28 and 30 through the geocentric equatorial unit vector (cos δ cos α, cos δ sin α,
+    # sin δ): α = atan2(sin λ cos ε - tan β sin ε, cos λ) scaled by cos β > 0, and δ = arcsin
+    # of the third component written as an atan2, so that both use the vectorised atan2.
+    ex = c_beta * c_lam
+    ey = c_beta * s_lam * c_eps - s_beta * s_eps
+    ez = c_beta * s_lam * s_eps + s_beta * c_eps
+    alpha = mod360_bounded(atan2d(ey, ex))  # Eq. 28
+    delta = atan2d(ez, safe_hypot(ex, ey))  # Eq. 30
     return dict(
         JCE=jce, JME=jme, L=l_deg, B=b_deg, R=r, Theta=theta, beta=beta, delta_psi=dpsi,
         delta_epsilon=deps, epsilon0=eps0, epsilon=eps, delta_tau=dtau, lambda_=lam, alpha=alpha,
@@ -91,12 +103,12 @@ def sidereal_time(
     jc = (day + frac) / 36525.0
     nu0 = (
         280.46061837
-        + jnp.fmod(0.98564736629 * day, 360.0)
+        + mod360_bounded(0.98564736629 * day)
         + 360.98564736629 * frac
         + jc * jc * (0.000387933 - jc / 38710000.0)
     )
-    nu0 = jnp.mod(nu0, 360.0)
-    _, c_eps = sincosd(eps)
+    nu0 = mod360_bounded(nu0)
+    _, c_eps = sincosd_bounded(eps)
     return nu0, nu0 + dpsi * c_eps
 
 
@@ -141,28 +153,34 @@ def spa_intermediates(
 
     lat, lon, elev = b(latitude), b(longitude), b(elevation)
     alpha, delta, r = b(out["alpha"]), b(out["delta"]), b(out["R"])
-    h = angnormalize(b(nu) + lon - alpha)  # Eq. 29, observer local hour angle
+    # Eq. 29, observer local hour angle. The longitude is reduced first (exactly), so that a
+    # large |longitude| does not round the sum.
+    h = angnormalize_bounded(b(nu) + angnormalize_bounded(lon) - alpha)
     xi = 8.794 / (3600.0 * r)  # Eq. 33, equatorial horizontal parallax
-    s_lat, c_lat = sincosd(lat)
-    # Eqs. 34-36: geocentric position of the observer on the reference ellipsoid. atan2 rather
-    # than atan(0.99664719 tan φ) so that φ = ±90° has finite gradients.
-    u = jnp.arctan2(0.99664719 * s_lat, c_lat)
-    x = jnp.cos(u) + elev / 6378140.0 * c_lat
-    y = 0.99664719 * jnp.sin(u) + elev / 6378140.0 * s_lat
-    s_xi, _ = sincosd(xi)
-    s_h, c_h = sincosd(h)
-    s_d, c_d = sincosd(delta)
+    s_lat, c_lat = sincosd_bounded(lat)
+    # Eqs. 34-36: geocentric position of the observer on the reference ellipsoid, with
+    # u = atan(0.99664719 tan φ) as atan2 so that φ = ±90° has finite gradients. cos u and
+    # sin u come from normalising (cos φ, 0.99664719 sin φ) (norm >= 0.9966, so no degenerate
+    # point) rather than from cos(u) and sin(u); ``u`` itself (radians) is only reported.
+    s_u = 0.99664719 * s_lat
+    norm_u = jnp.sqrt(s_u * s_u + c_lat * c_lat)
+    u = atan2_rad(s_u, c_lat)
+    x = c_lat / norm_u + elev / 6378140.0 * c_lat
+    y = 0.99664719 * (s_u / norm_u) + elev / 6378140.0 * s_lat
+    s_xi, _ = sincosd_bounded(xi)
+    s_h, c_h = sincosd_bounded(h)
+    s_d, c_d = sincosd_bounded(delta)
     den = c_d - x * s_xi * c_h
     dalpha = atan2d(-x * s_xi * s_h, den)  # Eq. 37, parallax in right ascension
-    _, c_da = sincosd(dalpha)
+    _, c_da = sincosd_bounded(dalpha)
     delta_p = atan2d((s_d - y * s_xi) * c_da, den)  # Eq. 39, topocentric declination
-    h_p = angnormalize(h - dalpha)  # Eq. 40, topocentric local hour angle
+    h_p = angnormalize_bounded(h - dalpha)  # Eq. 40, topocentric local hour angle
     # Eqs. 41-46 through the topocentric ENU unit vector: elevation = atan2(up, horizontal)
     # (equal to Eq. 41's arcsin, but with a finite gradient at the zenith) and azimuth =
     # atan2(east, north) (Eq. 45's atan2 (sin H', cos H' sin φ - tan δ' cos φ) + 180°, times
     # cos δ' > 0).
-    s_dp, c_dp = sincosd(delta_p)
-    s_hp, c_hp = sincosd(h_p)
+    s_dp, c_dp = sincosd_bounded(delta_p)
+    s_hp, c_hp = sincosd_bounded(h_p)
     east = -c_dp * s_hp
     north = s_dp * c_lat - c_dp * c_hp * s_lat
     up = s_dp * s_lat + c_dp * c_hp * c_lat
@@ -173,7 +191,7 @@ def spa_intermediates(
     refr = b(atmos_refract)
     above = e0 >= -(SUN_RADIUS_DEG + refr)
     e0s = jnp.where(above, e0, 10.0)
-    s_a, c_a = sincosd(e0s + 10.3 / (e0s + 5.11))
+    s_a, c_a = sincosd_bounded(e0s + 10.3 / (e0s + 5.11))
     de = jnp.where(
         above,
         (b(pressure) / 1010.0) * (283.0 / (273.0 + b(temperature))) * 1.02 * c_a / (60.0 * s_a),
@@ -184,7 +202,7 @@ def spa_intermediates(
     az = jnp.where(az < 0.0, az + 360.0, az) + 0.0  # Eq. 46, [0, 360)
     # Apparent direction: same azimuth, refracted elevation. The horizontal unit vector is
     # (east, north) / horiz, undefined only at the exact zenith, where cos e = 0 anyway.
-    s_e, c_e = sincosd(e)
+    s_e, c_e = sincosd_bounded(e)
     safe = horiz > 0.0
     inv = jnp.where(safe, 1.0 / jnp.where(safe, horiz, 1.0), 0.0)
     direction = jnp.stack([c_e * east * inv, c_e * north * inv, s_e], axis=-1)
@@ -194,12 +212,12 @@ def spa_intermediates(
         (280.4664567, 360007.6982779, 0.03032028, 1.0 / 49931.0, -1.0 / 15300.0, -1.0 / 2000000.0),
         jme,
     )
-    _, c_eps = sincosd(out["epsilon"])
-    eot = 4.0 * angnormalize(m - 0.0057183 - out["alpha"] + out["delta_psi"] * c_eps)
+    _, c_eps = sincosd_bounded(out["epsilon"])
+    eot = 4.0 * angnormalize_bounded(m - 0.0057183 - out["alpha"] + out["delta_psi"] * c_eps)
     out.update(
         H=h, xi=xi, u=u, x=x, y=y, delta_alpha=dalpha, alpha_prime=alpha + dalpha,
         delta_prime=delta_p,
         H_prime=h_p, e0=e0, delta_e=de, e=e, theta=90.0 - e, theta0=90.0 - e0, Phi=az,
-        Gamma=jnp.mod(az - 180.0, 360.0), M=m, E=eot, direction=direction,
+        Gamma=mod360_bounded(az - 180.0), M=m, E=eot, direction=direction,
     )  # fmt: skip
     return out
