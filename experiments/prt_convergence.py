@@ -44,8 +44,8 @@ def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: boo
         pixel_transport,
         relative_rmse,
         render_ground_truth,
+        sun_facing_and_visible,
     )
-    from probeopt.render._gbuffer import sun_facing_and_visible
 
     key = jax.random.key(seed)
     view = make_view("poles", size=(size, size))
@@ -88,6 +88,8 @@ def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: boo
         frame = {"ground truth": truth}
         for j, name in enumerate(names):
             image = view.gbuffer.image(transport.radiance(j, coefficients[j]), 0.0)
+            # The sky behind the scene is the ground truth's: only surface pixels are shaded.
+            image = np.where(surface[..., None], image, truth)
             frame[name] = image
             row["relative_rmse"][name] = relative_rmse(image, truth, surface)
             row["shadow_rmse"][name] = relative_rmse(image, truth, shadow & surface)

@@ -4,6 +4,7 @@ import os
 import pathlib
 
 import jax
+import jaxtyping
 import pytest
 
 jax.config.update("jax_enable_x64", True)
@@ -30,3 +31,14 @@ def getkey():
     """A fresh PRNG key on every call, deterministic per test."""
     keys = iter(jax.random.split(jax.random.key(0), 10_000))
     return lambda: next(keys)
+
+
+@pytest.fixture
+def no_runtime_typecheck():
+    """Switch jaxtyping's runtime checks off, so that our own ValueErrors are what a user sees
+    (with checks on, jaxtyping rejects a wrong shape first with a TypeCheckError)."""
+    jaxtyping.config.update("jaxtyping_disable", True)
+    try:
+        yield
+    finally:
+        jaxtyping.config.update("jaxtyping_disable", False)

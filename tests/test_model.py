@@ -5,7 +5,6 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jaxtyping
 import numpy as np
 import pytest
 from helpers import random_directions
@@ -216,16 +215,6 @@ def test_sh25_reproduces_band_limited_environment(getkey):
     np.testing.assert_allclose(hann, coeffs * sh_window(4, "hanning")[None, :, None], rtol=1e-12)
     # ...while l = 3 truncation of it is not exact.
     assert float(jnp.max(jnp.abs(sh_coefficients(envs, grid, lmax=3) - coeffs[:, :16]))) < 1e-12
-
-
-@pytest.fixture
-def no_runtime_typecheck():
-    """Switch jaxtyping's runtime checks off, so our own ValueErrors are what a user sees."""
-    jaxtyping.config.update("jaxtyping_disable", True)
-    try:
-        yield
-    finally:
-        jaxtyping.config.update("jaxtyping_disable", False)
 
 
 def test_sh_window_factors(no_runtime_typecheck):

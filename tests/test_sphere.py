@@ -5,7 +5,6 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jaxtyping
 import numpy as np
 import pytest
 import scipy.integrate
@@ -50,17 +49,6 @@ TOL_SPHERE = {
     # Round trips through atan2/sin/cos: a few ulps, amplified ~H for pixel coordinates.
     "round_trip": 1e-12,
 }
-
-
-@pytest.fixture
-def no_runtime_typecheck():
-    """Switch jaxtyping's runtime checks off, so our own ValueErrors are what a user sees
-    (with checks on, jaxtyping rejects a wrong shape first with a TypeCheckError)."""
-    jaxtyping.config.update("jaxtyping_disable", True)
-    try:
-        yield
-    finally:
-        jaxtyping.config.update("jaxtyping_disable", False)
 
 
 def _random_directions(key, n):

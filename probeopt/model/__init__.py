@@ -11,6 +11,7 @@ from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
 from ._assign import default_temperature as default_temperature
 from ._evaluate import design_metrics as design_metrics
 from ._evaluate import sh_metrics as sh_metrics
+from ._jitter import RotationJitter as RotationJitter
 from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR
 from ._loss import AbstractLoss as AbstractLoss
 from ._loss import AbstractPrepared as AbstractPrepared

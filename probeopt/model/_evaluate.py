@@ -81,8 +81,8 @@ def design_metrics(
     grid: SphereGrid,
     *,
     key: PRNGKeyArray,
-    shading: ShadingLoss | None = None,
-    radiance: RadianceLoss | None = None,
+    shading: AbstractLoss | None = None,
+    radiance: AbstractLoss | None = None,
 ) -> dict[str, float]:
     """The evaluation table's row for a probe design, on environments `envs` sampled on `grid`:
 
@@ -108,8 +108,8 @@ def sh_metrics(
     lmax: int = 4,
     window: Window = "none",
     width: float | None = None,
-    shading: ShadingLoss | None = None,
-    radiance: RadianceLoss | None = None,
+    shading: AbstractLoss | None = None,
+    radiance: AbstractLoss | None = None,
 ) -> dict[str, float]:
     """`design_metrics` for the SH baseline (SH-25 for `lmax=4`), the sun projected as a delta
     (windowed by `window`/`width`, see `sh_window`)."""

@@ -25,8 +25,13 @@ from ._comparison import render_comparison as render_comparison
 from ._environment import Lighting as Lighting
 from ._environment import as_lighting as as_lighting
 from ._gbuffer import GBuffer as GBuffer
+from ._gbuffer import sun_facing_and_visible as sun_facing_and_visible
+from ._metrics import edge_sharpness as edge_sharpness
 from ._metrics import relative_rmse as relative_rmse
+from ._metrics import shadow_boundary as shadow_boundary
+from ._metrics import shadow_mask as shadow_mask
 from ._montecarlo import monte_carlo_radiance as monte_carlo_radiance
+from ._raycast import Tracer as Tracer
 from ._scene import SCENE_NAMES as SCENE_NAMES
 from ._scene import Scene as Scene
 from ._scene import blob_scene as blob_scene
