@@ -171,8 +171,8 @@ print((probe_dir / "prt_shading.glsl").read_text().splitlines()[0:6])
 #
 # Under a clear sky (the sun at azimuth 160°, 60° up: about a June noon at Zürich; see
 # `probeopt.lighting.sky_environment` for the sky at a place and time), the printed patches
-# read S = ρ/π (M L + the sun's term) (what `probeopt.render.measured_probe_coefficients`
-# simulates). A camera of exposure k records
+# read S = ρ/π (M L + the sun's term) (`SimulatedResponse.readings`, what
+# `probeopt.render.measured_probe_coefficients` calibrates). A camera of exposure k records
 # v = OETF(S / k) in 16 bits; `probeopt.prt.patch_coefficients` undoes it with the tables:
 # L_i = π (Q S)_i / (ρ C_i), S = k · EOTF(v / v_max). The result must agree with the simulated
 # calibrated coefficients to the 16-bit quantisation.
@@ -187,16 +187,7 @@ printed = measured_probe_coefficients(design, lighting, response=response)  # (k
 ideal = measured_probe_coefficients(design, lighting)
 
 albedo = tables_json["conversion"]["albedo"]
-sun = np.asarray(lighting.sun.direction)
-nearest = int(np.argmax(response.directions @ sun))  # the response grid node nearest the sun
-readings = (
-    albedo
-    / np.pi
-    * (
-        response.matrix @ lighting.radiance(response.directions)
-        + np.outer(response.matrix[:, nearest] / response.weights[nearest], lighting.sun.irradiance)
-    )
-)
+readings = response.readings(lighting, albedo=albedo)  # S_i = ρ/π (M L + the sun's term)
 exposure = readings.max() / 0.9  # brightest patch at 90 % of the linear range
 photo = np.round(65535 * np.asarray(srgb_oetf(readings / exposure))).astype(np.uint16)
 decoded = patch_coefficients(
@@ -217,7 +208,7 @@ luma = np.array([0.2126, 0.7152, 0.0722])
 no_sun = Lighting(lighting.sky, AnalyticSun(lighting.sun.direction, jnp.zeros(3)))
 sky_printed = measured_probe_coefficients(design, no_sun, response=response) @ luma
 sky_ideal = measured_probe_coefficients(design, no_sun) @ luma
-sun_cell = int(np.argmax(np.asarray(design.directions) @ sun))
+sun_cell = int(np.argmax(np.asarray(design.directions) @ np.asarray(lighting.sun.direction)))
 print(f"printed / ideal − 1 per cell (luminance); the sun is in cell {sun_cell}")
 print("  sky only: ", np.round(sky_printed / sky_ideal - 1.0, 3))
 print("  with sun: ", np.round((printed @ luma) / (ideal @ luma) - 1.0, 3))

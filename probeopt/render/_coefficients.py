@@ -35,6 +35,21 @@ class SimulatedResponse:
             raise ValueError(f"cannot read probe response {path!r}: {error}") from None
         return cls(**fields)
 
+    def readings(self, lighting: Lighting, *, albedo: float = 1.0) -> np.ndarray:
+        """The printed patches' readings S (k, 3), W·m⁻² (radiance × sr) times ρ/π.
+
+        S_i = ρ/π [Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*}], with j* the response grid
+        node nearest the sun (the sun's irradiance spread over that node's solid angle);
+        `albedo` ρ of the kernel's white patches.
+        """
+        m = np.asarray(self.matrix, dtype=np.float64)
+        s = m @ lighting.radiance(np.asarray(self.directions, dtype=np.float64))
+        if lighting.has_sun:
+            sun = np.asarray(lighting.sun.direction, dtype=np.float64)
+            j = int(np.argmax(self.directions @ sun))
+            s = s + np.outer(m[:, j] / self.weights[j], np.asarray(lighting.sun.irradiance))
+        return albedo / np.pi * s
+
     @classmethod
     def from_response(cls, response) -> "SimulatedResponse":
         """From a `probeopt.fabricate.Response`."""
@@ -61,13 +76,9 @@ def measured_probe_coefficients(
             f"the probe response is for k = {m.shape[0]} patches, the design {design.name!r} "
             f"has k = {design.k}"
         )
-    s = m @ lighting.radiance(np.asarray(response.directions, dtype=np.float64))
-    if lighting.has_sun:
-        sun = np.asarray(lighting.sun.direction, dtype=np.float64)
-        j = int(np.argmax(response.directions @ sun))
-        s = s + np.outer(m[:, j] / response.weights[j], np.asarray(lighting.sun.irradiance))
+    s = response.readings(lighting)  # ρ = 1: L_i = (Q S)_i / (C_i/π)
     c = np.asarray(response.cosine_integrals, dtype=np.float64)
-    return (q @ s) / c[:, None]
+    return (q @ s) / (c[:, None] / np.pi)
 
 
 def measured_sh_coefficients(lighting: Lighting, *, lmax: int = 4) -> np.ndarray:
