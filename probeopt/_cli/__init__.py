@@ -12,12 +12,14 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
+from ._capture import _add_capture_options, _cmd_capture
 from ._common import EXIT_USAGE, UsageError, _finite, _latitude, _path, _sh_list, _size
 from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
 from ._options import _add_prior_options, _fabrication_options, _optimize_options
 from ._render import _cmd_render
+from ._transport import _add_transport_options, _cmd_transport
 
 
 class _Parser(argparse.ArgumentParser):
@@ -166,6 +168,20 @@ def _build_parser() -> _Parser:
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     _fabrication_options(p)
+
+    p = command(
+        "capture",
+        _cmd_capture,
+        "Measure lighting coefficients from photos or videos of the printed probe.",
+    )
+    _add_capture_options(p)
+
+    p = command(
+        "transport",
+        _cmd_transport,
+        "Precompute PRT transport of a mesh for a design (and SH): NPZ, glTF, texel maps.",
+    )
+    _add_transport_options(p)
     return parser
 
 

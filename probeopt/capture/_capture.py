@@ -1,0 +1,237 @@
+"""`capture`: from frames of the printed probe to its lighting coefficients (paper §3.2)."""
+
+import dataclasses
+import os
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+from ._accumulate import OK, Accumulator, Observation
+from ._board import Detection, Pose, charuco_board, detect_board, estimate_pose
+from ._errors import CaptureError
+from ._intrinsics import Intrinsics, calibrate_camera, load_intrinsics
+from ._patches import PatchView, view_patches
+from ._probe import ProbeFiles, load_probe
+from ._result import CaptureResult, FrameRecord, coefficients_from_values
+from ._sampling import polygon_pixels, ring_pixels, robust_sample
+from ._transfer import Transfer, transfer_from
+from ._virtual import VirtualProbe
+
+
+@dataclasses.dataclass(frozen=True)
+class CaptureSettings:
+    """The capture's thresholds.
+
+    - `max_view_deg`: views of a patch further than this from its normal are refused.
+    - `trim`: the fraction dropped at each end of the trimmed mean.
+    - `saturation`: code value from which a pixel counts as clipped; `max_saturated`: the
+      fraction of clipped footprint pixels beyond which the frame's patch is refused.
+    - `contrast`: a patch is found when its value exceeds `contrast` × the median of the
+      black annulus around it (a wrong design puts its footprints on the black shell).
+    - `margin_px`: pixels kept clear of the disk's edge; `min_pixels`: the fewest pixels.
+    - `wrong_design_fraction`: below this fraction of found patches the frames are taken
+      to show another probe.
+    """
+
+    max_view_deg: float = 65.0
+    trim: float = 0.2
+    saturation: float = 250.0
+    max_saturated: float = 0.25
+    contrast: float = 2.0
+    margin_px: float = 1.0
+    min_pixels: int = 4
+    wrong_design_fraction: float = 0.5
+
+
+def _observe(frame, image, view: PatchView, transfer, settings, k_lin) -> Observation:
+    codes = polygon_pixels(image, view.footprint)
+    if len(codes) < settings.min_pixels:
+        return Observation(frame, view.cell, "too small", pixels=len(codes))
+    sample = robust_sample(codes, transfer, trim=settings.trim, saturation=settings.saturation)
+    around = ring_pixels(image, *view.ring)
+    ring = float(np.median(transfer.linear(around).mean(axis=1))) if len(around) else 0.0
+    if sample.saturated_fraction > settings.max_saturated or sample.value is None:
+        return Observation(frame, view.cell, "saturated", pixels=sample.pixels)
+    level = float(np.mean(sample.value))
+    if not level > settings.contrast * ring + k_lin:
+        return Observation(frame, view.cell, "not found", pixels=sample.pixels)
+    return Observation(
+        frame,
+        view.cell,
+        OK,
+        value=sample.value,
+        weight=view.cos_view,
+        pixels=sample.pixels,
+        spread=sample.spread,
+    )
+
+
+def capture(
+    design: "str | os.PathLike[str] | ProbeFiles",
+    frames: Iterable[tuple[str, np.ndarray]],
+    *,
+    intrinsics: "Intrinsics | str | os.PathLike[str] | None" = None,
+    transfer: "Transfer | str | float | None" = None,
+    exposure=1.0,
+    albedo: float | None = None,
+    calibrated: bool = True,
+    settings: CaptureSettings = CaptureSettings(),
+    progress: Callable[[int], None] | None = None,
+) -> CaptureResult:
+    """Turn photos of the printed probe into its coefficients L_i = π (Q S)_i / (ρ C_i).
+
+    Per frame: detect the ChArUco board, solve the board pose (solvePnP), compose it with
+    the probe → board pose of the export, project each patch, keep the patches whose sample
+    disk is fully visible (rays to the camera centre against the exported shell) within
+    `max_view_deg`, and reduce each footprint to a trimmed linear mean S_i^f. Over frames,
+    S_i = Σ w_f S_i^f / Σ w_f with w_f = cos θ_f. Then S → L with exposure k, albedo ρ, C_i and,
+    when `calibrated` and the export has response.npz, the calibration Q (refitted to the seen
+    patches when some are missing: Q_s = argmin ∫|Q m_s(ω) − b_s(ω)|² dω).
+
+    **Arguments:**
+
+    - `design`: the exported folder (`probeopt export`) or its `load_probe`.
+    - `frames`: (label, image) pairs, RGB uint8 (H, W, 3), e.g. `read_frames(paths)`.
+    - `intrinsics`: `Intrinsics`, a file (`load_intrinsics`), or None to calibrate from the
+      frames themselves (`calibrate_camera`, needs >= 3 frames showing the board).
+    - `transfer`: "srgb", a gamma, a response curve (`transfer_from`); default the tables'.
+    - `exposure`: k, scalar or RGB, linear camera units → radiance (1: relative radiance).
+    - `albedo`: ρ of the white patches; default the tables' conversion albedo, else 1.
+    - `settings`: `CaptureSettings`; `progress`: called with each frame's index.
+
+    **Returns:** a `CaptureResult` (coefficients with NaN for unseen patches, counts, SH,
+    messages; `write(out_dir)`). **Raises:** `CaptureError` when no frame shows the board or
+    the frames show another probe than ``design``.
+    """
+    probe = design if isinstance(design, ProbeFiles) else load_probe(design)
+    transfer = transfer_from(
+        transfer if transfer is not None else (probe.camera_transfer or "srgb")
+    )
+    rho = float(albedo if albedo is not None else (probe.albedo or 1.0))
+    if not 0.0 < rho <= 1.0:
+        raise CaptureError(f"`albedo` must lie in (0, 1], got {rho!r}")
+    k_exposure = np.broadcast_to(np.asarray(exposure, dtype=np.float64), (3,))
+    if not np.all(np.isfinite(k_exposure) & (k_exposure > 0)):
+        raise CaptureError(f"`exposure` must be positive, got {exposure!r}")
+    board = charuco_board(probe.marker)
+    frames = list(frames) if intrinsics is None else frames
+    if intrinsics is None:
+        intrinsics = calibrate_camera([image for _, image in frames], probe.marker)
+    elif not isinstance(intrinsics, Intrinsics):
+        intrinsics = load_intrinsics(intrinsics)
+    virtual = VirtualProbe(probe)
+    acc = Accumulator(probe.k)
+    records: list[FrameRecord] = []
+    best = None
+    # A patch must beat the shell by more than a quantisation step at black.
+    floor = transfer.linear(np.array(3.0))
+    for index, (label, image) in enumerate(frames):
+        if progress is not None:
+            progress(index)
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise CaptureError(f"frame {label!r}: expected RGB uint8 (H, W, 3), got {image.shape}")
+        h, w = image.shape[:2]
+        cam = intrinsics.scaled_to(w, h)
+        detection: Detection = detect_board(image, board, intrinsics=cam)
+        pose: Pose | None = estimate_pose(detection, cam)
+        if pose is None:
+            records.append(FrameRecord(label, len(detection.ids), detection.markers, None))
+            continue
+        rotation, translation = pose.compose(probe.probe_to_board)
+        views = view_patches(
+            probe,
+            virtual,
+            rotation,
+            translation,
+            cam,
+            max_view_deg=settings.max_view_deg,
+            margin_px=settings.margin_px,
+        )
+        observations = []
+        for view in views:
+            if view.status == "visible":
+                obs = _observe(index, image, view, transfer, settings, floor)
+            else:
+                obs = Observation(index, view.cell, view.status)
+            acc.add(obs)
+            observations.append(obs)
+        record = FrameRecord(
+            label,
+            len(detection.ids),
+            detection.markers,
+            pose,
+            rotation=rotation,
+            translation=translation,
+            centres_px=np.stack([v.centre_px for v in views]),
+            statuses=tuple(o.status for o in observations),
+        )
+        records.append(record)
+        accepted = sum(o.status == OK for o in observations)
+        if best is None or accepted > best[0]:
+            best = (accepted, len(records) - 1, image, views, detection)
+    with_board = [r for r in records if r.pose is not None]
+    if not with_board:
+        detail = ", ".join(f"{r.label}: {r.markers} markers" for r in records[:5])
+        raise CaptureError(
+            f"no registration board found in any of the {len(records)} frames ({detail}); "
+            f"each frame must show enough of the printed ChArUco board "
+            f"({probe.marker.get('dictionary')}, {probe.marker.get('squares')} squares)"
+        )
+    _check_design(probe, with_board, settings)
+    values = acc.values()
+    seen = acc.seen > 0
+    coefficients, q_note = coefficients_from_values(
+        probe, values, seen, exposure=k_exposure, albedo=rho, calibrated=calibrated
+    )
+    messages = []
+    skipped = [r.label for r in records if r.pose is None]
+    if skipped:
+        messages.append(
+            f"{len(skipped)} of {len(records)} frames show no registration board and were "
+            f"skipped: {', '.join(skipped[:8])}{' ...' if len(skipped) > 8 else ''}"
+        )
+    reasons = [acc.reason(i, len(with_board)) for i in range(probe.k)]
+    for i, why in enumerate(reasons):
+        if why is not None:
+            messages.append(f"patch {i}: missing, {why}")
+        elif acc.statuses[i].get("saturated"):
+            messages.append(
+                f"patch {i}: saturated in {acc.statuses[i]['saturated']} frames, which were "
+                f"left out ({acc.seen[i]} frames used)"
+            )
+    return CaptureResult(
+        probe=probe,
+        coefficients=coefficients,
+        values=values,
+        seen_frames=acc.seen.copy(),
+        statuses=tuple(dict(c) for c in acc.statuses),
+        reasons=tuple(reasons),
+        frame_spread=acc.relative_spread(),
+        frames=tuple(records),
+        messages=tuple(messages),
+        conversion={
+            "albedo": rho,
+            "camera_transfer": transfer.describe(),
+            "exposure": [float(v) for v in k_exposure],
+            "calibrated": q_note,
+        },
+        intrinsics=intrinsics,
+        overlay_frame=None if best is None else best[1:],
+    )
+
+
+def _check_design(probe: ProbeFiles, records, settings: CaptureSettings) -> None:
+    counts = {"ok": 0, "saturated": 0, "not found": 0}
+    for r in records:
+        for status in r.statuses:
+            if status in counts:
+                counts[status] += 1
+    predicted = sum(counts.values())
+    found = counts["ok"] + counts["saturated"]
+    if predicted >= 3 and found < settings.wrong_design_fraction * predicted:
+        raise CaptureError(
+            f"the probe in the frames does not match design {probe.name!r} "
+            f"({probe.k} patches, from {str(probe.folder)!r}): only {found} of {predicted} "
+            "patch views found a white patch where the design puts one; give the design "
+            "folder of the probe that was filmed"
+        )

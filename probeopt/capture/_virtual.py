@@ -1,0 +1,35 @@
+"""The virtual probe: the exported meshes as Embree ray casters (render's `Tracer`)."""
+
+import numpy as np
+
+from ._probe import ProbeFiles
+
+
+class VirtualProbe:
+    """Ray casting against the exported parts of ``probe`` (mm, probe frame): the white
+    `kernel` and the two black shell halves `shells`, each a `probeopt.render` tracer."""
+
+    def __init__(self, probe: ProbeFiles):
+        from ..prt import load_mesh
+        from ..render import Tracer
+
+        self.probe = probe
+        self.kernel = Tracer(load_mesh(probe.mesh_path("kernel")), epsilon=1e-3)
+        self.shells = tuple(
+            Tracer(load_mesh(probe.mesh_path(part)), epsilon=1e-3)
+            for part in ("shell_top", "shell_bottom")
+        )
+        vertices = np.concatenate(
+            [np.asarray(t.mesh.vertices) for t in (self.kernel, *self.shells)]
+        )
+        #: (2, 3) corners of the parts' bounding box, mm.
+        self.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
+
+    def unoccluded(self, points: np.ndarray, normals: np.ndarray, directions: np.ndarray):
+        """(n,) bool: the ray from ``points`` (n, 3) on the kernel, started just off the
+        surface along ``normals``, leaves along unit ``directions`` without hitting a shell
+        half (the kernel is convex and the rays face out of it, so it cannot block them)."""
+        ok = np.ones(len(points), dtype=bool)
+        for shell in self.shells:
+            ok &= shell.visible(points, normals, directions)
+        return ok

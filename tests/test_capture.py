@@ -1,0 +1,374 @@
+"""Capture: the closed loop from rendered photos of the exported probe to coefficients.
+
+The photos come from `SyntheticProbe`: the exported meshes and board page, the patches shaded
+with the simulated response's own integral, the camera transfer and 8-bit quantisation.
+Everything expensive (exports, environments, ray casts, renders) is made once per module.
+"""
+
+import json
+import os
+
+import cv2
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from probeopt.capture import (
+    CaptureError,
+    SyntheticProbe,
+    calibrate_camera,
+    camera_pose,
+    capture,
+    load_intrinsics,
+    orbit_cameras,
+    project_centres,
+    read_frames,
+    save_intrinsics,
+    transfer_from,
+)
+from probeopt.design import preset
+from probeopt.fabricate import export_probe
+from probeopt.lighting import EnvMap, outdoor_environment, random_room
+from probeopt.render import Camera, Lighting
+from probeopt.sphere import equirect_directions
+
+TOL_CAPTURE = {
+    # The issue's acceptance: recovered vs simulated-response coefficients, per patch seen.
+    # What remains is sampling an inner disk of the patch (the response averages 8 points of
+    # the whole disk), 8-bit quantisation with 0.6 code values of noise, and registration.
+    "closed_loop_rel": 0.03,
+    # The issue's acceptance: projected patch centres at 1024-px width.
+    "registration_px": 1.0,
+    # calibrate_camera from 8 synthetic views: the issue asks ~1 % on fx, fy, cx, cy; the
+    # corners are exact to ~0.05 px, so what is left is how well 8 views separate f and c.
+    "intrinsics_rel": 0.01,
+}
+
+QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
+
+
+@pytest.fixture(scope="module")
+def probes(tmp_path_factory):
+    root = tmp_path_factory.mktemp("capture")
+    out = {}
+    for name in ("6d", "14d"):
+        export_probe(preset(name), root / name)
+        out[name] = SyntheticProbe(root / name)
+    return out
+
+
+@pytest.fixture(scope="module")
+def lightings():
+    el, az = np.radians(40.0), np.radians(135.0)
+    sun = jnp.asarray([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+    outdoor = outdoor_environment(sun)
+    # A coarse room (6 patches a side) with one window onto the same sky keeps compiling short.
+    room = random_room(
+        jax.random.key(1), outdoor=outdoor, n_per_side=6, max_windows=1, max_lamps=1, max_panels=2
+    )
+    # What `as_lighting` does, with the sampling jitted: one program instead of op-by-op.
+    sample = eqx.filter_jit(lambda environment, d: environment.radiance(d))
+    directions = equirect_directions(64)
+    return {
+        kind: Lighting(EnvMap(jnp.maximum(sample(env, directions), 0.0)), env.sun)
+        for kind, env in (("outdoor", outdoor), ("indoor", room))
+    }
+
+
+def _orbit():
+    # A user walking round the probe twice: a low ring (the side cells) and a high one (the
+    # top cells), the high ring's azimuths between the low ones.
+    n, low, high = (5, (25.0, 25.0), (55.0, 55.0)) if QUICK else (12, (20.0, 35.0), (45.0, 70.0))
+    return orbit_cameras(n, elevations_deg=low) + orbit_cameras(
+        n, elevations_deg=high, phase_deg=180.0 / n
+    )
+
+
+@pytest.fixture(scope="module")
+def shoot(probes, lightings):
+    """shoot(name, kind, gain=1, cameras=None) → (frames, exposure, cameras), memoised."""
+    cache = {}
+    orbit = _orbit()
+
+    def run(name, kind, *, gain=1.0, cameras=None):
+        cameras = orbit if cameras is None else cameras
+        key = (name, kind, gain, tuple(id(c) for c in cameras))
+        if key not in cache:
+            synthetic = probes[name]
+            textures = synthetic.patch_textures(lightings[kind])
+            exposure = gain * 0.8 / float(textures.max())
+            frames = [
+                (
+                    f"f{j}",
+                    synthetic.render(c, textures, exposure=exposure, rng=np.random.default_rng(j)),
+                )
+                for j, c in enumerate(cameras)
+            ]
+            cache[key] = frames, exposure, cameras
+        return cache[key]
+
+    return run
+
+
+def _capture(synthetic, frames, exposure, cameras, **options):
+    """`capture` with the render's true intrinsics, exposure and albedo."""
+    return capture(
+        synthetic.probe,
+        frames,
+        intrinsics=camera_pose(cameras[0])[0],
+        exposure=1.0 / exposure,
+        albedo=synthetic.albedo,
+        **options,
+    )
+
+
+def _registration_errors(probe, result, cameras):
+    errors = []
+    for record, camera in zip(result.frames, cameras, strict=True):
+        if record.pose is None:
+            errors.append(np.inf)
+            continue
+        k, r, t = camera_pose(camera)
+        true = project_centres(probe, r, t, k)
+        errors.append(float(np.linalg.norm(true - record.centres_px, axis=1).max()))
+    return np.array(errors)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["6d", "14d"])
+@pytest.mark.parametrize("kind", ["outdoor", "indoor"])
+def test_closed_loop(probes, lightings, shoot, name, kind):
+    synthetic = probes[name]
+    frames, exposure, cameras = shoot(name, kind)
+    result = _capture(synthetic, frames, exposure, cameras, calibrated=False)
+    predicted = synthetic.predicted(lightings[kind])
+    seen = result.seen
+    # The cells a camera above the board can look into: 6d's top and four sides; 14d's top
+    # ring and those of the middle ring that the orbit passes (6 in quick mode, 8 in full).
+    assert seen.sum() >= (5 if name == "6d" else 6 if QUICK else 8), result.messages
+    rel = np.abs(result.coefficients[seen] - predicted[seen]) / np.abs(predicted[seen])
+    assert rel.max() < TOL_CAPTURE["closed_loop_rel"], rel
+    assert np.all(np.isnan(result.coefficients[~seen]))
+    # Registration: every frame is registered, and its projected patch centres lie within a
+    # pixel of those of the true camera.
+    errors = _registration_errors(synthetic.probe, result, cameras)
+    assert np.all(errors < TOL_CAPTURE["registration_px"]), errors
+
+
+def test_calibrated_coefficients_match_calibrated_prediction(probes, lightings, shoot):
+    synthetic = probes["14d"]
+    frames, exposure, cameras = shoot("14d", "indoor")
+    result = _capture(synthetic, frames, exposure, cameras)
+    assert result.conversion["calibrated"] == "refit on the seen patches"
+    # Q refit on the seen rows of M and B, applied to the seen S: it must agree with the
+    # same refit applied to the predicted S, and differ from the uncalibrated values.
+    from probeopt.fabricate import calibration_matrix
+
+    seen = result.seen
+    r = synthetic.probe.response
+    q = calibration_matrix(
+        np.asarray(r.matrix)[seen], synthetic.probe.response_ideal[seen], np.asarray(r.weights)
+    )
+    raw = synthetic.predicted(lightings["indoor"]) * np.asarray(r.cosine_integrals)[:, None]
+    expected = (q @ raw[seen]) / np.asarray(r.cosine_integrals)[seen, None]
+    rel = np.abs(result.coefficients[seen] - expected) / np.abs(expected)
+    assert rel.max() < TOL_CAPTURE["closed_loop_rel"], rel
+    assert not np.allclose(result.coefficients[seen], raw[seen], rtol=1e-3)
+
+
+def test_missing_patches_are_null_with_counts(probes, shoot, tmp_path):
+    synthetic = probes["6d"]
+    frames, exposure, cameras = shoot("6d", "outdoor")
+    result = capture(
+        synthetic.probe, frames, intrinsics=camera_pose(cameras[0])[0], exposure=1 / exposure
+    )
+    files = result.write(tmp_path / "out")
+    doc = json.loads(files["coefficients.json"].read_text())
+    assert doc["schema"] == "probeopt.coefficients/1"
+    down = int(np.argmin(synthetic.probe.normals[:, 2]))  # the nadir patch is never seen
+    cell = doc["cells"][down]
+    assert cell["coefficient"] is None and doc["coefficients"][down] is None
+    assert cell["seen_frames"] == 0 and cell["missing"] and "never seen" in cell["reason"]
+    assert down in doc["missing"]
+    assert doc["sh25"] is None and len(doc["sh25_seen_cells"]) == 25
+    seen = [c for c in doc["cells"] if not c["missing"]]
+    assert seen and all(c["seen_frames"] > 0 and len(c["coefficient"]) == 3 for c in seen)
+    assert any(f"patch {down}: missing" in m for m in doc["messages"])
+    assert all(f["used"] and f["reprojection_rms_px"] < 1.0 for f in doc["frames"])
+    assert (tmp_path / "out" / "overlay.png").is_file()
+
+
+def test_no_board_is_refused(probes):
+    grey = np.full((480, 640, 3), 90, np.uint8)
+    with pytest.raises(CaptureError, match="no registration board found in any of the 2"):
+        capture(
+            probes["6d"].probe,
+            [("a", grey), ("b", grey)],
+            intrinsics=camera_pose(orbit_cameras(1)[0])[0],
+        )
+
+
+def test_saturated_patches_reported(probes, shoot):
+    synthetic = probes["14d"]
+    cameras = _orbit()[-3:]
+    frames, exposure, _ = shoot("14d", "indoor", gain=40.0, cameras=cameras)
+    result = capture(
+        synthetic.probe, frames, intrinsics=camera_pose(cameras[0])[0], exposure=1 / exposure
+    )
+    saturated = [r for r in result.reasons if r and "saturated" in r]
+    assert saturated, result.messages
+    assert any("lower the exposure" in m for m in result.messages)
+
+
+def test_wrong_design_is_refused(probes, shoot):
+    frames, _, cameras = shoot("6d", "indoor")
+    with pytest.raises(CaptureError, match="does not match design '14d'"):
+        capture(probes["14d"].probe, frames, intrinsics=camera_pose(cameras[0])[0])
+
+
+def _write_video(path, frames, fourcc):
+    h, w = frames[0][1].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 10, (w, h))
+    if not writer.isOpened():
+        pytest.skip(f"OpenCV has no {fourcc} writer")
+    for _, image in frames:
+        writer.write(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def test_video_input(probes, shoot, tmp_path):
+    """Frames through a lossless video (FFV1 .avi) come back through `read_frames` in order,
+    as RGB, and give exactly the stills' coefficients; through MJPG (lossy) every frame still
+    registers and the seen patches stay finite."""
+    synthetic = probes["14d"]
+    frames, exposure, cameras = shoot("14d", "outdoor")
+    path = tmp_path / "walk.avi"
+    _write_video(path, frames, "FFV1")
+    read = list(read_frames([path]))
+    assert [label for label, _ in read] == [f"walk.avi#{j}" for j in range(len(frames))]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(read, frames, strict=True))
+    assert [label for label, _ in read_frames([path], every=3)] == [
+        f"walk.avi#{j}" for j in range(0, len(frames), 3)
+    ]
+    video = _capture(synthetic, read, exposure, cameras, calibrated=False)
+    still = _capture(synthetic, frames, exposure, cameras, calibrated=False)
+    np.testing.assert_array_equal(video.coefficients, still.coefficients)
+    assert video.seen.sum() >= 6
+    # MJPG's 8×8 blocks ring around a 4-px white dot on black: its mean moves by percents,
+    # so this only asserts that the lossy path registers and measures.
+    _write_video(tmp_path / "walk-mjpg.avi", frames, "MJPG")
+    lossy = _capture(
+        synthetic, read_frames([tmp_path / "walk-mjpg.avi"]), exposure, cameras, calibrated=False
+    )
+    assert all(r.pose is not None for r in lossy.frames)
+    assert lossy.seen.sum() >= 3 and np.all(np.isfinite(lossy.coefficients[lossy.seen]))
+    with pytest.raises(CaptureError, match="does not exist"):
+        list(read_frames([tmp_path / "none.avi"]))
+
+
+def test_calibrate_camera_recovers_intrinsics(probes, lightings):
+    synthetic = probes["14d"]
+    textures = synthetic.patch_textures(lightings["outdoor"])
+    rng = np.random.default_rng(3)
+    cameras = []
+    # Views tilted 20–70° from the board's normal, from several sides and distances, the
+    # optical axis through various board points and the camera rolled about it (as one would
+    # wave a phone over the page): without roll every view tilts about the image's x axis
+    # and c_y trades off against the tilt.
+    for az, el, dist, roll in [
+        (0, 30, 260, 0),
+        (70, 45, 300, 90),
+        (150, 60, 280, -45),
+        (220, 35, 320, 30),
+        (300, 70, 300, -90),
+        (110, 25, 340, 60),
+        (260, 50, 270, -30),
+        (30, 55, 330, 120),
+    ]:
+        a, e, r = np.radians(az), np.radians(el), np.radians(roll)
+        position = dist * np.array([np.sin(a) * np.cos(e), np.cos(a) * np.cos(e), np.sin(e)])
+        look = np.array([rng.uniform(-40, 40), rng.uniform(-50, 50), -50.0])
+        forward = (look - position) / np.linalg.norm(look - position)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        up = np.cos(r) * np.cross(right / np.linalg.norm(right), forward) + np.sin(r) * right
+        cameras.append(Camera(position, look, up=up, fov_deg=50.0, width=1024, height=768))
+    exposure = 0.8 / float(textures.max())
+    images = [
+        synthetic.render(c, textures, exposure=exposure, rng=np.random.default_rng(j))
+        for j, c in enumerate(cameras)
+    ]
+    found = calibrate_camera(images, synthetic.probe.marker)
+    true = camera_pose(cameras[0])[0].matrix
+    got = found.matrix
+    for index in ((0, 0), (1, 1), (0, 2), (1, 2)):
+        assert abs(got[index] / true[index] - 1.0) < TOL_CAPTURE["intrinsics_rel"], (got, true)
+    assert (found.width, found.height) == (1024, 768) and found.rms_px < 0.5
+    with pytest.raises(CaptureError, match="at least 3 views"):
+        calibrate_camera(images[:2], synthetic.probe.marker)
+
+
+def test_transfer_round_trip_and_curve(tmp_path):
+    codes = np.arange(256.0)
+    for spec in ("srgb", 2.2, "2.2"):
+        t = transfer_from(spec)
+        np.testing.assert_allclose(t.encode(t.linear(codes)), codes, atol=1e-9)
+    curve = tmp_path / "curve.txt"
+    np.savetxt(curve, (codes / 255.0) ** 2.0)
+    t = transfer_from(str(curve))
+    np.testing.assert_allclose(t.linear(codes), (codes / 255.0) ** 2.0, atol=1e-12)
+    with pytest.raises(CaptureError, match="gamma must be"):
+        transfer_from(9.0)
+    with pytest.raises(CaptureError, match="camera transfer must be"):
+        transfer_from("linear-ish")
+
+
+def test_intrinsics_round_trip(tmp_path):
+    k = camera_pose(orbit_cameras(1)[0])[0]
+    save_intrinsics(k, tmp_path / "k.json")
+    back = load_intrinsics(tmp_path / "k.json")
+    np.testing.assert_allclose(back.matrix, k.matrix)
+    with pytest.raises(CaptureError, match="does not exist"):
+        load_intrinsics(tmp_path / "none.json")
+
+
+def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
+    from probeopt._cli import main
+
+    synthetic = probes["14d"]
+    frames, exposure, cameras = shoot("14d", "indoor")
+    paths = []
+    for label, image in frames[:4]:
+        paths.append(str(tmp_path / f"{label}.png"))
+        cv2.imwrite(paths[-1], cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    save_intrinsics(camera_pose(cameras[0])[0], tmp_path / "k.json")
+    folder = str(synthetic.probe.folder)
+    args = ["capture", folder, *paths, "--intrinsics", str(tmp_path / "k.json")]
+    code = main(
+        [*args, "--gamma", "srgb", "--exposure", str(1 / exposure), "-o", str(tmp_path / "o")]
+    )
+    assert code == 0
+    doc = json.loads((tmp_path / "o" / "coefficients.json").read_text())
+    assert sum(c is not None for c in doc["coefficients"]) >= 2
+    capsys.readouterr()
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((100, 100, 3), 80, np.uint8))
+    assert (
+        main(
+            [
+                "capture",
+                folder,
+                str(blank),
+                "--intrinsics",
+                str(tmp_path / "k.json"),
+                "-o",
+                str(tmp_path / "p"),
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "no registration board" in err and len(err.strip().splitlines()) == 1
+    assert main(["capture", str(tmp_path), str(blank), "-o", str(tmp_path / "q")]) == 2
+    assert "has no tables.json" in capsys.readouterr().err
