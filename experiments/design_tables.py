@@ -4,7 +4,10 @@ and SH-25, on held-out samples of the prior they were optimized for.
 1. Sun-path prior at Zürich (47.3769 N, 8.5417 E) on 21 June, whole daylight.
 2. Indoor prior (procedural rooms with radiosity).
 
-Writes ``tables.md`` and ``tables.json`` to the output folder. Seeds are fixed.
+Each table ends with the paired difference of the per-environment shading error between the
+optimized design and every preset, with its 95 % confidence interval (same environments, same
+transport functions). Writes ``tables.md`` and ``tables.json`` to the output folder. Seeds are
+fixed.
 
     python experiments/design_tables.py -o out/tables [--quick]
 """
@@ -25,29 +28,45 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
 
+    from probeopt._atomic import write_text
     from probeopt.design import outdoor_preset, preset
     from probeopt.lighting import IndoorPrior, SunPathPrior
+    from probeopt.model import ShadingLoss
     from probeopt.optimize import compare_designs, design, table_markdown
 
-    n_train, n_test, steps = (16, 16, 20) if args.quick else (256, 256, 200)
+    # Training options per case: the rooms of the indoor prior vary far more than one site's
+    # sun path, and 256 of them overfit (see probeopt/_cli/_options.py).
+    n_val, n_test, steps = (16, 16, 20) if args.quick else (128, 256, 200)
+    indoor_train = 16 if args.quick else 1024
     cases = {
         "sunpath": (
             "Sun-path prior, Zürich (47.3769 N, 8.5417 E), 21 June, whole daylight",
             SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"]),
             {"14d-outdoor": outdoor_preset(47.3769, 8.5417, "2026-06-21")},
+            dict(n_train=16 if args.quick else 256),
         ),
-        "indoor": ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), {}),
+        "indoor": (
+            "Indoor prior (procedural rooms, radiosity)",
+            IndoorPrior(),
+            {},
+            dict(n_train=indoor_train, loss=ShadingLoss(n_transport=128)),
+        ),
     }
     key = jax.random.key(args.seed)
     report, results = [], {}
-    for name, (title, prior, extra) in cases.items():
+    for name, (title, prior, extra, options) in cases.items():
+        n_train = options["n_train"]
         start = time.perf_counter()
-        solution = design(prior, 14, key=key, n_train=n_train, steps=steps, progress=False)
+        solution = design(
+            prior, 14, key=key, n_val=n_val, n_test=n_test, steps=steps, progress=False, **options
+        )
         seconds = time.perf_counter() - start
         methods = {"optimized": solution.design, "14d": preset("14d")}
         methods["14d-indoor"] = preset("14d-indoor")
         methods.update(extra)
-        rows = compare_designs(methods, prior, key=jax.random.fold_in(key, 1), n=n_test)
+        rows = compare_designs(
+            methods, prior, key=jax.random.fold_in(key, 1), n=n_test, paired="optimized"
+        )
         by = {r["method"]: r for r in rows}
         gain = 1.0 - by["optimized"]["shading"] / by["14d"]["shading"]
         results[name] = {
@@ -55,6 +74,11 @@ def main(argv=None) -> int:
             "rows": rows,
             "design_seconds": seconds,
             "gain_vs_14d": gain,
+            "start": solution.design.provenance["start"],
+            "outcome": solution.design.provenance["outcome"],
+            "starts": [dict(s) for s in solution.starts],
+            "train_metrics": solution.train_metrics,
+            "val_metrics": solution.val_metrics,
         }
         report += [
             f"### {title}",
@@ -62,13 +86,14 @@ def main(argv=None) -> int:
             table_markdown(rows),
             "",
             f"Optimized vs `14d`: {100 * gain:.1f} % lower held-out shading error "
-            f"({n_train} training and {n_test} held-out environments; design took {seconds:.0f} s "
+            f"({n_train} training, {n_val} validation and {n_test} held-out environments; "
+            f"winner: the start from `{results[name]['start']}`; design took {seconds:.0f} s "
             "including compilation).",
             "",
         ]
     args.output.mkdir(parents=True, exist_ok=True)
-    (args.output / "tables.md").write_text("\n".join(report))
-    (args.output / "tables.json").write_text(json.dumps(results, indent=1))
+    write_text(args.output / "tables.md", "\n".join(report))
+    write_text(args.output / "tables.json", json.dumps(results, indent=1))
     print("\n".join(report))
     return 0
 

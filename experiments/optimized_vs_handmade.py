@@ -112,7 +112,16 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes (CI)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hdri", type=pathlib.Path, default=None, help="a folder of HDR maps")
+    parser.add_argument(
+        "--priors",
+        nargs="+",
+        default=None,
+        help="run only these priors (names as in the report: indoor, sunpath-47.3769N-06-21, hdri)",
+    )
+    parser.add_argument("--ks", type=int, nargs="+", default=None, help="run only these k")
     args = parser.parse_args(argv)
+    if args.ks is not None and any(k < 4 for k in args.ks):
+        parser.error(f"--ks must be integers >= 4, got {args.ks}")
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
@@ -125,6 +134,8 @@ def main(argv=None) -> int:
     else:
         ks, n_train, n_test, steps, grid = KS, 64, 128, 100, fibonacci_grid(2**13)
         sunpath, n_sky, n_rooms = SUNPATH, 12, 4
+    if args.ks is not None:
+        ks = tuple(args.ks)
     key = jax.random.key(args.seed)
     out = args.output
     out.mkdir(parents=True, exist_ok=True)
@@ -151,6 +162,11 @@ def main(argv=None) -> int:
         title = f"Sun path, {lat:g}° N {LONGITUDE} E, {date}"
         priors[name] = (title, SunPathPrior(lat, LONGITUDE, dates=[date]), (lat, date))
     priors["hdri"] = (f"HDRI folder prior ({hdri_note})", HDRIPrior(hdri_dir), None)
+    if args.priors is not None:
+        unknown = sorted(set(args.priors) - set(priors))
+        if unknown:
+            parser.error(f"--priors: unknown {unknown}; expected some of {sorted(priors)}")
+        priors = {name: priors[name] for name in args.priors}
 
     def settings():
         return {
@@ -225,7 +241,7 @@ def main(argv=None) -> int:
         report.append("")
         _write(out, report, results, settings(), final=False)
     _write(out, report, results, settings(), final=True)
-    print((out / "results.md").read_text())
+    print((out / "results.md").read_text(encoding="utf-8"))
     return 0
 
 

@@ -81,7 +81,7 @@ tables = basis_tables(design, calibration=probe_dir, lookup_resolution=64 if QUI
 write_tables(tables, probe_dir)
 for name in sorted(os.listdir(probe_dir)):
     print(f"{name:24s} {os.path.getsize(probe_dir / name) / 1024:8.1f} KiB")
-tables_json = json.loads((probe_dir / "tables.json").read_text())
+tables_json = json.loads((probe_dir / "tables.json").read_text(encoding="utf-8"))
 print(json.dumps(tables_json["parameters"], indent=1))
 print("timings (s):", {k: round(v, 2) for k, v in result.seconds.items()})
 
@@ -164,7 +164,7 @@ axes[1].set_title("SH projection P (rows: l-major SH, columns: cells)")
 fig.colorbar(image, ax=axes[1])
 # Σ_i P_00,i = ∫ Y_00 dω over the whole sphere = 4π · (1/(2√π)) = 2√π.
 print(f"Σ P[0] = {arrays['projection'][0].sum():.12f} (2√π = {2 * np.sqrt(np.pi):.12f})")
-print((probe_dir / "prt_shading.glsl").read_text().splitlines()[0:6])
+print((probe_dir / "prt_shading.glsl").read_text(encoding="utf-8").splitlines()[0:6])
 
 # %% [markdown]
 # ## A photograph of the probe, decoded with the tables

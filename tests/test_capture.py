@@ -185,7 +185,7 @@ def test_missing_patches_are_null_with_counts(probes, shoot, tmp_path):
         synthetic.probe, frames, intrinsics=camera_pose(cameras[0])[0], exposure=1 / exposure
     )
     files = result.write(tmp_path / "out")
-    doc = json.loads(files["coefficients.json"].read_text())
+    doc = json.loads(files["coefficients.json"].read_text(encoding="utf-8"))
     assert doc["schema"] == "probeopt.coefficients/1"
     down = int(np.argmin(synthetic.probe.normals[:, 2]))  # the nadir patch is never seen
     cell = doc["cells"][down]
@@ -349,7 +349,7 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
         [*args, "--gamma", "srgb", "--exposure", str(1 / exposure), "-o", str(tmp_path / "o")]
     )
     assert code == 0
-    doc = json.loads((tmp_path / "o" / "coefficients.json").read_text())
+    doc = json.loads((tmp_path / "o" / "coefficients.json").read_text(encoding="utf-8"))
     assert sum(c is not None for c in doc["coefficients"]) >= 2
     capsys.readouterr()
     blank = tmp_path / "blank.png"

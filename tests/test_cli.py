@@ -153,9 +153,9 @@ def test_design_main_job(tmp_path, capsys):
         "export/tables.json",
     } <= set(summary["files"])
     assert [r["method"] for r in summary["rows"]][-1] == "SH-25"
-    tables = json.loads((out / "export" / "tables.json").read_text())
+    tables = json.loads((out / "export" / "tables.json").read_text(encoding="utf-8"))
     assert tables["schema"] == "probeopt.tables/1" and len(tables["cells"]) == 6
-    design = json.loads((out / "design.json").read_text())
+    design = json.loads((out / "design.json").read_text(encoding="utf-8"))
     assert design["prior"]["kind"] == "sunpath" and "seed" in json.dumps(design["provenance"])
     code, _, err = run(capsys, "design", "-o", out, *small)
     assert code == 2 and "--force" in _one_line_error(err)
@@ -170,7 +170,7 @@ def test_export_cli(tmp_path, capsys):
     assert {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "probe.3mf"} <= set(summary["files"])
     # The PRT tables sit beside the geometry, merged into the same tables.json.
     assert {"tables.npz", "cells_equirect.png", "prt_shading.glsl"} <= set(summary["files"])
-    tables = json.loads((tmp_path / "probe" / "tables.json").read_text())
+    tables = json.loads((tmp_path / "probe" / "tables.json").read_text(encoding="utf-8"))
     assert {"sh_projection", "engines", "conversion"} <= set(tables)
     assert {"patch_center_mm", "polygon"} <= set(tables["cells"][0])
     bad = [
@@ -255,7 +255,7 @@ def test_outdoor_preset_cli_and_plot(tmp_path, capsys):
     code, _, err = run(capsys, "preset", "14d-outdoor", "--lat", "47.3769", "--lon", "8.5417",
                        "--date", "2026-06-21", "-o", path)  # fmt: skip
     assert code == 0, err
-    design = json.loads(path.read_text())
+    design = json.loads(path.read_text(encoding="utf-8"))
     assert design["prior"]["kind"] == "sunpath" and len(design["directions"]) == 14
     assert run(capsys, "plot", path, "-o", tmp_path / "o.png")[0] == 0
     code, _, err = run(capsys, "preset", "14d-outdoor", "--lat", "78", "--lon", "15",
@@ -325,7 +325,7 @@ def test_optimize_then_evaluate(tmp_path, capsys):
     small = ["--k", "6", "--steps", "3", "--n-train", "4", "--quiet"]
     code, _, err = run(capsys, "optimize", *SUNPATH, *small, "-o", out)
     assert code == 0, err
-    design = json.loads(out.read_text())
+    design = json.loads(out.read_text(encoding="utf-8"))
     assert design["prior"]["kind"] == "sunpath" and len(design["directions"]) == 6
     preset_path = tmp_path / "6d.json"
     run(capsys, "preset", "6d", "-o", preset_path)

@@ -180,7 +180,7 @@ def test_round_trip_is_exact(tmp_path):
     np.testing.assert_array_equal(np.asarray(back.normals), np.asarray(design.normals))
     assert back.name == "mine" and back.prior == {"kind": "indoor", "k": 14}
     assert back.provenance == {"seed": 3}
-    assert design_to_json(back) == json.loads(path.read_text())
+    assert design_to_json(back) == json.loads(path.read_text(encoding="utf-8"))
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]  # no temp file left
 
 

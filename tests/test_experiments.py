@@ -37,7 +37,7 @@ def _tables(markdown: str) -> list[list[list[str]]]:
 def test_reproduce_paper_quick(tmp_path):
     out = tmp_path / "paper"
     assert _load("reproduce_paper").main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text())
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert set(report["cases"]) == {"poles-sun", "blob-sun", "blob-indoor"}
     for name, case in report["cases"].items():
         assert (out / name / "comparison.png").stat().st_size > 0
@@ -46,7 +46,7 @@ def test_reproduce_paper_quick(tmp_path):
     claims = {c["id"]: c for c in report["claims"]}
     assert {"C1 poles-sun", "C2 poles-sun", "C1 blob-sun", "C3 blob-indoor"} <= set(claims)
     assert all(c["holds"] in (True, False) for c in claims.values() if c["numbers"])
-    tables = _tables((out / "results.md").read_text())
+    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
     claim_rows = tables[0][2:]
     assert len(claim_rows) == len(claims)
     assert all(row[1].strip("*") in ("HOLDS", "NOT", "NOT RUN") for row in claim_rows)
@@ -56,14 +56,14 @@ def test_reproduce_paper_quick(tmp_path):
 def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
     assert _load("optimized_vs_handmade").main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text())
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert (out / "error_vs_k.png").stat().st_size > 0
     assert len(list((out / "hdri").glob("*.exr"))) == len(report["settings"]["hdri_generated"])
     for prior in report["priors"].values():
         methods = {r["method"] for r in prior["rows"]}
         assert {"optimized", "6d", "SH-9", "SH-25"} <= methods
         assert all(0 <= r["shading"] < 10 for r in prior["rows"])
-    tables = _tables((out / "results.md").read_text())
+    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
     assert len(tables) == len(report["priors"])
 
 
@@ -71,7 +71,7 @@ def test_optimized_vs_handmade_quick(tmp_path):
 def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"
     assert _load("robustness").main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text())
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert (out / "error_vs_angle.png").stat().st_size > 0
     angles = report["settings"]["angles_deg"]
     assert {"optimized", "jitter-optimized", "14d"} <= set(report["errors"])
@@ -80,5 +80,5 @@ def test_robustness_quick(tmp_path):
     for values in report["errors"].values():
         assert all(0 < v < 10 for v in values)
         assert values[-1] != values[0]  # a 5° rotation changes what the probe reads
-    (table,) = _tables((out / "results.md").read_text())
+    (table,) = _tables((out / "results.md").read_text(encoding="utf-8"))
     assert len(table[0]) == 1 + len(angles)

@@ -185,7 +185,7 @@ def test_export_files_and_tables(exported):
     for name in ("kernel", "shell_top", "shell_bottom"):
         mesh = trimesh.load(out / f"{name}.stl")
         assert mesh.is_watertight and mesh.is_volume
-    tables = json.loads((out / "tables.json").read_text())
+    tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
     assert tables["schema"] == TABLES_SCHEMA
     assert len(tables["cells"]) == 6
     cell = tables["cells"][0]

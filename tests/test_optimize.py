@@ -8,7 +8,6 @@ import sys
 
 import jax
 import jax.numpy as jnp
-import jaxtyping
 import numpy as np
 import optax
 import optimistix as optx
@@ -18,7 +17,16 @@ from test_model import IndoorPrior, SmoothPrior, SunPathPrior
 from probeopt.design import preset, validate_design
 from probeopt.lighting import split_key
 from probeopt.model import RadianceLoss, ShadingLoss, design_metrics
-from probeopt.optimize import DesignError, Outcome, Solution, design
+from probeopt.optimize import (
+    DesignError,
+    Outcome,
+    Solution,
+    compare_designs,
+    design,
+    evaluation_loss,
+    paired_difference,
+    table_markdown,
+)
 from probeopt.sphere import fibonacci_grid
 
 TOL_OPTIMIZE = {
@@ -38,15 +46,6 @@ SMALL = dict(n_train=16, n_test=16, steps=12, starts=1, progress=False)
 @pytest.fixture(scope="module")
 def grid():
     return fibonacci_grid(1024)
-
-
-@pytest.fixture
-def no_runtime_typecheck():
-    jaxtyping.config.update("jaxtyping_disable", True)
-    try:
-        yield
-    finally:
-        jaxtyping.config.update("jaxtyping_disable", False)
 
 
 def test_design_returns_a_documented_solution(grid):
@@ -73,8 +72,11 @@ def test_design_returns_a_documented_solution(grid):
         jax.random.fold_in(jax.random.key(0), 1),
     )
     test_envs = SmoothPrior().sample(env_key, 16, grid, split="test")
-    again = design_metrics(d, test_envs, grid, key=split_key(transport_key, "test"))
+    again = design_metrics(
+        d, test_envs, grid, key=split_key(transport_key, "test"), shading=evaluation_loss()
+    )
     np.testing.assert_allclose(again["shading"], sol.test_metrics["shading"], rtol=1e-12)
+    assert p["n_val"] == 128 and set(sol.val_metrics) == set(sol.train_metrics)
 
 
 def test_same_key_gives_the_same_design_bit_for_bit(grid):
@@ -217,7 +219,9 @@ def test_sharded_run_matches_one_device(grid):
 def _held_out_shading(prior, d, grid, key, n):
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
     envs = prior.sample(env_key, n, grid, split="test")
-    return design_metrics(d, envs, grid, key=split_key(transport_key, "test"))["shading"]
+    t_key = split_key(transport_key, "test")
+    # The transport functions `design` reports its test metrics with: like with like.
+    return design_metrics(d, envs, grid, key=t_key, shading=evaluation_loss())["shading"]
 
 
 @pytest.mark.slow
@@ -284,6 +288,63 @@ def test_objective_is_finite_over_100_degenerate_starts(grid):
 
     values, grads = jax.jit(jax.vmap(jax.value_and_grad(f)))(p)
     assert np.all(np.isfinite(np.asarray(values))) and np.all(np.isfinite(np.asarray(grads)))
+
+
+def test_validation_chooses_the_winner_and_guards_the_best_preset(grid):
+    # The winner is the usable start with the lowest validation loss, and no preset scored
+    # unchanged beats it there.
+    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
+    assert sol.outcome == Outcome.successful
+    usable = [s for s in sol.starts if s["val_loss"] is not None]
+    best = min(usable, key=lambda s: s["val_loss"])
+    p = sol.design.provenance
+    assert p["start"] == best["name"]
+    assert best["val_loss"] < min(p["presets_val_loss"].values())
+    np.testing.assert_allclose(sol.val_metrics["shading"], best["val_loss"], rtol=1e-12)
+    # Gradient ascent (a negative step) makes every optimised start worse than where it began:
+    # the best preset is returned unchanged, and the outcome says so.
+    ascent = optx.OptaxMinimiser(optax.adam(-0.05), rtol=0.0, atol=0.0)
+    kept = design(SmoothPrior(), 6, key=jax.random.key(4), grid=grid, solver=ascent, **SMALL)
+    assert kept.outcome == Outcome.preset_kept and "preset" in kept.message
+    assert kept.design.provenance["start"] == "6d"
+    np.testing.assert_array_equal(kept.design.directions, preset("6d").directions)
+    assert kept.history.shape == (12,) and kept.history[-1] > kept.history[0]
+
+
+def test_paired_difference_matches_scipy():
+    from scipy.stats import ttest_rel
+
+    rng = np.random.default_rng(3)
+    a = rng.gamma(2.0, 0.05, 200)
+    b = a + rng.normal(0.004, 0.01, 200)
+    d = paired_difference(a, b)
+    ref = ttest_rel(a, b).confidence_interval(0.95)
+    np.testing.assert_allclose(d["ci"], [ref.low, ref.high], rtol=1e-12)
+    np.testing.assert_allclose(d["mean"], np.mean(a - b), rtol=1e-12)
+    assert d["n"] == 200 and d["a_better"] == np.mean(a < b) and d["ci"][1] < 0
+    with pytest.raises(ValueError, match="same length"):
+        paired_difference(a, b[:-1])
+    with pytest.raises(ValueError, match="`level`"):
+        paired_difference(a, b, level=95.0)
+
+
+def test_compare_designs_reports_paired_differences(grid):
+    # A design and its 20° turn about Up, on the same environments and transport functions:
+    # the paired mean is exactly the difference of the two rows' shading errors.
+    turn = np.radians(20.0)
+    rz = np.array([[np.cos(turn), -np.sin(turn), 0], [np.sin(turn), np.cos(turn), 0], [0, 0, 1]])
+    six = preset("6d")
+    designs = {"6d": six, "turned": type(six)(np.asarray(six.directions) @ rz.T, name="t")}
+    kwargs = dict(key=jax.random.key(5), n=12, grid=grid, sh_lmax=())
+    rows = compare_designs(designs, SmoothPrior(), paired="turned", **kwargs)
+    by = {r["method"]: r for r in rows}
+    d = by["turned"]["paired"]["6d"]
+    np.testing.assert_allclose(d["mean"], by["turned"]["shading"] - by["6d"]["shading"], rtol=1e-9)
+    assert d["ci"][0] < d["mean"] < d["ci"][1] and d["n"] == 12 and "paired" not in by["6d"]
+    table = table_markdown(rows)
+    assert "`turned` − `6d`" in table and "95 % CI" in table and "of 12 environments" in table
+    with pytest.raises(ValueError, match="`paired`"):
+        compare_designs(designs, SmoothPrior(), paired="14d", **kwargs)
 
 
 def test_solution_outcome_is_an_enumeration(grid):

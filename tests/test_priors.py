@@ -53,7 +53,9 @@ KEY = jax.random.key(7)
 
 
 def _angle_deg(a, b):
-    return np.degrees(np.arccos(np.clip(np.sum(np.asarray(a) * np.asarray(b), -1), -1, 1)))
+    # atan2(|a × b|, a·b): arccos of the dot product cannot resolve angles below ~1e-6°.
+    a, b = np.broadcast_arrays(np.asarray(a), np.asarray(b))
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, -1)))
 
 
 @pytest.fixture(scope="module")

@@ -22,10 +22,10 @@ def test_convergence_is_monotone_over_the_sun_path(tmp_path, quick):
     module = _module()
     args = ["-o", str(tmp_path), "--no-figure"] + (["--quick"] if quick else ["--size", "48"])
     assert module.main(args) == 0
-    results = json.loads((tmp_path / "convergence.json").read_text())
+    results = json.loads((tmp_path / "convergence.json").read_text(encoding="utf-8"))
     mean = results["mean"]["relative_rmse"]
     # The mean over the path falls with k; measured at quick size 0.36 / 0.17 / 0.15.
     assert mean["6d"] > mean["14d"] > mean["110d"], mean
     assert results["monotone"]
     assert len(results["instants"]) == (4 if quick else 13)
-    assert "| mean |" in (tmp_path / "convergence.md").read_text()
+    assert "| mean |" in (tmp_path / "convergence.md").read_text(encoding="utf-8")

@@ -252,7 +252,7 @@ def test_comparison_writes_its_files(tmp_path):
     paths = result.write(tmp_path)
     exr = read_hdr_image(paths["6d.exr"])
     np.testing.assert_allclose(exr, np.maximum(result.images["6d"], 0).astype(np.float32))
-    report = json.loads(paths["metrics.json"].read_text())
+    report = json.loads(paths["metrics.json"].read_text(encoding="utf-8"))
     assert set(report["metrics"]) == {"6d", "SH-25"}
     assert paths["comparison.png"].stat().st_size > 0
     rmse = relative_rmse(result.images["6d"], result.images["ground truth"], result.surface)

@@ -37,7 +37,7 @@ def test_embree_engine_present():
 
 def test_response_files(exported_14d):
     out = exported_14d.out_dir
-    report = json.loads((out / "response.json").read_text())
+    report = json.loads((out / "response.json").read_text(encoding="utf-8"))
     assert report["schema"] == RESPONSE_SCHEMA
     assert len(report["patches"]) == 14
     for patch in report["patches"]:

@@ -97,6 +97,60 @@ def test_form_factor_rows_sum_to_one_and_are_nearly_reciprocal():
                 assert abs(a / b - 1) < 0.01, (f, g, a, b)
 
 
+def test_form_factor_symmetry_blocks_match_every_pair_directly():
+    """The matrix assembled from 9 mirror-symmetric face-pair blocks equals the exact
+    point-to-patch form factor computed for every (receiver point, patch) pair of a box with
+    three different sides (no accidental symmetry) and odd n (a middle row maps to itself)."""
+    from probeopt.lighting._radiosity import gauss_weights, receiver_points
+
+    size, n = jnp.array([5.0, 3.5, 2.7]), 3
+    corners, _, normals, _ = box_patches(size, n)
+    points = receiver_points(size, n, 2)
+    direct = form_factor_point_polygon(
+        points[:, :, None, :], normals[:, None, None, :], corners[None, None]
+    )  # (P, s, P)
+    faces = patch_faces(n)
+    reference = jnp.where(
+        faces[:, None] == faces[None, :],
+        0.0,
+        jnp.einsum("s,psq->pq", jnp.asarray(gauss_weights(2)), direct),
+    )
+    ff = jax.jit(form_factor_matrix, static_argnums=1)(size, n)
+    np.testing.assert_allclose(ff, reference, rtol=0, atol=TOL_ROOM["row_sum"])
+
+
+def test_window_bound_gives_the_same_room_and_guards_itself(outdoor):
+    """`max_window_patches` only limits which pairs the window term looks up: a bound that
+    holds gives the unbounded solve; one that does not raises instead of dropping windows.
+    The windowless view (`seen_radiance(..., windows=False)`) matches `room_radiance`."""
+    import equinox as eqx
+
+    from probeopt.lighting._room import seen_radiance
+
+    n = 4
+    faces = patch_faces(n)
+    window = jnp.asarray((faces == 3) & (np.arange(6 * n * n) % (n * n) < 3))  # 3 patches
+    kwargs = dict(
+        albedo=uniform_albedo(n, 0.5), emission=ceiling_panel(n), window=window,
+        outdoor=outdoor, n_per_side=n,
+    )  # fmt: skip
+    full = box_room(SIZE, PROBE, **kwargs)
+    bounded = box_room(SIZE, PROBE, max_window_patches=5, **kwargs)
+    np.testing.assert_allclose(bounded.radiosity, full.radiosity, rtol=TOL_ROOM["solve"])
+    assert float(jnp.max(full.radiosity)) > 0
+    with pytest.raises(eqx.EquinoxRuntimeError, match="more window patches"):
+        box_room(SIZE, PROBE, max_window_patches=2, **kwargs)
+    with pytest.raises(ValueError, match="`max_window_patches`"):
+        box_room(SIZE, PROBE, max_window_patches=-1, **kwargs)
+    closed_room = closed(n, 0.5, ceiling_panel(n), outdoor)
+    d = fibonacci_grid(500).directions
+    np.testing.assert_array_equal(
+        seen_radiance(closed_room, d, windows=False), room_radiance(closed_room, d)
+    )
+    with pytest.raises(eqx.EquinoxRuntimeError, match="has windows"):
+        eqx.filter_jit(seen_radiance)(full, d, windows=False)
+
+
 def test_furnace_room_is_exact(outdoor):
     # Every patch emits E and reflects ρ: B = E / (1 − ρ) exactly, because every row of F sums to 1.
     n = 4

@@ -254,7 +254,7 @@ def test_write_merges_fabricate_tables(tmp_path, design, tables):
     fab = _fabricate_like(design, tables)
     (tmp_path / "tables.json").write_text(json.dumps(fab))
     written = prt.write_tables(tables, tmp_path)
-    doc = json.loads((tmp_path / "tables.json").read_text())
+    doc = json.loads((tmp_path / "tables.json").read_text(encoding="utf-8"))
     for key, value in fab.items():
         if key != "cells":
             assert doc[key] == value
@@ -273,14 +273,17 @@ def test_write_merges_fabricate_tables(tmp_path, design, tables):
     cube = np.load(tmp_path / "cells_cube.npy")
     posy = cv2.imread(str(tmp_path / "cells_cube_posy.png"), cv2.IMREAD_UNCHANGED)
     assert np.array_equal(posy, cube[2]) and np.array_equal(cube, tables.cubemap)
-    glsl = (tmp_path / "prt_shading.glsl").read_text()
-    hlsl = (tmp_path / "prt_shading.hlsl").read_text()
+    glsl = (tmp_path / "prt_shading.glsl").read_text(encoding="utf-8")
+    hlsl = (tmp_path / "prt_shading.hlsl").read_text(encoding="utf-8")
     for i in range(4 * ((design.k + 3) // 4)):
         assert f"u_probeCoefficients[{i}]" in glsl and f"probeCoefficients[{i}].rgb" in hlsl
     assert "a_probeT3" in glsl and "PROBE_T3" in hlsl and "a_probeT4" not in glsl
     # A second write replaces our keys and still keeps fabricate's.
     prt.write_tables(tables, tmp_path)
-    assert json.loads((tmp_path / "tables.json").read_text())["marker"] == fab["marker"]
+    assert (
+        json.loads((tmp_path / "tables.json").read_text(encoding="utf-8"))["marker"]
+        == fab["marker"]
+    )
     other = prt.basis_tables(preset("6d"), lookup_resolution=8)
     with pytest.raises(ValueError, match="cells"):
         prt.write_tables(other, tmp_path)

@@ -1,7 +1,7 @@
 """Benchmark: wall time of `probeopt.optimize.design(...)`, compilation included, for a
-sun-path prior at k = 14 and k = 110, with the default sizes (2^14 grid, 256 training
-and 256 held-out environments, the default steps); also the held-out shading error against the
-k-matching preset's, on the same environments and transport functions.
+sun-path prior at k = 14 and k = 110, with the default sizes (2^14 grid, 256 training,
+128 validation and 256 held-out environments, the default steps); also the held-out shading
+error against the k-matching preset's, on the same environments and transport functions.
 
     python experiments/benchmarks/bench_design.py [--quick]
 
@@ -26,12 +26,12 @@ def main() -> None:
     from probeopt.design import preset
     from probeopt.lighting import SunPathPrior, split_key
     from probeopt.model import design_metrics
-    from probeopt.optimize import design
+    from probeopt.optimize import design, evaluation_loss
 
     # What `probeopt optimize --prior sunpath --lat 47.3769 --lon 8.5417 --date 2026-06-21` builds.
     prior = SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"])
     for k in args.k:
-        kwargs = dict(steps=30, n_train=64, n_test=64) if args.quick else {}
+        kwargs = dict(steps=30, n_train=64, n_val=32, n_test=64) if args.quick else {}
         key = jax.random.key(0)
         start = time.perf_counter()
         sol = design(prior, k, key=key, progress=False, **kwargs)
@@ -45,7 +45,8 @@ def main() -> None:
         baseline = ""
         if name is not None:
             t_key = split_key(jax.random.fold_in(key, 1), "test")
-            ref = design_metrics(preset(name), envs, grid, key=t_key)["shading"]
+            shading = evaluation_loss()  # what `design` reports its test metrics with
+            ref = design_metrics(preset(name), envs, grid, key=t_key, shading=shading)["shading"]
             ratio = sol.test_metrics["shading"] / ref
             baseline = f"; {name} {ref:.4f}, ratio optimised/{name} {ratio:.2f}"
         print(

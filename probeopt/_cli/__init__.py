@@ -93,7 +93,7 @@ def _build_parser() -> _Parser:
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     _add_prior_options(p, default="indoor")
     _optimize_options(p, default_k=14)
-    p.add_argument("--n-test", type=int, default=128, help="held-out samples for the table")
+    p.add_argument("--n-test", type=int, default=256, help="held-out samples for the table")
     _fabrication_options(p)
 
     p = command("optimize", _cmd_optimize, "Optimize a design's partition for a lighting prior.")

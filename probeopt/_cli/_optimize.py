@@ -13,12 +13,13 @@ from ._common import (
     _write_json,
 )
 from ._geometry import _prior_sun_path, export_with_tables
-from ._options import _loss, _parameters, _prior_from_args
+from ._options import _loss, _n_train, _parameters, _prior_from_args
 
 
-def _run_optimize(args: argparse.Namespace, prior):
+def _run_optimize(args: argparse.Namespace, prior, *, n_test: int = 256):
     """Run the optimizer and return (solution, design); the design's provenance gains the
-    command-line seed and loss, so the file says how to make it again."""
+    command-line seed and loss, so the file says how to make it again. `n_test` held-out
+    samples give the solution's test metrics."""
     from probeopt.design import ProbeDesign
     from probeopt.optimize import design
 
@@ -26,13 +27,19 @@ def _run_optimize(args: argparse.Namespace, prior):
         raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
     if args.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    n_train = _n_train(args)
+    for flag, value in (("--n-train", n_train), ("--n-val", args.n_val)):
+        if value < 1:
+            raise UsageError(f"{flag} must be >= 1, got {value}")
     solution = design(
         prior,
         args.k,
         key=_key(args.seed),
         loss=_loss(args.loss),
         steps=args.steps,
-        n_train=args.n_train,
+        n_train=n_train,
+        n_val=args.n_val,
+        n_test=n_test,
         progress=not (args.quiet or args.json),
     )
     made = solution.design
@@ -41,7 +48,8 @@ def _run_optimize(args: argparse.Namespace, prior):
         "seed": args.seed,
         "loss_name": args.loss,
         "steps": args.steps,
-        "n_train": args.n_train,
+        "n_train": n_train,
+        "n_val": args.n_val,
     }
     result = ProbeDesign(
         made.directions, made.normals, name=made.name, prior=made.prior, provenance=provenance
@@ -127,10 +135,15 @@ def _cmd_design(args: argparse.Namespace) -> int:
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
     _output_folder(args.output, force=args.force)
     say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
-    solution, design = _run_optimize(args, prior)
+    if args.n_test < 2:
+        raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {args.n_test}")
+    # The table's own held-out draw is the evaluation: keep the optimizer's small.
+    solution, design = _run_optimize(args, prior, n_test=min(args.n_test, 32))
     say("evaluating against the presets and SH-25 on held-out samples")
     methods = {"optimized": design, **_comparison_presets(args, args.k)}
-    rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=args.n_test)
+    rows = compare_designs(
+        methods, prior, key=_key(args.seed + 1), n=args.n_test, paired="optimized"
+    )
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
         _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})

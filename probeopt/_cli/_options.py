@@ -74,7 +74,30 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
     g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
     g.add_argument("--steps", type=int, default=200, help="optimizer steps per start")
-    g.add_argument("--n-train", type=int, default=256, help="training environments")
+    g.add_argument(
+        "--n-train",
+        type=int,
+        help=f"training environments (default {INDOOR_TRAIN} for --prior indoor, else "
+        f"{DEFAULT_TRAIN})",
+    )
+    g.add_argument(
+        "--n-val", type=int, default=128, help="validation environments (choose the winner)"
+    )
+
+
+#: Training sizes. Procedural rooms vary far more than one site's sun path: with 256 rooms a
+#: k = 14 design fitted them (training error 9.6 %) but gained only 0.4 points held out over
+#: 14d-indoor; with 1024 it gained 0.8 points (experiments/design_tables.py).
+DEFAULT_TRAIN = 256
+INDOOR_TRAIN = 1024
+#: Transport functions of the shading loss in training (the library default is 64).
+TRAIN_TRANSPORT = 128
+
+
+def _n_train(args: argparse.Namespace) -> int:
+    if args.n_train is not None:
+        return args.n_train
+    return INDOOR_TRAIN if args.prior == "indoor" else DEFAULT_TRAIN
 
 
 def _fabrication_options(p: argparse.ArgumentParser) -> None:
@@ -102,4 +125,4 @@ def _parameters(args: argparse.Namespace):
 def _loss(name: str):
     from probeopt.model import RadianceLoss, ShadingLoss
 
-    return ShadingLoss() if name == "shading" else RadianceLoss()
+    return ShadingLoss(n_transport=TRAIN_TRANSPORT) if name == "shading" else RadianceLoss()

@@ -80,7 +80,7 @@ def load_intrinsics(path: "str | os.PathLike[str]") -> Intrinsics:
         raise CaptureError(f"intrinsics file {str(p)!r} does not exist")
     if p.suffix.lower() == ".json":
         try:
-            doc = json.loads(p.read_text())
+            doc = json.loads(p.read_text(encoding="utf-8"))
             k = np.array(
                 [[doc["fx"], 0.0, doc["cx"]], [0.0, doc["fy"], doc["cy"]], [0.0, 0.0, 1.0]],
                 dtype=np.float64,

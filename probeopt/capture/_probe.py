@@ -94,7 +94,7 @@ def load_probe(folder: "str | os.PathLike[str]") -> ProbeFiles:
             "`probeopt export` wrote"
         )
     try:
-        tables = json.loads(path.read_text())
+        tables = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:
         raise CaptureError(f"cannot read {str(path)!r}: {e}") from None
     if tables.get("schema") != TABLES_SCHEMA:

@@ -90,7 +90,7 @@ def transfer_from(value) -> Transfer:
 def _curve_file(path: Path) -> Transfer:
     try:
         if path.suffix.lower() == ".json":
-            data = np.asarray(json.loads(path.read_text()), dtype=np.float64)
+            data = np.asarray(json.loads(path.read_text(encoding="utf-8")), dtype=np.float64)
         else:
             data = np.loadtxt(path, delimiter="," if path.suffix.lower() == ".csv" else None)
     except (OSError, ValueError) as e:

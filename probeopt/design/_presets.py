@@ -73,7 +73,7 @@ def write_stored_presets() -> None:
 
 @functools.cache
 def _preset_directions(name: str) -> np.ndarray:
-    return np.asarray(json.loads(_STORED.read_text())[name], dtype=np.float64)
+    return np.asarray(json.loads(_STORED.read_text(encoding="utf-8"))[name], dtype=np.float64)
 
 
 def preset(name: PresetName) -> ProbeDesign:

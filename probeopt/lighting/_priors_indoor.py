@@ -19,7 +19,7 @@ from ._priors_common import (
     check_range,
     sample_keys,
 )
-from ._room import Room, random_room, room_radiance
+from ._room import Room, random_room, seen_radiance
 from ._sky import TURBIDITY_RANGE
 
 _SIZE_LIMITS = ((1.0, 100.0), (1.0, 100.0), (2.4, 20.0))
@@ -38,8 +38,9 @@ class IndoorPrior(AbstractPrior):
     With probability `window_probability` a room is drawn with up to `max_windows` windows
     (`random_room` draws 0…`max_windows` uniformly, so a fraction 1/(max_windows + 1) of these
     rooms still has none), otherwise with none. Rooms are solved in jit-compiled, vmapped
-    batches of `batch_size`; the radiosity solve dominates the cost (about (6 n²)³ per room,
-    n = `n_per_side`).
+    batches of `batch_size`; the form factors (about 9 (n²)² (2·2) contour integrals per room,
+    n = `n_per_side`, by the box's mirror symmetry) and the radiosity solve ((6 n²)³) dominate
+    the cost.
     """
 
     n_per_side: int = eqx.field(static=True)
@@ -125,8 +126,9 @@ class IndoorPrior(AbstractPrior):
         return np.asarray(_window_flags(keys, self.window_probability))
 
     def _batches(self, key: PRNGKeyArray, n: int, split: Split, view):
-        """Solve the `n` rooms in batches of one static shape; apply `view` to each batch and
-        reassemble the results in sample order."""
+        """Solve the `n` rooms in batches of one static shape; apply `view(rooms, windows)` to
+        each batch (`windows` False for a batch without windows) and reassemble the results
+        in sample order."""
         keys = sample_keys(split_key(key, split), check_count(n))
         flags = np.asarray(_window_flags(keys, self.window_probability))
         chunk = min(self.batch_size, 1 << (n - 1).bit_length())
@@ -141,7 +143,8 @@ class IndoorPrior(AbstractPrior):
                 take = padded[start : start + chunk]
                 rooms = _solve_rooms(self, keys[take], self.max_windows if allowed else 0)
                 keep = min(chunk, idx.size - start)
-                parts.append(jax.tree.map(lambda a, k=keep: a[:k], view(rooms)))
+                seen = view(rooms, allowed and self.max_windows > 0)
+                parts.append(jax.tree.map(lambda a, k=keep: a[:k], seen))
                 order.append(take[:keep])
         rank = np.argsort(np.concatenate(order))
         return jax.tree.map(lambda *a: jnp.concatenate(a)[rank], *parts)
@@ -149,7 +152,7 @@ class IndoorPrior(AbstractPrior):
     def sample_rooms(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> Room:
         """The `n` solved rooms behind `sample` (a `Room` whose array leaves have a leading
         axis of size `n`), e.g. to inspect their geometry or check their energy balance."""
-        return self._batches(key, n, split, lambda rooms: rooms)
+        return self._batches(key, n, split, lambda rooms, windows: rooms)
 
     def sample(
         self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
@@ -157,7 +160,7 @@ class IndoorPrior(AbstractPrior):
         """Draw `n` indoor environments onto `grid`: radiance `(n, m, 3)` (W·sr⁻¹·m⁻²) seen
         from each room's probe, and the sun where the probe sees it through a window."""
         grid = check_grid(grid)
-        return self._batches(key, n, split, lambda rooms: _view(rooms, grid))
+        return self._batches(key, n, split, lambda rooms, windows: _view(rooms, grid, windows))
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "indoor" and every constructor argument."""
@@ -223,10 +226,10 @@ def _solve_rooms(prior: IndoorPrior, keys: Key[Array, " b"], max_windows: int) -
 
 
 @eqx.filter_jit
-def _view(rooms: Room, grid: SphereGrid) -> EnvironmentBatch:
+def _view(rooms: Room, grid: SphereGrid, windows: bool) -> EnvironmentBatch:
     def one(room: Room) -> tuple[Float[Array, "m 3"], Float[Array, "3"], Float[Array, "3"]]:
         sun = room.sun
-        return room_radiance(room, grid.directions), sun.direction, sun.irradiance
+        return seen_radiance(room, grid.directions, windows=windows), sun.direction, sun.irradiance
 
     radiance, direction, irradiance = jax.vmap(one)(rooms)
     return EnvironmentBatch(radiance, direction, irradiance)

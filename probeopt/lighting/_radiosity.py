@@ -6,6 +6,8 @@ in order: floor (z = 0), ceiling (z = H), west (x = 0), east (x = W), south (y =
 u axis and j along its v axis (see `FACES`). A convex empty box needs no visibility term.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -127,12 +129,53 @@ def gauss_weights(samples: int) -> np.ndarray:
     return (np.outer(w, w) / 4.0).reshape(-1)
 
 
+def _mirror_index(face: int, mirror: tuple[bool, bool, bool], n: int) -> tuple[int, np.ndarray]:
+    """The image of `face` under the box's mirrors x → size − x on the axes in `mirror`: the
+    image face, and for each patch of `face` (in order) its image patch's index in that face."""
+    fixed, far, ua, va = FACES[face]
+    image = FACES.index((fixed, far ^ int(mirror[fixed]), ua, va))
+    i, j = np.divmod(np.arange(n * n), n)
+    i = n - 1 - i if mirror[ua] else i
+    j = n - 1 - j if mirror[va] else j
+    return image, i * n + j
+
+
+@functools.cache
+def _face_pair_blocks(n: int) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """The box's 30 non-coplanar ordered face pairs fall into 9 orbits of its mirror symmetry
+    (3 opposite, 6 adjacent pairs of axes). Returns one representative (receiver face, source
+    face) per orbit, and an index array G (P, P) into the stacked representative blocks
+    (flattened, with a trailing zero for coplanar pairs) such that F = blocks.ravel()[G]."""
+    lo = {fixed: FACES.index((fixed, 0, ua, va)) for fixed, _, ua, va in FACES}
+    reps = [(lo[a], lo[a] + 1) for a in (2, 0, 1)]
+    reps += [(lo[a], lo[b]) for a in (2, 0, 1) for b in (2, 0, 1) if a != b]
+    block = n * n
+    p = 6 * block
+    gather = np.full((p, p), len(reps) * block * block, dtype=np.int64)
+    for r, (f0, g0) in enumerate(reps):
+        for mirror in np.ndindex(2, 2, 2):
+            flags = tuple(bool(m) for m in mirror)
+            f, fi = _mirror_index(f0, flags, n)
+            g, gi = _mirror_index(g0, flags, n)
+            # F[f·n² + fi[a], g·n² + gi[b]] = block_r[a, b] (mirror images are equal).
+            rows = f * block + fi[:, None]
+            cols = g * block + gi[None, :]
+            gather[rows, cols] = (
+                r * block * block + np.arange(block)[:, None] * block + np.arange(block)[None, :]
+            )
+    return reps, gather
+
+
 def form_factor_matrix(size: Float[Array, "3"], n: int, samples: int = 2) -> Float[Array, "p p"]:
     """Patch-to-patch form factors F_ij of the box, averaged over `samples`² points of patch i.
 
     F_ij = (1 / A_i) ∫_{A_i} F_{dA→j} dA with the exact point-to-patch `form_factor_point_polygon`
     and a Gauss–Legendre rule on the receiver. Coplanar pairs are 0. Every row sums to 1 up to
     rounding (the box is closed: the other five faces tile the hemisphere of any interior point).
+
+    The box's mirror symmetries (x → W − x, y → D − y, z → H − z) map the receiver rule and the
+    patches onto themselves, so only 9 of the 30 non-coplanar face-pair blocks are computed and
+    the rest are their mirror images (a quarter of the work).
 
     **Arguments:**
 
@@ -143,16 +186,31 @@ def form_factor_matrix(size: Float[Array, "3"], n: int, samples: int = 2) -> Flo
     corners, _, normals, _ = box_patches(size, n)
     points = receiver_points(size, n, samples)
     weights = jnp.asarray(gauss_weights(samples))
-    faces = jnp.asarray(patch_faces(n))
+    reps, gather = _face_pair_blocks(n)
+    block = n * n
 
-    def row(args):
-        pts, normal, face = args
+    def one(args):
+        pts, normal, polygons = args  # (n², s, 3), (3,), (n², 4, 3)
         ff = form_factor_point_polygon(
-            pts[:, None, :], jnp.broadcast_to(normal, pts.shape)[:, None, :], corners[None]
-        )
-        return jnp.where(faces == face, 0.0, weights @ ff)
+            pts[:, :, None, :],
+            jnp.broadcast_to(normal, pts.shape)[:, :, None, :],
+            polygons[None, None],
+        )  # (n², s, n²)
+        return jnp.einsum("s,asb->ab", weights, ff)
 
-    return jax.lax.map(row, (points, normals, faces), batch_size=64)
+    receiver = np.asarray([f for f, _ in reps])
+    source = np.asarray([g for _, g in reps])
+    # One block at a time (lax.map) bounds the memory of the (n², s, n², 4, 3) contour terms.
+    blocks = jax.lax.map(
+        one,
+        (
+            points.reshape(6, block, *points.shape[1:])[receiver],
+            normals[receiver * block],
+            corners.reshape(6, block, 4, 3)[source],
+        ),
+    )
+    flat = jnp.concatenate([blocks.reshape(-1), jnp.zeros(1, blocks.dtype)])
+    return flat[jnp.asarray(gather)]
 
 
 def exit_patch(

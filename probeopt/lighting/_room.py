@@ -100,13 +100,22 @@ def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, 
     **Returns:** radiance, shape `(*b, 3)`, W·sr⁻¹·m⁻², linear Rec.709.
     """
     check_directions("directions", directions)
+    return seen_radiance(room, directions, windows=True)
+
+
+def seen_radiance(
+    room: Room, directions: Float[Array, "*b 3"], *, windows: bool
+) -> Float[Array, "*b 3"]:
+    """`room_radiance` (not jitted); `windows=False` (static) skips the outdoor lookup for a
+    room known to have no windows, which is most of the cost of viewing one."""
     origins = jnp.broadcast_to(room.probe, directions.shape)
     patch, _ = exit_patch(room.size, room.n_per_side, origins, directions)
-    surface = jnp.where(
-        room.window[patch][..., None],
-        room.outdoor.radiance(directions),
-        room.radiosity[patch] / jnp.pi,
-    )
+    surface = room.radiosity[patch] / jnp.pi
+    if windows:
+        outdoor = room.outdoor.radiance(directions)
+        surface = jnp.where(room.window[patch][..., None], outdoor, surface)
+    else:
+        surface = eqx.error_if(surface, jnp.any(room.window), "the room has windows")
     if room.lamp_radii.shape[0] == 0:
         return surface
     # Ray–sphere: |p + tω − c|² = r², t = b − √(b² − q) with b = ω·(c − p), q = |c − p|² − r².
@@ -123,6 +132,34 @@ def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, 
     return jnp.where(any_hit, room.lamp_radiance[nearest], surface)
 
 
+def _window_irradiance(
+    centres: Float[Array, "p 3"],
+    ff: Float[Array, "p p"],
+    window: Bool[Array, " p"],
+    outdoor: OutdoorEnvironment,
+    size: int,
+) -> Float[Array, "p 3"]:
+    """H_i^win = π Σ_w F_iw L_out(ω_iw) over the window patches w, ω_iw the unit direction from
+    patch i's centre to w's. Only the first `size` window patches (static) are looked up, so the
+    outdoor radiance is evaluated P × `size` times instead of P²."""
+    p = window.shape[0]
+    if size == 0:
+        message = "a room has window patches but `max_window_patches` is 0"
+        return eqx.error_if(jnp.zeros((p, 3)), jnp.any(window), message)
+    count = jnp.sum(window)
+    index = jnp.nonzero(window, size=size, fill_value=0)[0]
+    valid = jnp.arange(size) < count
+    toward = centres[index][None, :, :] - centres[:, None, :]  # (p, size, 3)
+    dist2 = jnp.sum(toward * toward, axis=-1, keepdims=True)
+    usable = valid[None, :, None] & (dist2 > 0)
+    toward = jnp.where(usable, toward / jnp.sqrt(jnp.where(usable, dist2, 1.0)), 0.0)
+    out = outdoor.radiance(jnp.where(usable, toward, jnp.asarray([[[0.0, 0.0, 1.0]]])))
+    sky = jnp.pi * jnp.einsum("iw,iwc->ic", jnp.where(valid[None, :], ff[:, index], 0.0), out)
+    return eqx.error_if(
+        sky, count > size, "a room has more window patches than `max_window_patches`"
+    )
+
+
 @eqx.filter_jit
 def box_room(
     size: Float[Array, "3"],
@@ -137,6 +174,7 @@ def box_room(
     lamp_radiance: Float[Array, "l 3"] | None = None,
     n_per_side: int = 12,
     receiver_samples: int = 2,
+    max_window_patches: int | None = None,
 ) -> Room:
     """Solve the radiosity of a box room and return the `Room`.
 
@@ -161,6 +199,9 @@ def box_room(
     - `outdoor`: the `OutdoorEnvironment` seen through windows.
     - `lamp_centres`, `lamp_radii`, `lamp_radiance`: optional spherical lamps.
     - `n_per_side`, `receiver_samples`: static discretisation.
+    - `max_window_patches`: an upper bound on the number of window patches (static; default
+      all P). The window term looks up the outdoors for every (patch, window patch) pair, so a
+      tight bound saves most of its cost; a room with more window patches raises at run time.
 
     **Returns:** the `Room` with `radiosity` and `irradiance` filled in.
     """
@@ -175,6 +216,16 @@ def box_room(
             raise ValueError(
                 f"`{name}` must have shape {shape} for n_per_side={n}, got {arr.shape}"
             )
+    if max_window_patches is None:
+        max_window_patches = p
+    if isinstance(max_window_patches, bool) or not isinstance(max_window_patches, int):
+        raise ValueError(
+            f"`max_window_patches` must be an integer in [0, {p}], got {max_window_patches!r}"
+        )
+    if not 0 <= max_window_patches <= p:
+        raise ValueError(
+            f"`max_window_patches` must be an integer in [0, {p}], got {max_window_patches!r}"
+        )
     if lamp_centres is None:
         lamp_centres, lamp_radii, lamp_radiance = jnp.zeros((0, 3)), jnp.zeros(0), jnp.zeros((0, 3))
     albedo = jnp.where(window[:, None], 0.0, albedo)
@@ -191,14 +242,7 @@ def box_room(
     patch, _ = exit_patch(size, n, points, jnp.broadcast_to(sun.direction, points.shape))
     sunlit = window[patch][..., None] * sun.irradiance_on(normals_s)
     direct = jnp.einsum("s,psc->pc", weights, lamps + sunlit)
-    # Windows: each window patch w seen from patch i shows the outdoors along ω_iw.
-    toward = centres[None, :, :] - centres[:, None, :]
-    dist2 = jnp.sum(toward * toward, axis=-1, keepdims=True)
-    usable = window[None, :, None] & (dist2 > 0)
-    toward = jnp.where(usable, toward / jnp.sqrt(jnp.where(usable, dist2, 1.0)), 0.0)
-    out = outdoor.radiance(jnp.where(usable, toward, jnp.asarray([[[0.0, 0.0, 1.0]]])))
-    sky = jnp.pi * jnp.einsum("ij,ijc->ic", jnp.where(window[None, :], ff, 0.0), out)
-    external = direct + sky
+    external = direct + _window_irradiance(centres, ff, window, outdoor, max_window_patches)
 
     rhs = emission + albedo * external
     system = jnp.eye(p)[None] - albedo.T[:, :, None] * ff[None]
@@ -361,6 +405,8 @@ def random_room(
         lamp_radiance=lamp_radiance,
         n_per_side=n,
         receiver_samples=receiver_samples,
+        # Each window spans at most 5 columns and the n rows of one wall.
+        max_window_patches=min(max_windows * min(5, n) * n, 4 * n * n),
     )
 
 

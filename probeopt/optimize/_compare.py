@@ -1,17 +1,102 @@
-"""Held-out comparison of designs and the SH baseline: the evaluation table."""
+"""Held-out comparison of designs and the SH baseline: the evaluation table, with paired
+differences of the shading error and their confidence intervals."""
 
+import math
 from collections.abc import Mapping, Sequence
 
+import equinox as eqx
 import jax
-from jaxtyping import PRNGKeyArray
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
-from ..lighting import AbstractPrior
-from ..model import design_metrics, sh_metrics
+from ..lighting import AbstractPrior, EnvironmentBatch
+from ..model import ShadingLoss, default_temperature, design_metrics, sh_metrics
+from ..model._basis import cell_basis
 from ..sphere import SphereGrid, fibonacci_grid
 
 #: Columns of the evaluation table, all relative errors (lower is better).
 METRICS = ("radiance", "shading", "shadow")
+#: Transport functions behind the evaluation's shading errors. The shading error is an
+#: expectation over random transport; with 64 functions the paired difference of two k = 14
+#: designs under the indoor prior moved by ±0.4 percentage points between transport draws,
+#: more than its 95 % interval over environments. 512 functions bring that spread to
+#: ~0.1 points at a small cost (the environments dominate).
+EVAL_TRANSPORT = 512
+
+
+def evaluation_loss(loss: ShadingLoss | None = None) -> ShadingLoss:
+    """`loss` (default `ShadingLoss()`) with at least `EVAL_TRANSPORT` transport functions: the
+    same metric, estimated with less noise."""
+    loss = ShadingLoss() if loss is None else loss
+    return ShadingLoss(
+        loss.transport,
+        max(loss.n_transport, EVAL_TRANSPORT),
+        channels=loss.channels,
+        subset=loss.subset,
+    )
+
+
+@eqx.filter_jit
+def _per_environment(
+    directions: Float[Array, "k 3"],
+    normals: Float[Array, "k 3"],
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    key: PRNGKeyArray,
+    loss: ShadingLoss,
+) -> Float[Array, " r"]:
+    basis = cell_basis(directions, normals, grid, default_temperature(grid.size))
+    return loss.prepare(envs, grid, key=key).per_row(basis)["shading"]
+
+
+def shading_per_environment(
+    design: ProbeDesign,
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    *,
+    key: PRNGKeyArray,
+    loss: ShadingLoss | None = None,
+) -> np.ndarray:
+    """ε_e, the `ShadingLoss` relative RMSE of each environment e (shape `(b,)`; the mean is
+    `design_metrics`' "shading"), with the transport functions drawn from `key`. With
+    `channels="rgb"` the environment's value is the mean of its three channel rows."""
+    loss = ShadingLoss() if loss is None else loss
+    # Pass the arrays, not the design: its static metadata would recompile per design name.
+    rows = np.asarray(
+        _per_environment(design.directions, design.normals, envs, grid, key, loss), np.float64
+    )
+    return rows.reshape(envs.size, -1).mean(axis=1)
+
+
+def paired_difference(
+    a: Float[ArrayLike, " na"], b: Float[ArrayLike, " nb"], *, level: float = 0.95
+) -> dict:
+    """The paired difference Δ_e = a_e − b_e of two methods' errors on the same environments:
+    its mean Δ̄, the Student-t confidence interval Δ̄ ± t_{(1+level)/2, n−1} s/√n (s the sample
+    standard deviation of Δ_e, n >= 2 environments) and the fraction of environments where a is
+    lower. Returns {"mean", "ci": [lo, hi], "level", "n", "a_better"}."""
+    from scipy.stats import t
+
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size < 2:
+        raise ValueError(
+            "`a` and `b` must be per-environment errors of the same length >= 2, got shapes "
+            f"{a.shape} and {b.shape}"
+        )
+    if not 0 < level < 1:
+        raise ValueError(f"`level` must be in (0, 1), got {level!r}")
+    diff = a - b
+    n = diff.size
+    mean = float(diff.mean())
+    half = float(t.ppf(0.5 + level / 2, n - 1) * diff.std(ddof=1) / math.sqrt(n))
+    return {
+        "mean": mean,
+        "ci": [mean - half, mean + half],
+        "level": level,
+        "n": n,
+        "a_better": float(np.mean(diff < 0)),
+    }
 
 
 def compare_designs(
@@ -22,15 +107,22 @@ def compare_designs(
     n: int = 256,
     grid: SphereGrid | None = None,
     sh_lmax: Sequence[int] = (4,),
+    paired: str | None = None,
 ) -> list[dict]:
     """Evaluate ``designs`` and SH baselines on ``n`` held-out samples of ``prior``.
 
     Every method sees the same environments (the ``"test"`` split of ``key``) and the same
-    transport functions, so rows compare like with like. Each row is
+    transport functions (`EVAL_TRANSPORT` of them), so rows compare like with like. Each row is
     ``{"method", "k", "radiance", "shading", "shadow"}`` with the errors of
     `probeopt.model.design_metrics`: radiance ‖L̂ − L‖²/‖L‖², shading relative RMSE of ∫T L̂
     over all transport functions, shadow the same over occluded ones only. ``sh_lmax`` lists
     the SH baselines (4 is SH-25, 2 is SH-9).
+
+    ``paired`` names one of the designs (e.g. "optimized"): its row then gains
+    ``"paired": {other: paired_difference(ε_paired, ε_other)}`` for every other design, the
+    difference of the per-environment shading errors with its 95 % confidence interval.
+    Because both methods see the same environments and transport functions, this interval is
+    much narrower than the spread of either mean between evaluation draws.
     """
     if isinstance(designs, Mapping):
         named = dict(designs)
@@ -40,15 +132,31 @@ def compare_designs(
             named[d.name if d.name not in named else f"{d.name} #{len(named)}"] = d
     if n < 1:
         raise ValueError(f"`n` must be >= 1 held-out samples, got {n}")
+    if paired is not None and paired not in named:
+        raise ValueError(f"`paired` must name one of the designs {list(named)}, got {paired!r}")
+    if paired is not None and n < 2:
+        raise ValueError(f"`paired` needs `n` >= 2 held-out samples, got {n}")
     grid = fibonacci_grid(2**14) if grid is None else grid
     env_key, transport_key = jax.random.split(key)
     envs = prior.sample(env_key, n, grid, split="test")
+    shading = evaluation_loss()
     rows = []
     for name, design in named.items():
-        metrics = design_metrics(design, envs, grid, key=transport_key)
+        metrics = design_metrics(design, envs, grid, key=transport_key, shading=shading)
         rows.append({"method": name, "k": design.k, **{m: metrics[m] for m in METRICS}})
+    if paired is not None:
+        errors = {
+            name: shading_per_environment(design, envs, grid, key=transport_key, loss=shading)
+            for name, design in named.items()
+        }
+        row = next(r for r in rows if r["method"] == paired)
+        row["paired"] = {
+            other: paired_difference(errors[paired], errors[other])
+            for other in named
+            if other != paired
+        }
     for lmax in sh_lmax:
-        metrics = sh_metrics(envs, grid, key=transport_key, lmax=lmax)
+        metrics = sh_metrics(envs, grid, key=transport_key, lmax=lmax, shading=shading)
         rows.append(
             {"method": f"SH-{(lmax + 1) ** 2}", "k": (lmax + 1) ** 2}
             | {m: metrics[m] for m in METRICS}
@@ -57,7 +165,10 @@ def compare_designs(
 
 
 def table_markdown(rows: Sequence[Mapping]) -> str:
-    """The evaluation rows as a Markdown table (errors in percent)."""
+    """The evaluation rows as a Markdown table (errors in percent), followed by one line per
+    paired difference (see `compare_designs`' ``paired``), in percentage points:
+    "`optimized` − `14d-indoor`: −0.43 % [−0.61, −0.25] 95 % CI, lower in 71 % of 256
+    environments"."""
     lines = [
         "| method | k | radiance error | shading error | shadow error |",
         "| --- | ---: | ---: | ---: | ---: |",
@@ -67,4 +178,19 @@ def table_markdown(rows: Sequence[Mapping]) -> str:
             f"| {r['method']} | {r['k']} | {100 * r['radiance']:.2f} % | "
             f"{100 * r['shading']:.2f} % | {100 * r['shadow']:.2f} % |"
         )
+    notes = []
+    for r in rows:
+        for other, d in r.get("paired", {}).items():
+            lo, hi = (100 * c for c in d["ci"])
+            notes.append(
+                f"- shading error, `{r['method']}` − `{other}`: {_signed(100 * d['mean'])} % "
+                f"[{_signed(lo)}, {_signed(hi)}] {100 * d['level']:.0f} % CI, lower in "
+                f"{100 * d['a_better']:.0f} % of {d['n']} environments"
+            )
+    if notes:
+        lines += ["", "Paired differences on the same held-out environments:", "", *notes]
     return "\n".join(lines)
+
+
+def _signed(x: float) -> str:
+    return f"{x:+.2f}".replace("-", "−")

@@ -19,18 +19,17 @@ from ..lighting import AbstractPrior, EnvironmentBatch, split_key
 from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
 from ..model._evaluate import design_metrics
 from ..sphere import SphereGrid, fibonacci_grid
+from ._compare import evaluation_loss
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
+from ._select import evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
 from ._starts import preset_starts, random_starts
 
 #: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
 DEFAULT_GRID_SIZE = 2**14
-# A closed-form check may exceed the penalised limits by this much (grid resolution).
-_ANGLE_TOLERANCE_DEG = 0.5
-_SOLID_ANGLE_TOLERANCE = 0.02
 
 
 def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
@@ -86,37 +85,19 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
     return jax.vmap(one)(y0, tokens)
 
 
-def _check(d, n_opt, constraints):
-    """The exact (closed-form) design of an iterate: (status, normals)."""
-    from ..partition import (
-        cell_solid_angles,
-        max_angle_to_normal,
-        mean_directions,
-        voronoi_topology,
-    )
-
-    if not np.all(np.isfinite(d)):
-        return "nonfinite", None
-    try:
-        topology = voronoi_topology(d)
-    except ValueError:
-        return "invalid_partition", None
-    n = n_opt if n_opt is not None else np.asarray(mean_directions(d, topology), np.float64)
-    if not np.all(np.isfinite(n)):
-        return "nonfinite", None
-    omega = np.asarray(cell_solid_angles(d, topology))
-    angle = np.degrees(np.asarray(max_angle_to_normal(d, n, topology)))
-    feasible = np.all(
-        omega >= constraints.min_solid_angle_sr * (1 - _SOLID_ANGLE_TOLERANCE)
-    ) and np.all(angle <= math.degrees(constraints.max_angle_rad) + _ANGLE_TOLERANCE_DEG)
-    return ("successful" if feasible else "constraint_violated"), n
-
-
 def _unit_rows(x):
     x = np.asarray(x, dtype=np.float64)
     norm = np.linalg.norm(x, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         return x / norm
+
+
+def _verdict(ran_out: bool, converged: bool, default: bool) -> str:
+    """The solver's verdict on one start: the default schedule (tolerances 0) running out is
+    its success; a user's solver running out did not meet its own tolerance."""
+    if ran_out:
+        return "successful" if default else "max_steps_reached"
+    return "successful" if converged else "nonfinite"
 
 
 def design(
@@ -127,6 +108,7 @@ def design(
     loss: AbstractLoss | None = None,
     solver: optx.AbstractMinimiser | None = None,
     n_train: int = 256,
+    n_val: int = 128,
     n_test: int = 256,
     grid: SphereGrid | None = None,
     starts: int = 2,
@@ -146,10 +128,16 @@ def design(
     randomly rotated and jittered Fibonacci sets. Each start runs `optx.minimise` with `solver`
     (default `default_solver(k, steps)`, Adam) for at most `steps` steps on d_i = p_i/|p_i|,
     with the straight-through gradient and a fabrication penalty (see `Constraints`). The
-    normals are the cells' mean directions, or optimised too with `optimize_normals`. The start
-    with the lowest training loss among those that meet the constraints exactly (closed forms)
-    wins; its metrics on `n_test` held-out environments (split "test", with fresh transport
-    functions) are reported.
+    normals are the cells' mean directions, or optimised too with `optimize_normals`.
+
+    The winner is chosen on `n_val` validation environments (drawn from the training stream
+    with their own key, and their own transport functions), not on the training loss: among
+    the starts whose final design meets the constraints exactly (closed forms), the one with
+    the lowest validation loss. Each preset start is also scored unchanged; when none of the
+    optimised designs beats the best of them on validation, that preset is returned as it is
+    (outcome `preset_kept`), so a run never returns a design worse on validation than the
+    best preset it started from. The winner's metrics on the training, validation and
+    `n_test` held-out environments (split "test", fresh transport functions) are reported.
 
     **Arguments:**
 
@@ -158,7 +146,8 @@ def design(
     - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`).
     - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
       rtol=1e-6, atol=1e-6)`.
-    - `n_train`, `n_test`: environments for training and for the held-out metrics.
+    - `n_train`, `n_val`, `n_test`: environments for training, for choosing the winner and for
+      the held-out metrics.
     - `grid`: the quadrature grid (default `fibonacci_grid(2**14)`).
     - `starts`: the number of random starts; `presets`: whether the k-matching presets start.
     - `min_solid_angle_sr`: the smallest allowed cell, sr (default 20 % of the mean, 0.8π/k).
@@ -193,6 +182,7 @@ def design(
             f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
         )
     n_train = _int("n_train", n_train, 1)
+    n_val = _int("n_val", n_val, 1)
     n_test = _int("n_test", n_test, 1)
     starts = _int("starts", starts, 0)
     grid = fibonacci_grid(DEFAULT_GRID_SIZE) if grid is None else grid
@@ -209,9 +199,10 @@ def design(
         raise ValueError(
             f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
         )
-    start_list = (preset_starts(k) if presets else []) + random_starts(
-        jax.random.fold_in(key, 2), k, starts
-    )
+    start_list = [(name, d, True) for name, d in (preset_starts(k) if presets else [])]
+    start_list += [
+        (name, d, False) for name, d in random_starts(jax.random.fold_in(key, 2), k, starts)
+    ]
     if not start_list:
         raise ValueError(f"no starts: `starts` is 0 and no preset has k = {k} directions")
     reporter = Reporter(progress, steps)  # validates `progress` before any work
@@ -223,8 +214,12 @@ def design(
     )
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
     train_envs = prior.sample(env_key, n_train, grid, split="train")
+    # Validation: the training stream of the prior (a held-out test split stays untouched)
+    # under its own key, so the samples are independent of the training ones.
+    val_envs = prior.sample(jax.random.fold_in(key, 3), n_val, grid, split="train")
     test_envs = prior.sample(env_key, n_test, grid, split="test")
     train_transport = split_key(transport_key, "train")
+    val_transport = jax.random.fold_in(transport_key, 2)
     # The training products run in float32: half the memory traffic of float64, and the loss
     # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
     train32 = EnvironmentBatch(
@@ -238,10 +233,10 @@ def design(
 
     histories: list[list[float]] = [[] for _ in start_list]
     tokens = [
-        register(reporter.start(i, name, histories[i])) for i, (name, _) in enumerate(start_list)
+        register(reporter.start(i, name, histories[i])) for i, (name, _, _) in enumerate(start_list)
     ]
     try:
-        d0 = jnp.asarray(np.stack([d for _, d in start_list]))
+        d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
         y0 = {"p": d0, "q": d0} if optimize_normals else {"p": d0}
         y, result, values = _solve(
             objective, solver, y0, prepared, grid, jnp.asarray(tokens), steps
@@ -254,64 +249,67 @@ def design(
             unregister(token)
         reporter.close()
 
-    # Best first by training loss; the first that passes the exact checks wins.
     directions = _unit_rows(y["p"])
     normals = _unit_rows(y["q"]) if optimize_normals else None
     values = np.where(np.isfinite(values), values, np.inf)
-    statuses = ["unchecked"] * len(start_list)
-    chosen = None
-    for i in np.argsort(values, kind="stable"):
-        if not np.isfinite(values[i]):
-            statuses[i] = "nonfinite"
-            continue
-        status, n = _check(directions[i], None if normals is None else normals[i], constraints)
-        statuses[i] = status
-        if status == "successful":
-            if ran_out[i] and not default:
-                statuses[i] = status = "max_steps_reached"
-            elif not (converged[i] or ran_out[i]):
-                statuses[i] = status = "nonfinite"
-        if chosen is None and status in USABLE:
-            chosen = (i, status, n)
-            break
+    verdicts = [
+        _verdict(bool(r), bool(c), default) for r, c in zip(ran_out, converged, strict=True)
+    ]
+    # Validation and metrics estimate the shading error with many transport functions.
+    shading = evaluation_loss(loss if isinstance(loss, ShadingLoss) else None)
+    scoring = shading if isinstance(loss, ShadingLoss) else loss
+    validation = scoring.prepare(val_envs, grid, key=val_transport)
+    names = [name for name, _, _ in start_list]
+    candidates = evaluate_candidates(
+        names, directions, normals, values, verdicts, validation, grid, temperature, constraints
+    )
+    kept = evaluate_presets(start_list, validation, grid, temperature, constraints)
+    chosen = select(candidates, kept)
     if chosen is None:
         # No start is usable: report the most telling failure on the first start as it began.
+        statuses = [c.status for c in candidates]
         order = ("constraint_violated", "invalid_partition", "nonfinite")
         status = next((s for s in order if s in statuses), "nonfinite")
-        candidates = [i for i, s in enumerate(statuses) if s == "constraint_violated"]
-        if candidates:
-            i = min(candidates, key=lambda j: values[j])
-            d = directions[i]
-            n = _check(d, None if normals is None else normals[i], constraints)[1]
+        violated = [c for c in candidates if c.status == "constraint_violated"]
+        if violated:
+            closest = min(violated, key=lambda c: c.train_loss)
+            i, d, n = closest.index, closest.directions, closest.normals
         else:
             i, d, n = 0, np.asarray(start_list[0][1]), None
     else:
-        i, status, n = chosen
-        d = directions[i]
+        status, i, d, n = chosen.status, chosen.index, chosen.directions, chosen.normals
     name = start_list[i][0]
     history = np.asarray(histories[i])
-    results = [(statuses[j], start_list[j][0], float(values[j])) for j in range(len(start_list))]
 
-    shading = loss if isinstance(loss, ShadingLoss) else ShadingLoss(channels=loss.channels)
+    if not isinstance(loss, ShadingLoss):
+        shading = evaluation_loss(ShadingLoss(channels=loss.channels))
     radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
     provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
-    train_metrics = design_metrics(
-        provisional, train_envs, grid, key=train_transport, shading=shading, radiance=radiance
-    )
-    test_metrics = design_metrics(
-        provisional,
-        test_envs,
-        grid,
-        key=split_key(transport_key, "test"),
-        shading=shading,
-        radiance=radiance,
-    )
+
+    def metrics(envs, transport):
+        return design_metrics(
+            provisional, envs, grid, key=transport, shading=shading, radiance=radiance
+        )
+
+    train_metrics = metrics(train_envs, train_transport)
+    val_metrics = metrics(val_envs, val_transport)
+    test_metrics = metrics(test_envs, split_key(transport_key, "test"))
+
+    def finite(x):
+        return x if math.isfinite(x) else None
+
     summaries = tuple(
         Metadata(
-            {"name": r[1], "train_loss": r[2] if math.isfinite(r[2]) else None, "outcome": r[0]}
+            {
+                "name": c.name,
+                "train_loss": finite(c.train_loss),
+                "val_loss": finite(c.val_loss),
+                "outcome": c.status,
+            }
         )
-        for r in results
+        for c in candidates
     )
+    preset_losses = {c.name: c.val_loss for c in kept}
     provenance = {
         "built_by": "probeopt.optimize.design",
         "versions": _versions(),
@@ -320,16 +318,19 @@ def design(
         "k": k,
         "steps": steps,
         "n_train": n_train,
+        "n_val": n_val,
         "n_test": n_test,
         "grid_size": grid.size,
         "temperature_rad": temperature,
         "start": name,
         "starts": [dict(s) for s in summaries],
+        "presets_val_loss": preset_losses,
         "optimize_normals": optimize_normals,
         "min_solid_angle_sr": float(min_solid_angle_sr),
         "max_angle_to_normal_deg": float(max_angle_to_normal_deg),
         "outcome": status,
         "train_metrics": train_metrics,
+        "val_metrics": val_metrics,
         "test_metrics": test_metrics,
     }
     result_design = ProbeDesign(
@@ -344,6 +345,7 @@ def design(
         getattr(Outcome, status),
         history,
         train_metrics,
+        val_metrics,
         test_metrics,
         summaries,
     )

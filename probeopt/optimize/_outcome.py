@@ -6,8 +6,8 @@ import equinox as eqx
 class Outcome(eqx.Enumeration):
     """The outcome of `probeopt.optimize.design`. `Outcome[solution.outcome]` is its message.
 
-    `successful` and `max_steps_reached` return a usable design; the others are failures, which
-    `throw=True` raises as `DesignError`.
+    `successful`, `max_steps_reached` and `preset_kept` return a usable design; the others are
+    failures, which `throw=True` raises as `DesignError`.
     """
 
     successful = "the design run finished its schedule and the design meets every constraint"
@@ -20,6 +20,10 @@ class Outcome(eqx.Enumeration):
         "the optimised directions do not form a valid partition (coincident directions, or all "
         "in one hemisphere) in every start"
     )
+    preset_kept = (
+        "no optimised start beat the best preset start on the validation environments, so that "
+        "preset is returned unchanged"
+    )
     constraint_violated = (
         "no start met the fabrication constraints (minimum cell solid angle, maximum angle "
         "between a cell and its normal); the best infeasible design is returned"
@@ -27,7 +31,7 @@ class Outcome(eqx.Enumeration):
 
 
 #: Outcomes that return a usable design.
-USABLE = ("successful", "max_steps_reached")
+USABLE = ("successful", "max_steps_reached", "preset_kept")
 
 
 class DesignError(RuntimeError):

@@ -13,20 +13,25 @@ class Solution(eqx.Module):
 
     **Fields:**
 
-    - `design`: the best `ProbeDesign` (lowest training loss among the feasible starts), with
+    - `design`: the best `ProbeDesign` (lowest validation loss among the feasible starts, or the
+      best preset unchanged: outcome `preset_kept`), with
       `prior` = the prior's description and `provenance` recording the loss, key, sizes,
       constraints, metrics and the probeopt/jax versions.
     - `outcome`: an `Outcome` item; `Outcome[solution.outcome]` is its message.
     - `history`: (steps,) the training loss (without penalty) at every step of the best start.
-    - `train_metrics`, `test_metrics`: {"radiance", "shading", "shadow"} errors (see
-      `probeopt.model.design_metrics`) on the training and the held-out environments.
-    - `starts`: one summary dict per start: name, train loss, outcome name.
+    - `train_metrics`, `val_metrics`, `test_metrics`: {"radiance", "shading", "shadow"} errors
+      (see `probeopt.model.design_metrics`) on the training, the validation and the held-out
+      environments. The validation environments chose the winner, so only `test_metrics` is an
+      unbiased estimate.
+    - `starts`: one summary dict per start: name, final train loss, validation loss (None
+      where the start's design failed the checks), outcome name.
     """
 
     design: ProbeDesign
     outcome: Outcome
     history: Float[np.ndarray, " steps"]
     train_metrics: dict[str, float]
+    val_metrics: dict[str, float]
     test_metrics: dict[str, float]
     starts: tuple[Metadata, ...] = eqx.field(static=True)
 

@@ -97,7 +97,7 @@ def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
     json_path = out / "tables.json"
     existing = {}
     if json_path.exists():
-        existing = json.loads(json_path.read_text())
+        existing = json.loads(json_path.read_text(encoding="utf-8"))
         _check_existing(existing, tables, json_path)
     written = {}
 
