@@ -13,7 +13,9 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update(
     "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
 )
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Every program, even a fast one: the two xdist workers and the subprocess tests compile many
+# of the same small programs, and a cache hit costs less than a recompile.
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "standard")
 
