@@ -100,7 +100,8 @@ def curve_figure(results: dict):
         ax.set_yscale("log")
         ax.set_xlabel("k (coefficients)")
         ax.set_ylabel("held-out shading error")
-        ax.set_title(results[name]["title"], fontsize=8)
+        # The title up to its parenthesised details (the HDRI note is a sentence).
+        ax.set_title(results[name]["title"].split(" (")[0], fontsize=8)
         ax.legend(fontsize=6)
     fig.tight_layout()
     return fig
