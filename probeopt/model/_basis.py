@@ -131,14 +131,20 @@ class SHBasis(AbstractBasis):
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
         """c_lm = σ_l (Σ_j w_j L_j Y_lm(ω_j) + E Y_lm(s)): the sun projected as a delta."""
-        c = rows.values @ self.weights.astype(rows.values.dtype)
-        if sun:
-            c = c + rows.sun_irradiance[:, None] * self.at(rows.sun_direction)
-        return c * self.window[None, :]
+        return sh_measure(self, rows, sun=sun)
 
     def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
         gram = self.weights.T @ self.values
         return jnp.einsum("ri,il,rl->r", c, gram, c)
+
+
+def sh_measure(basis, rows: Rows, *, sun: bool) -> Float[Array, "r s"]:
+    """c = σ ⊙ (L W + E · basis.at(s)) for an SH-like `basis` with `weights` W (n, s),
+    `window` σ (s,) and `at` (its functions at points; a rotated device rotates them)."""
+    c = rows.values @ basis.weights.astype(rows.values.dtype)
+    if sun:
+        c = c + rows.sun_irradiance[:, None] * basis.at(rows.sun_direction)
+    return c * basis.window[None, :]
 
 
 def sh_grid_basis(grid: SphereGrid, lmax: int, window: Float[Array, " s"]) -> SHBasis:

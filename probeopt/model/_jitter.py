@@ -16,7 +16,7 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid, sh_basis
-from ._basis import AbstractBasis, CellBasis, SHBasis, cell_basis
+from ._basis import AbstractBasis, CellBasis, SHBasis, cell_basis, sh_measure
 from ._loss import AbstractLoss, AbstractPrepared
 from ._rows import Rows
 
@@ -64,10 +64,7 @@ class _RotatedSH(AbstractBasis):
         return sh_basis(points @ self.rotation, self.lmax)  # rows: (Rᵀω)ᵀ = ωᵀR
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
-        c = rows.values @ self.weights.astype(rows.values.dtype)
-        if sun:
-            c = c + rows.sun_irradiance[:, None] * self.at(rows.sun_direction)
-        return c * self.window[None, :]
+        return sh_measure(self, rows, sun=sun)
 
     def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
         raise NotImplementedError("a rotated measurement is only used for its coefficients")
