@@ -126,6 +126,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
+    from probeopt.model import ShadingLoss
     from probeopt.optimize import compare_designs, design, table_markdown
     from probeopt.sphere import fibonacci_grid
 
@@ -156,6 +157,11 @@ def main(argv=None) -> int:
         hdri_note = f"HDRI folder `{hdri_dir}`"
 
     priors = {}
+    # The rooms of the indoor prior vary far more than one site's sun path: 64 of them overfit,
+    # so the indoor designs train as `probeopt optimize --prior indoor` does (1024 rooms, see
+    # probeopt/_cli/_options.py) with 128 transport functions, as experiments/design_tables.py.
+    indoor_train = 1024
+    train_options = {"indoor": dict(n_train=indoor_train, loss=ShadingLoss(n_transport=128))}
     if not args.quick:
         priors["indoor"] = ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), None)
     for lat, date in sunpath:
@@ -175,6 +181,7 @@ def main(argv=None) -> int:
             "seed": args.seed,
             "ks": list(ks),
             "n_train": n_train,
+            "n_train_indoor": indoor_train,
             "n_test": n_test,
             "steps": steps,
             "grid_size": grid.size,
@@ -188,7 +195,8 @@ def main(argv=None) -> int:
         "# Optimized vs hand-made designs",
         "",
         f"Held-out shading error (relative RMSE of ∫T L̂ over random occluded transport) on "
-        f"{n_test} held-out environments per prior; designs optimized on {n_train} with "
+        f"{n_test} held-out environments per prior; designs optimized on {n_train} "
+        f"({indoor_train} rooms with 128 transport functions for the indoor prior) with "
         f"{steps} Adam steps on a {grid.size}-node grid. HDRI: {hdri_note}.",
         "",
     ]
@@ -200,11 +208,11 @@ def main(argv=None) -> int:
                 prior,
                 k,
                 key=jax.random.fold_in(key, 10 * p + i),
-                n_train=n_train,
                 n_test=n_test,
                 steps=steps,
                 grid=grid,
                 progress=False,
+                **train_options.get(name, dict(n_train=n_train)),
             )
             seconds = time.perf_counter() - t0
             methods = {"optimized": solution.design, **handmade(k, site)}

@@ -5,7 +5,6 @@ import json
 import pathlib
 
 import pytest
-from conftest import QUICK
 
 EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
 
@@ -53,10 +52,6 @@ def test_reproduce_paper_quick(tmp_path):
     assert all(row[1].strip("*") in ("HOLDS", "NOT", "NOT RUN") for row in claim_rows)
 
 
-@pytest.mark.skipif(
-    QUICK,
-    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
-)
 @pytest.mark.slow
 def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
@@ -72,10 +67,6 @@ def test_optimized_vs_handmade_quick(tmp_path):
     assert len(tables) == len(report["priors"])
 
 
-@pytest.mark.skipif(
-    QUICK,
-    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
-)
 @pytest.mark.slow
 def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"

@@ -18,6 +18,7 @@ from scipy.integrate import quad
 from scipy.spatial import ConvexHull, SphericalVoronoi
 
 import probeopt.partition as pp
+from probeopt.partition._cells import edges_of, solid_angles_impl, vector_irradiance_impl
 
 # Points of the brute-force Fibonacci quadrature (the slow tests' size).
 N_QUADRATURE = 500_000 if QUICK else 2_000_000
@@ -157,6 +158,36 @@ def test_topology_is_a_hashable_static_argument():
     f = jax.jit(lambda x, t: pp.cell_solid_angles(x, t), static_argnums=1)
     np.testing.assert_allclose(f(jnp.asarray(d), t1), f(jnp.asarray(d), t2), rtol=0, atol=0)
     assert eqx.filter_jit(lambda t: t.k)(t1) == 12
+
+
+def test_one_compilation_serves_every_topology_of_k_directions():
+    # The compiled functions take a topology's index arrays as data (padded to a width step),
+    # so designs with different topologies and cell degrees share one program; the padding
+    # (zero-length edges) changes no value.
+    topologies = [pp.voronoi_topology(random_directions(14, s)) for s in range(6)]
+    assert len({t for t in topologies}) == 6
+    assert len({t.max_degree for t in topologies}) > 1
+    traces = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, _, **kw: traces.append(event) if "jaxpr_trace" in event else None
+    )
+    for s, topo in enumerate(topologies):
+        d = random_directions(14, s)
+        before = len(traces)
+        geo = pp.partition_geometry(d, topology=topo)
+        omega = pp.cell_solid_angles(d, topo)
+        if s > 0:
+            assert len(traces) == before, f"topology {s} was traced again"
+        np.testing.assert_allclose(
+            omega, SphericalVoronoi(d).calculate_areas(), atol=TOL["solid_angle_vs_scipy"]
+        )
+        np.testing.assert_allclose(geo.solid_angles, omega, rtol=0, atol=1e-15)
+        index = topo.index()
+        assert index.cell_vertices.shape == (14, pp.INDEX_WIDTH_STEP)
+        # Unpadded (the static topology straight into the closed forms) gives the same values.
+        a, b = edges_of(jnp.asarray(d), topo)
+        np.testing.assert_allclose(omega, solid_angles_impl(jnp.asarray(d), a, b), atol=1e-15)
+        np.testing.assert_allclose(geo.vector_irradiance, vector_irradiance_impl(a, b), atol=1e-15)
 
 
 def test_topology_margin_detects_stale_topology():

@@ -31,7 +31,8 @@ class OutdoorEnvironment(eqx.Module):
     - `turbidity`: T, scalar.
     - `ground_albedo`: a per channel, shape `(3,)`.
     - `sun`: the `AnalyticSun` (cloud-attenuated).
-    - `clouds`: the `CloudLayer` (cover 0 for a clear sky).
+    - `clouds`: the `CloudLayer`, or None for a sky known to be clear when traced (built with
+      `cloud_cover` the number 0): then no cloud field is evaluated at all.
     - `cloud_radiance`: zenith radiance of the clouds, W·sr⁻¹·m⁻².
     - `e_horizontal`: E_h, shape `(3,)`, W/m², the ground's irradiance.
     """
@@ -40,7 +41,7 @@ class OutdoorEnvironment(eqx.Module):
     turbidity: Float[Array, ""]
     ground_albedo: Float[Array, "3"]
     sun: AnalyticSun
-    clouds: CloudLayer
+    clouds: CloudLayer | None
     cloud_radiance: Float[Array, ""]
     e_horizontal: Float[Array, "3"]
 
@@ -49,6 +50,8 @@ class OutdoorEnvironment(eqx.Module):
 
         Shape `(*b, 3)` in, `(*b, 3)` out, W·sr⁻¹·m⁻² per channel."""
         clear = preetham_sky(directions, self.sun_direction, self.turbidity)
+        if self.clouds is None:
+            return clear
         c = self.clouds.density(directions)[..., None]
         return (1.0 - c) * clear + c * overcast_radiance(directions, self.cloud_radiance)
 
@@ -128,10 +131,11 @@ def outdoor_environment(
         raise ValueError(f"`ground_albedo` must be a scalar or shape (3,), got {albedo.shape}")
     albedo = jnp.broadcast_to(albedo, (3,))
     albedo = eqx.error_if(albedo, (albedo < 0) | (albedo > 1), "`ground_albedo` must be in [0, 1]")
-    if key is None:
-        if not (isinstance(cloud_cover, int | float) and cloud_cover == 0):
-            raise ValueError(f"`cloud_cover` = {cloud_cover!r} needs a `key` for the cloud field")
-        key = jax.random.key(0)
+    # A cover given as the number 0 is clear at trace time: no cloud field (its density would
+    # be exactly 0 everywhere, at the cost of 48 plane waves per direction).
+    clear = isinstance(cloud_cover, int | float) and cloud_cover == 0
+    if key is None and not clear:
+        raise ValueError(f"`cloud_cover` = {cloud_cover!r} needs a `key` for the cloud field")
     cover = jnp.asarray(cloud_cover, dtype=float)
     cover = eqx.error_if(cover, (cover < 0) | (cover > 1), "`cloud_cover` must be in [0, 1]")
     t = check_turbidity(turbidity)
@@ -143,9 +147,9 @@ def outdoor_environment(
     clear_global = (horizontal_irradiance(clear_sky, grid) + clear_sun.horizontal_irradiance()) @ (
         jnp.asarray(_LUMA)
     )
-    clouds = random_clouds(key, cover)
+    clouds = None if clear else random_clouds(key, cover)
     cloud_radiance = cloud_zenith_radiance(cover, clear_global)
-    sun = AnalyticSun(s, clear_sun.irradiance * (1.0 - clouds.density(s)))
+    sun = clear_sun if clear else AnalyticSun(s, clear_sun.irradiance * (1.0 - clouds.density(s)))
     env = OutdoorEnvironment(s, t, albedo, sun, clouds, cloud_radiance, jnp.zeros(3))
     e_h = horizontal_irradiance(env.sky_radiance(grid.directions), grid)
     return eqx.tree_at(lambda e: e.e_horizontal, env, e_h + sun.horizontal_irradiance())

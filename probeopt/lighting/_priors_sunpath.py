@@ -9,7 +9,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int, PRNGKeyArray
+from jaxtyping import Array, ArrayLike, Float, Int, Key, PRNGKeyArray
 
 from ..sphere import SphereGrid
 from ._outdoor import outdoor_environment
@@ -236,19 +236,22 @@ class SunPathPrior(AbstractPrior):
         self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
     ) -> EnvironmentBatch:
         """Draw `n` outdoor environments onto `grid` (radiance `(n, m, 3)` W·sr⁻¹·m⁻², the sun
-        as direction and normal irradiance), from the `split` stream of `key`."""
+        as direction and normal irradiance), from the `split` stream of `key`.
+
+        Environments are drawn in chunks of `SAMPLE_CHUNK` by one compiled program, so every
+        batch size shares one compilation; sample i depends on (key, split, i) only."""
         ranges = jnp.asarray(
             [self.turbidity_range, self.ground_albedo_range, self.cloud_cover_range]
         )
-        return _sample(
-            self.directions,
-            self.weights,
-            ranges,
-            self.random_yaw,
-            split_key(key, split),
-            check_count(n),
-            check_grid(grid),
-        )
+        n, grid, key = check_count(n), check_grid(grid), split_key(key, split)
+        cloudy = self.cloud_cover_range[1] > 0.0
+        parts = [
+            _sample_chunk(
+                self.directions, self.weights, ranges, self.random_yaw, cloudy, key, start, grid
+            )  # a traced start (a Python int would be static under filter_jit)
+            for start in jnp.arange(0, n, SAMPLE_CHUNK)
+        ]
+        return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "sunpath" and every constructor argument."""
@@ -303,27 +306,36 @@ class SunPathPrior(AbstractPrior):
 
 
 def _indices(weights: Float[Array, " m"], key: PRNGKeyArray, n: int) -> Int[Array, " n"]:
+    return _indices_of(weights, sample_keys(key, n))
+
+
+def _indices_of(weights: Float[Array, " m"], keys: Key[Array, " n"]) -> Int[Array, " n"]:
     # Inverse CDF of the time weights; the per-sample key is folded so index i only depends
     # on (key, i), as the rest of the sample.
     cdf = jnp.cumsum(weights)
-    keys = sample_keys(key, n)
     u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 0)))(keys) * cdf[-1]
     return jnp.clip(jnp.searchsorted(cdf, u, side="right"), 0, cdf.shape[0] - 1)
 
 
-# Only arrays and the yaw flag reach the compiled sampler, so priors that differ in site,
-# dates or ranges but not in array shapes share one compilation.
+#: Environments per compiled sampling call (`SunPathPrior.sample` pads the last chunk).
+SAMPLE_CHUNK = 64
+
+
+# Only arrays and the two flags reach the compiled sampler, so priors that differ in site, dates
+# or ranges but not in array shapes share one compilation, whatever the batch size.
 @eqx.filter_jit
-def _sample(
+def _sample_chunk(
     directions: Float[Array, "m 3"],
     weights: Float[Array, " m"],
     ranges: Float[Array, "3 2"],
     random_yaw: bool,
+    cloudy: bool,
     key: PRNGKeyArray,
-    n: int,
+    start: Int[ArrayLike, ""],
     grid: SphereGrid,
 ) -> EnvironmentBatch:
-    index = _indices(weights, key, n)
+    keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(SAMPLE_CHUNK))
+    index = _indices_of(weights, keys)
 
     def one(k, i):
         k_t, k_a, k_n, k_c, k_y = jax.random.split(jax.random.fold_in(k, 1), 5)
@@ -334,8 +346,10 @@ def _sample(
             jax.random.uniform(kk, (), minval=r[0], maxval=r[1])
             for kk, r in zip((k_t, k_a, k_n), ranges, strict=True)
         )
+        # A clear-sky prior skips the cloud field statically (its density would be 0).
+        c = c if cloudy else 0.0
         env = outdoor_environment(s, turbidity=t, ground_albedo=a, cloud_cover=c, key=k_c)
         return env.radiance(grid.directions), env.sun.direction, env.sun.irradiance
 
-    radiance, direction, irradiance = jax.vmap(one)(sample_keys(key, n), index)
+    radiance, direction, irradiance = jax.vmap(one)(keys, index)
     return EnvironmentBatch(radiance, direction, irradiance)

@@ -85,6 +85,13 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
     return jax.vmap(one)(y0, tokens)
 
 
+@eqx.filter_jit
+def _prepare(loss, envs, grid, key, pad_to=1):
+    """`loss.prepare` as one compiled program (eagerly, each of its many small operations
+    would compile on its own for every batch shape)."""
+    return loss.prepare(envs, grid, key=key, pad_to=pad_to)
+
+
 def _unit_rows(x):
     x = np.asarray(x, dtype=np.float64)
     norm = np.linalg.norm(x, axis=-1, keepdims=True)
@@ -227,7 +234,7 @@ def design(
         train_envs.sun_direction,
         train_envs.sun_irradiance,
     )
-    prepared = loss.prepare(train32, grid, key=train_transport, pad_to=device_count())
+    prepared = _prepare(loss, train32, grid, train_transport, device_count())
     prepared = shard_rows(prepared)
     objective = Objective(constraints, temperature)
 
@@ -258,7 +265,7 @@ def design(
     # Validation and metrics estimate the shading error with many transport functions.
     shading = evaluation_loss(loss if isinstance(loss, ShadingLoss) else None)
     scoring = shading if isinstance(loss, ShadingLoss) else loss
-    validation = scoring.prepare(val_envs, grid, key=val_transport)
+    validation = _prepare(scoring, val_envs, grid, val_transport)
     names = [name for name, _, _ in start_list]
     candidates = evaluate_candidates(
         names, directions, normals, values, verdicts, validation, grid, temperature, constraints

@@ -16,6 +16,8 @@ from ._cosine import cell_cosine_integrals as cell_cosine_integrals
 from ._geometry import PartitionGeometry as PartitionGeometry
 from ._geometry import partition_geometry as partition_geometry
 from ._max_angle import max_angle_to_normal as max_angle_to_normal
+from ._topology import INDEX_WIDTH_STEP as INDEX_WIDTH_STEP
+from ._topology import CellIndex as CellIndex
 from ._topology import Topology as Topology
 from ._topology import voronoi_topology as voronoi_topology
 from ._vertices import topology_margin as topology_margin

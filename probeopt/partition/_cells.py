@@ -1,17 +1,16 @@
 """Solid angle, vector irradiance and mean direction of each Voronoi cell (closed forms)."""
 
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import as_directions
 from ._spherical import arc_moment, dot, safe_normalize
-from ._topology import Topology
+from ._topology import CellIndex, Topology, compiled_per_shape
 from ._vertices import vertices_impl
 
 
 def cell_edges(
-    vertices: Float[Array, "f 3"], topology: Topology
+    vertices: Float[Array, "f 3"], topology: Topology | CellIndex
 ) -> tuple[Float[Array, "k m 3"], Float[Array, "k m 3"]]:
     """Each cell's edges as (start, end) vertex pairs, counter-clockwise, padded with
     zero-length edges (the padding repeats the last vertex)."""
@@ -19,7 +18,7 @@ def cell_edges(
     return poly, jnp.roll(poly, -1, axis=1)
 
 
-def edges_of(d: Float[Array, "k 3"], topology: Topology) -> tuple[Array, Array]:
+def edges_of(d: Float[Array, "k 3"], topology: Topology | CellIndex) -> tuple[Array, Array]:
     return cell_edges(vertices_impl(d, topology), topology)
 
 
@@ -41,9 +40,9 @@ def vector_irradiance_impl(
     return jnp.sum(arc_moment(a, b), axis=1)
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def cell_solid_angles(
-    directions: Float[ArrayLike, "k 3"], topology: Topology
+    directions: Float[ArrayLike, "k 3"], topology: Topology | CellIndex
 ) -> Float[Array, " k"]:
     """The solid angle |P_i| = ∫_{P_i} dω of each Voronoi cell, in steradians.
 
@@ -62,9 +61,9 @@ def cell_solid_angles(
     return solid_angles_impl(d, *edges_of(d, topology))
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def cell_vector_irradiance(
-    directions: Float[ArrayLike, "k 3"], topology: Topology
+    directions: Float[ArrayLike, "k 3"], topology: Topology | CellIndex
 ) -> Float[Array, "k 3"]:
     """The vector irradiance Φ_i = ∫_{P_i} ω dω of each Voronoi cell (ENU frame, in sr).
 
@@ -80,8 +79,10 @@ def cell_vector_irradiance(
     return vector_irradiance_impl(*edges_of(d, topology))
 
 
-@eqx.filter_jit
-def mean_directions(directions: Float[ArrayLike, "k 3"], topology: Topology) -> Float[Array, "k 3"]:
+@compiled_per_shape
+def mean_directions(
+    directions: Float[ArrayLike, "k 3"], topology: Topology | CellIndex
+) -> Float[Array, "k 3"]:
     """The mean direction of each cell, Φ_i / |Φ_i| with Φ_i = ∫_{P_i} ω dω (ENU unit vectors).
 
     The default patch normals: n · Φ_i, which is C_i = ∫_{P_i} (n·ω)⁺ dω whenever the whole cell is

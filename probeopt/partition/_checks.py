@@ -3,10 +3,10 @@
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike
 
-from ._topology import Topology
+from ._topology import CellIndex, Topology
 
 
-def as_directions(name: str, x: ArrayLike, topology: Topology) -> Array:
+def as_directions(name: str, x: ArrayLike, topology: Topology | CellIndex) -> Array:
     """``x`` as a floating array of shape (topology.k, 3), or a ValueError naming ``name``."""
     x = jnp.asarray(x)
     if not jnp.issubdtype(x.dtype, jnp.floating):

@@ -1,6 +1,5 @@
 """The cosine integrals C_i = ∫_{P_i} (n_i·ω)⁺ dω, by clipping each cell at its horizon."""
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -8,7 +7,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._cells import edges_of
 from ._checks import as_directions
 from ._spherical import arc_moment, dot, safe_norm, safe_normalize
-from ._topology import Topology
+from ._topology import CellIndex, Topology, compiled_per_shape
 
 
 def cosine_integrals_impl(
@@ -53,9 +52,11 @@ def cosine_integrals_impl(
     return scale * (edge_terms + horizon_terms)
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def cell_cosine_integrals(
-    directions: Float[ArrayLike, "k 3"], normals: Float[ArrayLike, "k 3"], topology: Topology
+    directions: Float[ArrayLike, "k 3"],
+    normals: Float[ArrayLike, "k 3"],
+    topology: Topology | CellIndex,
 ) -> Float[Array, " k"]:
     """The cosine integrals C_i = ∫_{P_i} (n_i·ω)⁺ dω of each cell, in sr (no sampling).
 

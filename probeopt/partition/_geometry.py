@@ -10,7 +10,7 @@ from ._checks import as_directions
 from ._cosine import cosine_integrals_impl
 from ._max_angle import max_angle_impl
 from ._spherical import safe_normalize
-from ._topology import Topology, voronoi_topology
+from ._topology import CellIndex, Topology, compiled_per_shape, voronoi_topology
 from ._vertices import vertices_impl
 
 
@@ -35,11 +35,11 @@ class PartitionGeometry(eqx.Module):
     max_angle_to_normal: Float[Array, "*batch k"]
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def _geometry(
     directions: Float[ArrayLike, "k 3"],
     normals: Float[ArrayLike, "k 3"] | None,
-    topology: Topology,
+    topology: Topology | CellIndex,
 ) -> PartitionGeometry:
     d = as_directions("directions", directions, topology)
     # The vertices and edges once, shared by every quantity (a smaller program to compile).

@@ -1,13 +1,12 @@
 """The largest angle between a patch normal and the points of its cell."""
 
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._cells import edges_of
 from ._checks import as_directions
 from ._spherical import arc_angle, dot, safe_norm, safe_normalize
-from ._topology import Topology
+from ._topology import CellIndex, Topology, compiled_per_shape
 
 # Edges shorter than this (radians, as sin θ) are treated as points: their interior cannot
 # exceed their endpoints' angle by more than O(θ²), and their plane normal is roundoff.
@@ -41,9 +40,11 @@ def max_angle_impl(
     return jnp.where(antipode_inside, jnp.pi, jnp.maximum(at_vertices, on_edges))
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def max_angle_to_normal(
-    directions: Float[ArrayLike, "k 3"], normals: Float[ArrayLike, "k 3"], topology: Topology
+    directions: Float[ArrayLike, "k 3"],
+    normals: Float[ArrayLike, "k 3"],
+    topology: Topology | CellIndex,
 ) -> Float[Array, " k"]:
     """The largest angle between n_i and a point of cell P_i, max_{ω ∈ P_i} ∠(n_i, ω), in radians.
 

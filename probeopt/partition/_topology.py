@@ -1,11 +1,13 @@
 """The combinatorics of a spherical Voronoi partition: Delaunay triangles and cell fans."""
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
-from jaxtyping import ArrayLike, Bool, Int
+from jaxtyping import Array, ArrayLike, Bool, Int
 
 #: Directions must be unit vectors to this tolerance (on |d| - 1).
 UNIT_TOL = 1e-6
@@ -102,6 +104,48 @@ class Topology(eqx.Module):
     @property
     def cell_mask(self) -> Bool[np.ndarray, "k d"]:
         return np.arange(self.max_degree)[None, :] < self.degree[:, None]
+
+    def index(self) -> "CellIndex":
+        """The index arrays as a `CellIndex`, the cells padded to a width of a multiple of
+        `INDEX_WIDTH_STEP` (at least `max_degree`) by repeating their last vertex."""
+        width = max(INDEX_WIDTH_STEP, -(-self.max_degree // INDEX_WIDTH_STEP) * INDEX_WIDTH_STEP)
+        rows = [list(cell) + [cell[-1]] * (width - len(cell)) for cell in self._cells]
+        return CellIndex(jnp.asarray(self.triangles), jnp.asarray(np.asarray(rows)))
+
+
+#: `Topology.index` pads every cell to a multiple of this many vertices, so that partitions of
+#: k directions share a few array shapes (Voronoi cells of well-spread directions have 4–8).
+INDEX_WIDTH_STEP = 8
+
+
+class CellIndex(eqx.Module):
+    """A `Topology`'s index arrays as array leaves (`triangles` (F, 3), `cell_vertices` (k, w)),
+    the form in which the compiled partition functions receive it: their programs then depend on
+    the shapes only, not on which topology it is, and one compilation serves every partition of
+    k directions. Padded entries repeat a cell's last vertex (zero-length edges, which every cell
+    formula treats as contributing nothing)."""
+
+    triangles: Int[Array, "f 3"]
+    cell_vertices: Int[Array, "k w"]
+
+    @property
+    def k(self) -> int:
+        return self.cell_vertices.shape[0]
+
+
+def compiled_per_shape(fn: Callable) -> Callable:
+    """`eqx.filter_jit(fn)`, with every `Topology` argument passed on as its `CellIndex`:
+    compiled once per (k, width) rather than once per topology (a static argument)."""
+    jitted = eqx.filter_jit(fn)
+
+    def as_index(x):
+        return x.index() if isinstance(x, Topology) else x
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        return jitted(*map(as_index, args), **{k: as_index(v) for k, v in kwargs.items()})
+
+    return wrapper
 
 
 def voronoi_topology(directions: ArrayLike) -> Topology:

@@ -1,24 +1,22 @@
 """Voronoi vertices (circumcentres of the Delaunay triangles) and the topology's validity."""
 
-import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import as_directions
 from ._spherical import dot, safe_normalize
-from ._topology import Topology
+from ._topology import CellIndex, Topology, compiled_per_shape
 
 
-def vertices_impl(d: Float[Array, "k 3"], topology: Topology) -> Float[Array, "f 3"]:
+def vertices_impl(d: Float[Array, "k 3"], topology: Topology | CellIndex) -> Float[Array, "f 3"]:
     tri = topology.triangles
     a, b, c = d[tri[:, 0]], d[tri[:, 1]], d[tri[:, 2]]
     return safe_normalize(jnp.cross(b - a, c - a))
 
 
-@eqx.filter_jit
+@compiled_per_shape
 def voronoi_vertices(
-    directions: Float[ArrayLike, "k 3"], topology: Topology
+    directions: Float[ArrayLike, "k 3"], topology: Topology | CellIndex
 ) -> Float[Array, "f 3"]:
     """The Voronoi vertices: v_t = normalize((b − a) × (c − a)) for Delaunay triangle t = (a, b, c).
 
@@ -37,8 +35,10 @@ def voronoi_vertices(
     return vertices_impl(as_directions("directions", directions, topology), topology)
 
 
-@eqx.filter_jit
-def topology_margin(directions: Float[ArrayLike, "k 3"], topology: Topology) -> Float[Array, ""]:
+@compiled_per_shape
+def topology_margin(
+    directions: Float[ArrayLike, "k 3"], topology: Topology | CellIndex
+) -> Float[Array, ""]:
     """How far ``topology`` is from changing for ``directions`` (the Delaunay empty-circle test).
 
     margin = min_t [ d_{t0} · v_t − max_{j ∉ t} d_j · v_t ], in units of the dot product: the
@@ -55,7 +55,8 @@ def topology_margin(directions: Float[ArrayLike, "k 3"], topology: Topology) -> 
     tri = topology.triangles
     own = dot(v, d[tri[:, 0]])
     others = v @ d.T  # (F, k)
-    member = np.zeros(others.shape, dtype=bool)
-    member[np.arange(tri.shape[0])[:, None], tri] = True
+    member = (
+        jnp.zeros(others.shape, dtype=bool).at[jnp.arange(tri.shape[0])[:, None], tri].set(True)
+    )
     others = jnp.where(member, -jnp.inf, others)
     return jnp.min(own - jnp.max(others, axis=1))

@@ -13,13 +13,11 @@ slightly below the horizon (with a small weight).
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Shaped
 
-from ._position import prepare_inputs, sun_position
-from ._spa import spa_intermediates
+from ._position import _sun_position_jit, prepare_inputs, sun_position
 from ._time import JulianDay, as_datetime64, julian_day_from_datetime64, parse_date
 
 _NS_PER_HOUR = 3_600_000_000_000
@@ -105,40 +103,32 @@ def sun_path_windows(
     return _path_from_windows(latitude, longitude, starts_ns, ends_ns, step_minutes, kw)
 
 
-@eqx.filter_jit
-def _bisect(day, frac0, dfrac, args):
-    lat, lon, elev, pres, temp, dt, dut1, refr = args
-
-    def above(s):
-        t = JulianDay(day, frac0 + s * dfrac)
-        return spa_intermediates(t, lat, lon, elev, pres, temp, dt, dut1, refr)["e"] > 0.0
-
-    start_up = above(jnp.zeros_like(frac0))
-
-    def step(_, lo_hi):
-        lo, hi = lo_hi
-        mid = 0.5 * (lo + hi)
-        same = above(mid) == start_up
-        return jnp.where(same, mid, lo), jnp.where(same, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, 48, step, (jnp.zeros_like(frac0), jnp.ones_like(frac0)))
-    return 0.5 * (lo + hi)
-
-
-def _crossing(t0_ns, t1_ns, lat, lon, spa_kwargs) -> np.ndarray:
+def _crossing(t0_ns, t1_ns, lat, lon, spa_kwargs, size: int) -> np.ndarray:
     """Fraction s ∈ (0, 1) of each step [t0, t1] at which the apparent elevation changes sign
-    (48 bisections: 2^-48 of a step). Padded to a power of two to limit recompilation."""
+    (48 bisections: 2^-48 of a step). Each bisection evaluates the SPA on `size` instants (the
+    rows padded), so it reuses the compiled SPA of the path itself instead of compiling one."""
     m = len(t0_ns)
-    size = max(8, 1 << (m - 1).bit_length())
     pad = np.concatenate([np.arange(m), np.zeros(size - m, dtype=int)])
     start = julian_day_from_datetime64(t0_ns[pad].astype("datetime64[ns]"))
-    dfrac = jnp.asarray((t1_ns - t0_ns)[pad] / 86_400e9)
+    dfrac = np.asarray((t1_ns - t0_ns)[pad] / 86_400e9)
     kw = spa_kwargs
     t, *args = prepare_inputs(
         start, lat, lon, kw["elevation"], kw["pressure"], kw["temperature"], kw["delta_t"],
         kw["delta_ut1"], kw["atmos_refract"],
     )  # fmt: skip
-    return np.asarray(_bisect(t.day, t.frac, dfrac, tuple(args)))[:m]
+    day, frac0 = t.day, np.asarray(t.frac)
+
+    def above(s):
+        t = JulianDay(day, jnp.asarray(frac0 + s * dfrac))
+        return np.asarray(_sun_position_jit(t, *args).apparent_elevation) > 0.0
+
+    start_up = above(np.zeros(size))
+    lo, hi = np.zeros(size), np.ones(size)
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        same = above(mid) == start_up
+        lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+    return (0.5 * (lo + hi))[:m]
 
 
 def _path_from_windows(
@@ -168,7 +158,7 @@ def _path_from_windows(
     single = (e0 > 0) != (e1 > 0)
     if single.any():
         rows = np.flatnonzero(single)
-        s_cross = _crossing(t0[rows], t1[rows], lat, lon, spa_kwargs)
+        s_cross = _crossing(t0[rows], t1[rows], lat, lon, spa_kwargs, size)
         frac[rows] = np.where(e0[rows] > 0, s_cross, 1.0 - s_cross)
     w = frac * (t1 - t0) / _NS_PER_HOUR
     keep = w > 0.0
