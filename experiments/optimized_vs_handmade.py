@@ -84,6 +84,9 @@ def curve_figure(results: dict):
     from matplotlib.figure import Figure
 
     names = list(results)
+    # One colour per method in every panel (SH as triangles, designs as squares).
+    methods = sorted({r["method"] for v in results.values() for r in v["rows"]} - {"optimized"})
+    colour = {m: f"C{1 + j % 9}" for j, m in enumerate(methods)}
     cols = min(3, len(names))
     rows = -(-len(names) // cols)
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows))
@@ -93,9 +96,10 @@ def curve_figure(results: dict):
         opt = sorted((r["k"], r["shading"]) for r in table if r["method"] == "optimized")
         ax.plot(*zip(*opt, strict=True), "o-", color="C0", label="optimized")
         hand = [r for r in table if r["method"] not in ("optimized",)]
-        for j, method in enumerate(sorted({r["method"] for r in hand})):
+        for method in sorted({r["method"] for r in hand}):
             pts = sorted((r["k"], r["shading"]) for r in hand if r["method"] == method)
-            ax.plot(*zip(*pts, strict=True), "s", color=f"C{1 + j % 9}", label=method)
+            marker = "^" if method.startswith("SH-") else "s"
+            ax.plot(*zip(*pts, strict=True), marker, color=colour[method], label=method)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("k (coefficients)")
@@ -120,7 +124,21 @@ def main(argv=None) -> int:
         help="run only these priors (names as in the report: indoor, sunpath-47.3769N-06-21, hdri)",
     )
     parser.add_argument("--ks", type=int, nargs="+", default=None, help="run only these k")
+    parser.add_argument(
+        "--replot",
+        action="store_true",
+        help="only redraw error_vs_k.png from the output folder's results.json",
+    )
     args = parser.parse_args(argv)
+    if args.replot:
+        from probeopt.plot import save_figure
+
+        try:
+            saved = json.loads((args.output / "results.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            parser.error(f"--replot needs a results.json from a run in {args.output}: {e}")
+        save_figure(curve_figure(saved["priors"]), args.output / "error_vs_k.png")
+        return 0
     if args.ks is not None and any(k < 4 for k in args.ks):
         parser.error(f"--ks must be integers >= 4, got {args.ks}")
     jax.config.update("jax_enable_x64", True)

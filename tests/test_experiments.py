@@ -55,7 +55,8 @@ def test_reproduce_paper_quick(tmp_path):
 @pytest.mark.slow
 def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
-    assert _load("optimized_vs_handmade").main(["--quick", "-o", str(out)]) == 0
+    module = _load("optimized_vs_handmade")
+    assert module.main(["--quick", "-o", str(out)]) == 0
     report = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert (out / "error_vs_k.png").stat().st_size > 0
     assert len(list((out / "hdri").glob("*.exr"))) == len(report["settings"]["hdri_generated"])
@@ -65,6 +66,13 @@ def test_optimized_vs_handmade_quick(tmp_path):
         assert all(0 <= r["shading"] < 10 for r in prior["rows"])
     tables = _tables((out / "results.md").read_text(encoding="utf-8"))
     assert len(tables) == len(report["priors"])
+    # --replot redraws the curve from results.json alone, and refuses a folder without one.
+    (out / "error_vs_k.png").unlink()
+    assert module.main(["--replot", "-o", str(out)]) == 0
+    assert (out / "error_vs_k.png").stat().st_size > 0
+    with pytest.raises(SystemExit) as exit_info:
+        module.main(["--replot", "-o", str(tmp_path / "empty")])
+    assert exit_info.value.code == 2
 
 
 @pytest.mark.slow
