@@ -9,6 +9,8 @@ Voronoi cells of its nodes, with a straight-through gradient (see docs/model.md)
 
 from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
 from ._assign import default_temperature as default_temperature
+from ._basis import CellBasis as CellBasis
+from ._basis import cell_basis as cell_basis
 from ._evaluate import design_metrics as design_metrics
 from ._evaluate import sh_metrics as sh_metrics
 from ._jitter import RotationJitter as RotationJitter

@@ -11,8 +11,7 @@ from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
 from ..lighting import AbstractPrior, EnvironmentBatch
-from ..model import ShadingLoss, default_temperature, design_metrics, sh_metrics
-from ..model._basis import cell_basis
+from ..model import ShadingLoss, cell_basis, default_temperature, design_metrics, sh_metrics
 from ..sphere import SphereGrid, fibonacci_grid
 
 #: Columns of the evaluation table, all relative errors (lower is better).

@@ -18,8 +18,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int, PyTree
 
-from ..model import AbstractPrepared
-from ..model._basis import CellBasis, cell_basis
+from ..model import AbstractPrepared, CellBasis, cell_basis
 from ..partition._spherical import safe_normalize
 from ..sphere import SphereGrid
 

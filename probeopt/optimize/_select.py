@@ -8,8 +8,7 @@ from typing import NamedTuple
 import equinox as eqx
 import numpy as np
 
-from ..model import AbstractPrepared
-from ..model._basis import cell_basis
+from ..model import AbstractPrepared, cell_basis
 from ..sphere import SphereGrid
 from ._objective import Constraints
 from ._outcome import USABLE
