@@ -178,8 +178,8 @@ def main(argv=None) -> int:
     # The rooms of the indoor prior vary far more than one site's sun path: 64 of them overfit,
     # so the indoor designs train as `probeopt optimize --prior indoor` does (1024 rooms, see
     # probeopt/_cli/_options.py) with 128 transport functions, as experiments/design_tables.py.
-    indoor_train = 1024
-    train_options = {"indoor": dict(n_train=indoor_train, loss=ShadingLoss(n_transport=128))}
+    indoor_train, indoor_loss = 1024, ShadingLoss(n_transport=128)
+    train_options = {"indoor": dict(n_train=indoor_train, loss=indoor_loss)}
     if not args.quick:
         priors["indoor"] = ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), None)
     for lat, date in sunpath:
@@ -214,7 +214,8 @@ def main(argv=None) -> int:
         "",
         f"Held-out shading error (relative RMSE of ∫T L̂ over random occluded transport) on "
         f"{n_test} held-out environments per prior; designs optimized on {n_train} "
-        f"({indoor_train} rooms with 128 transport functions for the indoor prior) with "
+        f"({indoor_train} rooms with {indoor_loss.n_transport} transport functions for the indoor "
+        f"prior) with "
         f"{steps} Adam steps on a {grid.size}-node grid. HDRI: {hdri_note}.",
         "",
     ]

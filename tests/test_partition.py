@@ -168,9 +168,19 @@ def test_one_compilation_serves_every_topology_of_k_directions():
     assert len({t for t in topologies}) == 6
     assert len({t.max_degree for t in topologies}) > 1
     traces = []
-    jax.monitoring.register_event_duration_secs_listener(
-        lambda event, _, **kw: traces.append(event) if "jaxpr_trace" in event else None
-    )
+
+    def listener(event, _, **kw):
+        if "jaxpr_trace" in event:
+            traces.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        _check_one_program(topologies, traces)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
+def _check_one_program(topologies, traces):
     for s, topo in enumerate(topologies):
         d = random_directions(14, s)
         before = len(traces)

@@ -5,7 +5,7 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Key, PRNGKeyArray
+from jaxtyping import Array, ArrayLike, Int, Key, PRNGKeyArray
 
 from ..sphere import SphereGrid
 
@@ -26,10 +26,11 @@ def check_grid(grid: object) -> SphereGrid:
     return grid
 
 
-def sample_keys(key: PRNGKeyArray, n: int) -> Key[Array, " n"]:
-    """Key i = fold_in(key, i): sample i depends on (key, i) only, so the first m samples of a
-    draw of n are the draw of m (a larger batch extends a smaller one)."""
-    return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
+def sample_keys(key: PRNGKeyArray, n: int, start: Int[ArrayLike, ""] = 0) -> Key[Array, " n"]:
+    """Key i = fold_in(key, i) for i = start … start + n − 1: sample i depends on (key, i) only,
+    so the first m samples of a draw of n are the draw of m (a larger batch extends a smaller
+    one), and a draw can be made in chunks (`start` may be traced)."""
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(n))
 
 
 def check_range(

@@ -225,7 +225,8 @@ class SunPathPrior(AbstractPrior):
         self, key: PRNGKeyArray, n: int, *, split: Split = "train"
     ) -> Int[Array, " n"]:
         """Which sun-path samples `sample` uses (indices into `sun_path()`), shape `(n,)`."""
-        return _indices(self.weights, split_key(key, split), check_count(n))
+        keys = sample_keys(split_key(key, split), check_count(n))
+        return _indices(self.weights, keys)
 
     def sample_times(self, key: PRNGKeyArray, n: int, *, split: Split = "train") -> np.ndarray:
         """The UTC instants (`datetime64[ns]`, shape `(n,)`) of the samples `sample` draws."""
@@ -305,11 +306,7 @@ class SunPathPrior(AbstractPrior):
         return cls(kwargs.pop("latitude"), kwargs.pop("longitude"), **kwargs)
 
 
-def _indices(weights: Float[Array, " m"], key: PRNGKeyArray, n: int) -> Int[Array, " n"]:
-    return _indices_of(weights, sample_keys(key, n))
-
-
-def _indices_of(weights: Float[Array, " m"], keys: Key[Array, " n"]) -> Int[Array, " n"]:
+def _indices(weights: Float[Array, " m"], keys: Key[Array, " n"]) -> Int[Array, " n"]:
     # Inverse CDF of the time weights; the per-sample key is folded so index i only depends
     # on (key, i), as the rest of the sample.
     cdf = jnp.cumsum(weights)
@@ -334,8 +331,8 @@ def _sample_chunk(
     start: Int[ArrayLike, ""],
     grid: SphereGrid,
 ) -> EnvironmentBatch:
-    keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(SAMPLE_CHUNK))
-    index = _indices_of(weights, keys)
+    keys = sample_keys(key, SAMPLE_CHUNK, start)
+    index = _indices(weights, keys)
 
     def one(k, i):
         k_t, k_a, k_n, k_c, k_y = jax.random.split(jax.random.fold_in(k, 1), 5)

@@ -97,7 +97,9 @@ class Topology(eqx.Module):
 
     @property
     def cell_vertices(self) -> Int[np.ndarray, "k d"]:
-        width = self.max_degree
+        return self._padded(self.max_degree)
+
+    def _padded(self, width: int) -> Int[np.ndarray, "k w"]:
         rows = [list(cell) + [cell[-1]] * (width - len(cell)) for cell in self._cells]
         return np.asarray(rows, dtype=np.int64)
 
@@ -109,8 +111,7 @@ class Topology(eqx.Module):
         """The index arrays as a `CellIndex`, the cells padded to a width of a multiple of
         `INDEX_WIDTH_STEP` (at least `max_degree`) by repeating their last vertex."""
         width = max(INDEX_WIDTH_STEP, -(-self.max_degree // INDEX_WIDTH_STEP) * INDEX_WIDTH_STEP)
-        rows = [list(cell) + [cell[-1]] * (width - len(cell)) for cell in self._cells]
-        return CellIndex(jnp.asarray(self.triangles), jnp.asarray(np.asarray(rows)))
+        return CellIndex(jnp.asarray(self.triangles), jnp.asarray(self._padded(width)))
 
 
 #: `Topology.index` pads every cell to a multiple of this many vertices, so that partitions of
