@@ -5,6 +5,7 @@ import json
 import pathlib
 
 import pytest
+from conftest import QUICK
 
 EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
 
@@ -52,6 +53,10 @@ def test_reproduce_paper_quick(tmp_path):
     assert all(row[1].strip("*") in ("HOLDS", "NOT", "NOT RUN") for row in claim_rows)
 
 
+@pytest.mark.skipif(
+    QUICK,
+    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
+)
 @pytest.mark.slow
 def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
@@ -75,6 +80,10 @@ def test_optimized_vs_handmade_quick(tmp_path):
     assert exit_info.value.code == 2
 
 
+@pytest.mark.skipif(
+    QUICK,
+    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
+)
 @pytest.mark.slow
 def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"
