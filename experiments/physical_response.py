@@ -90,7 +90,7 @@ def measurements(probe, y, sun, e) -> dict:
     r = probe.response
     m, q, c = np.asarray(r.matrix), np.asarray(r.calibration), np.asarray(r.cosine_integrals)
     w = np.asarray(r.weights)
-    b_ideal = probe.response_ideal
+    b_ideal = np.asarray(r.ideal)
     owner_sun = np.argmax(sun @ probe.directions.T, axis=1)
     cos_sun = np.maximum(np.einsum("bx,bx->b", probe.normals[owner_sun], sun), 0.0)
     s_ideal = y @ b_ideal.T

@@ -17,11 +17,13 @@
 # From a design (k cell directions d_i and patch normals n_i) to the files a printer and an app
 # need, and the checks that say whether the printed probe measures what the design promises:
 #
-# 1. `probeopt.fabricate.export_probe`: the white kernel and the two black shell halves (STL and
+# 1. `probeopt.fabricate.build_export`: the white kernel and the two black shell halves (STL and
 #    a two-material 3MF), the ChArUco marker board at true scale, a preview and the *simulated
 #    response* of the printed patches (rays cast through the real meshes) with its calibration;
-# 2. `probeopt.prt.basis_tables` / `write_tables`: cell geometry, the patch-value → coefficient
-#    conversion, cell-index lookup maps, the SH projection, engine converters and shaders;
+# 2. `probeopt.prt.basis_tables` / `with_tables`: cell geometry, the patch-value → coefficient
+#    conversion, cell-index lookup maps, the SH projection, engine converters and shaders, added
+#    to the export, which `ProbeExport.save` writes as one folder (`probeopt.prt.export_with_tables`
+#    does both steps with the default tables);
 # 3. a simulated photograph of the probe, turned into coefficients with the tables, and the PRT
 #    shading of a small scene with them against Monte Carlo ground truth (`probeopt.render`).
 #
@@ -45,14 +47,14 @@ import numpy as np
 from IPython.display import display
 
 from probeopt.design import load_design, preset
-from probeopt.fabricate import export_probe
+from probeopt.fabricate import build_export, load_response
 from probeopt.lighting import AnalyticSun, outdoor_environment, srgb_oetf
-from probeopt.prt import basis_tables, patch_coefficients, write_tables
+from probeopt.prt import basis_tables, patch_coefficients, with_tables
 from probeopt.render import (
     Lighting,
-    SimulatedResponse,
     as_lighting,
     measured_probe_coefficients,
+    probe_readings,
     render_comparison,
 )
 from probeopt.sphere import azel_to_direction
@@ -67,18 +69,19 @@ print(f"{design.name}: k = {design.k}; writing into {OUT}")
 # %% [markdown]
 # ## Export the printable probe
 #
-# `export_probe` sizes the kernel inradius r and the patch radius a automatically (the largest
+# `build_export` sizes the kernel inradius r and the patch radius a automatically (the largest
 # patch whose margin, the angle a patch can see outside its cell, stays near 4.5°), builds the
-# solids with manifold3d, checks them (watertight, one component, wall thickness) and writes
-# everything atomically. Pass `parameters=ProbeParameters(shell_radius_mm=..., ...)` for other
-# sizes.
+# solids with manifold3d, checks them (watertight, one component, wall thickness) and simulates
+# the response, all in memory; `save` writes everything atomically. Pass
+# `parameters=ProbeParameters(shell_radius_mm=..., ...)` for other sizes.
 
 # %%
 probe_dir = OUT / "probe"
-result = export_probe(design, probe_dir, force=True)
+result = build_export(design)
 # The lookup maps' resolution: 256 rows (and 256² cube faces) by default; quick runs use 64.
-tables = basis_tables(design, calibration=probe_dir, lookup_resolution=64 if QUICK else 256)
-write_tables(tables, probe_dir)
+calibration = result.export.response.calibration
+tables = basis_tables(design, calibration=calibration, lookup_resolution=64 if QUICK else 256)
+with_tables(result.export, tables).save(probe_dir, force=True)
 for name in sorted(os.listdir(probe_dir)):
     print(f"{name:24s} {os.path.getsize(probe_dir / name) / 1024:8.1f} KiB")
 tables_json = json.loads((probe_dir / "tables.json").read_text(encoding="utf-8"))
@@ -171,7 +174,7 @@ print((probe_dir / "prt_shading.glsl").read_text(encoding="utf-8").splitlines()[
 #
 # Under a clear sky (the sun at azimuth 160°, 60° up: about a June noon at Zürich; see
 # `probeopt.lighting.sky_environment` for the sky at a place and time), the printed patches
-# read S = ρ/π (M L + the sun's term) (`SimulatedResponse.readings`, what
+# read S = ρ/π (M L + the sun's term) (`probeopt.render.probe_readings`, what
 # `probeopt.render.measured_probe_coefficients` calibrates). A camera of exposure k records
 # v = OETF(S / k) in 16 bits; `probeopt.prt.patch_coefficients` undoes it with the tables:
 # L_i = π (Q S)_i / (ρ C_i), S = k · EOTF(v / v_max). The result must agree with the simulated
@@ -182,12 +185,12 @@ sun_direction = azel_to_direction(jnp.radians(160.0), jnp.radians(60.0))
 sky = outdoor_environment(sun_direction, turbidity=3.0, ground_albedo=0.2)
 # The sky as an equirect map of this many rows, with the sun kept analytic.
 lighting = as_lighting(sky, height=32 if QUICK else 128)
-response = SimulatedResponse.load(probe_dir / "response.npz")
+response = load_response(probe_dir)
 printed = measured_probe_coefficients(design, lighting, response=response)  # (k, 3)
 ideal = measured_probe_coefficients(design, lighting)
 
 albedo = tables_json["conversion"]["albedo"]
-readings = response.readings(lighting, albedo=albedo)  # S_i = ρ/π (M L + the sun's term)
+readings = probe_readings(response, lighting, albedo=albedo)  # S_i = ρ/π (M L + the sun's term)
 exposure = readings.max() / 0.9  # brightest patch at 90 % of the linear range
 photo = np.round(65535 * np.asarray(srgb_oetf(readings / exposure))).astype(np.uint16)
 decoded = patch_coefficients(

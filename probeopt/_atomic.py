@@ -52,6 +52,17 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
+def check_output_folder(path: str | os.PathLike, *, force: bool = False) -> None:
+    """Refuse (`FileExistsError`) an existing ``path`` that is a file or a non-empty folder,
+    unless ``force``: the check `atomic_folder` makes, for callers to make before long work."""
+    path = pathlib.Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())) and not force:
+        raise FileExistsError(
+            f"output folder {str(path)!r} exists and is not empty; pass --force (force=True) "
+            "to replace it"
+        )
+
+
 @contextlib.contextmanager
 def atomic_folder(path: str | os.PathLike, *, force: bool = False) -> Iterator[pathlib.Path]:
     """Yield an empty staging folder beside ``path``; on success it replaces ``path`` whole.
@@ -60,11 +71,7 @@ def atomic_folder(path: str | os.PathLike, *, force: bool = False) -> Iterator[p
     the staging folder is removed and ``path`` is left as it was.
     """
     path = pathlib.Path(path)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())) and not force:
-        raise FileExistsError(
-            f"output folder {str(path)!r} exists and is not empty; pass --force (force=True) "
-            "to replace it"
-        )
+    check_output_folder(path, force=force)
     path.parent.mkdir(parents=True, exist_ok=True)
     staging = pathlib.Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:

@@ -169,7 +169,7 @@ def test_calibrated_coefficients_match_calibrated_prediction(probes, lightings, 
     seen = result.seen
     r = synthetic.probe.response
     q = calibration_matrix(
-        np.asarray(r.matrix)[seen], synthetic.probe.response_ideal[seen], np.asarray(r.weights)
+        np.asarray(r.matrix)[seen], np.asarray(r.ideal)[seen], np.asarray(r.weights)
     )
     raw = synthetic.predicted(lightings["indoor"]) * np.asarray(r.cosine_integrals)[:, None]
     expected = (q @ raw[seen]) / np.asarray(r.cosine_integrals)[seen, None]
@@ -372,3 +372,38 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     assert "no registration board" in err and len(err.strip().splitlines()) == 1
     assert main(["capture", str(tmp_path), str(blank), "-o", str(tmp_path / "q")]) == 2
     assert "has no tables.json" in capsys.readouterr().err
+
+
+def test_probe_folder_read_once(probes, monkeypatch):
+    """load_probe reads the export once, through `ProbeExport.load`: response.npz one time."""
+    import subprocess
+    import sys
+
+    from probeopt.capture import load_probe
+    from probeopt.fabricate import ProbeExport
+
+    folder = probes["6d"].probe.folder
+    opened = []
+    original = np.load
+
+    def spy(file, *args, **kwargs):
+        opened.append(os.path.basename(str(file)))
+        return original(file, *args, **kwargs)
+
+    monkeypatch.setattr(np, "load", spy)
+    probe = load_probe(folder)
+    assert opened.count("response.npz") == 1, opened
+    assert probe.response.ideal.shape == probe.response.matrix.shape
+    # capture takes the export in memory too, with the same content.
+    in_memory = load_probe(ProbeExport.load(folder))
+    assert in_memory.folder is None and in_memory.export.response is not None
+    assert np.array_equal(in_memory.patch_centres, probe.patch_centres)
+    assert np.array_equal(in_memory.projection, probe.projection)
+    # Reading the export (what capture needs of the folder) does not import the renderer.
+    code = (
+        "import sys; from probeopt.fabricate import ProbeExport; "
+        f"e = ProbeExport.load({str(folder)!r}); assert e.response is not None; "
+        "assert 'probeopt.render' not in sys.modules, 'render imported'"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)

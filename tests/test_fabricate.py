@@ -1,10 +1,12 @@
 """Printable geometry: every part a watertight manifold volume, tunnels disjoint with walls of
 the minimum thickness, patches open, atomic export, 3MF materials, the marker board."""
 
+import dataclasses
 import json
 import math
 import os
 import re
+import stat
 
 import cv2
 import jax
@@ -16,6 +18,7 @@ from probeopt.design import ProbeDesign, preset
 from probeopt.fabricate import (
     TABLES_SCHEMA,
     FabricationError,
+    ProbeExport,
     ProbeParameters,
     build_probe,
     export_probe,
@@ -267,3 +270,46 @@ def test_existing_folder_refused_then_forced(tmp_path):
     assert not (out / "keep.txt").exists() and (out / "kernel.stl").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["probe"]  # no staging left behind
     assert result.out_dir == out
+
+
+def test_export_file_modes(exported):
+    # mkstemp makes private 0o600 files; an export's files are ordinary new ones.
+    mask = os.umask(0)
+    os.umask(mask)
+    for path in exported.out_dir.iterdir():
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path.name
+
+
+def test_probe_export_round_trip(exported, tmp_path):
+    export = exported.export
+    assert list(export.names) == list(exported.files)
+    loaded = ProbeExport.load(exported.out_dir)
+    assert loaded.tables == export.tables and loaded.response is None
+    assert loaded.name == "6d" and loaded.k == 6 and dict(loaded.files) == {}
+    assert np.array_equal(loaded.marker, export.marker)
+    assert np.array_equal(loaded.preview, export.preview)
+    for part in ("kernel", "shell_top", "shell_bottom"):
+        # STL stores float32 triangles: the loaded mesh is the written one, triangle by triangle.
+        written = np.asarray(export.meshes[part].triangles, dtype=np.float32)
+        assert np.array_equal(np.asarray(loaded.meshes[part].triangles, np.float32), written)
+    extra = dataclasses.replace(loaded, files={"notes.txt": b"kept"})
+    extra.save(tmp_path / "again")
+    again = ProbeExport.load(tmp_path / "again")
+    assert again.tables == export.tables and dict(again.files) == {"notes.txt": b"kept"}
+    for name in ("tables.json", "marker.png", "marker.pdf", "preview.png", "kernel.stl"):
+        assert (tmp_path / "again" / name).read_bytes() == (exported.out_dir / name).read_bytes()
+    assert read_3mf_materials(tmp_path / "again" / "probe.3mf") == read_3mf_materials(
+        exported.out_dir / "probe.3mf"
+    )
+
+
+def test_probe_export_refuses_bad_content(exported, tmp_path):
+    export = exported.export
+    with pytest.raises(ValueError, match="schema"):
+        dataclasses.replace(export, tables={**export.tables, "schema": "other/1"})
+    with pytest.raises(ValueError, match="kernel"):
+        dataclasses.replace(export, meshes={"shell_top": None, "shell_bottom": None})
+    with pytest.raises(ValueError, match=r"tables\.json"):
+        dataclasses.replace(export, files={"tables.json": b"{}"})
+    with pytest.raises(ValueError, match=r"no tables\.json"):
+        ProbeExport.load(tmp_path)

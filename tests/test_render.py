@@ -215,7 +215,7 @@ def test_prt_unoccluded_ground_is_the_closed_form(ground_only, getkey):
 
 
 def test_simulated_ideal_response_matches_ideal_coefficients(sunny):
-    from probeopt.render import SimulatedResponse
+    from probeopt.fabricate import Response
 
     design = preset("14d")
     grid = fibonacci_grid(20_000)
@@ -224,7 +224,20 @@ def test_simulated_ideal_response_matches_ideal_coefficients(sunny):
     d, n = np.asarray(design.directions), np.asarray(design.normals)
     owner = np.argmax(w @ d.T, axis=1)
     ideal = weights[None] * np.maximum(n @ w.T, 0) * (owner[None] == np.arange(design.k)[:, None])
-    response = SimulatedResponse(ideal, np.eye(design.k), w, weights, ideal.sum(axis=1))
+    zeros = np.zeros(design.k)
+    response = Response(
+        matrix=ideal,
+        ideal=ideal,
+        directions=w,
+        weights=weights,
+        leakage=zeros,
+        loss=zeros,
+        margin_deg=zeros,
+        calibration=np.eye(design.k),
+        cosine_integrals=ideal.sum(axis=1),
+        rays=0,
+        seconds=0.0,
+    )
     simulated = measured_probe_coefficients(design, sunny, response=response)
     exact = measured_probe_coefficients(design, sunny)
     # The sun's column is the one node nearest the sun: its weight·cos differs from the exact

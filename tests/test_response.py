@@ -1,5 +1,6 @@
 """The simulated response: rays through the real meshes, margins, leakage, calibration."""
 
+import dataclasses
 import json
 import math
 
@@ -141,3 +142,19 @@ def test_calibration_lowers_reconstruction_error(exported_14d):
         calibrated.append(np.linalg.norm(q @ measured - target) / np.linalg.norm(target))
     assert np.mean(calibrated) < 0.7 * np.mean(raw)
     assert np.median(np.asarray(calibrated) / np.asarray(raw)) < 1.0
+
+
+def test_response_read_back(exported_14d):
+    from probeopt.fabricate import ProbeExport, load_response
+    from probeopt.fabricate._folder import response_json
+
+    simulated = exported_14d.export.response
+    loaded = load_response(exported_14d.out_dir)
+    for field in dataclasses.fields(simulated):
+        assert np.array_equal(getattr(loaded, field.name), getattr(simulated, field.name))
+    # response.json is a function of the Response (and the tables' bound), so a re-save is equal.
+    bound = exported_14d.export.tables["margin_bound_deg"]
+    assert response_json(loaded, bound) == exported_14d.response
+    assert ProbeExport.load(exported_14d.out_dir).response.ideal.shape == (14, 6000)
+    with pytest.raises(ValueError, match="probe response"):
+        load_response(exported_14d.out_dir / "missing")

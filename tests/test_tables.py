@@ -1,6 +1,8 @@
 """probeopt.prt tables: cell geometry, conversion, lookup maps, SH projection, engines, files."""
 
 import json
+import os
+import stat
 
 import cv2
 import jax.numpy as jnp
@@ -248,9 +250,6 @@ def _fabricate_like(design, tables) -> dict:
 
 
 def test_write_merges_fabricate_tables(tmp_path, design, tables):
-    from probeopt.fabricate import TABLES_SCHEMA
-
-    assert prt.TABLES_SCHEMA == TABLES_SCHEMA
     fab = _fabricate_like(design, tables)
     (tmp_path / "tables.json").write_text(json.dumps(fab))
     written = prt.write_tables(tables, tmp_path)
@@ -299,3 +298,87 @@ def test_lookup_depth_and_shader_limits():
     assert "PROBEOPT_M 56" in prt.glsl_snippet(56)
     with pytest.raises(ValueError, match="at most"):
         prt.hlsl_snippet(57)
+
+
+@pytest.fixture(scope="module")
+def fabricated_6d():
+    from probeopt.fabricate import build_export
+
+    return build_export(preset("6d"))
+
+
+def _writes_of(monkeypatch, name: str) -> list:
+    """Record every write of a file called ``name`` (through pathlib or `probeopt._atomic`)."""
+    import pathlib
+
+    from probeopt import _atomic
+
+    seen = []
+    for attr in ("write_text", "write_bytes"):
+        original = getattr(pathlib.Path, attr)
+
+        def spy(self, *args, _original=original, **kwargs):
+            if self.name == name:
+                seen.append(self)
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(pathlib.Path, attr, spy)
+    original_atomic = _atomic.write_bytes
+
+    def spy_atomic(path, data):
+        if pathlib.Path(path).name == name:
+            seen.append(path)
+        return original_atomic(path, data)
+
+    monkeypatch.setattr(_atomic, "write_bytes", spy_atomic)
+    return seen
+
+
+def test_complete_export_one_writer(tmp_path, monkeypatch, fabricated_6d):
+    from probeopt.prt import _write
+
+    design = preset("6d")
+    # Today's two stages: fabricate's folder, then write_tables merging into its tables.json.
+    staged = tmp_path / "staged"
+    fabricated_6d.export.save(staged)
+    prt.write_tables(prt.basis_tables(design, calibration=staged), staged)
+    # The complete export, with the probe built above (build_export is minutes for big k).
+    monkeypatch.setattr(_write, "build_export", lambda design, **options: fabricated_6d)
+    writes = _writes_of(monkeypatch, "tables.json")
+    mask = os.umask(0o022)
+    try:
+        result = prt.export_with_tables(design, tmp_path / "once")
+    finally:
+        os.umask(mask)
+    assert len(writes) == 1, writes  # tables.json is written once, by ProbeExport.save
+    once = result.out_dir
+    assert sorted(p.name for p in once.iterdir()) == sorted(p.name for p in staged.iterdir())
+    assert sorted(result.files) == sorted(p.name for p in once.iterdir())
+    text = (once / "tables.json").read_text(encoding="utf-8")
+    assert text == (staged / "tables.json").read_text(encoding="utf-8")
+    assert json.loads(text) == result.export.tables
+    for name in ("tables.npz", "cells_cube.npy", "cells_equirect.png", "prt_shading.glsl"):
+        assert (once / name).read_bytes() == (staged / name).read_bytes(), name
+    # Every file is an ordinary new file (0o666 & ~umask), not mkstemp's private 0o600.
+    for path in once.iterdir():
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path.name
+
+
+def test_lookup_names_are_files(tmp_path, tables):
+    prt.write_tables(tables, tmp_path)
+    lookup = json.loads((tmp_path / "tables.json").read_text(encoding="utf-8"))["lookup"]
+    names = [
+        lookup["equirect"]["png"],
+        lookup["equirect"]["npy"],
+        *lookup["cubemap"]["png"],
+        lookup["cubemap"]["npy"],
+    ]
+    for name in names:
+        assert (tmp_path / name).is_file(), name
+    cube = np.load(tmp_path / lookup["cubemap"]["npy"])
+    assert cube.shape == (6, lookup["resolution"], lookup["resolution"])
+
+
+def test_with_tables_refuses_another_design(fabricated_6d, tables):
+    with pytest.raises(ValueError, match="cells"):
+        prt.with_tables(fabricated_6d.export, tables)  # 14 cells' tables on a 6-cell export

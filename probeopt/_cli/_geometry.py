@@ -99,35 +99,19 @@ def _export_summary(result) -> dict:
     return summary
 
 
-def export_with_tables(design, out, *, parameters, force: bool, progress):
-    """Export the printable probe of ``design`` and its PRT tables into the folder ``out``,
-    atomically as a whole: the fabrication files, then the tables (lookup maps, SH projection,
-    engine converters, shader snippets, calibration from the simulated response) beside them."""
-    from probeopt._atomic import atomic_folder
-    from probeopt.fabricate import export_probe
-    from probeopt.prt import basis_tables, write_tables
-
-    with atomic_folder(out, force=force) as staging:
-        result = export_probe(design, staging, parameters=parameters, force=True, progress=progress)
-        if progress is not None:
-            progress("writing the PRT tables")
-        calibration = staging / "response.npz" if (staging / "response.npz").exists() else None
-        tables = write_tables(basis_tables(design, calibration=calibration), staging)
-    return result, sorted({*result.files, *tables})
-
-
 def _cmd_export(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
+    from probeopt.prt import export_with_tables
 
     _enable_float64()
     parameters = _parameters(args)
     design = load_design(args.design)
     _output_folder(args.output, force=args.force)
-    result, files = export_with_tables(
+    result = export_with_tables(
         design, args.output, parameters=parameters, force=args.force, progress=_progress(args)
     )
     summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}
-    summary["files"] = files
+    files = summary["files"]
     if args.json:
         _print_json(summary)
     else:

@@ -12,7 +12,7 @@ from ._common import (
     _progress,
     _write_json,
 )
-from ._geometry import _prior_sun_path, export_with_tables
+from ._geometry import _prior_sun_path
 from ._options import _loss, _n_train, _parameters, _prior_from_args
 
 
@@ -153,9 +153,12 @@ def _cmd_design(args: argparse.Namespace) -> int:
         )
         save_figure(plot_loss_history(solution.history).figure, staging / "loss_history.png")
         say("exporting the printable probe")
-        _, exported = export_with_tables(
+        from probeopt.prt import export_with_tables
+
+        result = export_with_tables(
             design, staging / "export", parameters=parameters, force=False, progress=say
         )
+        exported = sorted(result.files)
     files = [
         "design.json",
         "evaluation.json",

@@ -6,6 +6,7 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
+from ..fabricate import ProbeExport
 from ._accumulate import OK, Accumulator, Observation
 from ._board import Detection, Pose, charuco_board, detect_board, estimate_pose
 from ._errors import CaptureError
@@ -67,7 +68,7 @@ def _observe(frame, image, view: PatchView, transfer, settings, k_lin) -> Observ
 
 
 def capture(
-    design: "str | os.PathLike[str] | ProbeFiles",
+    design: "str | os.PathLike[str] | ProbeExport | ProbeFiles",
     frames: Iterable[tuple[str, np.ndarray]],
     *,
     intrinsics: "Intrinsics | str | os.PathLike[str] | None" = None,
@@ -90,7 +91,8 @@ def capture(
 
     **Arguments:**
 
-    - `design`: the exported folder (`probeopt export`) or its `load_probe`.
+    - `design`: the exported folder (`probeopt export`), its `probeopt.fabricate.ProbeExport`
+      or its `load_probe`.
     - `frames`: (label, image) pairs, RGB uint8 (H, W, 3), e.g. `read_frames(paths)`.
     - `intrinsics`: `Intrinsics`, a file (`load_intrinsics`), or None to calibrate from the
       frames themselves (`calibrate_camera`, needs >= 3 frames showing the board).
@@ -103,7 +105,7 @@ def capture(
     messages; `write(out_dir)`). **Raises:** `CaptureError` when no frame shows the board or
     the frames show another probe than ``design``.
     """
-    probe = design if isinstance(design, ProbeFiles) else load_probe(design)
+    probe = load_probe(design)
     transfer = transfer_from(
         transfer if transfer is not None else (probe.camera_transfer or "srgb")
     )

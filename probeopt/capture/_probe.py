@@ -1,27 +1,27 @@
-"""The exported probe as capture needs it: patch geometry, board, conversion, response."""
+"""The exported probe as capture needs it: patch geometry, board, conversion, response, all
+from one `probeopt.fabricate.ProbeExport`."""
 
 import dataclasses
 import functools
-import json
 import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from ..fabricate import ProbeExport, Response
 from ._errors import CaptureError
 
-TABLES_SCHEMA = "probeopt.tables/1"
-_MESHES = ("kernel", "shell_top", "shell_bottom")
 
-
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class ProbeFiles:
-    """An exported probe (`probeopt export` / `probeopt.fabricate.export_probe` folder).
+    """An exported probe as capture needs it, derived from its `probeopt.fabricate.ProbeExport`
+    (`probeopt export` / `probeopt.fabricate.export_probe` folder).
 
     Probe frame: mm, origin at the probe centre, ENU axes (x East, y North, z Up).
 
-    - `folder`, `name`, `k`.
+    - `export`: the `ProbeExport` (meshes, tables, response, marker); `folder`: where it was
+      read from (None for an export given in memory); `name`, `k`.
     - `directions`, `normals`: (k, 3) cell generators d_i and patch normals n_i (unit, ENU).
     - `cosine_integrals`: (k,) C_i = ∫_{P_i}(n_i·ω)⁺dω, sr.
     - `patch_centres`: (k, 3) mm; `patch_frames`: (k, 2, 3) in-plane unit axes (e1, e2) with
@@ -30,13 +30,14 @@ class ProbeFiles:
     - `margin_bound_deg`: the analytic bound on how far outside P_i a patch sees.
     - `marker`: the board entry of tables.json; `probe_to_board`: (4, 4), mm.
     - `albedo`, `camera_transfer`: tables.json `conversion` when present, else None.
-    - `response`: a `probeopt.render.SimulatedResponse` from response.npz, or None, and
-      `response_ideal` (k, n) its ideal matrix B (for refitting the calibration to a subset).
+    - `response`: the export's `probeopt.fabricate.Response` (M, its ideal matrix B for
+      refitting the calibration to a subset, Q), or None.
     - `projection`: (25, k) SH projection P_{lm,i} = ∫_{P_i} Y_lm dω (computed on first use
-      when the folder has no tables.npz).
+      when the export has no tables.npz).
     """
 
-    folder: Path
+    export: ProbeExport
+    folder: Path | None
     name: str
     k: int
     directions: np.ndarray
@@ -51,8 +52,7 @@ class ProbeFiles:
     probe_to_board: np.ndarray
     albedo: float | None
     camera_transfer: "str | float | None"
-    response: object
-    response_ideal: np.ndarray | None
+    response: Response | None
     stored_projection: np.ndarray | None
 
     @functools.cached_property
@@ -63,9 +63,6 @@ class ProbeFiles:
         from ..prt import sh_projection_matrix
 
         return np.asarray(sh_projection_matrix(self.directions, 4), dtype=np.float64)
-
-    def mesh_path(self, part: str) -> Path:
-        return self.folder / f"{part}.stl"
 
 
 def in_plane_frames(normals: np.ndarray) -> np.ndarray:
@@ -79,28 +76,27 @@ def in_plane_frames(normals: np.ndarray) -> np.ndarray:
     return out
 
 
-def load_probe(folder: "str | os.PathLike[str]") -> ProbeFiles:
-    """Read an exported probe folder: tables.json (schema probeopt.tables/1, with the patch
-    centres, radius, marker board and probe-to-board pose), response.npz when present, and the
-    SH projection (tables.npz when `write_tables` has run, else computed).
+def load_probe(design: "str | os.PathLike[str] | ProbeExport | ProbeFiles") -> ProbeFiles:
+    """The exported probe ``design`` as capture needs it: a folder (read once by
+    `ProbeExport.load`: tables.json with the patch centres, radius, marker board and
+    probe-to-board pose, the meshes, response.npz when present, tables.npz when `write_tables`
+    has run), or a `ProbeExport` in memory. The SH projection is tables.npz's, else computed.
 
     **Raises:** `CaptureError` naming the folder or file when it is not such an export.
     """
-    root = Path(folder)
-    path = root / "tables.json"
-    if not path.is_file():
-        raise CaptureError(
-            f"design folder {str(root)!r} has no tables.json; give the folder that "
-            "`probeopt export` wrote"
-        )
-    try:
-        tables = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
-        raise CaptureError(f"cannot read {str(path)!r}: {e}") from None
-    if tables.get("schema") != TABLES_SCHEMA:
-        raise CaptureError(
-            f"{str(path)!r} has schema {tables.get('schema')!r}, expected {TABLES_SCHEMA!r}"
-        )
+    if isinstance(design, ProbeFiles):
+        return design
+    folder = None
+    if isinstance(design, ProbeExport):
+        export = design
+    else:
+        folder = Path(design)
+        try:
+            export = ProbeExport.load(folder)
+        except ValueError as e:
+            raise CaptureError(f"design {e}") from None
+    where = repr(str(folder / "tables.json")) if folder is not None else "the export's tables"
+    tables = export.tables
     try:
         cells = tables["cells"]
         directions = np.array([c["direction"] for c in cells], dtype=np.float64)
@@ -113,37 +109,24 @@ def load_probe(folder: "str | os.PathLike[str]") -> ProbeFiles:
         segments = int(tables.get("parameters", {}).get("circle_segments", 24))
     except (KeyError, IndexError, TypeError, ValueError) as e:
         raise CaptureError(
-            f"{str(path)!r} lacks the fabrication entries capture needs ({e}); export the "
+            f"{where} lacks the fabrication entries capture needs ({e}); export the "
             "design with `probeopt export`"
         ) from None
-    for part in _MESHES:
-        if not (root / f"{part}.stl").is_file():
-            raise CaptureError(f"design folder {str(root)!r} has no {part}.stl")
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     conversion = tables.get("conversion", {})
     transfer = conversion.get("camera_transfer")
     if isinstance(transfer, dict):
         transfer = float(transfer["gamma"])
-    response = ideal = None
-    if (root / "response.npz").is_file():
-        from ..render import SimulatedResponse
-
-        try:
-            response = SimulatedResponse.load(root / "response.npz")
-            with np.load(root / "response.npz") as data:
-                ideal = np.asarray(data["ideal"], dtype=np.float64)
-        except (ValueError, KeyError) as e:
-            raise CaptureError(f"cannot read {str(root / 'response.npz')!r}: {e}") from None
-    projection = None
-    if (root / "tables.npz").is_file():
-        with np.load(root / "tables.npz") as data:
-            if "projection" in data:
-                projection = np.asarray(data["projection"], dtype=np.float64)
-    if projection is not None and projection.shape != (25, len(cells)):
-        projection = None
+    arrays = export.arrays("tables.npz") or {}
+    projection = arrays.get("projection")
+    if projection is not None:
+        projection = np.asarray(projection, dtype=np.float64)
+        if projection.shape != (25, len(cells)):
+            projection = None
     return ProbeFiles(
-        folder=root,
-        name=str(tables.get("design", {}).get("name", root.name)),
+        export=export,
+        folder=folder,
+        name=str(tables.get("design", {}).get("name", folder.name if folder else "probe")),
         k=len(cells),
         directions=directions,
         normals=normals,
@@ -157,7 +140,6 @@ def load_probe(folder: "str | os.PathLike[str]") -> ProbeFiles:
         probe_to_board=pose,
         albedo=conversion.get("albedo"),
         camera_transfer=transfer,
-        response=response,
-        response_ideal=ideal,
+        response=export.response,
         stored_projection=projection,
     )

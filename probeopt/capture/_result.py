@@ -49,12 +49,12 @@ def coefficients_from_values(
     if calibrated and response is not None:
         if len(index) == k:
             q, note = np.asarray(response.calibration), "full"
-        elif probe.response_ideal is not None:
+        else:
             from ..fabricate import calibration_matrix
 
             q = calibration_matrix(
                 np.asarray(response.matrix)[index],
-                probe.response_ideal[index],
+                np.asarray(response.ideal)[index],
                 np.asarray(response.weights),
             )
             note = "refit on the seen patches"

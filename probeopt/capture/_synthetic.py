@@ -30,7 +30,7 @@ import numpy as np
 
 from ..render import Camera, Lighting
 from ._intrinsics import Intrinsics, pinhole
-from ._probe import ProbeFiles, load_probe
+from ._probe import load_probe
 from ._transfer import Transfer, transfer_from
 from ._virtual import VirtualProbe
 
@@ -104,14 +104,15 @@ def _band_distance(directions: np.ndarray, d: np.ndarray, i: int) -> np.ndarray:
 class SyntheticProbe:
     """The exported probe ready to photograph (see the module docstring).
 
-    **Arguments:** `design`: the exported folder (needs response.npz) or its `load_probe`;
+    **Arguments:** `design`: the exported folder (needs response.npz), its `ProbeExport` or
+    its `load_probe`;
     `albedo`: ρ of the kernel; `grid`: G, lookup points across the opening.
     """
 
     def __init__(self, design, *, albedo: float = 0.8, grid: int = 12):
-        probe = design if isinstance(design, ProbeFiles) else load_probe(design)
+        probe = load_probe(design)
         if probe.response is None:
-            raise ValueError(f"{str(probe.folder)!r} has no response.npz to shade the patches")
+            raise ValueError(f"{probe.name!r} has no response.npz to shade the patches")
         self.probe = probe
         self.albedo = float(albedo)
         self.virtual = VirtualProbe(probe)
@@ -313,9 +314,7 @@ class SyntheticProbe:
         import cv2
 
         if not hasattr(self, "_pyramid"):
-            page = cv2.imread(str(self.probe.folder / "marker.png"), cv2.IMREAD_GRAYSCALE)
-            if page is None:
-                raise ValueError(f"{str(self.probe.folder)!r} has no readable marker.png")
+            page = self.probe.export.marker
             levels = [page.astype(np.float32) / 255.0]
             for _ in range(4):
                 hh, ww = levels[-1].shape

@@ -10,14 +10,13 @@ class VirtualProbe:
     `kernel` and the two black shell halves `shells`, each a `probeopt.render` tracer."""
 
     def __init__(self, probe: ProbeFiles):
-        from ..prt import load_mesh
         from ..render import Tracer
 
         self.probe = probe
-        self.kernel = Tracer(load_mesh(probe.mesh_path("kernel")), epsilon=1e-3)
+        meshes = probe.export.meshes
+        self.kernel = Tracer(meshes["kernel"], epsilon=1e-3)
         self.shells = tuple(
-            Tracer(load_mesh(probe.mesh_path(part)), epsilon=1e-3)
-            for part in ("shell_top", "shell_bottom")
+            Tracer(meshes[part], epsilon=1e-3) for part in ("shell_top", "shell_bottom")
         )
         vertices = np.concatenate(
             [np.asarray(t.mesh.vertices) for t in (self.kernel, *self.shells)]

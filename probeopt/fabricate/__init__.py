@@ -10,15 +10,23 @@ origin at the probe centre):
 - the **shell** (black): the ball of radius R with a stem through the lowest Voronoi vertex, minus
   the tunnels and the kernel cavity, split at a horizontal plane into two halves.
 
-`build_probe` sizes, builds and checks; `export_probe` writes the files; `simulate_response`
-casts rays through the meshes (see its docstring for M, leakage, loss, margin and calibration).
+`build_probe` sizes, builds and checks; `build_export` makes every file of the export in memory,
+a `ProbeExport` (the one owner of the exported folder: its files, schemas, `save` and `load`);
+`export_probe` writes it; `simulate_response` casts rays through the meshes (see its docstring
+for M, leakage, loss, margin and calibration).
 """
 
 from ._errors import FabricationError as FabricationError
-from ._export import RESPONSE_SCHEMA as RESPONSE_SCHEMA
-from ._export import TABLES_SCHEMA as TABLES_SCHEMA
 from ._export import ExportResult as ExportResult
+from ._export import build_export as build_export
 from ._export import export_probe as export_probe
+from ._folder import RESPONSE_SCHEMA as RESPONSE_SCHEMA
+from ._folder import TABLES_SCHEMA as TABLES_SCHEMA
+from ._folder import ProbeExport as ProbeExport
+from ._folder import load_calibration as load_calibration
+from ._folder import load_response as load_response
+from ._folder import load_tables as load_tables
+from ._folder import save_tables as save_tables
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
 from ._probe import build_probe as build_probe

@@ -1,7 +1,7 @@
-"""`export_probe`: every file of a printable probe, written atomically into one folder."""
+"""`build_export` / `export_probe`: every file of a printable probe, built in memory as a
+`ProbeExport` and written atomically into one folder."""
 
 import dataclasses
-import json
 import os
 import time
 from collections.abc import Callable
@@ -9,42 +9,96 @@ from pathlib import Path
 
 import numpy as np
 
-from .._atomic import atomic_folder
+from .._atomic import check_output_folder
 from ..design import ProbeDesign
+from ._folder import MESH_PARTS, TABLES_SCHEMA, ProbeExport, response_json
 from ._parameters import ProbeParameters
 from ._probe import Probe, build_probe
 
-TABLES_SCHEMA = "probeopt.tables/1"
-RESPONSE_SCHEMA = "probeopt.response/1"
 
-FILES = (
-    "kernel.stl",
-    "shell_top.stl",
-    "shell_bottom.stl",
-    "probe.3mf",
-    "tables.json",
-    "marker.png",
-    "marker.pdf",
-    "preview.png",
-)
-RESPONSE_FILES = ("response.json", "response.npz")
-
-
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class ExportResult:
-    """What `export_probe` wrote.
+    """What `build_export` built and `export_probe` wrote.
 
-    - `out_dir`: the folder; `files`: {file name: path}.
+    - `export`: the `ProbeExport` (every file's content).
+    - `out_dir`: the folder (None before it is saved); `files`: {file name: path}.
     - `probe`: the built `Probe` (parameters with r and a filled in, checks).
     - `response`: the `response.json` content (None with ``response=False``).
     - `seconds`: {"geometry", "response", "write"} wall times.
     """
 
-    out_dir: Path
+    export: ProbeExport
+    out_dir: Path | None
     files: dict
     probe: Probe
     response: dict | None
     seconds: dict
+
+    def save(self, out_dir: "str | os.PathLike[str]", *, force: bool = False) -> "ExportResult":
+        """`export.save(out_dir)`, timed: this result with `out_dir`, `files` and the write time."""
+        start = time.perf_counter()
+        files = self.export.save(out_dir, force=force)
+        seconds = {**self.seconds, "write": time.perf_counter() - start}
+        return dataclasses.replace(self, out_dir=Path(out_dir), files=files, seconds=seconds)
+
+
+def build_export(
+    design: ProbeDesign,
+    *,
+    parameters: ProbeParameters | None = None,
+    response: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> ExportResult:
+    """Build and check the printable probe of ``design`` (a `ProbeDesign`) and every file of
+    its export, in memory (nothing written; see `export_probe` for the files).
+
+    **Raises:** `FabricationError` for a design or parameters that cannot be built.
+    """
+    from ._marker import corner_count, detect_board, marker_board, marker_image
+    from ._preview import render_preview
+    from ._response import simulate_response
+
+    say = progress if progress is not None else (lambda message: None)
+    seconds = {}
+    say("building and checking the geometry")
+    start = time.perf_counter()
+    probe = build_probe(design, parameters)
+    seconds["geometry"] = time.perf_counter() - start
+
+    simulated = None
+    start = time.perf_counter()
+    if response:
+        say("simulating the patch response")
+        simulated = simulate_response(
+            probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg
+        )
+    seconds["response"] = time.perf_counter() - start
+
+    meshes = probe.meshes
+    board = marker_board(probe.solids.foot)
+    page = marker_image(board, probe.parameters.stem_radius_mm)
+    found = detect_board(page)
+    if found < corner_count() // 2:
+        raise RuntimeError(
+            f"OpenCV finds only {found} of {corner_count()} corners on the marker board"
+        )
+    preview = render_preview(
+        [
+            ("shell", meshes["shell_top"]),
+            ("kernel", meshes["kernel"]),
+            ("shell", meshes["shell_bottom"]),
+        ],
+        probe.parameters.shell_radius_mm,
+    )
+    export = ProbeExport(
+        tables=_tables_json(probe, board, found),
+        meshes={name: meshes[name] for name in MESH_PARTS},
+        marker=page,
+        preview=preview,
+        response=simulated,
+    )
+    report = None if simulated is None else response_json(simulated, probe.margin_bound_deg)
+    return ExportResult(export, None, {}, probe, report, seconds)
 
 
 def export_probe(
@@ -61,100 +115,21 @@ def export_probe(
     white and `shell` black), tables.json (schema `probeopt.tables/1`), marker.png/.pdf (a
     ChArUco board at true scale), preview.png and, with ``response``, response.json and
     response.npz (the simulated response M and the calibration Q; see `simulate_response`).
+    `probeopt.prt.export_with_tables` adds the PRT tables in the same write.
 
     Everything is in the probe frame: mm, origin at the probe centre, axes of the design's ENU
     frame. Files are written into a temporary folder next to ``out_dir`` and renamed into place,
-    so a failure leaves nothing behind.
+    so a failure leaves nothing behind (`ProbeExport.save`).
 
     **Raises:** `FabricationError` (nothing written) for a design or parameters that cannot be
     built; `FileExistsError` when ``out_dir`` exists and is not empty, unless ``force``.
     """
-    from ._marker import corner_count, detect_board, marker_board, marker_image
-    from ._pdf import write_image_pdf
-    from ._preview import render_preview
-    from ._response import simulate_response
-    from ._threemf import write_3mf
-
-    say = progress if progress is not None else (lambda message: None)
-    out = Path(out_dir)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        # Checked before the minutes of work below; atomic_folder checks again when writing.
-        raise FileExistsError(
-            f"output folder {str(out)!r} exists and is not empty; pass --force (force=True) "
-            "to replace it"
-        )
-    seconds = {}
-    say("building and checking the geometry")
-    start = time.perf_counter()
-    probe = build_probe(design, parameters)
-    seconds["geometry"] = time.perf_counter() - start
-
-    result_response = None
-    start = time.perf_counter()
-    if response:
-        say("simulating the patch response")
-        simulated = simulate_response(
-            probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg
-        )
-        result_response = _response_json(probe, simulated)
-    seconds["response"] = time.perf_counter() - start
-
-    say("writing files")
-    start = time.perf_counter()
-    with atomic_folder(out, force=force) as staging:
-        meshes = probe.meshes
-        for name in ("kernel", "shell_top", "shell_bottom"):
-            meshes[name].export(staging / f"{name}.stl")
-        write_3mf(
-            staging / "probe.3mf",
-            [
-                ("kernel", "kernel", meshes["kernel"]),
-                ("shell_top", "shell", meshes["shell_top"]),
-                ("shell_bottom", "shell", meshes["shell_bottom"]),
-            ],
-        )
-        board = marker_board(probe.solids.foot)
-        page = marker_image(board, probe.parameters.stem_radius_mm)
-        found = detect_board(page)
-        if found < corner_count() // 2:
-            raise RuntimeError(
-                f"OpenCV finds only {found} of {corner_count()} corners on the marker board"
-            )
-        _write_png(staging / "marker.png", page)
-        write_image_pdf(staging / "marker.pdf", page, *board.page_mm)
-        preview = render_preview(
-            [
-                ("shell", meshes["shell_top"]),
-                ("kernel", meshes["kernel"]),
-                ("shell", meshes["shell_bottom"]),
-            ],
-            probe.parameters.shell_radius_mm,
-        )
-        _write_png(staging / "preview.png", preview)
-        tables = _tables_json(probe, board, found)
-        (staging / "tables.json").write_text(json.dumps(tables, indent=1))
-        names = list(FILES)
-        if response:
-            (staging / "response.json").write_text(json.dumps(result_response, indent=1))
-            np.savez_compressed(
-                staging / "response.npz",
-                matrix=simulated.matrix,
-                ideal=simulated.ideal,
-                calibration=simulated.calibration,
-                directions=simulated.directions,
-                weights=simulated.weights,
-                cosine_integrals=simulated.cosine_integrals,
-            )
-            names += list(RESPONSE_FILES)
-    seconds["write"] = time.perf_counter() - start
-    return ExportResult(out, {n: out / n for n in names}, probe, result_response, seconds)
-
-
-def _write_png(path: Path, image: np.ndarray) -> None:
-    import cv2
-
-    if not cv2.imwrite(str(path), image):
-        raise OSError(f"could not write {path}")
+    # Checked before the minutes of work below; atomic_folder checks again when writing.
+    check_output_folder(out_dir, force=force)
+    result = build_export(design, parameters=parameters, response=response, progress=progress)
+    if progress is not None:
+        progress("writing files")
+    return result.save(out_dir, force=force)
 
 
 def _vec(x) -> list:
@@ -200,48 +175,4 @@ def _tables_json(probe: Probe, board, detected: int) -> dict:
         "marker": {**board.as_dict(), "corners_detected": detected},
         "probe_to_marker": board.probe_to_board.tolist(),
         "checks": probe.checks,
-    }
-
-
-def _response_json(probe: Probe, r) -> dict:
-    patches = [
-        {
-            "cell": i,
-            "leakage": float(r.leakage[i]),
-            "loss": float(r.loss[i]),
-            "margin_deg": float(r.margin_deg[i]),
-            "response_sr": float(r.matrix[i].sum()),
-            "ideal_sr": float(r.cosine_integrals[i]),
-        }
-        for i in range(probe.cells.k)
-    ]
-    return {
-        "schema": RESPONSE_SCHEMA,
-        "grid": {"kind": "fibonacci", "n": len(r.weights)},
-        "patches": patches,
-        "summary": {
-            "leakage_max": float(r.leakage.max()),
-            "leakage_mean": float(r.leakage.mean()),
-            "loss_max": float(r.loss.max()),
-            "margin_deg_max": float(r.margin_deg.max()),
-            "margin_bound_deg": probe.margin_bound_deg,
-            "rays": int(r.rays),
-            "seconds": float(r.seconds),
-        },
-        "calibration": {
-            "file": "response.npz",
-            "arrays": [
-                "matrix",
-                "ideal",
-                "calibration",
-                "directions",
-                "weights",
-                "cosine_integrals",
-            ],
-            "formulation": (
-                "S_i = rho/pi sum_j M_ij L(omega_j); Q = argmin_Q int |Q m(omega) - b(omega)|^2 "
-                "domega = (B W^-1 M^T)(M W^-1 M^T)^-1 with W = diag(weights); calibrated "
-                "coefficients L_i = (Q S)_i / (rho/pi C_i), C_i = cosine_integrals"
-            ),
-        },
     }

@@ -7,6 +7,8 @@ needs to use a photographed probe.
 - `basis_tables` / `write_tables`: cell geometry, the patch-value → coefficient conversion,
   lookup maps (equirect, OpenGL cubemap), the exact SH projection, converters to ARCore,
   ARKit, three.js and Filament SH, and GLSL/HLSL shading snippets. See docs/formats.md.
+- `with_tables` adds them to a `probeopt.fabricate.ProbeExport`; `export_with_tables` is the
+  complete export of a design (fabrication and tables, one atomic folder).
 """
 
 from ._basis import AbstractBasis as AbstractBasis
@@ -40,5 +42,6 @@ from ._texel import save_texel_npz as save_texel_npz
 from ._texel import texel_transport as texel_transport
 from ._transport import Transport as Transport
 from ._transport import precompute_transport as precompute_transport
-from ._write import TABLES_SCHEMA as TABLES_SCHEMA
+from ._write import export_with_tables as export_with_tables
+from ._write import with_tables as with_tables
 from ._write import write_tables as write_tables

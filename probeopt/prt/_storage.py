@@ -3,29 +3,23 @@
 import json
 import os
 import struct
-import tempfile
 from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 
+from .._atomic import write_bytes
 from ._transport import Transport
 
 TRANSPORT_SCHEMA = "probeopt.transport/1"
 
 
 def atomic_write_bytes(path: "str | os.PathLike[str]", data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and os.replace."""
+    """Write ``data`` to ``path`` (its folder created if needed) with the one atomic writer,
+    `probeopt._atomic.write_bytes` (a temporary file renamed over it, mode 0o666 & ~umask)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes(path, data)
     return path
 
 

@@ -2,7 +2,6 @@
 
 import dataclasses
 import os
-from pathlib import Path
 
 import numpy as np
 
@@ -52,16 +51,10 @@ class Tables:
 
 def calibration_from_response(path: "str | os.PathLike[str]") -> np.ndarray:
     """The calibration Q (k, k) stored by `probeopt.fabricate.export_probe` in response.npz
-    (``path`` is that file or its folder)."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / "response.npz"
-    if not p.is_file():
-        raise ValueError(f"no fabrication response at {str(p)!r}")
-    with np.load(p) as f:
-        if "calibration" not in f:
-            raise ValueError(f"{str(p)!r} has no `calibration` array")
-        return np.asarray(f["calibration"], dtype=np.float64)
+    (``path`` is that file or its folder; read by `probeopt.fabricate.load_calibration`)."""
+    from ..fabricate import load_calibration
+
+    return load_calibration(path)
 
 
 def basis_tables(

@@ -1,21 +1,34 @@
-"""`write_tables`: tables.json (extending fabricate's, schema probeopt.tables/1), tables.npz,
-lookup maps (PNG + NPY) and shader snippets."""
+"""The PRT tables in the exported probe folder: tables.json's PRT keys (schema
+probeopt.tables/1, owned by `probeopt.fabricate.ProbeExport`), tables.npz, lookup maps (PNG +
+NPY) and shader snippets; `with_tables` adds them to a `ProbeExport`, `export_with_tables` is the
+complete export (fabrication and tables in one write)."""
 
+import dataclasses
 import io
-import json
 import os
+from collections.abc import Callable
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
+from .._atomic import check_output_folder
+from ..design import ProbeDesign
+from ..fabricate import (
+    TABLES_SCHEMA,
+    ExportResult,
+    ProbeExport,
+    ProbeParameters,
+    build_export,
+    load_tables,
+    save_tables,
+)
 from ._engines import ENGINES
 from ._lookup import FACE_FILES, FACES, lookup_dtype
 from ._shaders import MAX_ATTRIBUTES, glsl_snippet, hlsl_snippet
 from ._storage import _npz_bytes, atomic_write_bytes
-from ._tables import Tables
+from ._tables import Tables, basis_tables
 
-#: The schema of tables.json, shared with `probeopt.fabricate` (whose keys are kept).
-TABLES_SCHEMA = "probeopt.tables/1"
 #: The top-level keys this module owns; all others in an existing tables.json are kept.
 OWN_KEYS = ("conversion", "lookup", "sh_projection", "engines", "shaders", "arrays")
 
@@ -60,60 +73,30 @@ def _merge_cells(existing: list | None, tables: Tables) -> list:
     return cells
 
 
-def _check_existing(existing: dict, tables: Tables, path: Path) -> None:
-    if existing.get("schema") != TABLES_SCHEMA:
-        raise ValueError(
-            f"{str(path)!r} has schema {existing.get('schema')!r}, expected {TABLES_SCHEMA!r}"
-        )
-    cells = existing.get("cells")
+def _check_base(base: dict, tables: Tables, where: str) -> None:
+    cells = base.get("cells")
     if cells is not None:
         if len(cells) != tables.k:
-            raise ValueError(
-                f"{str(path)!r} describes {len(cells)} cells but the tables have {tables.k}"
-            )
+            raise ValueError(f"{where} describes {len(cells)} cells but the tables have {tables.k}")
         d = np.array([c["direction"] for c in cells], dtype=np.float64)
         if np.max(np.abs(d - tables.directions)) > 1e-9:
-            raise ValueError(f"{str(path)!r} is for a different design (cell directions differ)")
+            raise ValueError(f"{where} is for a different design (cell directions differ)")
 
 
-def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
-    """Write ``tables`` into ``out_dir`` (created if needed; each file atomically):
-
-    - ``tables.json`` (schema ``probeopt.tables/1``): when the folder already holds one (from
-      `probeopt.fabricate.export_probe`), its keys are kept and ours added: per cell
-      ``polygon`` and ``coefficient_scale_sr_inv`` (and direction, normal, solid angle and
-      cosine integral when absent), and the top-level ``conversion``, ``lookup``,
-      ``sh_projection``, ``engines``, ``shaders`` and ``arrays``;
-    - ``tables.npz``: the arrays (listed in tables.json ``arrays``);
-    - ``cells_equirect.png``/``.npy`` (H, 2H) and ``cells_cube_{posx,negx,posy,negy,posz,negz}.png``
-      + ``cells_cube.npy`` (6, R, R): cell indices, PNG uint8 when k < 256 else uint16;
-    - ``prt_shading.glsl`` and ``prt_shading.hlsl`` (when k <= 56).
-
-    **Returns:** {file name: path}. **Raises:** `ValueError` when an existing tables.json has
-    another schema or is for another design.
-    """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    json_path = out / "tables.json"
-    existing = {}
-    if json_path.exists():
-        existing = json.loads(json_path.read_text(encoding="utf-8"))
-        _check_existing(existing, tables, json_path)
-    written = {}
-
-    def put(name: str, data: bytes) -> None:
-        written[name] = atomic_write_bytes(out / name, data)
-
+def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
+    """({file name: bytes} of the PRT files, the tables.json document: ``base``'s keys kept
+    but ours, ours added)."""
+    files = {}
     dtype = lookup_dtype(tables.k)
-    put("cells_equirect.png", _png(tables.equirect.astype(dtype)))
-    put("cells_equirect.npy", _npy(tables.equirect.astype(np.int32)))
+    files["cells_equirect.png"] = _png(tables.equirect.astype(dtype))
+    files["cells_equirect.npy"] = _npy(tables.equirect.astype(np.int32))
     for face, name in enumerate(FACE_FILES):
-        put(f"cells_cube_{name}.png", _png(tables.cubemap[face].astype(dtype)))
-    put("cells_cube.npy", _npy(tables.cubemap.astype(np.int32)))
+        files[f"cells_cube_{name}.png"] = _png(tables.cubemap[face].astype(dtype))
+    files["cells_cube.npy"] = _npy(tables.cubemap.astype(np.int32))
     shaders = {}
     if (tables.k + 3) // 4 <= MAX_ATTRIBUTES:
-        put("prt_shading.glsl", glsl_snippet(tables.k).encode())
-        put("prt_shading.hlsl", hlsl_snippet(tables.k).encode())
+        files["prt_shading.glsl"] = glsl_snippet(tables.k).encode()
+        files["prt_shading.hlsl"] = hlsl_snippet(tables.k).encode()
         shaders = {"glsl": "prt_shading.glsl", "hlsl": "prt_shading.hlsl", "m": tables.k}
 
     offsets = np.cumsum([0] + [len(p) for p in tables.polygons])
@@ -131,13 +114,13 @@ def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
     }
     if tables.calibration is not None:
         arrays["calibration"] = tables.calibration
-    put("tables.npz", _npz_bytes(**arrays))
+    files["tables.npz"] = _npz_bytes(**arrays)
 
-    doc = {key: value for key, value in existing.items() if key not in OWN_KEYS}
+    doc = {key: value for key, value in base.items() if key not in OWN_KEYS}
     doc.setdefault("schema", TABLES_SCHEMA)
     doc.setdefault("design", {"name": tables.name, "k": tables.k})
     doc.setdefault("frame", "ENU: x East, y North, z Up (unit directions)")
-    doc["cells"] = _merge_cells(existing.get("cells"), tables)
+    doc["cells"] = _merge_cells(base.get("cells"), tables)
     transfer = tables.camera_transfer
     doc["conversion"] = {
         "albedo": tables.albedo,
@@ -162,10 +145,10 @@ def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
         "cubemap": {
             "faces": list(FACES),
             "png": [f"cells_cube_{name}.png" for name in FACE_FILES],
-            "npy": "cells_cube.npy (6, R, R) in the face order",
+            "npy": "cells_cube.npy",
             "layout": (
-                "OpenGL cube map faces; texel (row i, col j): s = (j + 0.5)/R, t = (i + 0.5)/R, "
-                "row 0 = first row uploaded (t = 0)"
+                "OpenGL cube map faces; npy (6, R, R) in the face order; texel (row i, col j): "
+                "s = (j + 0.5)/R, t = (i + 0.5)/R, row 0 = first row uploaded (t = 0)"
             ),
             "world": (
                 "GL = R ENU: ENU x (East) -> GL +X, ENU z (Up) -> GL +Y, ENU y (North) -> GL -Z, "
@@ -193,5 +176,78 @@ def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
     }
     doc["shaders"] = shaders
     doc["arrays"] = {"file": "tables.npz", "names": sorted(arrays)}
-    put("tables.json", json.dumps(doc, indent=1).encode())
+    return files, doc
+
+
+def with_tables(export: ProbeExport, tables: Tables) -> ProbeExport:
+    """``export`` (a `probeopt.fabricate.ProbeExport`) with the PRT tables of ``tables`` added:
+    tables.json keeps every key of the export and gains, per cell, ``polygon`` and
+    ``coefficient_scale_sr_inv``, and the top-level ``conversion``, ``lookup``,
+    ``sh_projection``, ``engines``, ``shaders`` and ``arrays``; the files tables.npz, the
+    lookup maps and the shader snippets join `export.files` (see `write_tables`).
+
+    **Raises:** `ValueError` when ``tables`` are for another design.
+    """
+    _check_base(export.tables, tables, f"the export of {export.name!r}")
+    files, doc = _table_files(tables, export.tables)
+    return dataclasses.replace(
+        export, tables=doc, files=MappingProxyType({**export.files, **files})
+    )
+
+
+def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
+    """Write ``tables`` into ``out_dir`` (created if needed; each file atomically):
+
+    - ``tables.json`` (schema ``probeopt.tables/1``): when the folder already holds one, its
+      keys are kept and ours added as in `with_tables` (per cell ``polygon`` and
+      ``coefficient_scale_sr_inv``, and direction, normal, solid angle and cosine integral
+      when absent); to export a probe with its tables, use `export_with_tables`, which writes
+      the folder once;
+    - ``tables.npz``: the arrays (listed in tables.json ``arrays``);
+    - ``cells_equirect.png``/``.npy`` (H, 2H) and ``cells_cube_{posx,negx,posy,negy,posz,negz}.png``
+      + ``cells_cube.npy`` (6, R, R): cell indices, PNG uint8 when k < 256 else uint16;
+    - ``prt_shading.glsl`` and ``prt_shading.hlsl`` (when k <= 56).
+
+    **Returns:** {file name: path}. **Raises:** `ValueError` when an existing tables.json has
+    another schema or is for another design.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base = {}
+    if (out / "tables.json").exists():
+        base = load_tables(out)
+        _check_base(base, tables, repr(str(out / "tables.json")))
+    files, doc = _table_files(tables, base)
+    written = {name: atomic_write_bytes(out / name, data) for name, data in files.items()}
+    written["tables.json"] = save_tables(doc, out)
     return written
+
+
+def export_with_tables(
+    design: ProbeDesign,
+    out_dir: "str | os.PathLike[str]",
+    *,
+    parameters: ProbeParameters | None = None,
+    force: bool = False,
+    response: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> ExportResult:
+    """The complete export: the printable probe of ``design`` (`probeopt.fabricate.build_export`:
+    meshes, probe.3mf, marker, preview, simulated response) and its PRT tables (`basis_tables`
+    with the response's calibration Q, added by `with_tables`), written into ``out_dir`` as one
+    atomic folder (`ProbeExport.save`), tables.json once.
+
+    **Returns:** the `ExportResult` (its `export` holds the tables). **Raises:**
+    `FabricationError` (nothing written) for a design that cannot be built; `FileExistsError`
+    when ``out_dir`` exists and is not empty, unless ``force``.
+    """
+    check_output_folder(out_dir, force=force)
+    result = build_export(design, parameters=parameters, response=response, progress=progress)
+    if progress is not None:
+        progress("computing the PRT tables")
+    fabricated = result.export
+    calibration = None if fabricated.response is None else fabricated.response.calibration
+    export = with_tables(fabricated, basis_tables(design, calibration=calibration))
+    if progress is not None:
+        progress("writing files")
+    return dataclasses.replace(result, export=export).save(out_dir, force=force)

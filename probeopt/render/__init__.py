@@ -17,9 +17,9 @@ linear EXR + tone-mapped PNG per method, the comparison figure and the metrics.
 """
 
 from ._camera import Camera as Camera
-from ._coefficients import SimulatedResponse as SimulatedResponse
 from ._coefficients import measured_probe_coefficients as measured_probe_coefficients
 from ._coefficients import measured_sh_coefficients as measured_sh_coefficients
+from ._coefficients import probe_readings as probe_readings
 from ._comparison import ComparisonResult as ComparisonResult
 from ._comparison import render_comparison as render_comparison
 from ._environment import Lighting as Lighting

@@ -1,69 +1,42 @@
 """Lighting coefficients a method measures from an environment, and its reconstruction L̂."""
 
-import dataclasses
-import os
-
 import jax.numpy as jnp
 import numpy as np
 
 from ..design import ProbeDesign
+from ..fabricate import Response
 from ..model import probe_coefficients, reconstruct, sh_coefficients
 from ..sphere import sh_evaluate
 from ._environment import Lighting
 
 
-@dataclasses.dataclass(frozen=True)
-class SimulatedResponse:
-    """A printed probe's simulated response (from `probeopt.fabricate.simulate_response` or
-    the exported ``response.npz``): `matrix` M (k, n), `calibration` Q (k, k), the grid
-    `directions` (n, 3) ENU and `weights` (n,) sr, and the exact `cosine_integrals` C_i (k,)."""
+def probe_readings(response: Response, lighting: Lighting, *, albedo: float = 1.0) -> np.ndarray:
+    """The printed patches' readings S (k, 3), W·m⁻² (radiance × sr) times ρ/π, through a
+    simulated `probeopt.fabricate.Response` (`simulate_response`, or an export's `response`):
 
-    matrix: np.ndarray
-    calibration: np.ndarray
-    directions: np.ndarray
-    weights: np.ndarray
-    cosine_integrals: np.ndarray
+        S_i = ρ/π [Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*}],
 
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "SimulatedResponse":
-        """Read an exported ``response.npz``; `ValueError` naming the file when it is not one."""
-        path = os.fspath(path)
-        try:
-            with np.load(path) as data:
-                fields = {f.name: np.asarray(data[f.name]) for f in dataclasses.fields(cls)}
-        except Exception as error:
-            raise ValueError(f"cannot read probe response {path!r}: {error}") from None
-        return cls(**fields)
-
-    def readings(self, lighting: Lighting, *, albedo: float = 1.0) -> np.ndarray:
-        """The printed patches' readings S (k, 3), W·m⁻² (radiance × sr) times ρ/π.
-
-        S_i = ρ/π [Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*}], with j* the response grid
-        node nearest the sun (the sun's irradiance spread over that node's solid angle);
-        `albedo` ρ of the kernel's white patches.
-        """
-        m = np.asarray(self.matrix, dtype=np.float64)
-        s = m @ lighting.radiance(np.asarray(self.directions, dtype=np.float64))
-        if lighting.has_sun:
-            sun = np.asarray(lighting.sun.direction, dtype=np.float64)
-            j = int(np.argmax(self.directions @ sun))
-            s = s + np.outer(m[:, j] / self.weights[j], np.asarray(lighting.sun.irradiance))
-        return albedo / np.pi * s
-
-    @classmethod
-    def from_response(cls, response) -> "SimulatedResponse":
-        """From a `probeopt.fabricate.Response`."""
-        names = [f.name for f in dataclasses.fields(cls)]
-        return cls(**{name: np.asarray(getattr(response, name)) for name in names})
+    with j* the response grid node nearest the sun (the sun's irradiance spread over that
+    node's solid angle); `albedo` ρ of the kernel's white patches.
+    """
+    m = np.asarray(response.matrix, dtype=np.float64)
+    directions = np.asarray(response.directions, dtype=np.float64)
+    s = m @ lighting.radiance(directions)
+    if lighting.has_sun:
+        sun = np.asarray(lighting.sun.direction, dtype=np.float64)
+        j = int(np.argmax(directions @ sun))
+        s = s + np.outer(m[:, j] / response.weights[j], np.asarray(lighting.sun.irradiance))
+    return albedo / np.pi * s
 
 
 def measured_probe_coefficients(
-    design: ProbeDesign, lighting: Lighting, *, response: SimulatedResponse | None = None
+    design: ProbeDesign, lighting: Lighting, *, response: Response | None = None
 ) -> np.ndarray:
     """The cell radiances L_i (k, 3), W·sr⁻¹·m⁻², a probe of `design` infers under `lighting`.
 
     Ideal (no `response`): `probeopt.model.probe_coefficients` on the sky map's pixel grid,
-    L_i = S_i / (ρ/π C_i), the sun added exactly. Through a simulated `response`: the printed
+    L_i = S_i / (ρ/π C_i), the sun added exactly. Through a simulated `response` (a
+    `probeopt.fabricate.Response`, e.g. a loaded `ProbeExport`'s `response`): the printed
     patches read S_i ∝ Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*} (j* the response grid node
     nearest the sun), calibrated as L_i = (Q S)_i / C_i (the factor ρ/π cancels).
     """
@@ -76,7 +49,7 @@ def measured_probe_coefficients(
             f"the probe response is for k = {m.shape[0]} patches, the design {design.name!r} "
             f"has k = {design.k}"
         )
-    s = response.readings(lighting)  # ρ = 1: L_i = (Q S)_i / (C_i/π)
+    s = probe_readings(response, lighting)  # ρ = 1: L_i = (Q S)_i / (C_i/π)
     c = np.asarray(response.cosine_integrals, dtype=np.float64)
     return (q @ s) / (c[:, None] / np.pi)
 

@@ -15,11 +15,11 @@ from jaxtyping import PRNGKeyArray
 from .._atomic import write_text
 from .._progress import progress_bar
 from ..design import ProbeDesign
+from ..fabricate import ProbeExport, Response, load_response
 from ..prt import ProbeBasis, SHBasis
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (
-    SimulatedResponse,
     measured_probe_coefficients,
     measured_sh_coefficients,
     probe_reconstruction,
@@ -173,7 +173,7 @@ def render_comparison(
     progress=None,
     bounces: int = 0,
     n_directions: int = 256,
-    responses: Mapping[str, "SimulatedResponse | str | os.PathLike"] | None = None,
+    responses: Mapping[str, "Response | ProbeExport | str | os.PathLike"] | None = None,
     grid=None,
     camera: Camera | None = None,
     sun_disk: bool = True,
@@ -183,7 +183,8 @@ def render_comparison(
 
     Each probe design's coefficients are the cell radiances L_i it measures from the same
     lighting (ideal, or through a simulated printed response with its calibration when
-    `responses[name]` is given: a `SimulatedResponse` or a ``response.npz`` path); SH-25's are
+    `responses[name]` is given: a `probeopt.fabricate.Response`, a `ProbeExport` or an export
+    folder or its ``response.npz``); SH-25's are
     the l ≤ 4 projection (the sun as a delta). The PRT transport is computed once at the
     pixels' hit points for all methods (`n_directions` visibility rays per pixel) and each
     render is ρ t(x)·c. With `bounces` = 0 (the default, like for like) both the ground truth
@@ -242,8 +243,10 @@ def render_comparison(
             previews[name] = sh_reconstruction(c, d)
         else:
             response = responses.get(name)
-            if response is not None and not isinstance(response, SimulatedResponse):
-                response = SimulatedResponse.load(response)
+            if isinstance(response, ProbeExport):
+                response = response.response
+            elif response is not None and not isinstance(response, Response):
+                response = load_response(response)
             c = measured_probe_coefficients(design, lighting, response=response)
             bases.append(ProbeBasis(design))
             previews[name] = probe_reconstruction(design, c, d)
