@@ -359,6 +359,42 @@ def test_render(tmp_path, capsys):
     assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()
 
 
+def test_render_camera_flags(tmp_path, capsys):
+    from probeopt.lighting import write_hdr_image
+
+    design, sky = tmp_path / "6d.json", tmp_path / "sky.exr"
+    run(capsys, "preset", "6d", "-o", design)
+    write_hdr_image(sky, np.ones((8, 16, 3), np.float32))
+    argv = ["render", design, "--env", sky, "--spp", "1", "--rays", "4", "--size", "12x8",
+            "--quiet"]  # fmt: skip
+    camera = ["--camera-position", "3,-4,2", "--camera-target", "0,0,0.5", "--fov", "25"]
+    code, _, err = run(capsys, *argv, *camera, "-o", tmp_path / "r")
+    assert code == 0, err
+    info = json.loads((tmp_path / "r" / "metrics.json").read_text(encoding="utf-8"))["info"]
+    assert info["camera"] == {
+        "position": [3.0, -4.0, 2.0],
+        "look_at": [0.0, 0.0, 0.5],
+        "up": [0.0, 0.0, 1.0],
+        "fov_deg": 25.0,
+        "width": 12,
+        "height": 8,
+    }
+    bad = [
+        ("--camera-position", "1,2"),
+        ("--camera-target", "0,0,nan"),
+        ("--camera-up", "up"),
+        ("--fov", "180"),
+        ("--fov", "0"),
+        ("--camera-target", "3,-4,2"),  # where the eye is
+        ("--camera-up", "3,-4,1.5"),  # along the viewing direction
+    ]
+    for flag, value in bad:
+        code, _, err = run(capsys, *argv, *camera, flag, value, "-o", tmp_path / "bad")
+        line = _one_line_error(err)
+        assert code == 2 and line.startswith("probeopt") and flag in line, (flag, value, line)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_bad_environment_files_exit_2(tmp_path, capsys):
     from probeopt.lighting import write_hdr_image
 

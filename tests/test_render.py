@@ -115,6 +115,46 @@ def test_camera_rejects_bad_input():
         Camera((0, 0, 0), (0, 0, 1))
 
 
+def test_camera_replace_and_describe():
+    camera = Camera((1.0, 2.0, 3.0), (0.0, 0.0, 1.0), fov_deg=35.0, width=20, height=10)
+    described = camera.describe()
+    assert described == {
+        "position": [1.0, 2.0, 3.0],
+        "look_at": [0.0, 0.0, 1.0],
+        "up": [0.0, 0.0, 1.0],
+        "fov_deg": 35.0,
+        "width": 20,
+        "height": 10,
+    }
+    json.dumps(described)  # plain values
+    rebuilt = Camera(**described)
+    np.testing.assert_array_equal(rebuilt.rays()[1], camera.rays()[1])
+    moved = camera.replace(look_at=(0.0, 0.0, 0.0), fov_deg=50.0)
+    assert moved.describe() == {**described, "look_at": [0.0, 0.0, 0.0], "fov_deg": 50.0}
+    with pytest.raises(ValueError, match="differ"):
+        camera.replace(look_at=camera.position)
+    assert camera.resized(8, 6).describe() == {**described, "width": 8, "height": 6}
+
+
+def test_mesh_scene_default_camera_is_the_documented_one(tmp_path):
+    """`scene_from_mesh`'s docstring: look at (0, 0, h/2) from azimuth 160°, elevation 30°, at
+    1.25·size / tan 20°, fov 40°, up +z; for size 2 from (2.03, −5.59, h/2 + 3.43)."""
+    import trimesh
+
+    path = tmp_path / "tall.obj"
+    trimesh.creation.box((1.0, 1.0, 4.0)).export(path)
+    scene = scene_from_mesh(path)  # scaled to size 2: height h = 2
+    camera = scene.camera.describe()
+    np.testing.assert_allclose(camera["look_at"], [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(camera["position"], [2.03, -5.59, 1.0 + 3.43], atol=5e-3)
+    offset = np.subtract(camera["position"], camera["look_at"])
+    azimuth = np.degrees(np.arctan2(offset[0], offset[1]))
+    elevation = np.degrees(np.arcsin(offset[2] / np.linalg.norm(offset)))
+    np.testing.assert_allclose([azimuth, elevation], [160.0, 30.0], atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(offset), 2.5 / np.tan(np.radians(20.0)))
+    assert camera["up"] == [0.0, 0.0, 1.0] and camera["fov_deg"] == 40.0
+
+
 def test_bilinear_twin_matches_equirect_lookup(getkey):
     image = np.asarray(jax.random.uniform(getkey(), (8, 16, 3)))
     d = np.array(jax.random.normal(getkey(), (500, 3)))
@@ -254,6 +294,8 @@ def test_comparison_writes_its_files(tmp_path):
     np.testing.assert_allclose(exr, np.maximum(result.images["6d"], 0).astype(np.float32))
     report = json.loads(paths["metrics.json"].read_text(encoding="utf-8"))
     assert set(report["metrics"]) == {"6d", "SH-25"}
+    # The camera used, at the rendered size: the scene's default, recorded in full.
+    assert report["info"]["camera"] == poles_scene().camera.resized(24, 24).describe()
     assert paths["comparison.png"].stat().st_size > 0
     rmse = relative_rmse(result.images["6d"], result.images["ground truth"], result.surface)
     assert rmse == pytest.approx(result.metrics["6d"]["relative_rmse"])
@@ -279,7 +321,7 @@ def test_bad_input_is_a_value_error(tmp_path):
 def test_mitsuba_agrees_within_noise(tmp_path):
     """A sphere on a plane under a constant sky and a sun: our Monte Carlo (direct, with
     shadows) against Mitsuba 3's `direct` integrator on the same meshes and camera."""
-    mi = pytest.importorskip("mitsuba")
+    import mitsuba as mi  # the `test` extra's independent renderer
     import trimesh
     from scipy import ndimage
 

@@ -9,9 +9,8 @@ import pytest
 import trimesh
 
 from probeopt.design import preset
-from probeopt.fabricate import RESPONSE_SCHEMA, calibration_matrix, export_probe
+from probeopt.fabricate import RESPONSE_SCHEMA, calibration_matrix, export_probe, ray_intersector
 from probeopt.fabricate._cells import distance_outside_cell
-from probeopt.fabricate._rays import intersector
 
 TOL_RESP = {
     # Embree intersects in float32: a ray grazing a tunnel wall may go either way within
@@ -32,7 +31,7 @@ def test_embree_engine_present():
     assert trimesh.ray.has_embree
     from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-    assert isinstance(intersector([trimesh.creation.box()]), RayMeshIntersector)
+    assert isinstance(ray_intersector([trimesh.creation.box()]), RayMeshIntersector)
 
 
 def test_response_files(exported_14d):
@@ -69,7 +68,7 @@ def _random_cell_directions(d, i, count, key, normal, min_cos):
 def test_rays_from_patch_centres(exported_14d):
     probe = exported_14d.probe
     cells = probe.cells
-    engine = intersector([probe.meshes["shell_top"], probe.meshes["shell_bottom"]])
+    engine = ray_intersector([probe.meshes["shell_top"], probe.meshes["shell_bottom"]])
     margins = [p["margin_deg"] for p in exported_14d.response["patches"]]
     key = jax.random.key(3)
     for i in range(cells.k):

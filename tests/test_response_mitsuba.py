@@ -4,18 +4,17 @@ probeopt's `simulate_response` predicts, for patch i of the printed probe in an 
 the cosine-weighted irradiance E_i = ∫ L(ω)(n_i·ω)⁺ vis_i(ω) dω (vis_i averaged over the patch
 disk) as Σ_j M_ij L(ω_j), so that S_i = ρ/π · E_i. Mitsuba's `irradiancemeter` on a disk of the
 patch's radius, sitting on the patch and facing n_i, measures the same E_i by path tracing the
-real shell meshes (black, so only direct light counts). Mitsuba is not a CI dependency: the
-module is skipped where it is absent.
+real shell meshes (black, so only direct light counts). Mitsuba is in the `test` extra, so
+these checks run wherever the suite does (about 10 s on 2 cores), never skipped.
 """
 
+import mitsuba as mi
 import numpy as np
 import pytest
 
 from probeopt.design import preset
 from probeopt.fabricate import build_probe, simulate_response
 from probeopt.lighting import engine_to_enu, from_probeopt
-
-mi = pytest.importorskip("mitsuba")
 
 TOL_MITSUBA = {
     # Unshielded meters at 262144 spp: the estimator π L(ω) (ω cosine-distributed) has a

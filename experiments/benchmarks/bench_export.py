@@ -22,8 +22,7 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.design import preset
-    from probeopt.fabricate import ProbeParameters, export_probe
-    from probeopt.fabricate._rays import intersector
+    from probeopt.fabricate import ProbeParameters, export_probe, ray_intersector
 
     names = ["14d"] if args.quick else ["14d", "110d"]
     params = ProbeParameters(sphere_segments=64, circle_segments=12) if args.quick else None
@@ -44,7 +43,7 @@ def main() -> None:
         # Baseline: the same number of random rays from the patch centres through the same
         # shell mesh, one raw intersects_any call.
         probe = result.probe
-        engine = intersector([probe.meshes["shell_top"], probe.meshes["shell_bottom"]])
+        engine = ray_intersector([probe.meshes["shell_top"], probe.meshes["shell_bottom"]])
         rays = summary["rays"]
         rng = np.random.default_rng(0)
         origins = probe.solids.patch_centres[rng.integers(0, probe.cells.k, rays)]

@@ -31,7 +31,7 @@ def main() -> None:
 
     from probeopt import prt
     from probeopt.design import preset
-    from probeopt.prt._mesh import intersector
+    from probeopt.fabricate import ray_intersector
 
     level = args.subdivisions if args.subdivisions is not None else (3 if args.quick else 5)
     mesh = trimesh.creation.icosphere(level)
@@ -50,7 +50,7 @@ def main() -> None:
     # Warm up the compiled closed form (unshadowed C_i(n)) outside the timing.
     prt.precompute_transport(mesh, basis, n_directions=1, key=jax.random.key(0))
 
-    engine = intersector(mesh)
+    engine = ray_intersector([mesh])
     rng = np.random.default_rng(0)
     d = rng.standard_normal((rays, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)

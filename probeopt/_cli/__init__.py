@@ -18,7 +18,7 @@ from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
 from ._options import _add_prior_options, _fabrication_options, _optimize_options
-from ._render import _cmd_render
+from ._render import _add_camera_options, _cmd_render
 from ._transport import _add_transport_options, _cmd_transport
 
 
@@ -156,6 +156,7 @@ def _build_parser() -> _Parser:
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable metrics")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_camera_options(p)
 
     p = command(
         "export",

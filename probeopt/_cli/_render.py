@@ -1,10 +1,84 @@
 """The render command."""
 
 import argparse
+import math
 import sys
 
-from ._common import UsageError, _enable_float64, _key, _print_json
+from ._common import UsageError, _enable_float64, _finite, _key, _print_json
 from ._options import _prior_from_args
+
+
+def _vector(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:  # not numbers, or not three of them
+        x = y = z = math.nan
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z (ENU), got {text!r}")
+    return x, y, z
+
+
+def _fov(text: str) -> float:
+    fov = _finite(text)
+    if not 0.0 < fov < 180.0:
+        raise argparse.ArgumentTypeError(f"expected degrees in (0, 180), got {text}")
+    return fov
+
+
+def _add_camera_options(p: argparse.ArgumentParser) -> None:
+    """The pinhole camera (`probeopt.render.Camera`); each flag replaces one field of the
+    scene's default camera and `metrics.json` records the camera used (`info.camera`)."""
+    g = p.add_argument_group(
+        "camera",
+        "ENU (x East, y North, z Up), scene units (metres for the built-in scenes; a MESH is "
+        "scaled to size 2 and stood on z = 0). Default for every scene: looking at the objects' "
+        "centre (MESH: (0, 0, h/2), h its scaled height) from azimuth 160 deg (SSE), "
+        "elevation 30 deg, at 3.43 x the object's size (MESH: 6.87, i.e. from "
+        "(2.03, -5.59, h/2 + 3.43)), up +z, vertical field of view 40 deg. Each flag replaces "
+        "one of these; metrics.json records the camera used (info.camera).",
+    )
+    g.add_argument("--camera-position", type=_vector, metavar="X,Y,Z", help="the eye")
+    g.add_argument(
+        "--camera-target", type=_vector, metavar="X,Y,Z", help="the point the view is centred on"
+    )
+    g.add_argument(
+        "--camera-up",
+        type=_vector,
+        metavar="X,Y,Z",
+        help="the direction up in the image (default 0,0,1)",
+    )
+    g.add_argument(
+        "--fov", type=_fov, metavar="DEG", help="vertical field of view, degrees (default 40)"
+    )
+
+
+def _camera(args: argparse.Namespace, scene):
+    """The scene's default camera with the flags given replaced (None: none given)."""
+    flags = {
+        "--camera-position": args.camera_position,
+        "--camera-target": args.camera_target,
+        "--camera-up": args.camera_up,
+        "--fov": args.fov,
+    }
+    if all(v is None for v in flags.values()):
+        return None
+    try:
+        return scene.camera.replace(
+            position=args.camera_position,
+            look_at=args.camera_target,
+            up=args.camera_up,
+            fov_deg=args.fov,
+        )
+    except ValueError as error:
+        given = ", ".join(
+            f"{flag} {v:g}" if isinstance(v, float) else f"{flag} {','.join(f'{x:g}' for x in v)}"
+            for flag, v in flags.items()
+            if v is not None
+        )
+        raise UsageError(
+            f"probeopt: {given} (the rest from the scene's default camera) do not make a camera: "
+            f"{error}"
+        ) from None
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -13,13 +87,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from probeopt._atomic import atomic_folder
     from probeopt.design import load_design
     from probeopt.lighting import load_envmap
-    from probeopt.render import render_comparison
+    from probeopt.render import as_scene, render_comparison
 
     _enable_float64()
     if args.env is not None and args.prior is not None:
         raise UsageError("give --env FILE or --prior ..., not both")
     if args.env is None and args.prior is None:
         raise UsageError("give --env FILE (an .exr/.hdr map) or --prior ... --sample N")
+    scene = as_scene(args.scene)
+    camera = _camera(args, scene)
     designs = {}
     for path in args.designs:
         design = load_design(path)
@@ -38,7 +114,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         environment = batch
     result = render_comparison(
         designs,
-        args.scene,
+        scene,
         environment,
         spp=args.spp,
         size=args.size,
@@ -46,6 +122,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         grid=grid,
         n_directions=args.rays,
         progress=None if args.quiet else True,
+        camera=camera,
     )
     with atomic_folder(args.output, force=args.force) as staging:
         result.write(staging)

@@ -12,6 +12,7 @@ origin at the probe centre):
 
 `build_probe` sizes, builds and checks; `export_probe` writes the files; `simulate_response`
 casts rays through the meshes (see its docstring for M, leakage, loss, margin and calibration).
+`ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
 """
 
 from ._errors import FabricationError as FabricationError
@@ -22,6 +23,7 @@ from ._export import export_probe as export_probe
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
 from ._probe import build_probe as build_probe
+from ._rays import ray_intersector as ray_intersector
 from ._response import Response as Response
 from ._response import calibration_matrix as calibration_matrix
 from ._response import simulate_response as simulate_response

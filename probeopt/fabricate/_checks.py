@@ -120,7 +120,7 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
     """Run every check; raise `FabricationError` on the first failure. Returns the report."""
     import manifold3d
 
-    from ._rays import intersector
+    from ._rays import ray_intersector
 
     report: dict = {}
     parts = {}
@@ -172,7 +172,7 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
             raise FabricationError(f"shell material ({blocked:.3g} mm³) lies inside the tunnels")
 
     fractions = open_fraction(
-        intersector([meshes["shell_top"], meshes["shell_bottom"]]),
+        ray_intersector([meshes["shell_top"], meshes["shell_bottom"]]),
         cells,
         solids,
         parameters.patch_radius_mm,

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ._rays import intersector
+from ._rays import ray_intersector
 
 _MATERIALS = ("kernel", "shell")
 _COLOURS = np.array([[235.0, 235.0, 235.0], [70.0, 70.0, 75.0]])
@@ -42,7 +42,7 @@ def render_preview(
     uu, vv = np.meshgrid(us, vs)
     origins = uu.reshape(-1, 1) * right + vv.reshape(-1, 1) * up + 4 * R * 3 * view
     directions = np.broadcast_to(-view, origins.shape)
-    tri = intersector([scene]).intersects_first(origins, directions)
+    tri = ray_intersector([scene]).intersects_first(origins, directions)
     image = np.broadcast_to(_BACKGROUND, (len(tri), 3)).copy()
     hit = tri >= 0
     normals = scene.face_normals[tri[hit]]

@@ -32,7 +32,7 @@ import numpy as np
 
 from ._cells import Cells, distance_outside_cell
 from ._checks import patch_sample_points, rim_points
-from ._rays import fibonacci_directions, intersector
+from ._rays import fibonacci_directions, ray_intersector
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,7 +79,7 @@ def simulate_response(
 ) -> Response:
     """Cast the rays (Embree) and assemble M, B, leakage, loss, margins and Q."""
     start = time.perf_counter()
-    engine = intersector([meshes["shell_top"], meshes["shell_bottom"]])
+    engine = ray_intersector([meshes["shell_top"], meshes["shell_bottom"]])
     omega = fibonacci_directions(n_grid)
     weights = np.full(n_grid, 4 * np.pi / n_grid)
     owner = np.argmax(omega @ cells.directions.T, axis=1)

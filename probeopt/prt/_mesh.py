@@ -1,4 +1,5 @@
-"""Meshes for PRT: loading anything trimesh reads, the manifold check, the Embree engine."""
+"""Meshes for PRT: loading anything trimesh reads and the manifold check (rays are cast by
+`probeopt.fabricate.ray_intersector`)."""
 
 import os
 from pathlib import Path
@@ -57,20 +58,3 @@ def check_manifold(mesh, *, name: str = "mesh") -> None:
             f"`{name}` has inconsistent face winding; interreflections (bounces > 0) need an "
             "oriented manifold mesh (try trimesh.repair.fix_winding)"
         )
-
-
-def intersector(mesh):
-    """An Embree `RayMeshIntersector` over ``mesh``.
-
-    **Raises:** `RuntimeError` when trimesh has no Embree (install ``embreex``): the pure-Python
-    engine is orders of magnitude slower.
-    """
-    import trimesh
-
-    if not trimesh.ray.has_embree:
-        raise RuntimeError(
-            "trimesh has no Embree ray engine; install `embreex` (pip install embreex)"
-        )
-    from trimesh.ray.ray_pyembree import RayMeshIntersector
-
-    return RayMeshIntersector(mesh)

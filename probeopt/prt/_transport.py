@@ -7,9 +7,10 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from .._progress import progress_bar
+from ..fabricate import ray_intersector
 from ._basis import AbstractBasis
 from ._bounces import Gather, hit_barycentrics
-from ._mesh import check_manifold, intersector
+from ._mesh import check_manifold
 from ._sampling import cosine_fibonacci
 
 #: Rays per Embree call: large enough to amortise the call, small enough for memory.
@@ -192,7 +193,7 @@ def precompute_transport(
     if not shadowed:
         return Transport(jnp.asarray(p), jnp.asarray(n), jnp.asarray(direct[None]))
 
-    engine = intersector(occluder)
+    engine = ray_intersector([occluder])
     epsilon = ray_offset * float(np.linalg.norm(mesh.bounds[1] - mesh.bounds[0]))
     # Per-point uniforms: columns 0-1 randomise the basis's samples, 2-3 the gather's.
     shifts = np.asarray(jax.random.uniform(key, (p.shape[0], 4)), dtype=np.float64)

@@ -41,5 +41,6 @@ from ._scene import scene_from_mesh as scene_from_mesh
 from ._transport import PixelTransport as PixelTransport
 from ._transport import pixel_transport as pixel_transport
 from ._view import View as View
+from ._view import as_scene as as_scene
 from ._view import make_view as make_view
 from ._view import render_ground_truth as render_ground_truth

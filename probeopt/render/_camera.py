@@ -80,14 +80,44 @@ class Camera(eqx.Module):
 
     def resized(self, width: int, height: int) -> "Camera":
         """The same view at another image size (the vertical field of view is kept)."""
+        return self.replace(width=width, height=height)
+
+    def replace(
+        self,
+        *,
+        position: Real[ArrayLike, "3"] | Sequence[float | int] | None = None,
+        look_at: Real[ArrayLike, "3"] | Sequence[float | int] | None = None,
+        up: Real[ArrayLike, "3"] | Sequence[float | int] | None = None,
+        fov_deg: float | None = None,
+        width: int | None = None,
+        height: int | None = None,
+    ) -> "Camera":
+        """This camera with the given fields replaced (None keeps a field), checked again.
+
+        **Raises:** `ValueError` as the constructor does (for example `look_at` = `position`).
+        """
         return Camera(
-            self.position,
-            self.look_at,
-            up=self.up,
-            fov_deg=self.fov_deg,
-            width=width,
-            height=height,
+            self.position if position is None else position,
+            self.look_at if look_at is None else look_at,
+            up=self.up if up is None else up,
+            fov_deg=self.fov_deg if fov_deg is None else fov_deg,
+            width=self.width if width is None else width,
+            height=self.height if height is None else height,
         )
+
+    def describe(self) -> dict:
+        """The camera as JSON-ready plain values, keyed by field name: `position`, `look_at`
+        and `up` as [x, y, z] (ENU: x East, y North, z Up; scene units, metres for the
+        built-in scenes), `fov_deg` (vertical field of view, degrees), `width` and `height`
+        (pixels). `Camera(**camera.describe())` rebuilds the camera."""
+        return {
+            "position": [float(v) for v in self.position],
+            "look_at": [float(v) for v in self.look_at],
+            "up": [float(v) for v in self.up],
+            "fov_deg": self.fov_deg,
+            "width": self.width,
+            "height": self.height,
+        }
 
     def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The camera's orthonormal (forward f, right r, up u) vectors, each `(3,)`, ENU."""

@@ -58,7 +58,7 @@ class ComparisonResult:
     - `metrics`: name → {"relative_rmse", "shadow_rmse", "edge_sharpness", "render_seconds"}.
     - `surface`, `shadow`: (H, W) bool masks (metrics are over surface pixels; see
       `probeopt.render._metrics` for the shadow mask); `crop`: (row0, row1, col0, col1).
-    - `info`: the settings and timings (JSON-ready).
+    - `info`: the settings and timings (JSON-ready), with the camera as `Camera.describe`.
     """
 
     methods: tuple[str, ...]
@@ -216,6 +216,7 @@ def render_comparison(
     start = time.perf_counter()
     view: View = make_view(scene, size=size, camera=camera)
     info.update(scene=view.scene.name, width=view.camera.width, height=view.camera.height)
+    info["camera"] = view.camera.describe()  # ENU, scene units, degrees (`Camera.describe`)
     info["primary_seconds"] = time.perf_counter() - start
 
     start = time.perf_counter()

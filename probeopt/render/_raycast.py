@@ -1,19 +1,10 @@
-"""Ray casting through a scene's mesh with Embree (trimesh's `ray_pyembree`)."""
+"""Ray casting through a scene's mesh with Embree (`probeopt.fabricate.ray_intersector`)."""
 
 import dataclasses
 
 import numpy as np
 
-
-def embree_intersector(mesh):
-    """trimesh's Embree ray intersector for `mesh`; a clear error when Embree is missing."""
-    try:
-        from trimesh.ray.ray_pyembree import RayMeshIntersector
-    except ImportError as error:  # pragma: no cover - embreex is a declared dependency
-        raise ValueError(
-            "rendering needs Embree ray casting: install the `fabricate` extra (embreex)"
-        ) from error
-    return RayMeshIntersector(mesh)
+from ..fabricate import ray_intersector
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +32,7 @@ class Tracer:
 
     def __init__(self, mesh, *, smooth: np.ndarray | bool = False, epsilon: float | None = None):
         self.mesh = mesh
-        self.engine = embree_intersector(mesh)
+        self.engine = ray_intersector([mesh])
         self.face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
         self.triangles = np.asarray(mesh.triangles, dtype=np.float64)
         self.vertex_normals = np.asarray(mesh.vertex_normals, dtype=np.float64)

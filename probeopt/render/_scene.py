@@ -9,6 +9,8 @@ Built-ins (ENU, scene units ≈ metres, ground at z = 0):
   object that stands in for the paper's dragon.
 - `scene_from_mesh(path)`: a user mesh, scaled to a nominal size and stood on the ground at its
   lowest point.
+
+Every scene carries a default camera, made the same way for all three (see `Scene`).
 """
 
 import dataclasses
@@ -34,6 +36,16 @@ class Scene:
     - `smooth`: (F,) bool, shade with interpolated vertex normals (else the face normal).
     - `camera`: the default `Camera` (its size is replaced by the caller's).
     - `name`: a label.
+
+    The built-in scenes and `scene_from_mesh` make the default camera the same way: a pinhole
+    with up = +z and a vertical field of view of 40°, looking at the objects' centre c from
+    azimuth 160° (clockwise from North: South-South-East) and elevation 30°, at the distance
+    d = 1.25 s / tan 20° ≈ 3.43 s that frames an object of size s, so
+    position = c + d (sin 160° cos 30°, cos 160° cos 30°, sin 30°), ENU scene units. For
+    ``poles`` c = (−0.3, 0.4, 0.3) and s = 1.6, for ``blob`` c = (0, 0, 0.9) and s = 1.8, and
+    for a mesh c = (0, 0, h/2) (h its height after scaling) and s = its `size`.
+    `render_comparison(camera=...)`, or ``probeopt render --camera-position/--camera-target/
+    --camera-up/--fov``, replaces it; `Camera.describe()` is what ``metrics.json`` records.
     """
 
     mesh: object
@@ -89,12 +101,17 @@ def _assemble(objects, *, ground_half, ground_albedo, smooth_objects, camera, na
     return Scene(mesh, albedo, owner, smooth, camera, name)
 
 
+# The default view (`Scene`'s docstring): azimuth from North and elevation, degrees; the vertical
+# field of view; at the centre the view's half-height is 1.25 × the object's size.
+_AZIMUTH_DEG, _ELEVATION_DEG, _FOV_DEG, _MARGIN = 160.0, 30.0, 40.0, 1.25
+
+
 def _default_camera(centre: np.ndarray, size: float) -> Camera:
     """A view from the South-South-East, 30° above the horizon, framing an object of `size`."""
-    az, el = math.radians(160.0), math.radians(30.0)
+    az, el = math.radians(_AZIMUTH_DEG), math.radians(_ELEVATION_DEG)
     view = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
-    distance = 1.25 * size / math.tan(math.radians(20.0))
-    return Camera(centre + distance * view, centre, fov_deg=40.0)
+    distance = _MARGIN * size / math.tan(math.radians(0.5 * _FOV_DEG))
+    return Camera(centre + distance * view, centre, fov_deg=_FOV_DEG)
 
 
 def poles_scene(*, albedo: float = 0.7, ground_albedo: float = 0.5) -> Scene:
@@ -167,6 +184,11 @@ def scene_from_mesh(
 ) -> Scene:
     """A user mesh as a scene: scaled so its largest side is `size`, centred over the origin
     and stood on a ground square (side 6·size) at its lowest point. The file's +z is Up.
+
+    The scene's camera looks at (0, 0, h/2), h the scaled mesh's height, from the
+    South-South-East (azimuth 160°, elevation 30°) at 1.25·size / tan 20° ≈ 3.43·size, with a
+    vertical field of view of 40° and up = +z (`Scene` gives the formula). For the
+    default `size` = 2 it stands at (2.03, −5.59, h/2 + 3.43), ENU scene units.
 
     **Raises:** `ValueError` with a one-line message when the file cannot be read as a mesh.
     """
