@@ -393,6 +393,12 @@ def test_render_camera_flags(tmp_path, capsys):
         line = _one_line_error(err)
         assert code == 2 and line.startswith("probeopt") and flag in line, (flag, value, line)
     assert not (tmp_path / "bad").exists()
+    # --help states the default camera and its frame.
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--camera-position X,Y,Z" in text and "--fov DEG" in text
+    assert "ENU (x East, y North, z Up)" in text and "azimuth 160 deg" in text
 
 
 def test_bad_environment_files_exit_2(tmp_path, capsys):

@@ -4,6 +4,7 @@ import importlib.util
 import json
 import pathlib
 
+import numpy as np
 import pytest
 from conftest import QUICK
 
@@ -34,23 +35,136 @@ def _tables(markdown: str) -> list[list[list[str]]]:
     return tables
 
 
+def check_reproduce_paper(out: pathlib.Path) -> None:
+    """What `reproduce_paper.py --quick` (64² pixels, 16 spp, 32 PRT rays, no optimized design)
+    must write; each assertion fails on a result with two methods' numbers swapped."""
+    from probeopt.render import poles_scene
+
+    module = _load("reproduce_paper")
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    settings = report["settings"]
+    assert settings["quick"] and settings["size"] == [64, 64] and settings["spp"] == 16
+    cases = report["cases"]
+    assert list(cases) == ["poles-sun", "blob-sun", "blob-indoor"]
+    assert (out / "sharpness.png").stat().st_size > 0
+    for name, case in cases.items():
+        assert (out / name / "comparison.png").stat().st_size > 0
+        # --quick makes no optimized indoor design: exactly the paper's five methods.
+        assert list(case["metrics"]) == list(module.METHODS), name
+        for m, v in case["metrics"].items():
+            # 16-spp ground-truth noise alone costs a few per cent, so 0 means a render compared
+            # with itself; a black render scores 1 (measured 0.12-0.49).
+            assert 0.02 < v["relative_rmse"] < 1, (name, m, v)
+            assert np.isfinite(v["shadow_rmse"]) and v["edge_sharpness"] > 0, (name, m, v)
+        camera = case["info"]["camera"]
+        assert [camera["width"], camera["height"]] == settings["size"], name
+    # The camera used is recorded: the scenes' documented default cameras.
+    assert cases["poles-sun"]["info"]["camera"] == poles_scene().camera.resized(64, 64).describe()
+    assert cases["blob-sun"]["info"]["camera"] == cases["blob-indoor"]["info"]["camera"]
+    # Orderings with a margin of ~2x at quick sizes (measured relative RMSE 0.12 / 0.13 / 0.23,
+    # S 0.71 / 0.41): under the low sun the sun-path 14D and the 110D resolve the poles'
+    # shadows, which the 14D blurs; outdoors the indoor preset, aimed at rooms, is worst of
+    # the 14D probes (blob-sun: 0.31 against 0.18 for the sun-path one).
+    poles, blob = cases["poles-sun"]["metrics"], cases["blob-sun"]["metrics"]
+    rmse = {m: v["relative_rmse"] for m, v in poles.items()}
+    assert rmse["14d-outdoor"] < rmse["14d"] and rmse["110d"] < rmse["14d"], rmse
+    assert poles["110d"]["edge_sharpness"] > poles["14d"]["edge_sharpness"]
+    assert blob["14d-outdoor"]["relative_rmse"] < blob["14d-indoor"]["relative_rmse"]
+    indoor = cases["blob-indoor"]
+    assert set(indoor["upper_sharpness"]) == set(module.METHODS)
+    assert indoor["upper_band_pixels"] > 0
+
+    # The verdicts follow from the numbers by the documented criteria (module docstring).
+    sharp = module.S_SHARP
+    expected = {}
+    for name in ("poles-sun", "blob-sun"):
+        s = {m: v["edge_sharpness"] for m, v in cases[name]["metrics"].items()}
+        smooth = [s[m] for m in module.SMOOTH_METHODS]
+        expected[f"C1 {name}"] = (
+            s["14d-outdoor"] >= sharp and s["110d"] >= sharp and s["14d-outdoor"] > max(smooth)
+        )
+        expected[f"C2 {name}"] = max(smooth) < sharp
+    up = indoor["upper_sharpness"]
+    expected["C3 blob-indoor"] = up["14d-indoor"] > up["14d"]
+    expected["C3-opt blob-indoor"] = None  # not run: no optimized design in --quick
+    claims = report["claims"]
+    assert {c["id"]: c["holds"] for c in claims} == expected
+    for c in claims:
+        case = cases[c["id"].split()[1]]
+        values = case.get("upper_sharpness") if c["id"].startswith("C3") else None
+        values = values or {m: v["edge_sharpness"] for m, v in case["metrics"].items()}
+        assert all(values[m] == v for m, v in c["numbers"].items()), c
+
+    # results.md: the claims table in the same order with the same verdicts, then one table
+    # per case with one row per method and the JSON's numbers.
+    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
+    assert len(tables) == 1 + len(cases)
+    words = {True: "HOLDS", False: "NOT", None: "NOT RUN"}
+    verdicts = [row[1].strip("*") for row in tables[0][2:]]
+    assert verdicts == [words[c["holds"]] for c in claims]
+    for table, case in zip(tables[1:], cases.values(), strict=True):
+        rows = {row[0]: row for row in table[2:]}
+        assert list(rows) == list(case["metrics"])
+        for m, v in case["metrics"].items():
+            assert rows[m][1] == f"{v['relative_rmse']:.4f}", (m, rows[m])
+            assert rows[m][2] == f"{v['shadow_rmse']:.4f}", (m, rows[m])
+
+
 @pytest.mark.slow
 def test_reproduce_paper_quick(tmp_path):
     out = tmp_path / "paper"
     assert _load("reproduce_paper").main(["--quick", "-o", str(out)]) == 0
+    check_reproduce_paper(out)
+
+
+def check_optimized_vs_handmade(out: pathlib.Path) -> None:
+    """What `optimized_vs_handmade.py --quick` (k = 6 only, 8 training and 8 held-out samples,
+    5 steps; the Zürich June sun path and 4 generated clear skies) must write; each assertion
+    fails on a result with two methods' numbers swapped."""
     report = json.loads((out / "results.json").read_text(encoding="utf-8"))
-    assert set(report["cases"]) == {"poles-sun", "blob-sun", "blob-indoor"}
-    for name, case in report["cases"].items():
-        assert (out / name / "comparison.png").stat().st_size > 0
-        assert set(case["metrics"]) >= {"14d", "14d-indoor", "14d-outdoor", "SH-25", "110d"}
-    assert (out / "sharpness.png").stat().st_size > 0
-    claims = {c["id"]: c for c in report["claims"]}
-    assert {"C1 poles-sun", "C2 poles-sun", "C1 blob-sun", "C3 blob-indoor"} <= set(claims)
-    assert all(c["holds"] in (True, False) for c in claims.values() if c["numbers"])
+    assert (out / "error_vs_k.png").stat().st_size > 0
+    settings = report["settings"]
+    assert settings["quick"] and settings["ks"] == [6] and settings["n_test"] == 8
+    generated = {f["file"] for f in settings["hdri_generated"]}
+    assert generated == {f"sky_{i:02d}.exr" for i in range(4)}  # quick: 4 skies, no rooms
+    assert {p.name for p in (out / "hdri").glob("*.exr")} == generated
+    priors = report["priors"]
+    assert list(priors) == ["sunpath-47.3769N-06-21", "hdri"]
     tables = _tables((out / "results.md").read_text(encoding="utf-8"))
-    claim_rows = tables[0][2:]
-    assert len(claim_rows) == len(claims)
-    assert all(row[1].strip("*") in ("HOLDS", "NOT", "NOT RUN") for row in claim_rows)
+    assert len(tables) == len(priors)
+    for (name, prior), table in zip(priors.items(), tables, strict=True):
+        rows = {r["method"]: r for r in prior["rows"]}
+        assert list(rows) == ["optimized", "6d", "SH-9", "SH-25"], name  # the sorted order
+        assert {m: r["k"] for m, r in rows.items()} == {
+            "optimized": 6,
+            "6d": 6,
+            "SH-9": 9,
+            "SH-25": 25,
+        }
+        for r in rows.values():
+            # At k <= 25 under the sun no method is near 0 or beyond a black reconstruction's 1
+            # (measured shading 19-69 %); the radiance error is squared, so the smaller
+            # (measured 1-9 %).
+            assert 0.05 < r["shading"] < 1 and 0 < r["radiance"] < r["shading"], r
+        # SH-25 holds SH-9: the larger projection is closer in radiance and in shading
+        # (measured 1.3-2.1 % against 3.8-4.3 %, and 19-20 % against 28-30 %).
+        for metric in ("radiance", "shading"):
+            assert rows["SH-25"][metric] < rows["SH-9"][metric], (name, metric)
+        # `design` never returns worse than its preset start on validation (8 samples); on 8
+        # other held-out samples a design that won there can lose by sampling noise, a few
+        # per cent (measured: 16 % better on the sun path, and 6d kept for the HDRIs).
+        assert rows["optimized"]["shading"] <= 1.05 * rows["6d"]["shading"], name
+        (gain,) = prior["gains"]
+        assert gain["k"] == 6 and gain["best_handmade"] == "6d"
+        expected = 1 - rows["optimized"]["shading"] / rows["6d"]["shading"]
+        assert gain["gain"] == pytest.approx(expected, rel=1e-12)
+        md = {row[0]: row for row in table[2:]}
+        assert list(md) == list(rows)
+        for m, r in rows.items():
+            assert md[m][1] == str(r["k"]) and md[m][3] == f"{100 * r['shading']:.2f} %", md[m]
+    # The sun path's optimized design beats 6d clearly (measured 46 % against 55 %): five
+    # steps from 6d's start already turn its cells towards the sun path.
+    assert priors["sunpath-47.3769N-06-21"]["gains"][0]["gain"] > 0.05
 
 
 @pytest.mark.skipif(
@@ -62,15 +176,7 @@ def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
     module = _load("optimized_vs_handmade")
     assert module.main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
-    assert (out / "error_vs_k.png").stat().st_size > 0
-    assert len(list((out / "hdri").glob("*.exr"))) == len(report["settings"]["hdri_generated"])
-    for prior in report["priors"].values():
-        methods = {r["method"] for r in prior["rows"]}
-        assert {"optimized", "6d", "SH-9", "SH-25"} <= methods
-        assert all(0 <= r["shading"] < 10 for r in prior["rows"])
-    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
-    assert len(tables) == len(report["priors"])
+    check_optimized_vs_handmade(out)
     # --replot redraws the curve from results.json alone, and refuses a folder without one.
     (out / "error_vs_k.png").unlink()
     assert module.main(["--replot", "-o", str(out)]) == 0
@@ -78,6 +184,41 @@ def test_optimized_vs_handmade_quick(tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         module.main(["--replot", "-o", str(tmp_path / "empty")])
     assert exit_info.value.code == 2
+
+
+def check_robustness(out: pathlib.Path) -> None:
+    """What `robustness.py --quick` (k = 14, 8 training and 8 held-out sun-path samples, 5
+    steps, θ = 0, 2, 5° over 2 axes) must write; each assertion fails on a result with two
+    methods' or two angles' numbers swapped."""
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert (out / "error_vs_angle.png").stat().st_size > 0
+    angles = report["settings"]["angles_deg"]
+    assert report["settings"]["quick"] and angles == [0.0, 2.0, 5.0]
+    errors = report["errors"]
+    assert list(errors) == ["14d", "14d-indoor", "14d-outdoor", "optimized", "jitter-optimized"]
+    for name, values in errors.items():
+        assert len(values) == len(angles), name
+        # A 5° misregistration moves what a 14-cell probe (cells ~30° wide) reads a little:
+        # measured ≤ 1.3 % of the error, never 0 (the rotation is applied), 5 % at most.
+        assert values[-1] != values[0], name
+        assert all(abs(v / values[0] - 1) < 0.05 for v in values), (name, values)
+        assert all(0 < v < 1 for v in values), (name, values)
+    # On its own sun path the sun-path preset and the optimized design beat the generic 14d at
+    # every angle (measured 29 % and 28 % against 35 %).
+    for i in range(len(angles)):
+        assert errors["14d-outdoor"][i] < errors["14d"][i], i
+        assert errors["optimized"][i] < errors["14d"][i], i
+    gains = [
+        1 - j / o for j, o in zip(errors["jitter-optimized"], errors["optimized"], strict=True)
+    ]
+    assert report["gains"] == pytest.approx(gains, rel=1e-12)
+    # results.md: one row per method and the gain row, with the JSON's numbers.
+    (table,) = _tables((out / "results.md").read_text(encoding="utf-8"))
+    assert table[0][1:] == [f"θ = {a:g}°" for a in angles]
+    assert [row[0] for row in table[2:]] == [*errors, "gain of jitter-optimized over optimized"]
+    for row, values in zip(table[2:], errors.values(), strict=False):
+        assert row[1:] == [f"{100 * v:.2f} %" for v in values], row
+    assert table[-1][1:] == [f"{100 * g:+.1f} %" for g in gains]
 
 
 @pytest.mark.skipif(
@@ -88,14 +229,4 @@ def test_optimized_vs_handmade_quick(tmp_path):
 def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"
     assert _load("robustness").main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
-    assert (out / "error_vs_angle.png").stat().st_size > 0
-    angles = report["settings"]["angles_deg"]
-    assert {"optimized", "jitter-optimized", "14d"} <= set(report["errors"])
-    for values in report["errors"].values():
-        assert len(values) == len(angles)
-    for values in report["errors"].values():
-        assert all(0 < v < 10 for v in values)
-        assert values[-1] != values[0]  # a 5° rotation changes what the probe reads
-    (table,) = _tables((out / "results.md").read_text(encoding="utf-8"))
-    assert len(table[0]) == 1 + len(angles)
+    check_robustness(out)

@@ -26,26 +26,62 @@ def _load():
     return module
 
 
+def check_physical_response(out: pathlib.Path) -> None:
+    """What `physical_response.py --quick` (14d only, 4 clear skies and 2 rooms, 32 occluded
+    cosines, one loop environment per kind, 2 rings of 3 frames) must write; each assertion
+    fails on a result with two methods' or two kinds' numbers swapped."""
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert (out / "shading_error.png").stat().st_size > 0
+    settings = report["settings"]
+    assert settings["quick"] and settings["presets"] == ["14d"] and settings["frames"] == 6
+    assert settings["environments"] == {"sunpath": 4, "indoor": 2}
+    table = report["shading_error"]
+    assert list(table) == ["14d"] and list(table["14d"]) == ["sunpath", "indoor"]
+    for errors in table["14d"].values():
+        assert list(errors) == ["ideal", "printed", "printed + calibrated"]
+        assert all(np.isfinite(v) and 0 < v < 1 for v in errors.values())
+    sunpath, indoor = table["14d"]["sunpath"], table["14d"]["indoor"]
+    # Indoors (smooth light) the tunnels' blur costs the printed probe (measured 12.6 % against
+    # 8.4 % ideal) and Q buys it back to within 0.3 % of the ideal.
+    assert indoor["ideal"] < indoor["printed"]
+    assert indoor["printed + calibrated"] < indoor["printed"]
+    gap = {m: abs(indoor[m] - indoor["ideal"]) for m in ("printed", "printed + calibrated")}
+    assert gap["printed + calibrated"] < gap["printed"], indoor
+    # Under the sun, 14 piecewise-constant cells cannot place the sun's delta: every method's
+    # error is above every indoor one (measured 42-44 % against 8-13 %).
+    assert min(sunpath.values()) > max(indoor.values()), table
+    loop = report["capture_loop"]
+    assert list(loop) == ["14d"] and list(loop["14d"]) == ["sunpath #0", "indoor #0"]
+    for row in loop["14d"].values():
+        assert row["frames_registered"] == row["frames"] == settings["frames"]
+        assert 4 <= row["seen"] <= row["k"] == 14
+        assert row["coefficient_error_max"] < TOL_PHYSICAL["captured_rel"]
+        errors = row["errors"]
+        assert set(errors) == {"ideal", "printed", "printed + calibrated", "captured + calibrated"}
+        gap = abs(errors["captured + calibrated"] - errors["printed + calibrated"])
+        assert gap < TOL_PHYSICAL["end_to_end_abs"], errors
+    room = loop["14d"]["indoor #0"]["errors"]
+    assert room["ideal"] < room["printed"] and room["printed + calibrated"] < room["printed"]
+    # results.md: one row per preset and kind (table) and per loop environment, with the
+    # JSON's numbers in the JSON's columns.
+    text = (out / "results.md").read_text(encoding="utf-8")
+    for kind, errors in table["14d"].items():
+        cells = " | ".join(f"{100 * errors[m]:.2f} %" for m in errors)
+        assert f"| 14d | {kind} | {cells} |" in text, kind
+    for env, row in loop["14d"].items():
+        e = row["errors"]
+        tail = " | ".join(
+            f"{100 * e[m]:.2f} %"
+            for m in ("ideal", "printed + calibrated", "captured + calibrated")
+        )
+        (line,) = [x for x in text.splitlines() if x.startswith(f"| 14d | {env} |")]
+        assert line.startswith(f"| 14d | {env} | {row['seen']}/14 | 6/6 |"), line
+        assert line.endswith(f" {tail} |"), line
+    assert text.count("| 14d |") == 4  # 2 environment kinds × (table + loop)
+
+
 @pytest.mark.slow
 def test_physical_response_quick(tmp_path):
     out = tmp_path / "physical"
     assert _load().main(["--quick", "-o", str(out)]) == 0
-    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
-    assert (out / "shading_error.png").stat().st_size > 0
-    table = report["shading_error"]
-    assert set(table) == {"14d"}
-    for kind in ("sunpath", "indoor"):
-        errors = table["14d"][kind]
-        assert set(errors) == {"ideal", "printed", "printed + calibrated"}
-        assert all(np.isfinite(v) and 0 < v < 1 for v in errors.values())
-    # Indoors (smooth light) the tunnels' blur costs the printed probe, and Q buys it back.
-    indoor = table["14d"]["indoor"]
-    assert indoor["printed + calibrated"] < indoor["printed"]
-    for row in report["capture_loop"]["14d"].values():
-        assert row["frames_registered"] == row["frames"] and row["seen"] >= 4
-        assert row["coefficient_error_max"] < TOL_PHYSICAL["captured_rel"]
-        errors = row["errors"]
-        gap = abs(errors["captured + calibrated"] - errors["printed + calibrated"])
-        assert gap < TOL_PHYSICAL["end_to_end_abs"], errors
-    text = (out / "results.md").read_text(encoding="utf-8")
-    assert text.count("| 14d |") == 4  # 2 environment kinds × (table + loop)
+    check_physical_response(out)
