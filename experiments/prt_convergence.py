@@ -35,7 +35,7 @@ def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: boo
     """Render every instant; returns the JSON-ready results and the images of each instant."""
     from probeopt.design import preset
     from probeopt.lighting import sky_environment
-    from probeopt.prt import ProbeBasis, SHBasis
+    from probeopt.prt import CellBasis, SHBasis
     from probeopt.render import (
         as_lighting,
         make_view,
@@ -50,7 +50,7 @@ def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: boo
     key = jax.random.key(seed)
     view = make_view("poles", size=(size, size))
     designs = [preset(name) for name in DESIGNS]
-    bases = (*(ProbeBasis(d) for d in designs), SHBasis(4))
+    bases = (*(CellBasis(d) for d in designs), SHBasis(4))
     names = (*DESIGNS, "SH-25")
     start = time.perf_counter()
     transport = pixel_transport(

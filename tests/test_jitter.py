@@ -18,8 +18,9 @@ from probeopt.model import (
     measure,
     probe_coefficients,
 )
-from probeopt.model._assign import default_temperature, hard_cells
-from probeopt.model._basis import cell_basis, sh_grid_basis
+from probeopt.model._assign import default_temperature
+from probeopt.model._discrete import cell_basis, sh_grid_basis
+from probeopt.partition import nearest_cell
 from probeopt.partition._spherical import safe_normalize
 from probeopt.sphere import fibonacci_grid, sh_basis
 
@@ -84,7 +85,7 @@ def _direct_shading(design, rotation, envs, grid, transport):
         np.asarray(design.directions) @ rotation.T, np.asarray(design.normals) @ rotation.T
     )
     c = np.asarray(probe_coefficients(rotated, envs, grid)) @ LUMA  # (b, k)
-    cells = np.asarray(hard_cells(design.directions, grid.directions))
+    cells = np.asarray(nearest_cell(grid.directions, design.directions))
     l_hat = c[:, cells]  # (b, n), nominal cells
     w = np.asarray(grid.weights)
     t = np.asarray(transport(grid.directions))  # (M, n)

@@ -24,8 +24,9 @@ from probeopt.model import (
     sh_metrics,
     sh_window,
 )
-from probeopt.model._assign import default_temperature, hard_cells
-from probeopt.model._basis import cell_basis
+from probeopt.model._assign import default_temperature
+from probeopt.model._discrete import cell_basis
+from probeopt.partition import nearest_cell
 from probeopt.partition._spherical import safe_normalize
 from probeopt.sphere import fibonacci_grid, gauss_legendre_grid, sh_basis
 
@@ -134,7 +135,7 @@ def _random_design(key, k):
 def _brute_force_reconstruction(design, envs, grid):
     """L̂ on the grid, explicitly: the coefficient of each node's hard cell (numpy)."""
     coeffs = np.asarray(probe_coefficients(design, envs, grid))
-    cells = np.asarray(hard_cells(design.directions, grid.directions))
+    cells = np.asarray(nearest_cell(grid.directions, design.directions))
     return coeffs[:, cells, :]
 
 
@@ -144,7 +145,7 @@ def _brute_force_reconstruction(design, envs, grid):
 def test_piecewise_constant_environment_is_reconstructed_exactly(getkey):
     grid = fibonacci_grid(4096)
     design = _random_design(getkey(), 9)
-    cells = np.asarray(hard_cells(design.directions, grid.directions))
+    cells = np.asarray(nearest_cell(grid.directions, design.directions))
     values = np.asarray(jax.random.uniform(getkey(), (2, 9, 3), minval=0.5, maxval=3.0))
     envs = EnvironmentBatch.without_sun(jnp.asarray(values[:, cells, :]))
     coeffs = probe_coefficients(design, envs, grid)
@@ -441,3 +442,68 @@ def test_transport_functions_are_clamped_cosines_times_masks(getkey):
     np.testing.assert_array_equal(t[~occluded], u[~occluded])
     assert np.all((u - t)[occluded].sum(axis=1) > 0)
     assert 0.3 < occluded.mean() < 0.7
+
+
+# --- the basis hierarchy -------------------------------------------------------------------------
+
+
+def _rotation(angle):
+    from probeopt.model._jitter import random_rotations
+
+    return random_rotations(jax.random.key(7), 1, angle, "fixed")[0]
+
+
+def test_one_basis_hierarchy_for_model_and_prt():
+    """prt's bases are model's (one home, one name), and every concrete basis implements the
+    whole interface: nothing raises NotImplementedError, `evaluate` is the one evaluation."""
+    from probeopt import model, prt
+    from probeopt.render._transport import StackedBasis
+
+    assert prt.AbstractBasis is model.AbstractBasis
+    assert prt.CellBasis is model.CellBasis and prt.SHBasis is model.SHBasis
+    r = _rotation(0.3)
+    points = jnp.asarray(random_directions(np.random.default_rng(5), 200))
+    normals = jnp.asarray(random_directions(np.random.default_rng(6), 7))
+    design = preset("14d")
+    stacked = StackedBasis((model.CellBasis(design), model.SHBasis(2)))
+    for basis in (model.CellBasis(design), model.SHBasis(2), model.SHBasis(2).rotated(r), stacked):
+        b = basis.evaluate(points)
+        assert b.shape == (200, basis.size)
+        assert basis.unshadowed(normals).shape == (7, basis.size)
+        turned = basis.rotated(r)
+        assert isinstance(turned, model.AbstractBasis)
+        # B'(ω) = B(Rᵀω): the rotated basis at R ω is the basis at ω.
+        np.testing.assert_allclose(turned.evaluate(points @ r.T), b, rtol=0, atol=1e-12)
+        assert isinstance(basis.describe(), dict)
+
+
+def test_cell_basis_is_the_nearest_cell_indicator():
+    from probeopt.model import CellBasis
+
+    design = preset("14d")
+    points = jnp.asarray(random_directions(np.random.default_rng(8), 3000))
+    one_hot = jax.nn.one_hot(nearest_cell(points, design.directions), design.k)
+    np.testing.assert_array_equal(np.asarray(CellBasis(design).evaluate(points)), one_hot)
+    # A traced construction (no topology yet) evaluates the same cells.
+    traced = jax.jit(lambda d: CellBasis(d).evaluate(points))(design.directions)
+    np.testing.assert_array_equal(np.asarray(traced), one_hot)
+
+
+def test_rotated_sh_closed_forms():
+    """The rotated SH basis's transport and Gram are real: t(n) = (Â_l/π) Y(Rᵀn) (Funk–Hecke),
+    and on a grid exact to degree 2 lmax, ∫ B'_i B'_l = δ_il (a rotated orthonormal basis)."""
+    from probeopt.model import SHBasis, cosine_lobe_sh
+    from probeopt.model._discrete import sh_grid_basis
+
+    r = _rotation(0.7)
+    normals = jnp.asarray(random_directions(np.random.default_rng(2), 9))
+    a = cosine_lobe_sh(3)
+    per = np.concatenate([np.full(2 * deg + 1, a[deg]) for deg in range(4)]) / np.pi
+    want = np.asarray(sh_basis(normals @ r, 3)) * per[None, :]
+    np.testing.assert_allclose(SHBasis(3).rotated(r).unshadowed(normals), want, atol=1e-14)
+    grid = gauss_legendre_grid(8)  # exact for polynomials of degree < 16 >= 2·3
+    nominal = sh_grid_basis(grid, 3, jnp.ones(16))
+    turned = nominal.rotated(r, grid)
+    c = jnp.asarray(np.random.default_rng(0).normal(size=(5, 16)))
+    np.testing.assert_allclose(turned.quadratic(c), jnp.sum(c * c, axis=1), rtol=1e-12)
+    np.testing.assert_allclose(nominal.quadratic(c), jnp.sum(c * c, axis=1), rtol=1e-12)

@@ -602,6 +602,49 @@ def test_hard_assignment_matches_scipy_regions():
     assert len(np.unique(cell)) == 30
 
 
+def test_nearest_cell_matches_kdtree():
+    """On unit vectors |ω − d|² = 2 − 2 ω·d, so the nearest generator in Euclidean distance
+    (scipy's k-d tree) is the Voronoi cell argmax ω·d; NumPy and JAX inputs agree, batch shapes
+    carry through, and `hard_assignment` is the same map."""
+    from scipy.spatial import cKDTree
+
+    d = random_directions(40, 11)
+    w = random_points(5000, 12)
+    _, want = cKDTree(d).query(w)
+    got_np = pp.nearest_cell(w, d)
+    assert isinstance(got_np, np.ndarray)
+    # Only points within rounding of a boundary may differ between the two metrics.
+    dots = w @ d.T
+    top2 = np.sort(dots, axis=1)[:, -2:]
+    clear = top2[:, 1] - top2[:, 0] > 1e-12
+    np.testing.assert_array_equal(got_np[clear], want[clear])
+    assert clear.mean() > 0.99
+    got_jax = pp.nearest_cell(jnp.asarray(w), jnp.asarray(d))
+    assert isinstance(got_jax, jax.Array)
+    np.testing.assert_array_equal(np.asarray(got_jax), got_np)
+    np.testing.assert_array_equal(np.asarray(pp.hard_assignment(d, w)), got_np)
+    batched = pp.nearest_cell(w.reshape(50, 100, 3), d)
+    np.testing.assert_array_equal(batched.reshape(-1), got_np)
+    jitted = jax.jit(pp.nearest_cell)(jnp.asarray(w), jnp.asarray(d))
+    np.testing.assert_array_equal(np.asarray(jitted), got_np)
+
+
+def test_nearest_cell_ties_go_to_the_lowest_index():
+    """Exact ties (a point on a cell boundary or at a Voronoi vertex) go to the lowest index,
+    for NumPy and JAX alike; a generator is its own cell."""
+    octahedron = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    s = 1.0 / np.sqrt(2.0)
+    points = np.array(
+        [[s, s, 0.0], [0, -s, s], [-s, 0, -s], [1.0, 1, 1], [-1.0, -1, -1], [0, 0, 1.0]]
+    )
+    want = np.array([0, 3, 1, 0, 1, 4])
+    np.testing.assert_array_equal(pp.nearest_cell(points, octahedron), want)
+    np.testing.assert_array_equal(
+        np.asarray(pp.nearest_cell(jnp.asarray(points), jnp.asarray(octahedron))), want
+    )
+    np.testing.assert_array_equal(pp.nearest_cell(octahedron[::-1], octahedron), [5, 4, 3, 2, 1, 0])
+
+
 def test_soft_assignment_tends_to_hard():
     d = jnp.asarray(random_directions(14, 3))
     w = jnp.asarray(random_points(5000, 4))

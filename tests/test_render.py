@@ -11,7 +11,7 @@ import pytest
 from probeopt.design import preset
 from probeopt.lighting import AnalyticSun, EnvMap, SunPathPrior, read_hdr_image
 from probeopt.partition import cell_cosine_integrals, voronoi_topology
-from probeopt.prt import ProbeBasis
+from probeopt.prt import CellBasis
 from probeopt.render import (
     Camera,
     Lighting,
@@ -184,7 +184,7 @@ def test_prt_unoccluded_ground_is_the_closed_form(ground_only, getkey):
         ground_only.scene,
         ground_only.tracer,
         ground_only.gbuffer,
-        (ProbeBasis(design),),
+        (CellBasis(design),),
         n_directions=16,
         key=getkey(),
     )
@@ -378,7 +378,7 @@ def test_shadow_direction_agrees_between_monte_carlo_and_prt(getkey):
     )
     azimuths = np.deg2rad(np.arange(720) * 0.5)
     design = preset("110d")
-    basis = ProbeBasis(design)
+    basis = CellBasis(design)
     c = measured_probe_coefficients(design, lighting)
     for radius in (0.5, 0.75):  # inside the shadow of every direction of the sun's cell
         # Ground points on the ring, azimuth clockwise from North: (sin az, cos az).

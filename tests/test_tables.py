@@ -113,7 +113,7 @@ def test_engine_converters_pinned(heading):
     normals = _unit([[0, 0, 1], [1, 1, 1], [1, 0, 0], [0, -1, 0.3], [-1, -1, -1], [0.2, 0.9, -0.1]])
     three = prt.sh_to_engine(c, "threejs", heading_deg=heading)
     arcore = prt.sh_to_engine(c, "arcore", heading_deg=heading)
-    arkit = prt.sh_to_engine(c, "arkit", heading_deg=heading)
+    arkit = prt.sh_to_engine(c, "arkit")  # North-fixed: ARKit's frame takes no heading
     filament = prt.sh_to_engine(c, "filament", heading_deg=heading)
     assert three.shape == (9, 3) and arcore.shape == (27,) and arkit.shape == (27,)
     rel = TOL_TABLES["engine_constants_rel"]
@@ -126,7 +126,31 @@ def test_engine_converters_pinned(heading):
         np.testing.assert_allclose(shader, e9 / np.pi, rtol=rel, atol=1e-6)
         np.testing.assert_allclose(_polynomial(filament, gl), e9 / np.pi, rtol=1e-12)
         l9 = np.array([_l9(cos_gamma, e) for e in e0])
-        np.testing.assert_allclose(_arkit_radiance(arkit, gl), l9, rtol=rel, atol=1e-6)
+        # ARKit's .gravityAndHeading frame: x East, y Up, z South, whatever the heading.
+        north_gl = prt.enu_to_gl(0.0) @ n
+        np.testing.assert_allclose(_arkit_radiance(arkit, north_gl), l9, rtol=rel, atol=1e-6)
+
+
+def test_arkit_frame_is_north_fixed():
+    """Apple's .gravityAndHeading world frame has x East, y Up, z South ((0, 0, -1) is true
+    North), so a light from the North lies along ARKit's -z whatever heading the other engines
+    use: the ARKit converter refuses a heading, and the tables' ARKit matrix ignores it."""
+    north = _sh9_delta(np.array([0.0, 1.0, 0.0]), 1.0)
+    planar = prt.sh_to_engine(np.stack([north] * 3, axis=-1), "arkit")
+    k1 = np.sqrt(3 / (4 * np.pi))
+    # ARKit's basis (1, y, z, x, ...): a delta along -z has coefficient -K_1 on z, 0 on x and y.
+    np.testing.assert_allclose(planar[1:4], [0.0, -k1, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match=r"heading_deg.*arkit.*North"):
+        prt.sh_to_engine(north, "arkit", heading_deg=90.0)
+    with pytest.raises(ValueError, match="heading_deg"):
+        prt.engine_matrix("arkit", heading_deg=-30.0)
+    np.testing.assert_array_equal(
+        prt.engine_matrix("arkit", heading_deg=0.0), prt.engine_matrix("threejs")
+    )
+    turned = prt.basis_tables(preset("6d"), lookup_resolution=8, heading_deg=90.0)
+    still = prt.basis_tables(preset("6d"), lookup_resolution=8)
+    np.testing.assert_array_equal(turned.engines["arkit"], still.engines["arkit"])
+    assert not np.allclose(turned.engines["threejs"], still.engines["threejs"])
 
 
 def test_engine_axes_by_hand():

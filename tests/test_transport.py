@@ -11,6 +11,7 @@ import trimesh
 from probeopt import prt
 from probeopt.design import preset
 from probeopt.sphere import fibonacci_grid, gauss_legendre_grid, sh_basis, sh_project
+from probeopt.sphere._sampling import tangent_frames
 
 TOL_TRANSPORT = {
     # Closed-form C_i(n) vs the meridian quadrature below: exact in θ (crossings bisected to
@@ -46,7 +47,7 @@ def design():
 
 @pytest.fixture(scope="module")
 def probe(design):
-    return prt.ProbeBasis(design)
+    return prt.CellBasis(design)
 
 
 def _far_mesh():
@@ -63,7 +64,7 @@ def meridian_cosine_integrals(generators, normal, n_phi=6000, n_theta=400):
     """C_i(n) = ∫_{P_i}(n·ω)⁺dω, independently: along each meridian θ ↦ cos θ n + sin θ u(φ)
     the cells are intervals whose ends are found by bisection, and ∫ cos θ sin θ dθ on an
     interval is exact; the meridians are summed with the midpoint rule in φ."""
-    t1, t2 = prt._sampling.tangent_frames(normal[None])
+    t1, t2 = tangent_frames(normal[None])
     t1, t2 = t1[0], t2[0]
     phi = 2 * np.pi * (np.arange(n_phi) + 0.5) / n_phi
     u = np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2  # (P, 3)
@@ -164,7 +165,7 @@ def test_occluding_plane_gives_zero(design, sampling, cell_exact, getkey):
     )
     points = np.array([[0.0, 0, 0], [3, -2, 0.5]])
     normals = np.array([[0.0, 0, 1], [0, 0, 1]])
-    probe = prt.ProbeBasis(design, sampling=sampling, cell_exact=cell_exact)
+    probe = prt.CellBasis(design, sampling=sampling, cell_exact=cell_exact)
     for basis in (probe, prt.SHBasis(2)):
         tr = prt.precompute_transport(
             plane, basis, points=points, normals=normals, n_directions=512, key=getkey()
@@ -386,7 +387,7 @@ def test_progress_bar(probe, getkey):
 def test_cell_layout_tiles_each_cell(design):
     from probeopt.partition import cell_solid_angles
 
-    probe = prt.ProbeBasis(design, sampling="cells")
+    probe = prt.CellBasis(design, sampling="cells")
     layout = probe.layout(512)
     rng = np.random.default_rng(0)
     d = layout.directions(rng.random((64, 2)))
@@ -442,10 +443,10 @@ def test_cell_sampling_is_unbiased(getkey):
     d = preset("110d")
     wall, visible = _wall(0.4, 0.3, 1.0)
     ref = _quadrature_transport(np.asarray(d.directions), np.array([0, 0, 1.0]), visible, 500_000)
-    t = _copies_transport(wall, prt.ProbeBasis(d, sampling="cells"), 256, getkey())
+    t = _copies_transport(wall, prt.CellBasis(d, sampling="cells"), 256, getkey())
     stderr = t.std(axis=0, ddof=1) / np.sqrt(len(t))
     assert np.all(np.abs(t.mean(axis=0) - ref) <= 4.5 * stderr + TOL_TRANSPORT["wall_quadrature"])
-    exact = np.asarray(prt.ProbeBasis(d).unshadowed(jax.numpy.array([[0, 0, 1.0]])))[0]
+    exact = np.asarray(prt.CellBasis(d).unshadowed(jax.numpy.array([[0, 0, 1.0]])))[0]
     free = stderr == 0
     assert 0 < free.sum() < d.k
     np.testing.assert_allclose(
@@ -457,15 +458,15 @@ def test_cell_sampling_reduces_variance_near_the_horizon(getkey):
     """A low wall (elevations 0–10°) shadows cells near the horizon, where cosine-weighted rays
     are sparse: at the same number of cast rays the per-cell samples' relative variance
     Σ_i Var(t_i)/t_i,unshadowed² is lower (measured 0.27 against 0.45, 128 copies; in the
-    zenith cells it is the other way round: see `ProbeBasis`)."""
+    zenith cells it is the other way round: see `CellBasis`)."""
     d = preset("110d")
     wall, _ = _wall(2.0, 1.5, 0.35)
-    cells = prt.ProbeBasis(d, sampling="cells")
+    cells = prt.CellBasis(d, sampling="cells")
     up = np.array([[0.0, 0.0, 1.0]])
     cast = int(np.sum(cells.sample(up, 512, np.full((1, 2), 0.5))[0] @ up[0] > 0))
     exact = np.asarray(cells.unshadowed(jax.numpy.asarray(up)))[0]
     relative = {}
-    for basis, s in ((cells, 512), (prt.ProbeBasis(d, sampling="cosine"), cast)):
+    for basis, s in ((cells, 512), (prt.CellBasis(d, sampling="cosine"), cast)):
         t = _copies_transport(wall, basis, s, getkey(), copies=128)
         relative[basis.sampling] = float(
             np.sum(t.var(axis=0, ddof=1)[exact > 0] / exact[exact > 0] ** 2)
@@ -491,7 +492,7 @@ def test_transport_cli(tmp_path, capsys):
     # The files hold what the API computes with the same key (seed 0, basis 0).
     mesh = prt.load_mesh(tmp_path / "s.ply")
     key = jax.random.fold_in(jax.random.key(0), 0)
-    ref = prt.precompute_transport(mesh, prt.ProbeBasis(preset("6d")), ground=0.0, bounces=1,
+    ref = prt.precompute_transport(mesh, prt.CellBasis(preset("6d")), ground=0.0, bounces=1,
                                    n_directions=32, key=key)  # fmt: skip
     back = prt.load_transport_npz(out / "transport.npz")
     np.testing.assert_array_equal(np.asarray(back.bounces), np.asarray(ref.bounces))

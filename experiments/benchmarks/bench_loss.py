@@ -60,8 +60,7 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.lighting import EnvironmentBatch
-    from probeopt.model import ShadingLoss, default_temperature
-    from probeopt.model._basis import cell_basis
+    from probeopt.model import ShadingLoss, cell_basis, default_temperature
     from probeopt.partition._spherical import safe_normalize
     from probeopt.sphere import fibonacci_grid
 

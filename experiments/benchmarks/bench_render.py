@@ -3,7 +3,7 @@
 - PRT render with precomputed per-pixel transport (target: ≤ 1 s at 512 × 512 with the 110D
   basis) against two baselines in the same process: a plain NumPy einsum of the same size, and
   the memory-bandwidth bound (bytes of transport streamed / measured copy bandwidth).
-- Transport precompute time per pixel (ProbeBasis 14D + 110D + SH-25 from one set of rays), at
+- Transport precompute time per pixel (CellBasis 14D + 110D + SH-25 from one set of rays), at
   a smaller size, and Monte Carlo ground-truth time per sample per pixel.
 
 Run: python experiments/benchmarks/bench_render.py [--quick] [--size 512]
@@ -47,7 +47,7 @@ def main() -> None:
 
     from probeopt.design import preset
     from probeopt.lighting import outdoor_environment
-    from probeopt.prt import ProbeBasis, SHBasis
+    from probeopt.prt import CellBasis, SHBasis
     from probeopt.render import (
         PixelTransport,
         as_lighting,
@@ -81,7 +81,7 @@ def main() -> None:
     lighting = as_lighting(outdoor_environment(jax.numpy.asarray(s / np.linalg.norm(s))))
     view = make_view("poles", size=(pre_size, pre_size))
     hits = int(view.gbuffer.hit.sum())
-    bases = (ProbeBasis(preset("14d")), ProbeBasis(preset("110d")), SHBasis(4))
+    bases = (CellBasis(preset("14d")), CellBasis(preset("110d")), SHBasis(4))
     # Compile the bases' closed forms first (jit), then time.
     pixel_transport(
         view.scene, view.tracer, view.gbuffer, bases, n_directions=4, key=jax.random.key(0)

@@ -24,7 +24,7 @@ def main() -> None:
     parser.add_argument("--directions", type=int, default=256, help="rays per point")
     parser.add_argument("--design", default="14d")
     parser.add_argument("--sampling", choices=("cosine", "cells"), default="cosine",
-                        help="ProbeBasis sampling (cells: per-cell stratified)")  # fmt: skip
+                        help="CellBasis sampling (cells: per-cell stratified)")  # fmt: skip
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
     import trimesh
@@ -40,7 +40,7 @@ def main() -> None:
     mesh = trimesh.util.concatenate(
         [mesh, trimesh.creation.box([4, 4, 0.2]).apply_translation([0, 0, -1.3])]
     )
-    basis = prt.ProbeBasis(preset(args.design), sampling=args.sampling)
+    basis = prt.CellBasis(preset(args.design), sampling=args.sampling)
     s = args.directions
     v = len(mesh.vertices)
     # The rays transport actually casts: the samples above each point's tangent plane.

@@ -49,7 +49,7 @@ def _cmd_transport(args: argparse.Namespace) -> int:
     from probeopt._atomic import atomic_folder
     from probeopt.design import load_design
     from probeopt.prt import (
-        ProbeBasis,
+        CellBasis,
         SHBasis,
         check_manifold,
         load_mesh,
@@ -72,7 +72,7 @@ def _cmd_transport(args: argparse.Namespace) -> int:
     has_uv = getattr(mesh.visual, "uv", None) is not None
     if args.texels and not has_uv:
         raise UsageError(f"--texels needs a mesh with UV coordinates; {str(args.mesh)!r} has none")
-    bases = {"probe": ProbeBasis(design)}
+    bases = {"probe": CellBasis(design)}
     bases.update({f"sh{(lmax + 1) ** 2}": SHBasis(lmax) for lmax in args.sh})
     options = {
         "ground": args.ground,

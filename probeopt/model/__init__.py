@@ -5,12 +5,22 @@ A design's patch i measures S_i = ρ/π ∫_{P_i} L(ω)(n_i·ω)⁺ dω (the ana
 and infers the cell's mean radiance L_i = S_i / (ρ/π C_i); the reconstruction is piecewise
 constant, L̂(ω) = L_{i(ω)}. Integrals over the sky use a quadrature grid; the cells are the exact
 Voronoi cells of its nodes, with a straight-through gradient (see docs/model.md).
+
+The lighting bases B_m(ω) (`AbstractBasis`: `CellBasis`, `SHBasis`) live here, for the whole
+library (`probeopt.prt` precomputes their transport); `AbstractDiscrete` is a basis on a
+quadrature grid with the coefficients its device infers, what the losses score.
 """
 
 from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
 from ._assign import default_temperature as default_temperature
+from ._basis import AbstractBasis as AbstractBasis
 from ._basis import CellBasis as CellBasis
-from ._basis import cell_basis as cell_basis
+from ._basis import SHBasis as SHBasis
+from ._basis import cosine_lobe_sh as cosine_lobe_sh
+from ._discrete import AbstractDiscrete as AbstractDiscrete
+from ._discrete import DiscreteCells as DiscreteCells
+from ._discrete import DiscreteSH as DiscreteSH
+from ._discrete import cell_basis as cell_basis
 from ._evaluate import design_metrics as design_metrics
 from ._evaluate import sh_metrics as sh_metrics
 from ._jitter import RotationJitter as RotationJitter

@@ -126,8 +126,3 @@ def assign_cells(
     hard = jnp.zeros_like(soft).at[:, 0].set(1.0)
     weight = hard + (soft - jax.lax.stop_gradient(soft))
     return CellAssignment(index, weight, g[:, 0], k)
-
-
-def hard_cells(directions: Float[Array, "k 3"], points: Float[Array, "p 3"]) -> Int[Array, " p"]:
-    """The Voronoi cell of each point, argmax_i d_i·ω (ties to the lower index)."""
-    return jnp.argmax(points @ directions.T, axis=-1)

@@ -9,7 +9,7 @@ from ..design import ProbeDesign
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid
 from ._assign import default_temperature
-from ._basis import cell_basis, sh_grid_basis
+from ._discrete import cell_basis, sh_grid_basis
 from ._loss import AbstractLoss, RadianceLoss, ShadingLoss, check_loss
 from ._measure import check_inputs
 from ._sh import Window, sh_window

@@ -15,8 +15,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
-from ..sphere import SphereGrid, sh_basis
-from ._basis import AbstractBasis, CellBasis, SHBasis, cell_basis, sh_measure
+from ..sphere import SphereGrid
+from ._basis import AbstractBasis
+from ._discrete import AbstractDiscrete
 from ._loss import AbstractLoss, AbstractPrepared
 from ._rows import Rows
 
@@ -51,61 +52,29 @@ def random_rotations(
     return jnp.eye(3)[None] + s * cross + (1.0 - c) * (cross @ cross)
 
 
-class _RotatedSH(AbstractBasis):
-    """SH measured by a device rotated by R: c_lm = σ_l ∫ L(ω) Y_lm(Rᵀω) dω (+ the sun's
-    E Y_lm(Rᵀs)); only its coefficients are used (the reconstruction is the nominal SH)."""
-
-    weights: Float[Array, "n s"]
-    rotation: Float[Array, "3 3"]
-    window: Float[Array, " s"]
-    lmax: int = eqx.field(static=True)
-
-    def at(self, points: Float[Array, "p 3"]) -> Float[Array, "p s"]:
-        return sh_basis(points @ self.rotation, self.lmax)  # rows: (Rᵀω)ᵀ = ωᵀR
-
-    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
-        return sh_measure(self, rows, sun=sun)
-
-    def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
-        raise NotImplementedError("a rotated measurement is only used for its coefficients")
-
-
-class _Misregistered(AbstractBasis):
+class _Misregistered(AbstractDiscrete):
     """The nominal basis with the coefficients that the rotated device measures: what the app
     reconstructs when it assumes the nominal pose."""
 
-    nominal: AbstractBasis
-    rotated: AbstractBasis
+    nominal: AbstractDiscrete
+    rotated_device: AbstractDiscrete
+
+    @property
+    def basis(self) -> AbstractBasis:
+        return self.nominal.basis
 
     @property
     def weights(self) -> Float[Array, "n k"]:
         return self.nominal.weights
 
-    def at(self, points: Float[Array, "p 3"]) -> Float[Array, "p k"]:
-        return self.nominal.at(points)
-
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
-        return self.rotated.coefficients(rows, sun=sun)
+        return self.rotated_device.coefficients(rows, sun=sun)
 
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         return self.nominal.quadratic(c)
 
-
-def rotated_basis(
-    basis: AbstractBasis, rotation: Float[Array, "3 3"], grid: SphereGrid
-) -> AbstractBasis:
-    """`basis` physically rotated by R on `grid`: for a probe, the cells of R d_i with the
-    normals R n_i (so its measurement is S_i = ∫_{R P_i} L (R n_i·ω)⁺ dω + sun, and its
-    coefficients S_i / C_i with the quadrature C_i of the rotated cells, equal to the nominal
-    C_i in the continuum; on the grid this keeps a constant environment exact)."""
-    if isinstance(basis, CellBasis):
-        return cell_basis(
-            basis.directions @ rotation.T, basis.normals @ rotation.T, grid, basis.temperature
-        )
-    if isinstance(basis, SHBasis):
-        y = sh_basis(grid.directions @ rotation, basis.lmax)
-        return _RotatedSH(grid.weights[:, None] * y, rotation, basis.window, basis.lmax)
-    raise ValueError(f"RotationJitter scores probe cells or SH bases, got a {type(basis).__name__}")
+    def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "_Misregistered":
+        return _Misregistered(self.nominal, self.rotated_device.rotated(rotation, grid))
 
 
 class PreparedJitter(AbstractPrepared):
@@ -123,11 +92,9 @@ class PreparedJitter(AbstractPrepared):
     def metric(self) -> str:
         return self.inner.metric
 
-    def per_row(self, basis: AbstractBasis) -> dict[str, Float[Array, " r"]]:
+    def per_row(self, basis: AbstractDiscrete) -> dict[str, Float[Array, " r"]]:
         def one(rotation):
-            return self.inner.per_row(
-                _Misregistered(basis, rotated_basis(basis, rotation, self.grid))
-            )
+            return self.inner.per_row(_Misregistered(basis, basis.rotated(rotation, self.grid)))
 
         per = jax.vmap(one)(self.rotations)
         return {name: jnp.mean(v, axis=0) for name, v in per.items()}

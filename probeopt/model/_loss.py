@@ -2,7 +2,7 @@
 
 Every loss is evaluated in two steps. `prepare` does the design-independent work once (the
 environment rows, the transport functions, the exact shading ∫ T L, the norms); the prepared
-loss then scores a discretised basis (`CellBasis` for a probe, `SHBasis` for the SH baseline)
+loss then scores a discretised basis (`DiscreteCells` for a probe, `DiscreteSH` for SH)
 in a few matrix products. Both losses are written through *cell integrals* ∫_{P_i} f dω only,
 so the straight-through assignment gives them the continuum gradient (see `_assign.py`).
 """
@@ -15,8 +15,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
+from ..partition import nearest_cell
 from ..sphere import SphereGrid
-from ._basis import AbstractBasis, safe_divide
+from ._discrete import AbstractDiscrete, safe_divide
 from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
@@ -37,18 +38,18 @@ class AbstractPrepared(eqx.Module):
     metric: eqx.AbstractVar[str]
 
     @abc.abstractmethod
-    def per_row(self, basis: AbstractBasis) -> dict[str, Float[Array, " r"]]:
+    def per_row(self, basis: AbstractDiscrete) -> dict[str, Float[Array, " r"]]:
         """Each metric per environment row."""
 
     @abc.abstractmethod
     def row_arrays(self) -> tuple[Array, ...]:
         """The arrays with a leading row axis (what sharding splits across devices)."""
 
-    def metrics(self, basis: AbstractBasis) -> dict[str, Float[Array, ""]]:
+    def metrics(self, basis: AbstractDiscrete) -> dict[str, Float[Array, ""]]:
         """Every metric, averaged over the environment rows."""
         return {name: row_mean(v, self.rows) for name, v in self.per_row(basis).items()}
 
-    def __call__(self, basis: AbstractBasis) -> Float[Array, ""]:
+    def __call__(self, basis: AbstractDiscrete) -> Float[Array, ""]:
         """The loss value: metric `self.metric` averaged over rows."""
         return row_mean(self.per_row(basis)[self.metric], self.rows)
 
@@ -123,7 +124,7 @@ class RadianceLoss(AbstractLoss):
         rows = as_rows(envs, self.channels, pad_to=pad_to)
         norm2 = rows.values**2 @ grid.weights
         if self.sun == "disk":
-            nearest = jnp.argmax(rows.sun_direction @ grid.directions.T, axis=1)
+            nearest = nearest_cell(rows.sun_direction, grid.directions)
             sky_at_sun = jnp.take_along_axis(rows.values, nearest[:, None], axis=1)[:, 0]
             e = rows.sun_irradiance
             norm2 = norm2 + 2 * e * sky_at_sun + e**2 / SUN_SOLID_ANGLE_SR
@@ -144,7 +145,7 @@ class PreparedRadiance(AbstractPrepared):
         c = basis.coefficients(rows, sun=self.with_sun)
         proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
-            proj = proj + rows.sun_irradiance[:, None] * basis.at(rows.sun_direction)
+            proj = proj + rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
         err2 = basis.quadratic(c) - 2 * jnp.sum(c * proj, axis=1) + self.norm2
         return {"radiance": safe_divide(err2, self.norm2)}
 

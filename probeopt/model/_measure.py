@@ -9,9 +9,10 @@ from jaxtyping import Array, Float
 
 from ..design import ProbeDesign
 from ..lighting import EnvironmentBatch
+from ..partition import nearest_cell
 from ..sphere import SphereGrid
-from ._assign import default_temperature, hard_cells
-from ._basis import cell_basis, safe_divide
+from ._assign import default_temperature
+from ._discrete import cell_basis, safe_divide
 from ._rows import as_rows, unrow
 
 
@@ -107,7 +108,7 @@ def reconstruct(
         raise ValueError(
             f"`coefficients` must have shape (b, {design.k}, c), got {tuple(coefficients.shape)}"
         )
-    return coefficients[:, hard_cells(design.directions, directions), :]
+    return coefficients[:, nearest_cell(directions, design.directions), :]
 
 
 def basis_coefficients(

@@ -10,7 +10,7 @@ from jaxtyping import Array, Float
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid
 from ..sphere._checks import check_lmax
-from ._basis import sh_grid_basis
+from ._discrete import sh_grid_basis
 from ._rows import as_rows, unrow
 
 Window = Literal["none", "hanning", "lanczos"]

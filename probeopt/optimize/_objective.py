@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int, PyTree
 
-from ..model import AbstractPrepared, CellBasis, cell_basis
+from ..model import AbstractPrepared, DiscreteCells, cell_basis
 from ..partition._spherical import safe_normalize
 from ..sphere import SphereGrid
 
@@ -46,7 +46,7 @@ class Constraints(eqx.Module):
         self.max_angle_rad = float(max_angle_rad)
         self.margin_rad = float(margin_rad)
 
-    def penalty(self, basis: CellBasis, grid: SphereGrid) -> Float[Array, ""]:
+    def penalty(self, basis: DiscreteCells, grid: SphereGrid) -> Float[Array, ""]:
         k = basis.directions.shape[0]
         omega = basis.solid_angles
         small = jnp.sum(jnp.maximum(1.0 - omega / self.min_solid_angle_sr, 0.0) ** 2)
@@ -97,7 +97,7 @@ class Objective(eqx.Module):
     constraints: Constraints
     temperature: float = eqx.field(static=True)
 
-    def basis(self, y: PyTree, grid: SphereGrid) -> CellBasis:
+    def basis(self, y: PyTree, grid: SphereGrid) -> DiscreteCells:
         d, n = directions_and_normals(y)
         return cell_basis(d, n, grid, self.temperature)
 

@@ -5,9 +5,11 @@ k unit directions d_i (ENU) split the sphere into the Voronoi cells P_i = {ω : 
 form in JAX, differentiable in the directions and the patch normals n_i for that fixed topology:
 Voronoi vertices, solid angles |P_i|, vector irradiance ∫_{P_i} ω dω, cosine integrals
 C_i = ∫_{P_i} (n_i·ω)⁺ dω and the largest angle from n_i to its cell. Nothing is sampled.
+`nearest_cell` (argmax_i ω·d_i, NumPy or JAX) is the library's one answer to "which cell holds ω".
 """
 
 from ._assignment import hard_assignment as hard_assignment
+from ._assignment import nearest_cell as nearest_cell
 from ._assignment import soft_assignment as soft_assignment
 from ._cells import cell_solid_angles as cell_solid_angles
 from ._cells import cell_vector_irradiance as cell_vector_irradiance

@@ -1,11 +1,40 @@
-"""Which cell a direction falls in: hard (the Voronoi cell) and soft (a softmax relaxation)."""
+"""Which cell a direction falls in: hard (the Voronoi cell) and soft (a softmax relaxation).
+
+`nearest_cell` is the one place the library computes "the cell of ω", argmax_i ω·d_i: every
+package that needs it (model, prt, render, ...) calls it, so they agree on every tie.
+"""
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._checks import as_grid
+
+
+def nearest_cell(
+    directions: Float[ArrayLike, "*batch 3"], generators: Float[ArrayLike, "k 3"]
+) -> Int[ArrayLike, "*batch"]:
+    """The Voronoi cell of each direction: i(ω) = argmax_i ω·d_i, the nearest generator d_i
+    (on the unit sphere the largest dot product is the smallest angle). Ties, on cell
+    boundaries, go to the lowest index i.
+
+    NumPy in, NumPy out: with two NumPy arrays the dot products are one `np.matmul` over the
+    batch (a stacked product for ndim > 2), otherwise one `jnp.matmul` (traceable under jit
+    and vmap). No shape checks, so it is cheap inside loops: see `hard_assignment` for the
+    checked entry point.
+
+    **Arguments:**
+
+    - `directions`: (..., 3) unit directions ω, ENU frame.
+    - `generators`: (k, 3) unit generator directions d_i, ENU frame.
+
+    **Returns:** (...) integer cell indices in [0, k).
+    """
+    if isinstance(directions, np.ndarray) and isinstance(generators, np.ndarray):
+        return np.argmax(np.matmul(directions, generators.T), axis=-1)
+    return jnp.argmax(jnp.matmul(directions, jnp.asarray(generators).T), axis=-1)
 
 
 def _logits(directions: ArrayLike, grid_directions: ArrayLike) -> Array:
@@ -29,7 +58,8 @@ def hard_assignment(
 
     **Returns:** (n,) cell indices in [0, k).
     """
-    return jnp.argmax(_logits(directions, grid_directions), axis=1)
+    d = as_grid("directions", directions)
+    return nearest_cell(as_grid("grid_directions", grid_directions), d)
 
 
 @eqx.filter_jit

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from ..partition import nearest_cell
+
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
 FACE_FILES = ("posx", "negx", "posy", "negy", "posz", "negz")
 
@@ -84,8 +86,8 @@ def direction_to_cubemap(
 def cell_index(generators: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """argmax_i ω·d_i for directions (..., 3): the Voronoi cell of each (ties: lowest index)."""
     shape = directions.shape[:-1]
-    idx = np.argmax(directions.reshape(-1, 3) @ np.asarray(generators).T, axis=1)
-    return idx.reshape(shape)
+    flat = np.asarray(directions).reshape(-1, 3)
+    return nearest_cell(flat, np.asarray(generators)).reshape(shape)
 
 
 def lookup_dtype(k: int):

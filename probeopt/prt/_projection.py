@@ -5,24 +5,8 @@ P_{lm,i} = ∫_{P_i} Y_lm(ω) dω, so the SH coefficients of L̂ = Σ_i L_i [ω 
 
 import numpy as np
 
+from ..partition._stratified import cell_polygons
 from ..sphere import sh_basis
-
-
-def cell_polygons(directions: np.ndarray) -> tuple[list[np.ndarray], object]:
-    """The Voronoi cells of unit ``directions`` (k, 3) as counter-clockwise (seen from
-    outside) loops of distinct unit vertices, and the `PartitionGeometry`."""
-    from ..partition import partition_geometry, voronoi_topology
-
-    topology = voronoi_topology(directions)
-    geometry = partition_geometry(directions, topology=topology)
-    vertices = np.asarray(geometry.vertices, dtype=np.float64)
-    loops = []
-    for row, valid in zip(topology.cell_vertices, topology.cell_mask, strict=True):
-        loop = vertices[row[valid]]
-        # Cocircular generators repeat a Voronoi vertex (a zero-length edge): drop repeats.
-        keep = np.linalg.norm(loop - np.roll(loop, 1, axis=0), axis=1) > 1e-12
-        loops.append(loop[keep] if keep.any() else loop[:1])
-    return loops, geometry
 
 
 def _subdivide(tri: np.ndarray, levels: int) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..design import ProbeDesign
 from ._camera import check_transfer
-from ._engines import ENGINES, engine_matrix
+from ._engines import ENGINES, engine_heading, engine_matrix
 from ._lookup import cell_index, cubemap_directions
 from ._projection import cell_polygons, sh_projection_matrix
 
@@ -27,7 +27,8 @@ class Tables:
       `projection_pinv` P⁺ (k, 25).
     - `engines`: {name: (9, k)} matrices A P₉ taking probe coefficients L (per channel) to each
       engine's nine SH values (see `probeopt.prt.sh_to_engine` for the layouts).
-    - `heading_deg`: the azimuth of the engines' −Z axis (0: North).
+    - `heading_deg`: the azimuth of the engines' −Z axis (0: North); ARKit's matrix is
+      North-fixed whatever it is (`probeopt.prt.engine_matrix`).
     """
 
     name: str
@@ -88,7 +89,8 @@ def basis_tables(
     - `calibration`: None, a (k, k) Q, or a response.npz path (or its folder) from
       `export_probe`.
     - `lookup_resolution`: the equirect height H (width 2H) and the cubemap face size R.
-    - `heading_deg`: azimuth (clockwise from North) of the engines' −Z axis.
+    - `heading_deg`: azimuth (clockwise from North) of the engines' −Z axis (and of the cubemap's);
+      ARKit's frame is North-fixed, so its matrix ignores it.
     """
     if not isinstance(design, ProbeDesign):
         raise ValueError(f"`design` must be a ProbeDesign, got {type(design).__name__}")
@@ -118,7 +120,10 @@ def basis_tables(
     equirect = cell_index(d, np.asarray(equirect_directions(r)))
     cube = cell_index(d, cubemap_directions(r, heading_deg=heading_deg))
     projection = sh_projection_matrix(d, 4)
-    engines = {e: engine_matrix(e, heading_deg=heading_deg) @ projection[:9] for e in ENGINES}
+    engines = {
+        e: engine_matrix(e, heading_deg=engine_heading(e, heading_deg)) @ projection[:9]
+        for e in ENGINES
+    }
     return Tables(
         name=design.name,
         k=k,

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Int
 
-from ._basis import AbstractBasis
+from ..model import AbstractBasis
 from ._storage import _npz_bytes, atomic_write_bytes
 from ._transport import Transport, precompute_transport
 

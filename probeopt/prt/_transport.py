@@ -7,10 +7,10 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from .._progress import progress_bar
-from ._basis import AbstractBasis
+from ..model import AbstractBasis
+from ..sphere._sampling import cosine_fibonacci
 from ._bounces import Gather, hit_barycentrics
 from ._mesh import check_manifold, intersector
-from ._sampling import cosine_fibonacci
 
 #: Rays per Embree call: large enough to amortise the call, small enough for memory.
 CHUNK_RAYS = 1 << 18
@@ -120,7 +120,7 @@ def precompute_transport(
     Direct: t_{0,m}(x) = (1/π) ∫ V(x, ω)(n·ω)⁺ B_m(ω) dω. Unshadowed (``shadowed=False``) it is
     the basis's closed form (exact: C_i(n)/π for the probe, (Â_l/π) Y_lm(n) for SH). Shadowed,
     V is found by casting rays (Embree `intersects_any`) along the directions the basis asks for
-    (`AbstractBasis.sample`: per-cell stratified samples for `ProbeBasis`, about s =
+    (`AbstractBasis.sample`: per-cell stratified samples for `CellBasis`, about s =
     ``n_directions`` per hemisphere; s cosine-weighted Fibonacci directions for `SHBasis`), each
     point's set randomised by its own shift from ``key``, and the basis estimates t from them.
 
@@ -135,7 +135,7 @@ def precompute_transport(
 
     - `mesh`: a `trimesh.Trimesh` (ENU frame, any length unit); the occluder and, with
       bounces, the interreflector.
-    - `basis`: an `AbstractBasis` (`ProbeBasis`, `SHBasis`).
+    - `basis`: an `AbstractBasis` (`CellBasis`, `SHBasis`).
     - `points`, `normals`: (v, 3) surface points and unit normals; default the mesh's vertices
       and vertex normals.
     - `ground`: None, a height z0 (an infinite black plane z = z0 occludes the side of it away

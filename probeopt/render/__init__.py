@@ -6,7 +6,7 @@ analytic sun), shaded three ways:
 
 - Monte Carlo ground truth: next-event estimation towards the sun's disk and cosine-weighted
   sky sampling with shadow rays, optional diffuse interreflection paths (`render_ground_truth`);
-- PRT with a probe design's measured cell radiances L_i (`probeopt.prt.ProbeBasis`), ideal or
+- PRT with a probe design's measured cell radiances L_i (`probeopt.prt.CellBasis`), ideal or
   through the printed probe's simulated response and calibration;
 - PRT with SH-25 (`probeopt.prt.SHBasis(4)`).
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..design import ProbeDesign
 from ..model import probe_coefficients, reconstruct, sh_coefficients
+from ..partition import nearest_cell
 from ..sphere import sh_evaluate
 from ._environment import Lighting
 
@@ -46,7 +47,7 @@ class SimulatedResponse:
         s = m @ lighting.radiance(np.asarray(self.directions, dtype=np.float64))
         if lighting.has_sun:
             sun = np.asarray(lighting.sun.direction, dtype=np.float64)
-            j = int(np.argmax(self.directions @ sun))
+            j = int(nearest_cell(sun, np.asarray(self.directions)))
             s = s + np.outer(m[:, j] / self.weights[j], np.asarray(lighting.sun.irradiance))
         return albedo / np.pi * s
 

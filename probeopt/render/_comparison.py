@@ -15,7 +15,7 @@ from jaxtyping import PRNGKeyArray
 from .._atomic import write_text
 from .._progress import progress_bar
 from ..design import ProbeDesign
-from ..prt import ProbeBasis, SHBasis
+from ..prt import CellBasis, SHBasis
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (
@@ -245,7 +245,7 @@ def render_comparison(
             if response is not None and not isinstance(response, SimulatedResponse):
                 response = SimulatedResponse.load(response)
             c = measured_probe_coefficients(design, lighting, response=response)
-            bases.append(ProbeBasis(design))
+            bases.append(CellBasis(design))
             previews[name] = probe_reconstruction(design, c, d)
         coefficients.append(c)
 

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..lighting import AnalyticSun, EnvironmentBatch, EnvMap, OutdoorEnvironment, Room
+from ..partition import nearest_cell
 from ..sphere import SphereGrid, equirect_directions, equirect_grid
 
 
@@ -109,7 +110,7 @@ def as_lighting(
         d = np.asarray(equirect_directions(height)).reshape(-1, 3)
         nodes = np.asarray(grid.directions)
         nearest = np.concatenate(
-            [np.argmax(d[i : i + 4096] @ nodes.T, axis=1) for i in range(0, len(d), 4096)]
+            [nearest_cell(d[i : i + 4096], nodes) for i in range(0, len(d), 4096)]
         )
         sky = np.asarray(environment.radiance[index])[nearest].reshape(height, 2 * height, 3)
         sun = AnalyticSun(

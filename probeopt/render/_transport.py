@@ -52,6 +52,9 @@ class StackedBasis(AbstractBasis):
     def evaluate(self, directions):
         return jnp.concatenate([p.evaluate(directions) for p in self.parts], axis=-1)
 
+    def rotated(self, rotation):
+        return StackedBasis(tuple(p.rotated(rotation) for p in self.parts))
+
     def unshadowed(self, normals):
         # A writable float64 NumPy array: the transport fills its rows in place.
         parts = [np.asarray(p.unshadowed(normals), dtype=np.float64) for p in self.parts]

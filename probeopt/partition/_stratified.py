@@ -1,4 +1,4 @@
-"""Per-cell stratified visibility samples for the probe basis.
+"""Per-cell stratified samples of a Voronoi partition (the probe basis's visibility rays).
 
 Each Voronoi cell P_i (convex, containing its generator d_i) is fanned from d_i into spherical
 triangles T; triangle T gets r_T = max(1, round(s·|T| / 2π)) samples (about s over a hemisphere
@@ -23,7 +23,24 @@ import math
 
 import numpy as np
 
-from ._sampling import fibonacci_lattice, spherical_triangle_points, triangle_constants
+from ..sphere._sampling import fibonacci_lattice, spherical_triangle_points, triangle_constants
+from ._geometry import partition_geometry
+from ._topology import voronoi_topology
+
+
+def cell_polygons(directions: np.ndarray) -> tuple[list[np.ndarray], object]:
+    """The Voronoi cells of unit ``directions`` (k, 3) as counter-clockwise (seen from
+    outside) loops of distinct unit vertices, and the `PartitionGeometry`."""
+    topology = voronoi_topology(directions)
+    geometry = partition_geometry(directions, topology=topology)
+    vertices = np.asarray(geometry.vertices, dtype=np.float64)
+    loops = []
+    for row, valid in zip(topology.cell_vertices, topology.cell_mask, strict=True):
+        loop = vertices[row[valid]]
+        # Cocircular generators repeat a Voronoi vertex (a zero-length edge): drop repeats.
+        keep = np.linalg.norm(loop - np.roll(loop, 1, axis=0), axis=1) > 1e-12
+        loops.append(loop[keep] if keep.any() else loop[:1])
+    return loops, geometry
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,8 +86,6 @@ class CellLayout:
 
 @functools.lru_cache(maxsize=16)
 def _layout(key: bytes, k: int, count: int) -> CellLayout:
-    from ._projection import cell_polygons
-
     d = np.frombuffer(key, dtype=np.float64).reshape(k, 3)
     loops, _ = cell_polygons(d)
     a, b, c, owner = [], [], [], []

@@ -1,0 +1,175 @@
+"""A basis on a quadrature grid, with the coefficients its device infers: what the losses score.
+
+Both losses need only linear functionals of the basis B (`_basis.py`): the weighted basis on the
+grid w_j B_i(ω_j) (so ∫ f B_i ≈ Σ_j f_j w_j B_i(ω_j)), B_i at the sun (`evaluate`), the Gram
+matrix ∫ B_i B_l (`quadratic`), and the coefficients c_i of each environment row
+(`coefficients`). The probe (`DiscreteCells`) infers c_i = L_i = S_i / (ρ/π C_i) from its patch
+readings; the SH baseline (`DiscreteSH`) projects, c_lm = σ_l ∫ L Y_lm (windowed).
+"""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..partition._spherical import safe_normalize
+from ..sphere import SphereGrid
+from ._assign import CellAssignment, assign_cells
+from ._basis import AbstractBasis, CellBasis, SHBasis
+from ._rows import Rows
+
+
+def safe_divide(num: Array, den: Array) -> Array:
+    """num / den, and 0 (with a zero gradient) where den <= 0 (double where)."""
+    ok = den > 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+class AbstractDiscrete(eqx.Module):
+    """A basis B_i, i < k, discretised on a grid of n nodes, with its coefficients."""
+
+    #: The functions B_i.
+    basis: eqx.AbstractVar[AbstractBasis]
+    #: (n, k) w_j B_i(ω_j), in sr.
+    weights: eqx.AbstractVar[Float[Array, "n k"]]
+
+    def evaluate(self, points: Float[Array, "p 3"]) -> Float[Array, "p k"]:
+        """B_i at unit directions (p, 3)."""
+        return self.basis.evaluate(points)
+
+    @abc.abstractmethod
+    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
+        """c_i of each row, from its sky and (when `sun`) its analytic sun."""
+
+    @abc.abstractmethod
+    def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
+        """∫ L̂² = cᵀ G c with the Gram matrix G_il = ∫ B_i B_l (grid quadrature)."""
+
+    @abc.abstractmethod
+    def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "AbstractDiscrete":
+        """The device physically rotated by R, discretised on `grid` (its basis B_i(Rᵀω))."""
+
+
+class DiscreteCells(AbstractDiscrete):
+    """The probe: the cell basis of the Voronoi partition of `directions`, patch `normals`.
+
+    - `weights`: (n, k) w_j a_ji, the straight-through cell assignment times the grid weight.
+    - `cosine`: (n, k) w_j a_ji (n_i·ω_j)⁺.
+    - `cells`: the sparse assignment (each node's 3 candidate cells) behind both.
+    """
+
+    basis: CellBasis
+    normals: Float[Array, "k 3"]
+    weights: Float[Array, "n k"]
+    cosine: Float[Array, "n k"]
+    cells: CellAssignment
+
+    @property
+    def directions(self) -> Float[Array, "k 3"]:
+        """The generators d_i (k, 3), ENU."""
+        return self.basis.directions
+
+    @property
+    def temperature(self) -> float:
+        """τ of the straight-through assignment, radians."""
+        return self.basis.temperature
+
+    @property
+    def solid_angles(self) -> Float[Array, " k"]:
+        """|P_i| = Σ_j w_j a_ji (quadrature), sr."""
+        return jnp.sum(self.weights, axis=0)
+
+    @property
+    def cosine_integrals(self) -> Float[Array, " k"]:
+        """C_i = Σ_j w_j a_ji (n_i·ω_j)⁺ (quadrature), sr."""
+        return jnp.sum(self.cosine, axis=0)
+
+    def sun_measurement(self, rows: Rows) -> Float[Array, "r k"]:
+        """E (n_i·s)⁺ [s ∈ P_i]: the sun's exact term of S_i / (ρ/π)."""
+        cells = assign_cells(self.directions, rows.sun_direction, self.temperature)
+        cos = jnp.einsum("rcx,rx->rc", cells.gather(self.normals), rows.sun_direction)
+        return rows.sun_irradiance[:, None] * cells.densify(cells.weight * jnp.maximum(cos, 0.0))
+
+    def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
+        """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
+        # The big product runs in the rows' dtype (float32 rows halve the memory traffic).
+        s = rows.values @ self.cosine.astype(rows.values.dtype)
+        return s + self.sun_measurement(rows) if sun else s
+
+    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
+        """L_i = S_i / (ρ/π C_i), with the quadrature C_i of the same rule as S_i (so a
+        constant L gives L_i = L exactly); 0 for a cell with no grid node."""
+        return safe_divide(self.measurement(rows, sun=sun), self.cosine_integrals[None, :])
+
+    def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
+        return (c * c) @ self.solid_angles
+
+    def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "DiscreteCells":
+        """The cells of R d_i with the normals R n_i: the measurement is
+        S_i = ∫_{R P_i} L (R n_i·ω)⁺ dω + sun, and the coefficients S_i / C_i take the
+        quadrature C_i of the rotated cells (equal to the nominal C_i in the continuum; on the
+        grid this keeps a constant environment exact)."""
+        return cell_basis(
+            self.directions @ rotation.T, self.normals @ rotation.T, grid, self.temperature
+        )
+
+
+def cell_basis(
+    directions: Float[Array, "k 3"],
+    normals: Float[Array, "k 3"] | None,
+    grid: SphereGrid,
+    temperature: float,
+) -> DiscreteCells:
+    """Discretise a probe on `grid`. `normals=None` uses the cells' quadrature mean directions
+    normalize(Σ_j w_j a_ji ω_j), differentiable through the assignment."""
+    basis = CellBasis(directions, temperature=temperature)
+    cells = assign_cells(basis.directions, grid.directions, basis.temperature)
+    # Per-candidate (n, 3) work, densified once: a node has weight in at most 3 cells.
+    w = grid.weights[:, None] * cells.weight
+    weights = cells.densify(w)
+    if normals is None:
+        normals = safe_normalize(weights.T @ grid.directions)
+    cos = jnp.einsum("ncx,nx->nc", cells.gather(normals), grid.directions)
+    cosine = cells.densify(w * jnp.maximum(cos, 0.0))
+    return DiscreteCells(basis, normals, weights, cosine, cells)
+
+
+class DiscreteSH(AbstractDiscrete):
+    """SH B_lm, l <= lmax (`SHBasis`, possibly rotated), with per-band window factors.
+
+    - `weights`: (n, n_sh) w_j B_lm(ω_j).
+    - `values`: (n, n_sh) B_lm(ω_j).
+    - `window`: (n_sh,) σ_l per coefficient (1 for none).
+    """
+
+    basis: SHBasis
+    weights: Float[Array, "n s"]
+    values: Float[Array, "n s"]
+    window: Float[Array, " s"]
+
+    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
+        """c_lm = σ_l (Σ_j w_j L_j B_lm(ω_j) + E B_lm(s)): the sun projected as a delta."""
+        c = rows.values @ self.weights.astype(rows.values.dtype)
+        if sun:
+            c = c + rows.sun_irradiance[:, None] * self.evaluate(rows.sun_direction)
+        return c * self.window[None, :]
+
+    def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
+        gram = self.weights.T @ self.values
+        return jnp.einsum("ri,il,rl->r", c, gram, c)
+
+    def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "DiscreteSH":
+        """c_lm(R) = σ_l ∫ L(ω) Y_lm(Rᵀω) dω (+ the sun's E Y_lm(Rᵀs))."""
+        return discretise_sh(self.basis.rotated(rotation), grid, self.window)
+
+
+def discretise_sh(basis: SHBasis, grid: SphereGrid, window: Float[Array, " s"]) -> DiscreteSH:
+    """`basis` on `grid` with window factors σ (s,)."""
+    y = basis.evaluate(grid.directions)
+    return DiscreteSH(basis, grid.weights[:, None] * y, y, jnp.asarray(window, y.dtype))
+
+
+def sh_grid_basis(grid: SphereGrid, lmax: int, window: Float[Array, " s"]) -> DiscreteSH:
+    """Real SH of degree <= `lmax` (unrotated) on `grid` with window factors σ (s,)."""
+    return discretise_sh(SHBasis(lmax), grid, window)
