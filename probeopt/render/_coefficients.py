@@ -6,6 +6,7 @@ import numpy as np
 from ..design import ProbeDesign
 from ..fabricate import Response
 from ..model import probe_coefficients, reconstruct, sh_coefficients
+from ..partition import nearest_cell
 from ..sphere import sh_evaluate
 from ._environment import Lighting
 
@@ -24,7 +25,7 @@ def probe_readings(response: Response, lighting: Lighting, *, albedo: float = 1.
     s = m @ lighting.radiance(directions)
     if lighting.has_sun:
         sun = np.asarray(lighting.sun.direction, dtype=np.float64)
-        j = int(np.argmax(directions @ sun))
+        j = int(nearest_cell(sun, directions))
         s = s + np.outer(m[:, j] / response.weights[j], np.asarray(lighting.sun.irradiance))
     return albedo / np.pi * s
 

@@ -16,7 +16,7 @@ from .._atomic import write_text
 from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..fabricate import ProbeExport, Response, load_response
-from ..prt import ProbeBasis, SHBasis
+from ..prt import CellBasis, SHBasis
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (
@@ -249,7 +249,7 @@ def render_comparison(
             elif response is not None and not isinstance(response, Response):
                 response = load_response(response)
             c = measured_probe_coefficients(design, lighting, response=response)
-            bases.append(ProbeBasis(design))
+            bases.append(CellBasis(design))
             previews[name] = probe_reconstruction(design, c, d)
         coefficients.append(c)
 
