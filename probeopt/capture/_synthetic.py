@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from ..partition import nearest_cell
 from ..render import Camera, Lighting
 from ._intrinsics import Intrinsics, pinhole
 from ._probe import load_probe
@@ -161,7 +162,7 @@ class SyntheticProbe:
         sky = lighting.radiance(self.directions)
         sun_j = None
         if lighting.has_sun:
-            sun_j = int(np.argmax(self.directions @ np.asarray(lighting.sun.direction)))
+            sun_j = int(nearest_cell(np.asarray(lighting.sun.direction), self.directions))
             e_sun = np.asarray(lighting.sun.irradiance, dtype=np.float64)
         g = self.grid
         out = np.zeros((self.probe.k, g * g, 3))
@@ -186,7 +187,7 @@ class SyntheticProbe:
         m = np.asarray(r.matrix)
         s = m @ lighting.radiance(self.directions)
         if lighting.has_sun:
-            j = int(np.argmax(self.directions @ np.asarray(lighting.sun.direction)))
+            j = int(nearest_cell(np.asarray(lighting.sun.direction), self.directions))
             s = s + np.outer(m[:, j] / self.node_weights[j], np.asarray(lighting.sun.irradiance))
         if calibrated:
             s = np.asarray(r.calibration) @ s
@@ -386,7 +387,7 @@ class SyntheticProbe:
             probe, g = self.probe, self.grid
             points = centre + best[kern, None] * dirs[kern]
             normals = self.virtual.kernel.face_normals[face[kern]]
-            cell = np.argmax(normals @ probe.normals.T, axis=1)
+            cell = nearest_cell(normals, np.asarray(probe.normals))
             rel = points - probe.patch_centres[cell]
             frames = probe.patch_frames[cell]
             x = np.einsum("ij,ij->i", rel, frames[:, 0])

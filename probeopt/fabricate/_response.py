@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from ..partition import nearest_cell
 from ._cells import Cells, distance_outside_cell
 from ._checks import patch_sample_points, rim_points
 from ._rays import fibonacci_directions, ray_intersector
@@ -82,7 +83,7 @@ def simulate_response(
     engine = ray_intersector([meshes["shell_top"], meshes["shell_bottom"]])
     omega = fibonacci_directions(n_grid)
     weights = np.full(n_grid, 4 * np.pi / n_grid)
-    owner = np.argmax(omega @ cells.directions.T, axis=1)
+    owner = nearest_cell(omega, np.asarray(cells.directions))
     k, a = cells.k, parameters.patch_radius_mm
     matrix = np.zeros((k, n_grid))
     ideal = np.zeros((k, n_grid))
