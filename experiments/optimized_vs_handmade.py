@@ -39,7 +39,9 @@ KS = (6, 14, 30, 110)
 def make_hdri_folder(folder: pathlib.Path, key, *, n_sky: int, n_rooms: int, height: int) -> list:
     """Write `n_sky` clear skies (sites and hours spread over the world and the day) and
     `n_rooms` indoor rooms as EXR files into `folder`; returns their descriptions."""
-    from probeopt.lighting import IndoorPrior, prior_envmaps, save_envmap, sky_envmap
+    from probeopt.lighting import IndoorPrior, save_envmap
+    from probeopt.lighting.outdoor import sky_envmap
+    from probeopt.lighting.priors import prior_envmaps
 
     folder.mkdir(parents=True, exist_ok=True)
     sites = [(47.3769, 8.5417), (-33.87, 151.21), (1.35, 103.82), (64.13, -21.9), (40.71, -74.0)]

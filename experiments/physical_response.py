@@ -114,7 +114,9 @@ def environments(kind: str, n: int, key, grid, quick: bool):
     import equinox as eqx
     import jax.numpy as jnp
 
-    from probeopt.lighting import IndoorPrior, SunPathPrior, outdoor_environment, random_room
+    from probeopt.lighting import IndoorPrior, SunPathPrior
+    from probeopt.lighting.outdoor import outdoor_environment
+    from probeopt.lighting.rooms import random_room
 
     if not quick:
         prior = SunPathPrior(*ZURICH, dates=[DATE]) if kind == "sunpath" else IndoorPrior()

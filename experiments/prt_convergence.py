@@ -34,7 +34,7 @@ def instants(quick: bool) -> list[str]:
 def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: bool) -> dict:
     """Render every instant; returns the JSON-ready results and the images of each instant."""
     from probeopt.design import preset
-    from probeopt.lighting import sky_environment
+    from probeopt.lighting.outdoor import sky_environment
     from probeopt.prt import ProbeBasis, SHBasis
     from probeopt.render import (
         as_lighting,

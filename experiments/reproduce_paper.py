@@ -67,7 +67,7 @@ def upper_object(view) -> np.ndarray:
 
 
 def _sun_lighting(when: str, height: int):
-    from probeopt.lighting import sky_environment
+    from probeopt.lighting.outdoor import sky_environment
     from probeopt.render import Lighting
 
     env = sky_environment(*ZURICH, when)

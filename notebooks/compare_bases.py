@@ -40,7 +40,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from probeopt.design import preset
-from probeopt.lighting import EnvironmentBatch, EnvMap, outdoor_environment, sample_envmap
+from probeopt.lighting import EnvironmentBatch, EnvMap
+from probeopt.lighting.outdoor import outdoor_environment
+from probeopt.lighting.priors import sample_envmap
 from probeopt.model import probe_coefficients, reconstruct, sh_coefficients
 from probeopt.plot import plot_partition_map, save_figure
 from probeopt.sphere import azel_to_direction, equirect_directions, fibonacci_grid, sh_evaluate

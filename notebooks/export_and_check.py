@@ -46,7 +46,8 @@ from IPython.display import display
 
 from probeopt.design import load_design, preset
 from probeopt.fabricate import export_probe
-from probeopt.lighting import AnalyticSun, outdoor_environment, srgb_oetf
+from probeopt.lighting.images import srgb_oetf
+from probeopt.lighting.outdoor import AnalyticSun, outdoor_environment
 from probeopt.prt import basis_tables, patch_coefficients, write_tables
 from probeopt.render import (
     Lighting,

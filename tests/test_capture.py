@@ -30,7 +30,9 @@ from probeopt.capture import (
 )
 from probeopt.design import preset
 from probeopt.fabricate import export_probe
-from probeopt.lighting import EnvMap, outdoor_environment, random_room
+from probeopt.lighting import EnvMap
+from probeopt.lighting.outdoor import outdoor_environment
+from probeopt.lighting.rooms import random_room
 from probeopt.render import Camera, Lighting
 from probeopt.sphere import equirect_directions
 

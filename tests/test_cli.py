@@ -360,7 +360,7 @@ def test_render(tmp_path, capsys):
 
 
 def test_bad_environment_files_exit_2(tmp_path, capsys):
-    from probeopt.lighting import write_hdr_image
+    from probeopt.lighting.images import write_hdr_image
 
     good = np.ones((8, 16, 3), np.float32)
     write_hdr_image(tmp_path / "good.exr", good)

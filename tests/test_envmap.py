@@ -9,8 +9,8 @@ import pytest
 from helpers import TOL as SHARED_TOL
 from helpers import check_grad_fd
 
-from probeopt.lighting import (
-    EnvMap,
+from probeopt.lighting import EnvMap
+from probeopt.lighting.images import (
     aces_fitted,
     engine_to_enu,
     from_probeopt,
@@ -301,8 +301,8 @@ def test_auto_exposure_maps_log_average_to_middle_grey():
 
 # -- orientation converters -------------------------------------------------------------------
 # Each engine's direction -> pixel mapping, transcribed here from its source (independently
-# of probeopt.lighting._orientation). Pixel indices are continuous, integers at pixel centres,
-# row 0 the first row of the file.
+# of probeopt/lighting/images/_orientation.py). Pixel indices are continuous, integers at pixel
+# centres, row 0 the first row of the file.
 
 
 def _openexr_pixel(d, h, w):

@@ -7,14 +7,8 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from probeopt.lighting import (
-    EnvMap,
-    HDRFileError,
-    load_envmap,
-    read_hdr_image,
-    save_envmap,
-    write_hdr_image,
-)
+from probeopt.lighting import EnvMap, load_envmap, save_envmap
+from probeopt.lighting.images import HDRFileError, read_hdr_image, write_hdr_image
 
 TOL = {
     # Radiance RGBE keeps an 8-bit mantissa per channel with a shared exponent e chosen from the

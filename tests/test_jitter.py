@@ -20,8 +20,7 @@ from probeopt.model import (
 )
 from probeopt.model._assign import default_temperature, hard_cells
 from probeopt.model._basis import cell_basis, sh_grid_basis
-from probeopt.partition._spherical import safe_normalize
-from probeopt.sphere import fibonacci_grid, sh_basis
+from probeopt.sphere import fibonacci_grid, safe_normalize, sh_basis
 
 TOL_JITTER = {
     # Sums of O(n) float64 terms: rounding ~ n·eps relative.

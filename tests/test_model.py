@@ -10,7 +10,8 @@ import pytest
 from helpers import random_directions
 
 from probeopt.design import ProbeDesign, preset
-from probeopt.lighting import AbstractPrior, EnvironmentBatch, split_key
+from probeopt.lighting import AbstractPrior, EnvironmentBatch
+from probeopt.lighting.priors import split_key
 from probeopt.model import (
     RadianceLoss,
     RandomOccluders,
@@ -26,8 +27,7 @@ from probeopt.model import (
 )
 from probeopt.model._assign import default_temperature, hard_cells
 from probeopt.model._basis import cell_basis
-from probeopt.partition._spherical import safe_normalize
-from probeopt.sphere import fibonacci_grid, gauss_legendre_grid, sh_basis
+from probeopt.sphere import fibonacci_grid, gauss_legendre_grid, safe_normalize, sh_basis
 
 TOL_MODEL = {
     # Sums of O(n) float64 terms of size ~1: rounding ~ n·eps ≈ 1e-12 relative.

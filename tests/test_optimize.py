@@ -15,7 +15,7 @@ import pytest
 from test_model import IndoorPrior, SmoothPrior, SunPathPrior
 
 from probeopt.design import preset, validate_design
-from probeopt.lighting import split_key
+from probeopt.lighting.priors import split_key
 from probeopt.model import RadianceLoss, ShadingLoss, design_metrics
 from probeopt.optimize import (
     DesignError,

@@ -12,21 +12,10 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from probeopt.lighting import (
-    AnalyticSun,
-    EnvMap,
-    HDRFileError,
-    HDRIPrior,
-    IndoorPrior,
-    SunPathPrior,
-    extract_sun,
-    prior_from_json,
-    regrid_equirect,
-    sample_envmap,
-    sky_envmap,
-    sun_disk_radiance,
-    write_hdr_image,
-)
+from probeopt.lighting import EnvMap, HDRIPrior, IndoorPrior, SunPathPrior
+from probeopt.lighting.images import HDRFileError, write_hdr_image
+from probeopt.lighting.outdoor import AnalyticSun, sky_envmap, sun_disk_radiance
+from probeopt.lighting.priors import extract_sun, prior_from_json, regrid_equirect, sample_envmap
 from probeopt.plot import prior_gallery, save_figure
 from probeopt.solar import sun_position
 from probeopt.sphere import (

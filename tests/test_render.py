@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from probeopt.design import preset
-from probeopt.lighting import AnalyticSun, EnvMap, SunPathPrior, read_hdr_image
+from probeopt.lighting import EnvMap, SunPathPrior
+from probeopt.lighting.images import read_hdr_image
+from probeopt.lighting.outdoor import AnalyticSun
 from probeopt.partition import cell_cosine_integrals, voronoi_topology
 from probeopt.prt import ProbeBasis
 from probeopt.render import (

@@ -13,7 +13,7 @@ import pytest
 
 from probeopt.design import preset
 from probeopt.fabricate import build_probe, simulate_response
-from probeopt.lighting import engine_to_enu, from_probeopt
+from probeopt.lighting.images import engine_to_enu, from_probeopt
 
 mi = pytest.importorskip("mitsuba")
 

@@ -5,17 +5,22 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from probeopt.lighting import (
-    EnvMap,
+from probeopt.lighting import EnvMap
+from probeopt.lighting.outdoor import outdoor_environment
+from probeopt.lighting.rooms import (
     Room,
     box_room,
     form_factor_point_polygon,
-    outdoor_environment,
     random_room,
     room_radiance,
     uniform_albedo,
 )
-from probeopt.lighting._radiosity import box_patches, exit_patch, form_factor_matrix, patch_faces
+from probeopt.lighting.rooms._radiosity import (
+    box_patches,
+    exit_patch,
+    form_factor_matrix,
+    patch_faces,
+)
 from probeopt.sphere import azel_to_direction, fibonacci_grid
 
 TOL_ROOM = {
@@ -101,7 +106,7 @@ def test_form_factor_symmetry_blocks_match_every_pair_directly():
     """The matrix assembled from 9 mirror-symmetric face-pair blocks equals the exact
     point-to-patch form factor computed for every (receiver point, patch) pair of a box with
     three different sides (no accidental symmetry) and odd n (a middle row maps to itself)."""
-    from probeopt.lighting._radiosity import gauss_weights, receiver_points
+    from probeopt.lighting.rooms._radiosity import gauss_weights, receiver_points
 
     size, n = jnp.array([5.0, 3.5, 2.7]), 3
     corners, _, normals, _ = box_patches(size, n)
@@ -125,7 +130,7 @@ def test_window_bound_gives_the_same_room_and_guards_itself(outdoor):
     The windowless view (`seen_radiance(..., windows=False)`) matches `room_radiance`."""
     import equinox as eqx
 
-    from probeopt.lighting._room import seen_radiance
+    from probeopt.lighting.rooms._room import seen_radiance
 
     n = 4
     faces = patch_faces(n)
@@ -281,6 +286,31 @@ def test_random_room_is_deterministic_and_varied():
         # At least one emitter is on.
         assert float(room.emission.max()) > 0 or float(room.lamp_radiance.max()) > 0
         assert jnp.all((room.albedo <= 0.95) & ((room.albedo >= 0.18) | room.window[:, None]))
+
+
+def test_passing_outdoor_changes_no_other_draw():
+    """`outdoor` comes from a key of its own: with or without it, the room's box, probe,
+    surfaces, panels, lamps and windows are the same draws (a regression of the key consumed
+    only when `outdoor` is None, which shifted every later draw)."""
+    key = jax.random.key(11)
+    drawn = random_room(key, n_per_side=6)
+    given = random_room(key, outdoor=outdoor_environment(jnp.array([0.0, 0.0, 1.0])), n_per_side=6)
+    for field in (
+        "size", "probe", "albedo", "emission", "window", "lamp_centres", "lamp_radii",
+        "lamp_radiance",
+    ):  # fmt: skip
+        np.testing.assert_array_equal(getattr(given, field), getattr(drawn, field), err_msg=field)
+    # The outdoors itself does differ, and with it the light the room receives.
+    assert not np.allclose(given.outdoor.sun_direction, drawn.outdoor.sun_direction)
+    if bool(jnp.any(drawn.window)):
+        assert not np.allclose(given.irradiance, drawn.irradiance)
+    # Vmapped over keys (as `IndoorPrior` draws rooms) the same holds for every key.
+    keys = jax.random.split(key, 3)
+    outdoor = outdoor_environment(jnp.array([0.6, 0.0, 0.8]))
+    rooms = jax.vmap(lambda k: random_room(k, n_per_side=4))(keys)
+    rooms_given = jax.vmap(lambda k: random_room(k, outdoor=outdoor, n_per_side=4))(keys)
+    np.testing.assert_array_equal(rooms.probe, rooms_given.probe)
+    np.testing.assert_array_equal(rooms.window, rooms_given.window)
 
 
 def test_room_to_envmap():

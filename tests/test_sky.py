@@ -8,7 +8,8 @@ import pvlib
 import pytest
 from helpers import check_grad_fd
 
-from probeopt.lighting import (
+from probeopt.lighting.outdoor import (
+    SKY_LUMINOUS_EFFICACY,
     AnalyticSun,
     OutdoorEnvironment,
     analytic_sun,
@@ -22,7 +23,7 @@ from probeopt.lighting import (
     sun_disk_radiance,
     upper_hemisphere_grid,
 )
-from probeopt.lighting._sky import SKY_LUMINOUS_EFFICACY, perez, perez_coefficients, zenith_xyY
+from probeopt.lighting.outdoor._sky import perez, perez_coefficients, zenith_xyY
 from probeopt.sphere import azel_to_direction, equirect_grid
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -158,6 +159,24 @@ def test_jit_matches_eager_and_vmap():
     suns = jnp.stack([sun, sun_at(200.0, 10.0)])
     batched = jax.vmap(lambda s: preetham_sky(d, s, 3.0))(suns)
     np.testing.assert_allclose(batched[0], eager, rtol=1e-12)
+
+
+def test_zero_sun_direction_is_the_zenith():
+    """A sun direction of zero length is the sun overhead, in the sky, the sun and the outdoor
+    model alike (explicitly: `probeopt.sphere.safe_normalize` gives 0 there), with a zero
+    gradient rather than NaN."""
+    up, zero = jnp.array([0.0, 0.0, 1.0]), jnp.zeros(3)
+    d = jnp.asarray(equirect_grid(8).directions)
+    np.testing.assert_array_equal(preetham_sky(d, zero, 3.0), preetham_sky(d, up, 3.0))
+    np.testing.assert_array_equal(analytic_sun(zero, 3.0).direction, up)
+    np.testing.assert_array_equal(
+        analytic_sun(zero, 3.0).irradiance, analytic_sun(up, 3.0).irradiance
+    )
+    np.testing.assert_array_equal(outdoor_environment(zero).sun_direction, up)
+    grad = jax.grad(lambda s: jnp.sum(preetham_sky(d, s, 3.0)))(zero)
+    np.testing.assert_array_equal(grad, np.zeros(3))
+    grad = jax.grad(lambda s: jnp.sum(analytic_sun(s, 3.0).irradiance))(zero)
+    np.testing.assert_array_equal(grad, np.zeros(3))
 
 
 def test_shape_errors():

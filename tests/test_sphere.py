@@ -1,6 +1,9 @@
-"""probeopt.sphere: ENU frame, azimuth/elevation, equirect layout, grids, real SH."""
+"""probeopt.sphere: ENU frame, azimuth/elevation, equirect layout, grids, real SH, and the
+NaN-safe vector primitives (dot, safe_norm, safe_normalize, angle_between)."""
 
+import ast
 import math
+import pathlib
 
 import equinox as eqx
 import jax
@@ -11,11 +14,15 @@ import scipy.integrate
 import scipy.special
 from helpers import TOL, check_grad_fd
 
+import probeopt.sphere
 from probeopt.sphere import (
     SphereGrid,
+    angle_between,
     azel_to_direction,
+    check_directions,
     direction_to_azel,
     direction_to_equirect,
+    dot,
     equirect_directions,
     equirect_grid,
     equirect_lookup,
@@ -23,6 +30,8 @@ from probeopt.sphere import (
     equirect_to_direction,
     fibonacci_grid,
     gauss_legendre_grid,
+    safe_norm,
+    safe_normalize,
     sh_basis,
     sh_count,
     sh_evaluate,
@@ -48,6 +57,9 @@ TOL_SPHERE = {
     "solid_angle_vs_quad": 1e-12,
     # Round trips through atan2/sin/cos: a few ulps, amplified ~H for pixel coordinates.
     "round_trip": 1e-12,
+    # numpy's arccos(a · b) for |a · b| <= 0.99: its condition number 1/sin θ <= 7.1 turns the
+    # ~1e-16 rounding of a · b into <= ~1e-15 radians; atan2 is accurate everywhere.
+    "vs_arccos": 1e-13,
 }
 
 
@@ -426,6 +438,125 @@ def test_equirect_lookup_wraps_and_clamps(getkey):
     zenith = equirect_lookup(image, jnp.array([0.0, 0.0, 1.0]))
     expected = 0.5 * (image[0, width // 2 - 1] + image[0, width // 2])
     assert float(zenith) == pytest.approx(float(expected), abs=1e-12)
+
+
+# --- Vector primitives ------------------------------------------------------------------------
+
+
+def test_dot_and_norm_closed_forms():
+    a, b = jnp.array([1.0, -2.0, 3.0]), jnp.array([[0.5, 4.0, -1.0], [0.0, 0.0, 2.0]])
+    np.testing.assert_array_equal(dot(a[None], b), [0.5 - 8.0 - 3.0, 6.0])
+    assert float(safe_norm(jnp.array([3.0, 4.0, 12.0]))) == 13.0
+    # Away from 0: ∇|x| = x / |x| and ∂(x / |x|)/∂x = (I − u uᵀ) / |x| with u = x / |x|.
+    x = jnp.array([0.3, -1.2, 0.4])
+    r, u = 1.3, np.array([0.3, -1.2, 0.4]) / 1.3
+    tol = TOL_SPHERE["closed_form"]
+    np.testing.assert_allclose(safe_normalize(x), u, rtol=tol)
+    np.testing.assert_allclose(jax.grad(safe_norm)(x), u, rtol=tol)
+    np.testing.assert_allclose(
+        jax.jacfwd(safe_normalize)(x), (np.eye(3) - np.outer(u, u)) / r, atol=tol
+    )
+    np.testing.assert_allclose(
+        jax.jacrev(safe_normalize)(x), (np.eye(3) - np.outer(u, u)) / r, atol=tol
+    )
+
+
+def test_norm_and_normalize_at_zero():
+    """At x = 0 the value is 0 and the gradient exactly 0 (no NaN), one behaviour for all."""
+    zero = jnp.zeros(3)
+    assert float(safe_norm(zero)) == 0.0
+    np.testing.assert_array_equal(safe_normalize(zero), np.zeros(3))
+    np.testing.assert_array_equal(jax.grad(safe_norm)(zero), np.zeros(3))
+    np.testing.assert_array_equal(jax.jacfwd(safe_normalize)(zero), np.zeros((3, 3)))
+    np.testing.assert_array_equal(jax.jacrev(safe_normalize)(zero), np.zeros((3, 3)))
+    w = jnp.array([0.2, -0.7, 1.1])
+    np.testing.assert_array_equal(jax.grad(lambda x: w @ safe_normalize(x))(zero), np.zeros(3))
+    # In a batch, a zero row does not disturb its neighbours (or their gradients).
+    batch = jnp.array([[0.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
+    np.testing.assert_array_equal(safe_normalize(batch), [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    grad = jax.grad(lambda x: jnp.sum(safe_norm(x)))(batch)
+    np.testing.assert_array_equal(grad, [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    # And under jit the same (the double where is not simplified away).
+    np.testing.assert_array_equal(jax.jit(jax.grad(safe_norm))(zero), np.zeros(3))
+
+
+def test_angle_between_vs_arccos(getkey):
+    a = _random_directions(getkey(), 2000)
+    b = _random_directions(getkey(), 2000)
+    c = np.sum(np.asarray(a) * np.asarray(b), axis=-1)
+    keep = np.abs(c) <= 0.99
+    assert keep.sum() > 1900
+    np.testing.assert_allclose(
+        np.asarray(angle_between(a, b))[keep], np.arccos(c[keep]), atol=TOL_SPHERE["vs_arccos"]
+    )
+    # Broadcasting one vector against many, as the sun against a grid.
+    np.testing.assert_array_equal(
+        angle_between(a, b[:1]), angle_between(a, jnp.broadcast_to(b[0], a.shape))
+    )
+    # Near 0 and π, where arccos fails, the atan2 form keeps every digit: θ = 1e-9 exactly.
+    theta = 1e-9
+    near = jnp.array([np.cos(theta), np.sin(theta), 0.0])
+    np.testing.assert_allclose(angle_between(jnp.array([1.0, 0.0, 0.0]), near), theta, rtol=1e-12)
+    np.testing.assert_allclose(
+        angle_between(jnp.array([-1.0, 0.0, 0.0]), near), np.pi - theta, rtol=1e-15
+    )
+
+
+def test_angle_between_gradient_closed_form():
+    # For unit a, b at angle θ ∈ (0, π): ∇_a θ = −(b − cos θ a) / sin θ.
+    a = jnp.array([0.6, 0.8, 0.0])
+    b = jnp.array([0.0, 0.6, 0.8])
+    cos, sin = 0.48, np.sqrt(1.0 - 0.48**2)
+    expected = -(np.asarray(b) - cos * np.asarray(a)) / sin
+    np.testing.assert_allclose(jax.grad(angle_between)(a, b), expected, rtol=1e-13)
+    np.testing.assert_allclose(float(angle_between(a, b)), np.arccos(cos), rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("sign", "expected"), [(1.0, 0.0), (-1.0, np.pi)], ids=["parallel", "antiparallel"]
+)
+def test_angle_between_at_parallel_vectors(sign, expected):
+    """θ has a cone point at a ∥ b: value 0 or π, and the subgradient 0 instead of NaN.
+
+    Exactly parallel needs a × b = 0 in floating point, which (with fused multiply-adds) only
+    axis vectors guarantee; e.g. the sun at the zenith seen along the zenith."""
+    for a in jnp.eye(3):
+        b = sign * a
+        assert float(angle_between(a, b)) == expected
+        for argnum in (0, 1):
+            grad = jax.grad(angle_between, argnums=argnum)(a, b)
+            np.testing.assert_array_equal(grad, np.zeros(3))
+            jitted = jax.jit(jax.grad(angle_between, argnums=argnum))(a, b)
+            np.testing.assert_array_equal(jitted, np.zeros(3))
+
+
+def test_angle_between_at_zero_vector():
+    a = jnp.array([0.0, 0.0, 1.0])
+    zero = jnp.zeros(3)
+    assert float(angle_between(zero, a)) == 0.0
+    assert float(angle_between(zero, zero)) == 0.0
+    np.testing.assert_array_equal(jax.grad(angle_between)(zero, a), np.zeros(3))
+    np.testing.assert_array_equal(jax.grad(angle_between, argnums=1)(zero, a), np.zeros(3))
+
+
+@pytest.mark.usefixtures("no_runtime_typecheck")
+def test_check_directions():
+    check_directions("d", jnp.ones(3))
+    check_directions("d", jnp.ones((2, 5, 3)))
+    for bad in (jnp.ones(()), jnp.ones(2), jnp.ones((4, 2))):
+        with pytest.raises(ValueError, match=r"`d` must have shape \(\.\.\., 3\)"):
+            check_directions("d", bad)
+
+
+def test_sphere_imports_no_other_probeopt_package():
+    """sphere is the bottom layer: every other package may import it, it imports none."""
+    for path in pathlib.Path(probeopt.sphere.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                assert node.level <= 1, (path.name, node.module)
+                assert not (node.module or "").startswith("probeopt"), (path.name, node.module)
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith("probeopt") for a in node.names), path.name
 
 
 # --- Gradients --------------------------------------------------------------------------------

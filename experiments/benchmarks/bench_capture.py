@@ -35,7 +35,7 @@ def main(argv=None) -> None:
     )
     from probeopt.design import preset
     from probeopt.fabricate import export_probe
-    from probeopt.lighting import outdoor_environment
+    from probeopt.lighting.outdoor import outdoor_environment
     from probeopt.render import as_lighting
 
     n = 6 if args.quick else args.frames

@@ -24,7 +24,8 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.design import preset
-    from probeopt.lighting import SunPathPrior, split_key
+    from probeopt.lighting import SunPathPrior
+    from probeopt.lighting.priors import split_key
     from probeopt.model import design_metrics
     from probeopt.optimize import design, evaluation_loss
 

@@ -62,8 +62,7 @@ def main() -> None:
     from probeopt.lighting import EnvironmentBatch
     from probeopt.model import ShadingLoss, default_temperature
     from probeopt.model._basis import cell_basis
-    from probeopt.partition._spherical import safe_normalize
-    from probeopt.sphere import fibonacci_grid
+    from probeopt.sphere import fibonacci_grid, safe_normalize
 
     n, b = (2**12, 64) if args.quick else (2**14, 256)
     repeats = 3 if args.quick else 5

@@ -46,7 +46,7 @@ def main() -> None:
     pre_size = 48 if args.quick else args.precompute_size
 
     from probeopt.design import preset
-    from probeopt.lighting import outdoor_environment
+    from probeopt.lighting.outdoor import outdoor_environment
     from probeopt.prt import ProbeBasis, SHBasis
     from probeopt.render import (
         PixelTransport,

@@ -70,7 +70,8 @@ def _cmd_sun(args: argparse.Namespace) -> int:
 
 
 def _cmd_sky(args: argparse.Namespace) -> int:
-    from probeopt.lighting import save_envmap, sky_envmap
+    from probeopt.lighting import save_envmap
+    from probeopt.lighting.outdoor import sky_envmap
     from probeopt.solar import parse_time
 
     _enable_float64()

@@ -85,7 +85,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
-    from probeopt.lighting import prior_from_json
+    from probeopt.lighting.priors import prior_from_json
     from probeopt.optimize import compare_designs, table_markdown
 
     _enable_float64()

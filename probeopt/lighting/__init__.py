@@ -1,52 +1,29 @@
-"""probeopt.lighting."""
+"""probeopt.lighting: distant lighting environments L(ω), from pictures to priors.
 
-from ._clouds import CloudLayer as CloudLayer
-from ._clouds import overcast_radiance as overcast_radiance
-from ._clouds import random_clouds as random_clouds
-from ._envmap import EnvMap as EnvMap
-from ._ground import ground_radiance as ground_radiance
-from ._ground import horizontal_irradiance as horizontal_irradiance
-from ._ground import upper_hemisphere_grid as upper_hemisphere_grid
-from ._io import HDRFileError as HDRFileError
-from ._io import load_envmap as load_envmap
-from ._io import read_hdr_image as read_hdr_image
-from ._io import save_envmap as save_envmap
-from ._io import write_hdr_image as write_hdr_image
-from ._io import write_png as write_png
-from ._orientation import engine_to_enu as engine_to_enu
-from ._orientation import from_probeopt as from_probeopt
-from ._orientation import to_probeopt as to_probeopt
-from ._outdoor import OutdoorEnvironment as OutdoorEnvironment
-from ._outdoor import outdoor_environment as outdoor_environment
-from ._outdoor import random_outdoor_environment as random_outdoor_environment
-from ._prior import AbstractPrior as AbstractPrior
-from ._prior import EnvironmentBatch as EnvironmentBatch
-from ._prior import Split as Split
-from ._prior import split_key as split_key
-from ._priors_hdri import HDRIPrior as HDRIPrior
-from ._priors_hdri import extract_sun as extract_sun
-from ._priors_hdri import find_hdr_files as find_hdr_files
-from ._priors_hdri import regrid_equirect as regrid_equirect
-from ._priors_indoor import IndoorPrior as IndoorPrior
-from ._priors_json import prior_from_json as prior_from_json
-from ._priors_render import prior_envmaps as prior_envmaps
-from ._priors_render import sample_envmap as sample_envmap
-from ._priors_render import sky_environment as sky_environment
-from ._priors_render import sky_envmap as sky_envmap
-from ._priors_sunpath import SunPathPrior as SunPathPrior
-from ._radiosity import form_factor_point_polygon as form_factor_point_polygon
-from ._room import Room as Room
-from ._room import box_room as box_room
-from ._room import random_room as random_room
-from ._room import room_radiance as room_radiance
-from ._room import uniform_albedo as uniform_albedo
-from ._sky import preetham_sky as preetham_sky
-from ._sun import AnalyticSun as AnalyticSun
-from ._sun import analytic_sun as analytic_sun
-from ._sun import beam_normal_irradiance as beam_normal_irradiance
-from ._sun import kasten_young_air_mass as kasten_young_air_mass
-from ._sun import sun_disk_radiance as sun_disk_radiance
-from ._sun import sun_spectral_tint as sun_spectral_tint
-from ._tonemap import aces_fitted as aces_fitted
-from ._tonemap import reinhard as reinhard
-from ._tonemap import srgb_oetf as srgb_oetf
+Radiance is linear Rec.709 RGB in W·sr⁻¹·m⁻² per channel and directions are unit vectors in the
+ENU frame (docs/conventions.md). The package is four layers; each imports only the layers
+before it (and `probeopt.sphere` / `probeopt.solar`), never a later one:
+
+```
+images    EnvMap (equirect radiance), HDR/EXR/.npy I/O, engine orientations, tone maps
+  ↑
+outdoor   Preetham sky, analytic sun, clouds, ground: OutdoorEnvironment; the sky at a site
+  ↑
+rooms     box rooms with panels, lamps and windows, solved by radiosity: Room
+  ↑
+priors    AbstractPrior → EnvironmentBatch: IndoorPrior, SunPathPrior, HDRIPrior
+```
+
+Import a layer's names from its face, e.g. `from probeopt.lighting.outdoor import
+outdoor_environment`. The few names most users need are also here: `EnvMap`, `load_envmap`,
+`save_envmap`, the priors and the `EnvironmentBatch` they draw.
+"""
+
+from .images import EnvMap as EnvMap
+from .images import load_envmap as load_envmap
+from .images import save_envmap as save_envmap
+from .priors import AbstractPrior as AbstractPrior
+from .priors import EnvironmentBatch as EnvironmentBatch
+from .priors import HDRIPrior as HDRIPrior
+from .priors import IndoorPrior as IndoorPrior
+from .priors import SunPathPrior as SunPathPrior

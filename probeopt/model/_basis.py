@@ -13,8 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..partition._spherical import safe_normalize
-from ..sphere import SphereGrid, sh_basis
+from ..sphere import SphereGrid, safe_normalize, sh_basis
 from ._assign import CellAssignment, assign_cells
 from ._rows import Rows
 

@@ -15,7 +15,8 @@ import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
 from ..design import Metadata, ProbeDesign
-from ..lighting import AbstractPrior, EnvironmentBatch, split_key
+from ..lighting import AbstractPrior, EnvironmentBatch
+from ..lighting.priors import split_key
 from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
 from ..model._evaluate import design_metrics
 from ..sphere import SphereGrid, fibonacci_grid

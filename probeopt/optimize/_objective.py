@@ -19,8 +19,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int, PyTree
 
 from ..model import AbstractPrepared, CellBasis, cell_basis
-from ..partition._spherical import safe_normalize
-from ..sphere import SphereGrid
+from ..sphere import SphereGrid, safe_normalize
 
 #: Penalty weight μ: the losses are O(0.01–1), so a violation of a few per cent dominates.
 PENALTY_WEIGHT = 30.0

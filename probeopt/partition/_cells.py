@@ -3,8 +3,9 @@
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ..sphere import dot, safe_normalize
 from ._checks import as_directions
-from ._spherical import arc_moment, dot, safe_normalize
+from ._spherical import arc_moment
 from ._topology import CellIndex, Topology, compiled_per_shape
 from ._vertices import vertices_impl
 

@@ -4,9 +4,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ..sphere import dot, safe_norm, safe_normalize
 from ._cells import edges_of
 from ._checks import as_directions
-from ._spherical import arc_moment, dot, safe_norm, safe_normalize
+from ._spherical import arc_moment
 from ._topology import CellIndex, Topology, compiled_per_shape
 
 

@@ -5,11 +5,11 @@ import jax
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ..sphere import safe_normalize
 from ._cells import cell_edges, solid_angles_impl, vector_irradiance_impl
 from ._checks import as_directions
 from ._cosine import cosine_integrals_impl
 from ._max_angle import max_angle_impl
-from ._spherical import safe_normalize
 from ._topology import CellIndex, Topology, compiled_per_shape, voronoi_topology
 from ._vertices import vertices_impl
 

@@ -3,9 +3,9 @@
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ..sphere import angle_between, dot, safe_norm, safe_normalize
 from ._cells import edges_of
 from ._checks import as_directions
-from ._spherical import arc_angle, dot, safe_norm, safe_normalize
 from ._topology import CellIndex, Topology, compiled_per_shape
 
 # Edges shorter than this (radians, as sin θ) are treated as points: their interior cannot
@@ -20,7 +20,7 @@ def max_angle_impl(
 ) -> Float[Array, " k"]:
     """The max angle for the cell edges a → b (counter-clockwise, see `cell_edges`)."""
     n = safe_normalize(normals)[:, None, :]
-    at_vertices = jnp.max(arc_angle(n, a), axis=1)
+    at_vertices = jnp.max(angle_between(n, a), axis=1)
     # Along the great circle of an edge the angle to n peaks at the point farthest from n,
     # f = −(n − (n·m̂) m̂) / |…|, at angle π − atan2(|n·m̂|, |n − (n·m̂) m̂|).
     m = jnp.cross(a, b)

@@ -1,47 +1,19 @@
-"""NaN-safe spherical primitives shared by the cell formulas.
+"""The great-circle arc moment of the cell formulas, smooth through zero-length edges.
 
-Every function here is smooth (or has a finite subgradient) at its degenerate inputs: zero
-vectors, coincident arc endpoints and zero-length edges. They use the double-where trick so that
-the branch not taken never sees the singular input, because a NaN in an unselected branch still
-poisons the gradient through `jnp.where`.
+The generic vector primitives (`dot`, `safe_norm`, `safe_normalize`, `angle_between`) live in
+`probeopt.sphere`; this is the one term only the cell formulas use. It uses the double-where
+trick so that the branch not taken never sees the singular input, because a NaN in an
+unselected branch still poisons the gradient through `jnp.where`.
 """
 
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..sphere import dot, safe_norm
+
 # Below this |a × b| (the sine of the arc angle) the arc moment uses its limit 1/(a·b): the
 # relative error of that limit is (|a × b| / (a·b))² / 3 ≤ 4e-17, below float64 resolution.
 _SMALL_SINE = 1e-8
-
-
-def dot(a: Float[Array, "*#batch 3"], b: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch"]:
-    """a · b over the last axis."""
-    return jnp.sum(a * b, axis=-1)
-
-
-def safe_norm(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch"]:
-    """|x|, with a zero (not NaN) gradient at x = 0."""
-    sq = dot(x, x)
-    nonzero = sq > 0
-    return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
-
-
-def safe_normalize(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch 3"]:
-    """x / |x|, and 0 (with zero gradient) at x = 0."""
-    norm = safe_norm(x)[..., None]
-    nonzero = norm > 0
-    return jnp.where(nonzero, x / jnp.where(nonzero, norm, 1.0), 0.0)
-
-
-def arc_angle(
-    a: Float[Array, "*#batch 3"], b: Float[Array, "*#batch 3"]
-) -> Float[Array, "*#batch"]:
-    """The angle between unit vectors, atan2(|a × b|, a · b) in [0, π] (radians).
-
-    The atan2 form is accurate near 0 and π, where arccos(a · b) loses half the digits and has an
-    infinite derivative.
-    """
-    return jnp.arctan2(safe_norm(jnp.cross(a, b)), dot(a, b))
 
 
 def arc_moment(

@@ -3,8 +3,8 @@
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ..sphere import dot, safe_normalize
 from ._checks import as_directions
-from ._spherical import dot, safe_normalize
 from ._topology import CellIndex, Topology, compiled_per_shape
 
 

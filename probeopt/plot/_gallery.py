@@ -6,7 +6,8 @@ import numpy as np
 from jaxtyping import PRNGKeyArray
 from matplotlib.figure import Figure
 
-from ..lighting import AbstractPrior, Split, sample_envmap
+from ..lighting import AbstractPrior
+from ..lighting.priors import Split, sample_envmap
 from ..sphere import equirect_grid
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])

@@ -6,7 +6,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..lighting import AnalyticSun, EnvironmentBatch, EnvMap, OutdoorEnvironment, Room
+from ..lighting import EnvironmentBatch, EnvMap
+from ..lighting.outdoor import AnalyticSun, OutdoorEnvironment
+from ..lighting.rooms import Room
 from ..sphere import SphereGrid, equirect_directions, equirect_grid
 
 
@@ -89,7 +91,7 @@ def as_lighting(
         environment = load_envmap(environment)
     if isinstance(environment, EnvMap):
         if extract_sun:
-            from ..lighting import extract_sun as split_sun
+            from ..lighting.priors import extract_sun as split_sun
 
             found = split_sun(np.asarray(environment.radiance))
             if found is not None:

@@ -5,7 +5,7 @@ import os
 import jax.numpy as jnp
 import numpy as np
 
-from ..lighting import aces_fitted, srgb_oetf, write_hdr_image
+from ..lighting.images import aces_fitted, srgb_oetf, write_hdr_image
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 
@@ -33,6 +33,6 @@ def write_exr(path: str | os.PathLike, image: np.ndarray) -> None:
 
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """An 8-bit sRGB (h, w, 3) PNG, atomically (`probeopt.lighting`'s writer)."""
-    from ..lighting import write_png as _write
+    from ..lighting.images import write_png as _write
 
     _write(path, image)

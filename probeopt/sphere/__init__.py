@@ -1,8 +1,11 @@
 """Directions on the unit sphere: the ENU frame, azimuth/elevation, equirect images,
-quadrature grids and real spherical harmonics (conventions in docs/conventions.md)."""
+quadrature grids and real spherical harmonics (conventions in docs/conventions.md), and the
+vector primitives that the higher packages share: `dot`, `safe_norm`, `safe_normalize` and
+`angle_between` (NaN-safe gradients at zero and parallel vectors) and `check_directions`."""
 
 from ._angles import azel_to_direction as azel_to_direction
 from ._angles import direction_to_azel as direction_to_azel
+from ._checks import check_directions as check_directions
 from ._equirect import direction_to_equirect as direction_to_equirect
 from ._equirect import equirect_directions as equirect_directions
 from ._equirect import equirect_grid as equirect_grid
@@ -17,3 +20,7 @@ from ._sh import sh_count as sh_count
 from ._sh import sh_evaluate as sh_evaluate
 from ._sh import sh_index as sh_index
 from ._sh import sh_project as sh_project
+from ._vectors import angle_between as angle_between
+from ._vectors import dot as dot
+from ._vectors import safe_norm as safe_norm
+from ._vectors import safe_normalize as safe_normalize

@@ -1,12 +1,22 @@
-"""Trace-time validation shared by the sphere functions (static shapes and sizes only)."""
+"""Trace-time validation of directions and sizes (static shapes and values only)."""
 
 import operator
 
-from jaxtyping import Array
+from jaxtyping import Array, Shaped
 
 
-def check_directions(name: str, d: Array) -> None:
-    """Raise a ValueError unless ``d`` has a trailing axis of length 3."""
+def check_directions(name: str, d: Shaped[Array, "..."]) -> None:
+    """Raise a `ValueError` unless `d` is an array of 3-vectors, shape `(..., 3)`.
+
+    A static (trace-time) check of the shape only: it does not test that the vectors are unit.
+
+    **Arguments:**
+
+    - `name`: the argument's name, quoted in the message.
+    - `d`: the array to check, any shape.
+
+    **Raises:** `ValueError` "`name` must have shape (..., 3), got (…)" otherwise.
+    """
     if d.ndim < 1 or d.shape[-1] != 3:
         raise ValueError(f"`{name}` must have shape (..., 3), got {tuple(d.shape)}")
 

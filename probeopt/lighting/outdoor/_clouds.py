@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
-from ._sky import check_directions
+from ...sphere import check_directions
 
 #: Ratio of global horizontal irradiance under full overcast to clear sky, 1 − 0.75 · 1^3.4
 #: (Kasten & Czeplak 1980, Solar Energy 24 177–189, their cloud-cover relation for N = 8/8).

@@ -1,17 +1,17 @@
-"""Pictures of lighting environments: a prior's samples and the sky at a site and time, as
-`EnvMap`s with the analytic sun painted in (for previews, galleries and the CLI)."""
+"""Pictures of a prior's samples: `EnvMap`s with the analytic sun painted in (for previews,
+galleries and the CLI)."""
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+from jaxtyping import Array, Float, PRNGKeyArray
 
-from ..sphere import SphereGrid, equirect_directions, equirect_grid, equirect_solid_angles
-from ._envmap import EnvMap
-from ._outdoor import OutdoorEnvironment, outdoor_environment
+from ...sphere import SphereGrid, equirect_directions, equirect_grid, equirect_solid_angles
+from .._checks import check_int
+from ..images import EnvMap
+from ..outdoor import AnalyticSun, sun_disk_radiance
+from ._common import check_count
 from ._prior import AbstractPrior, EnvironmentBatch, Split
-from ._priors_common import check_count, check_int
-from ._sun import AnalyticSun, sun_disk_radiance
 
 
 @eqx.filter_jit
@@ -91,69 +91,3 @@ def prior_envmaps(
     return [
         sample_envmap(batch, i, height=height, include_sun_disk=include_sun_disk) for i in range(n)
     ]
-
-
-def sky_environment(
-    latitude: float,
-    longitude: float,
-    time: object,
-    *,
-    turbidity: Float[ArrayLike, ""] = 3.0,
-    ground_albedo: Float[ArrayLike, ""] = 0.2,
-    cloud_cover: Float[ArrayLike, ""] = 0.0,
-    key: PRNGKeyArray | None = None,
-) -> OutdoorEnvironment:
-    """The outdoor environment at a site and instant: the sun from `probeopt.solar.sun_position`
-    (NREL SPA, apparent direction), then `outdoor_environment`.
-
-    **Arguments:**
-
-    - `latitude`, `longitude`: degrees, North and East positive.
-    - `time`: one UTC instant (ISO-8601 with Z or an offset, an aware datetime, datetime64).
-    - `turbidity`, `ground_albedo`, `cloud_cover`: as `outdoor_environment` (keyword-only).
-    - `key`: PRNG key of the cloud field (None: `jax.random.key(0)`).
-
-    **Returns:** an `OutdoorEnvironment` (a sun below the horizon has zero irradiance and the
-    sky fades out over civil twilight).
-    """
-    from ..solar import sun_position
-
-    position = sun_position(time, latitude, longitude)
-    direction = position.direction
-    if direction.shape != (3,):
-        raise ValueError(
-            f"`time` must be a single instant, got an array of shape {direction.shape[:-1]}"
-        )
-    return outdoor_environment(
-        direction,
-        turbidity=turbidity,
-        ground_albedo=ground_albedo,
-        cloud_cover=cloud_cover,
-        key=jax.random.key(0) if key is None else key,
-    )
-
-
-def sky_envmap(
-    latitude: float,
-    longitude: float,
-    time: object,
-    *,
-    turbidity: Float[ArrayLike, ""] = 3.0,
-    ground_albedo: Float[ArrayLike, ""] = 0.2,
-    cloud_cover: Float[ArrayLike, ""] = 0.0,
-    key: PRNGKeyArray | None = None,
-    height: int = 256,
-    include_sun_disk: bool = True,
-) -> EnvMap:
-    """`sky_environment(...)` rasterised to an `EnvMap` of `height` rows, with the sun disk
-    painted so that its pixels integrate to the sun's normal irradiance (W/m²)."""
-    env = sky_environment(
-        latitude,
-        longitude,
-        time,
-        turbidity=turbidity,
-        ground_albedo=ground_albedo,
-        cloud_cover=cloud_cover,
-        key=key,
-    )
-    return env.to_envmap(check_int("height", height, 1), include_sun_disk=include_sun_disk)

@@ -11,22 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int, PRNGKeyArray
 
-from ..sphere import SphereGrid, equirect_directions, equirect_solid_angles
-from ._envmap import EnvMap
-from ._io import load_envmap
-from ._orientation import Convention, _check_convention
+from ...sphere import SphereGrid, equirect_directions, equirect_solid_angles
+from .._checks import Number, check_bool, check_int, check_number
+from ..images import EnvMap, load_envmap
+from ..images._orientation import Convention, _check_convention
+from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
-from ._priors_common import (
-    Number,
-    check_bool,
-    check_count,
-    check_grid,
-    check_int,
-    check_keys,
-    check_number,
-    sample_keys,
-    yaw_matrix,
-)
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 _SCANNED = (".hdr", ".exr")
@@ -210,7 +200,7 @@ class HDRIPrior(AbstractPrior):
 
         - `paths`: a file or folder, or a list of them (folders: their .hdr/.exr files).
         - `random_yaw`: turn each sample about Up by a random multiple of 360°/(2·resolution).
-        - `convention`: the maps' lat-long layout (see `probeopt.lighting.to_probeopt`).
+        - `convention`: the maps' lat-long layout (see `probeopt.lighting.images.to_probeopt`).
         - `test_fraction`: share of the files held out for the test split, in (0, 1).
         - `extract_sun`: split a compact bright sun off each map as an analytic sun.
         - `sun_threshold`, `sun_max_solid_angle_sr`, `sun_min_contrast`: see `extract_sun`.

@@ -5,8 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..sphere import SphereGrid
-from ._sky import check_directions
+from ...sphere import SphereGrid, check_directions
 
 
 def upper_hemisphere_grid(n_elevation: int = 32, n_azimuth: int = 64) -> SphereGrid:

@@ -18,7 +18,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._atomic import write_bytes
+from ..._atomic import write_bytes
 from ._envmap import EnvMap
 from ._orientation import Convention, from_probeopt, to_probeopt
 
@@ -341,7 +341,7 @@ def load_envmap(path: str | os.PathLike, *, convention: Convention = "probeopt")
 
     - `path`: a `.hdr`, `.exr` or `.npy` file.
     - `convention`: the layout the file follows: "probeopt", "openexr", "mitsuba", "threejs"
-      or "blender" (see `probeopt.lighting.to_probeopt`).
+      or "blender" (see `probeopt.lighting.images.to_probeopt`).
 
     **Returns:** an `EnvMap` with float32 radiance of shape `(h, 2h, 3)`.
 

@@ -2,10 +2,10 @@
 
 from collections.abc import Mapping
 
+from ._hdri import HDRIPrior
+from ._indoor import IndoorPrior
 from ._prior import AbstractPrior
-from ._priors_hdri import HDRIPrior
-from ._priors_indoor import IndoorPrior
-from ._priors_sunpath import SunPathPrior
+from ._sunpath import SunPathPrior
 
 _KINDS = {"indoor": IndoorPrior, "sunpath": SunPathPrior, "hdri": HDRIPrior}
 

@@ -7,8 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, PRNGKeyArray
 
-from ._envmap import EnvMap
-from ._outdoor import OutdoorEnvironment, _rasterise, random_outdoor_environment
+from ...sphere import check_directions
+from ..images import EnvMap
+from ..outdoor import AnalyticSun, OutdoorEnvironment, random_outdoor_environment
+from ..outdoor._outdoor import _rasterise
 from ._radiosity import (
     box_patches,
     exit_patch,
@@ -17,19 +19,22 @@ from ._radiosity import (
     receiver_points,
     sphere_irradiance,
 )
-from ._sky import check_directions
-from ._sun import AnalyticSun
 
 #: Divisor (lm/W) from the luminance of indoor emitters (cd/m²) to stored radiance. The sky's
 #: calibrated scale (`SKY_LUMINOUS_EFFICACY` = 300 on Preetham's luminance) corresponds to true
 #: daylight luminance over ~125 lm/W, so lamps use 125 to keep lamp-to-window ratios physical.
 LAMP_LUMINOUS_EFFICACY = 125.0
 
+# `random_room` draws the outdoor environment from fold_in(key, _OUTDOOR_STREAM), apart from the
+# sequence that draws the room, so that passing `outdoor` changes no other draw of the room.
+_OUTDOOR_STREAM = 0x0D
+
 
 class Room(eqx.Module):
     """A box room [0, W] × [0, D] × [0, H] (ENU, metres) with its solved radiosity.
 
-    Patches follow `probeopt.lighting._radiosity` (6 faces × n² patches). Window patches are
+    Patches are the box's 6 faces × n² in the order of `probeopt/lighting/rooms/_radiosity.py`
+    (floor, ceiling, west, east, south, north). Window patches are
     openings: they reflect and emit nothing, and show `outdoor` to anything looking through them.
 
     **Fields:**
@@ -298,7 +303,8 @@ def random_room(
     - Lamps (0…`max_lamps`): spheres of radius 5–15 cm emitting 400–2000 lm
       (L_v = Φ / (4π² r²)), at least 30 cm from walls and `r + 0.4` m from the probe.
     - Windows (0…`max_windows`) on random walls: 1–5 patches wide, from ~0.9 m to ~2.4 m high,
-      opening onto `outdoor` (sampled by `random_outdoor_environment` if not given).
+      opening onto `outdoor` (sampled by `random_outdoor_environment` if not given, from a
+      key of its own: the room's every other draw is the same with or without `outdoor`).
     - The probe is uniform in the box shrunk by `wall_margin` on every side, at most 2 m high.
 
     Fixed maximum counts keep every shape static, so the function vmaps over keys.
@@ -316,7 +322,7 @@ def random_room(
     hi = jnp.asarray([r[1] for r in size_range])
     size = jax.random.uniform(next(keys), (3,), minval=lo, maxval=hi)
     if outdoor is None:
-        outdoor = random_outdoor_environment(next(keys))
+        outdoor = random_outdoor_environment(jax.random.fold_in(key, _OUTDOOR_STREAM))
 
     probe_lo = jnp.full(3, wall_margin)
     probe_hi = jnp.minimum(size - wall_margin, jnp.asarray([jnp.inf, jnp.inf, 2.0]))

@@ -10,6 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ...sphere import angle_between, check_directions, safe_norm, safe_normalize
+
 #: Divisor (lm/W) that turns Preetham's luminance (cd/m²) into the broadband radiance stored by
 #: probeopt (W·sr⁻¹·m⁻²). Measured clear-sky diffuse efficacies are 115–135 lm/W (Littlefair 1985,
 #: Lighting Res. Technol. 17(4) 162–182), but Preetham's absolute luminance is high against
@@ -160,32 +162,20 @@ def xyY_to_rec709(xyY: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
     return xyz @ jnp.asarray(_XYZ_TO_REC709).T
 
 
-def angle_between(a: Float[Array, "*b 3"], b: Float[Array, "*b 3"]) -> Float[Array, "*b"]:
-    """Angle between unit vectors, atan2(|a × b|, a · b), radians in [0, π].
+def sun_unit_vector(sun_direction: Float[Array, "3"]) -> Float[Array, "3"]:
+    """s / |s|, and the zenith (0, 0, 1) for s = 0, with a zero gradient there.
 
-    Unlike arccos(a · b) it is accurate near 0 and π; the double-where keeps the gradient of
-    |a × b| finite where the vectors are parallel.
+    A sun direction of zero length has no direction; the sky, sun and outdoor models read it as
+    the sun overhead (`probeopt.sphere.safe_normalize` alone would give the zero vector).
+
+    **Arguments:**
+
+    - `sun_direction`: direction to the sun, shape `(3,)`, ENU, any length.
+
+    **Returns:** the unit direction, shape `(3,)`, ENU.
     """
-    cross = jnp.cross(a, b)
-    n2 = jnp.sum(cross * cross, axis=-1)
-    parallel = n2 == 0
-    norm = jnp.where(parallel, 0.0, jnp.sqrt(jnp.where(parallel, 1.0, n2)))
-    return jnp.arctan2(norm, jnp.sum(a * b, axis=-1))
-
-
-def safe_normalize(v: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
-    """v / |v| with a finite gradient at v = 0 (where the result is (0, 0, 1))."""
-    n2 = jnp.sum(v * v, axis=-1, keepdims=True)
-    zero = n2 == 0
-    norm = jnp.sqrt(jnp.where(zero, 1.0, n2))
-    up = jnp.zeros_like(v).at[..., 2].set(1.0)
-    return jnp.where(zero, up, v / norm)
-
-
-def check_directions(name: str, d: Array) -> None:
-    """Raise a ValueError unless ``d`` has a trailing axis of length 3."""
-    if d.ndim < 1 or d.shape[-1] != 3:
-        raise ValueError(f"`{name}` must have shape (..., 3), got {tuple(d.shape)}")
+    zenith = jnp.zeros_like(sun_direction).at[..., 2].set(1.0)
+    return jnp.where(safe_norm(sun_direction)[..., None] > 0, safe_normalize(sun_direction), zenith)
 
 
 def check_turbidity(turbidity: ArrayLike) -> Array:
@@ -227,7 +217,7 @@ def preetham_sky(
     if sun_direction.shape != (3,):
         raise ValueError(f"`sun_direction` must have shape (3,), got {tuple(sun_direction.shape)}")
     t = check_turbidity(turbidity)
-    sun = safe_normalize(sun_direction)
+    sun = sun_unit_vector(sun_direction)
     sun_el = jnp.arcsin(jnp.clip(sun[2], -1.0, 1.0))
     theta_s = jnp.clip(0.5 * jnp.pi - sun_el, 0.0, 0.5 * jnp.pi)
     coeffs = perez_coefficients(t)

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
-from ..sphere import SphereGrid
+from ...sphere import SphereGrid
 
 Split = Literal["train", "test"]
 

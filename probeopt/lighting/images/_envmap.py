@@ -9,7 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Real
 
-from ..sphere import SphereGrid, equirect_directions, equirect_lookup, equirect_solid_angles
+from ...sphere import (
+    SphereGrid,
+    check_directions,
+    equirect_directions,
+    equirect_lookup,
+    equirect_solid_angles,
+    safe_normalize,
+)
 from ._tonemap import Tonemap, tonemap_srgb
 
 # Rec.709 / sRGB relative luminance weights (docs/conventions.md).
@@ -19,13 +26,6 @@ _LUMA = (0.2126, 0.7152, 0.0722)
 def _first_pixel(mask: np.ndarray) -> str:
     row, col, channel = np.unravel_index(int(np.argmax(mask.reshape(-1))), mask.shape)
     return f"pixel (row {row}, col {col}), channel {'RGB'[channel]}"
-
-
-def _normalise(v: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
-    norm2 = jnp.sum(v * v, axis=-1, keepdims=True)
-    # Double where: a zero vector stays zero with a finite gradient instead of 0/0.
-    safe = jnp.where(norm2 > 0, norm2, 1.0)
-    return jnp.where(norm2 > 0, v / jnp.sqrt(safe), 0.0)
 
 
 def _pixel_moments(height: int) -> Float[Array, "h w 3"]:
@@ -174,9 +174,8 @@ class EnvMap(eqx.Module):
         **Returns:** irradiance per channel, shape `(*b, 3)` (W·m⁻² in physical units). A
         constant map L gives π L.
         """
-        if normal.ndim < 1 or normal.shape[-1] != 3:
-            raise ValueError(f"`normal` must have shape (..., 3), got {tuple(normal.shape)}")
-        n = _normalise(normal)
+        check_directions("normal", normal)
+        n = safe_normalize(normal)
         cosine = jnp.maximum(jnp.einsum("hwk,...k->...hw", _pixel_moments(self.height), n), 0.0)
         return jnp.einsum("...hw,hwc->...c", cosine, self.radiance)
 

@@ -11,7 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._sky import angle_between, check_directions, check_turbidity, safe_normalize
+from ...sphere import angle_between, check_directions
+from ._sky import check_turbidity, sun_unit_vector
 
 #: Total solar irradiance at 1 AU, W/m² (Kopp & Lean 2011). The ±3.4 % annual variation with the
 #: Earth–Sun distance is not modelled.
@@ -163,7 +164,7 @@ def analytic_sun(
     if sun_direction.shape != (3,):
         raise ValueError(f"`sun_direction` must have shape (3,), got {tuple(sun_direction.shape)}")
     t = check_turbidity(turbidity)
-    s = safe_normalize(sun_direction)
+    s = sun_unit_vector(sun_direction)
     e = jnp.arcsin(jnp.clip(s[2], -1.0, 1.0))
     irradiance = beam_normal_irradiance(e, t) * sun_spectral_tint(e, t) * transmittance
     return AnalyticSun(direction=s, irradiance=irradiance)

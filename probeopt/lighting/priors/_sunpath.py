@@ -11,21 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int, Key, PRNGKeyArray
 
-from ..sphere import SphereGrid
-from ._outdoor import outdoor_environment
+from ...sphere import SphereGrid
+from .._checks import Number, check_bool, check_number, check_range
+from ..outdoor import TURBIDITY_RANGE, outdoor_environment
+from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
-from ._priors_common import (
-    Number,
-    check_bool,
-    check_count,
-    check_grid,
-    check_keys,
-    check_number,
-    check_range,
-    sample_keys,
-    yaw_matrix,
-)
-from ._sky import TURBIDITY_RANGE
 
 _UTC = _dt.UTC
 
@@ -73,7 +63,7 @@ def utc_windows(
 def _daylight_path(latitude, longitude, windows, step_minutes):
     """The `probeopt.solar.SunPath` over the UTC windows, in time order, as numpy (None when the
     sun never rises in them)."""
-    from ..solar import sun_path_windows
+    from ...solar import sun_path_windows
 
     if not windows:
         return None
@@ -207,7 +197,7 @@ class SunPathPrior(AbstractPrior):
     def sun_path(self):
         """The daylight sun path the prior draws from, as a `probeopt.solar.SunPath` (times
         UTC), e.g. for plots; `weights` are hours per sample."""
-        from ..solar import SunPath
+        from ...solar import SunPath
 
         hours = float(jnp.sum(self.weights))
         return SunPath(

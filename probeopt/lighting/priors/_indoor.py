@@ -6,21 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Key, PRNGKeyArray
 
-from ..sphere import SphereGrid
-from ._outdoor import random_outdoor_environment
+from ...sphere import SphereGrid
+from .._checks import Number, check_int, check_number, check_range
+from ..outdoor import TURBIDITY_RANGE, random_outdoor_environment
+from ..rooms import Room, random_room
+from ..rooms._room import seen_radiance
+from ._common import check_count, check_grid, check_keys, sample_keys
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
-from ._priors_common import (
-    Number,
-    check_count,
-    check_grid,
-    check_int,
-    check_keys,
-    check_number,
-    check_range,
-    sample_keys,
-)
-from ._room import Room, random_room, seen_radiance
-from ._sky import TURBIDITY_RANGE
 
 _SIZE_LIMITS = ((1.0, 100.0), (1.0, 100.0), (2.4, 20.0))
 
@@ -28,7 +20,7 @@ _SIZE_LIMITS = ((1.0, 100.0), (1.0, 100.0), (2.4, 20.0))
 class IndoorPrior(AbstractPrior):
     """Indoor environments: random box rooms lit by ceiling panels, lamps and windows.
 
-    Sample i is `random_room` (see `probeopt.lighting.random_room` for the distributions of
+    Sample i is `random_room` (see `probeopt.lighting.rooms.random_room` for the distributions of
     size, albedos, panels 1500–6000 cd/m², lamps 400–2000 lm and probe position) with the
     options below, solved by radiosity, and evaluated at the grid directions from the probe
     (`room_radiance`). Behind the windows is `random_outdoor_environment` (a random daytime

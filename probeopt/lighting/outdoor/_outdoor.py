@@ -7,11 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
-from ..sphere import equirect_directions, equirect_solid_angles
+from ...sphere import check_directions, equirect_directions, equirect_solid_angles
+from ..images import EnvMap
 from ._clouds import CloudLayer, cloud_zenith_radiance, overcast_radiance, random_clouds
-from ._envmap import EnvMap
 from ._ground import ground_radiance, horizontal_irradiance, upper_hemisphere_grid
-from ._sky import check_directions, check_turbidity, preetham_sky, safe_normalize
+from ._sky import check_turbidity, preetham_sky, sun_unit_vector
 from ._sun import AnalyticSun, analytic_sun, sun_disk_radiance
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -139,7 +139,7 @@ def outdoor_environment(
     cover = jnp.asarray(cloud_cover, dtype=float)
     cover = eqx.error_if(cover, (cover < 0) | (cover > 1), "`cloud_cover` must be in [0, 1]")
     t = check_turbidity(turbidity)
-    s = safe_normalize(sun_direction)
+    s = sun_unit_vector(sun_direction)
 
     grid = upper_hemisphere_grid(*quadrature)
     clear_sun = analytic_sun(s, t)
