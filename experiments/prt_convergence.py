@@ -34,8 +34,8 @@ def instants(quick: bool) -> list[str]:
 def run(*, quick: bool, seed: int, size: int, rays: int, spp: int, progress: bool) -> dict:
     """Render every instant; returns the JSON-ready results and the images of each instant."""
     from probeopt.design import preset
-    from probeopt.lighting import sky_environment
-    from probeopt.prt import CellBasis, SHBasis
+    from probeopt.lighting.outdoor import sky_environment
+    from probeopt.model import CellBasis, SHBasis
     from probeopt.render import (
         as_lighting,
         make_view,

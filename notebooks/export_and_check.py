@@ -48,7 +48,8 @@ from IPython.display import display
 
 from probeopt.design import load_design, preset
 from probeopt.fabricate import build_export, load_response
-from probeopt.lighting import AnalyticSun, outdoor_environment, srgb_oetf
+from probeopt.lighting.images import srgb_oetf
+from probeopt.lighting.outdoor import AnalyticSun, outdoor_environment
 from probeopt.prt import basis_tables, patch_coefficients, with_tables
 from probeopt.render import (
     Lighting,

@@ -21,8 +21,7 @@ from probeopt.model import (
 from probeopt.model._assign import default_temperature
 from probeopt.model._discrete import cell_basis, sh_grid_basis
 from probeopt.partition import nearest_cell
-from probeopt.partition._spherical import safe_normalize
-from probeopt.sphere import fibonacci_grid, sh_basis
+from probeopt.sphere import fibonacci_grid, safe_normalize, sh_basis
 
 TOL_JITTER = {
     # Sums of O(n) float64 terms: rounding ~ n·eps relative.

@@ -46,8 +46,8 @@ def main() -> None:
     pre_size = 48 if args.quick else args.precompute_size
 
     from probeopt.design import preset
-    from probeopt.lighting import outdoor_environment
-    from probeopt.prt import CellBasis, SHBasis
+    from probeopt.lighting.outdoor import outdoor_environment
+    from probeopt.model import CellBasis, SHBasis
     from probeopt.render import (
         PixelTransport,
         as_lighting,

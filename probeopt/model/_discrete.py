@@ -13,7 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..partition._spherical import safe_normalize
+from ..sphere import safe_normalize
 from ..sphere import SphereGrid
 from ._assign import CellAssignment, assign_cells
 from ._basis import AbstractBasis, CellBasis, SHBasis
