@@ -13,8 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..sphere import safe_normalize
-from ..sphere import SphereGrid
+from ..sphere import SphereGrid, safe_normalize
 from ._assign import CellAssignment, assign_cells
 from ._basis import AbstractBasis, CellBasis, SHBasis
 from ._rows import Rows
