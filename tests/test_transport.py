@@ -10,8 +10,13 @@ import trimesh
 
 from probeopt import prt
 from probeopt.design import preset
-from probeopt.sphere import fibonacci_grid, gauss_legendre_grid, sh_basis, sh_project
-from probeopt.sphere._sampling import tangent_frames
+from probeopt.sphere import (
+    fibonacci_grid,
+    gauss_legendre_grid,
+    sh_basis,
+    sh_project,
+    tangent_frames,
+)
 
 TOL_TRANSPORT = {
     # Closed-form C_i(n) vs the meridian quadrature below: exact in θ (crossings bisected to

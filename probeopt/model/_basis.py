@@ -21,10 +21,15 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..design import ProbeDesign
-from ..partition import Topology, cell_cosine_integrals, nearest_cell, voronoi_topology
-from ..partition._stratified import CellLayout, cell_layout
-from ..sphere import sh_basis, sh_count
-from ..sphere._sampling import cosine_fibonacci
+from ..partition import (
+    CellLayout,
+    Topology,
+    cell_cosine_integrals,
+    cell_layout,
+    nearest_cell,
+    voronoi_topology,
+)
+from ..sphere import cosine_fibonacci, sh_basis, sh_count
 from ._assign import assign_cells
 
 #: The default τ (radians) of `CellBasis`'s straight-through surrogate when it is not built on a
@@ -111,7 +116,7 @@ class CellBasis(AbstractBasis):
         estimate t_i = (1/π)[C_i(n) − Σ_j w_j (1 − V_j)(n·ω_j)⁺] uses the exact
         C_i(n) = ∫_{P_i}(n·ω)⁺dω as a control variate: unbiased, exact for an unoccluded cell,
         and every cell gets the same density whatever its angle to n (see
-        `probeopt.partition._stratified`): better for light near the horizon of the surface (a
+        `probeopt.partition.cell_layout`): better for light near the horizon of the surface (a
         12.6° sun: 3.3 % noise against 4.2 %), worse elsewhere, since it gives up the cosine's
         importance sampling.
 

@@ -8,8 +8,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..lighting import EnvironmentBatch
-from ..sphere import SphereGrid
-from ..sphere._checks import check_lmax
+from ..sphere import SphereGrid, check_lmax
 from ._discrete import sh_grid_basis
 from ._rows import as_rows, unrow
 

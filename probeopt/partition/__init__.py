@@ -18,6 +18,9 @@ from ._cosine import cell_cosine_integrals as cell_cosine_integrals
 from ._geometry import PartitionGeometry as PartitionGeometry
 from ._geometry import partition_geometry as partition_geometry
 from ._max_angle import max_angle_to_normal as max_angle_to_normal
+from ._stratified import CellLayout as CellLayout
+from ._stratified import cell_layout as cell_layout
+from ._stratified import cell_polygons as cell_polygons
 from ._topology import INDEX_WIDTH_STEP as INDEX_WIDTH_STEP
 from ._topology import CellIndex as CellIndex
 from ._topology import Topology as Topology

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ..sphere._sampling import fibonacci_lattice, spherical_triangle_points, triangle_constants
+from ..sphere import fibonacci_lattice, spherical_triangle_points, triangle_constants
 from ._geometry import partition_geometry
 from ._topology import voronoi_topology
 

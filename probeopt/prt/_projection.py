@@ -5,7 +5,7 @@ P_{lm,i} = ∫_{P_i} Y_lm(ω) dω, so the SH coefficients of L̂ = Σ_i L_i [ω 
 
 import numpy as np
 
-from ..partition._stratified import cell_polygons
+from ..partition import cell_polygons
 from ..sphere import sh_basis
 
 

@@ -9,7 +9,7 @@ from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 from .._progress import progress_bar
 from ..fabricate import ray_intersector
 from ..model import AbstractBasis
-from ..sphere._sampling import cosine_fibonacci
+from ..sphere import cosine_fibonacci
 from ._bounces import Gather, hit_barycentrics
 from ._mesh import check_manifold
 

@@ -19,6 +19,7 @@ import jax
 import numpy as np
 from jaxtyping import PRNGKeyArray
 
+from ..sphere import tangent_frames
 from ._environment import Lighting
 from ._gbuffer import GBuffer
 from ._raycast import Tracer
@@ -30,22 +31,11 @@ def numpy_rng(key: PRNGKeyArray) -> np.random.Generator:
     return np.random.default_rng([int(v) for v in data])
 
 
-def orthonormal_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Tangents (t, b) with (t, b, n) right-handed orthonormal, for unit n (m, 3); the
-    branchless construction of Duff et al. (2017)."""
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=-1)
-    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=-1)
-    return t, bt
-
-
 def cosine_directions(rng: np.random.Generator, n: np.ndarray) -> np.ndarray:
     """Cosine-weighted unit directions about the normals n (m, 3): pdf (n·ω)/π."""
     u = rng.random((len(n), 2))
     r, phi = np.sqrt(u[:, 0]), 2.0 * math.pi * u[:, 1]
-    t, b = orthonormal_frames(n)
+    t, b = tangent_frames(n)
     z = np.sqrt(np.maximum(1.0 - u[:, 0], 0.0))
     return (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + z[:, None] * n
 
@@ -57,7 +47,7 @@ def cone_directions(rng: np.random.Generator, axis: np.ndarray, half_angle: floa
     sin_t = np.sqrt(np.maximum(1.0 - cos_t**2, 0.0))
     phi = 2.0 * math.pi * u[:, 1]
     axes = np.broadcast_to(axis, (m, 3))
-    t, b = orthonormal_frames(axes)
+    t, b = tangent_frames(axes)
     return (
         (sin_t * np.cos(phi))[:, None] * t
         + (sin_t * np.sin(phi))[:, None] * b

@@ -17,6 +17,8 @@ from ._io import read_hdr_image as read_hdr_image
 from ._io import save_envmap as save_envmap
 from ._io import write_hdr_image as write_hdr_image
 from ._io import write_png as write_png
+from ._orientation import Convention as Convention
+from ._orientation import check_convention as check_convention
 from ._orientation import engine_to_enu as engine_to_enu
 from ._orientation import from_probeopt as from_probeopt
 from ._orientation import to_probeopt as to_probeopt

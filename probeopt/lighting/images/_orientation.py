@@ -135,7 +135,8 @@ _MAPS: dict[str, tuple[_PixelToDir, _DirToPixel, bool, bool]] = {
 }
 
 
-def _check_convention(convention: str) -> str:
+def check_convention(convention: str) -> str:
+    """``convention`` if it is one of the layouts of `Convention`, else a ValueError naming it."""
     if convention not in _CONVENTIONS:
         raise ValueError(f"`convention` must be one of {_CONVENTIONS}, got {convention!r}")
     return convention
@@ -155,7 +156,7 @@ def engine_to_enu(convention: Convention) -> Float[np.ndarray, "3 3"]:
 
     **Returns:** a float64 NumPy array of shape `(3, 3)`.
     """
-    return _AXES[_check_convention(convention)].copy()
+    return _AXES[check_convention(convention)].copy()
 
 
 def _check_image(image: np.ndarray, convention: str, name: str) -> None:
@@ -217,7 +218,7 @@ def to_probeopt(
 
     **Returns:** a NumPy array of the same shape and dtype in probeopt's layout.
     """
-    convention = _check_convention(convention)
+    convention = check_convention(convention)
     image = np.asarray(image)
     _check_image(image, convention, "image")
     return _remap(image, convention, "probeopt")
@@ -236,7 +237,7 @@ def from_probeopt(
 
     **Returns:** a NumPy array of the same shape and dtype in the engine's layout.
     """
-    convention = _check_convention(convention)
+    convention = check_convention(convention)
     image = np.asarray(image)
     _check_image(image, convention, "image")
     return _remap(image, "probeopt", convention)

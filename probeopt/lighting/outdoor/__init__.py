@@ -21,6 +21,7 @@ from ._ground import upper_hemisphere_grid as upper_hemisphere_grid
 from ._outdoor import OutdoorEnvironment as OutdoorEnvironment
 from ._outdoor import outdoor_environment as outdoor_environment
 from ._outdoor import random_outdoor_environment as random_outdoor_environment
+from ._outdoor import rasterise_environment as rasterise_environment
 from ._site import sky_environment as sky_environment
 from ._site import sky_envmap as sky_envmap
 from ._sky import SKY_LUMINOUS_EFFICACY as SKY_LUMINOUS_EFFICACY

@@ -75,11 +75,11 @@ class OutdoorEnvironment(eqx.Module):
         one pixel (π / height), so Σ_pixels L_sun ΔΩ = E_sun exactly and the brightest pixel is
         the one nearest the sun.
         """
-        return EnvMap(_rasterise(self, height, include_sun_disk))
+        return EnvMap(rasterise_environment(self, height, include_sun_disk))
 
 
 @eqx.filter_jit
-def _rasterise(env, height: int, include_sun_disk: bool) -> Float[Array, "h w 3"]:
+def rasterise_environment(env, height: int, include_sun_disk: bool) -> Float[Array, "h w 3"]:
     """Equirect image of `env.radiance` (+ the sun disk) for `to_envmap`, one XLA program."""
     directions = equirect_directions(height)
     image = env.radiance(directions)

@@ -13,8 +13,7 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ...sphere import SphereGrid, equirect_directions, equirect_solid_angles
 from .._checks import Number, check_bool, check_int, check_number
-from ..images import EnvMap, load_envmap
-from ..images._orientation import Convention, _check_convention
+from ..images import Convention, EnvMap, check_convention, load_envmap
 from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
@@ -215,7 +214,7 @@ class HDRIPrior(AbstractPrior):
             raise ValueError(f"`test_fraction` must lie in (0, 1), got {test_fraction!r}")
         self.train_files, self.test_files = split_files(self.paths, self.test_fraction)
         self.random_yaw = check_bool("random_yaw", random_yaw)
-        self.convention = _check_convention(convention)
+        self.convention = check_convention(convention)
         self.extract_sun = check_bool("extract_sun", extract_sun)
         self.sun_threshold = check_number("sun_threshold", sun_threshold, 1e-6, 1.0)
         self.sun_max_solid_angle_sr = check_number(

@@ -9,8 +9,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Key, PRNGKeyArray
 from ...sphere import SphereGrid
 from .._checks import Number, check_int, check_number, check_range
 from ..outdoor import TURBIDITY_RANGE, random_outdoor_environment
-from ..rooms import Room, random_room
-from ..rooms._room import seen_radiance
+from ..rooms import Room, random_room, seen_radiance
 from ._common import check_count, check_grid, check_keys, sample_keys
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 

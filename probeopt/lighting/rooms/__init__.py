@@ -15,4 +15,5 @@ from ._room import Room as Room
 from ._room import box_room as box_room
 from ._room import random_room as random_room
 from ._room import room_radiance as room_radiance
+from ._room import seen_radiance as seen_radiance
 from ._room import uniform_albedo as uniform_albedo

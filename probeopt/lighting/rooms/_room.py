@@ -9,8 +9,12 @@ from jaxtyping import Array, ArrayLike, Bool, Float, PRNGKeyArray
 
 from ...sphere import check_directions
 from ..images import EnvMap
-from ..outdoor import AnalyticSun, OutdoorEnvironment, random_outdoor_environment
-from ..outdoor._outdoor import _rasterise
+from ..outdoor import (
+    AnalyticSun,
+    OutdoorEnvironment,
+    random_outdoor_environment,
+    rasterise_environment,
+)
 from ._radiosity import (
     box_patches,
     exit_patch,
@@ -86,7 +90,7 @@ class Room(eqx.Module):
     def to_envmap(self, height: int, *, include_sun_disk: bool = True) -> EnvMap:
         """Rasterise the probe's view to an equirect `EnvMap` of `height` rows (float32); the
         sun seen through a window is painted as in `OutdoorEnvironment.to_envmap`."""
-        return EnvMap(_rasterise(self, height, include_sun_disk))
+        return EnvMap(rasterise_environment(self, height, include_sun_disk))
 
 
 @eqx.filter_jit
