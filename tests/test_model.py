@@ -459,8 +459,8 @@ def test_one_basis_hierarchy_for_model_and_prt():
     from probeopt import model, prt
     from probeopt.render._transport import StackedBasis
 
-    assert prt.AbstractBasis is model.AbstractBasis
-    assert prt.CellBasis is model.CellBasis and prt.SHBasis is model.SHBasis
+    for name in ("AbstractBasis", "CellBasis", "SHBasis", "cosine_lobe_sh"):
+        assert not hasattr(prt, name), f"{name} has one public home, probeopt.model"
     r = _rotation(0.3)
     points = jnp.asarray(random_directions(np.random.default_rng(5), 200))
     normals = jnp.asarray(random_directions(np.random.default_rng(6), 7))

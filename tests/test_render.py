@@ -12,8 +12,8 @@ from probeopt.design import preset
 from probeopt.lighting import EnvMap, SunPathPrior
 from probeopt.lighting.images import read_hdr_image
 from probeopt.lighting.outdoor import AnalyticSun
+from probeopt.model import CellBasis
 from probeopt.partition import cell_cosine_integrals, voronoi_topology
-from probeopt.prt import CellBasis
 from probeopt.render import (
     Camera,
     Lighting,

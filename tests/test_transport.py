@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from probeopt import prt
+from probeopt import model, prt
 from probeopt.design import preset
 from probeopt.sphere import (
     fibonacci_grid,
@@ -52,7 +52,7 @@ def design():
 
 @pytest.fixture(scope="module")
 def probe(design):
-    return prt.CellBasis(design)
+    return model.CellBasis(design)
 
 
 def _far_mesh():
@@ -113,7 +113,7 @@ def test_probe_unshadowed_matches_independent_quadrature(design, probe, getkey):
 
 
 def test_cosine_lobe_constants():
-    a = prt.cosine_lobe_sh(6)
+    a = model.cosine_lobe_sh(6)
     np.testing.assert_allclose(
         a, [np.pi, 2 * np.pi / 3, np.pi / 4, 0, -np.pi / 24, 0, np.pi / 64], atol=1e-15
     )
@@ -131,7 +131,7 @@ def test_sh_transport_matches_ramamoorthi_hanrahan(getkey):
     y = np.asarray(sh_basis(jnp.asarray(normals), 2))
     a_hat = np.array([np.pi] + [2 * np.pi / 3] * 3 + [np.pi / 4] * 5)
     e_rh = y @ (a_hat * c)
-    basis = prt.SHBasis(2)
+    basis = model.SHBasis(2)
     far = _far_mesh()
     points = np.zeros((6, 3))
     closed = prt.precompute_transport(
@@ -157,7 +157,7 @@ def test_sh_closed_form_vs_grid_l4():
     n = _unit(np.array([[0.3, -0.5, 0.8]]))
     y = np.asarray(sh_basis(jnp.asarray(d), 4))
     ref = (w * np.maximum(d @ n[0], 0.0)) @ y / np.pi
-    got = np.asarray(prt.SHBasis(4).unshadowed(jnp.asarray(n)))[0]
+    got = np.asarray(model.SHBasis(4).unshadowed(jnp.asarray(n)))[0]
     np.testing.assert_allclose(got, ref, atol=TOL_TRANSPORT["sh_unshadowed_vs_grid"])
 
 
@@ -170,8 +170,8 @@ def test_occluding_plane_gives_zero(design, sampling, cell_exact, getkey):
     )
     points = np.array([[0.0, 0, 0], [3, -2, 0.5]])
     normals = np.array([[0.0, 0, 1], [0, 0, 1]])
-    probe = prt.CellBasis(design, sampling=sampling, cell_exact=cell_exact)
-    for basis in (probe, prt.SHBasis(2)):
+    probe = model.CellBasis(design, sampling=sampling, cell_exact=cell_exact)
+    for basis in (probe, model.SHBasis(2)):
         tr = prt.precompute_transport(
             plane, basis, points=points, normals=normals, n_directions=512, key=getkey()
         )
@@ -392,7 +392,7 @@ def test_progress_bar(probe, getkey):
 def test_cell_layout_tiles_each_cell(design):
     from probeopt.partition import cell_solid_angles
 
-    probe = prt.CellBasis(design, sampling="cells")
+    probe = model.CellBasis(design, sampling="cells")
     layout = probe.layout(512)
     rng = np.random.default_rng(0)
     d = layout.directions(rng.random((64, 2)))
@@ -448,10 +448,10 @@ def test_cell_sampling_is_unbiased(getkey):
     d = preset("110d")
     wall, visible = _wall(0.4, 0.3, 1.0)
     ref = _quadrature_transport(np.asarray(d.directions), np.array([0, 0, 1.0]), visible, 500_000)
-    t = _copies_transport(wall, prt.CellBasis(d, sampling="cells"), 256, getkey())
+    t = _copies_transport(wall, model.CellBasis(d, sampling="cells"), 256, getkey())
     stderr = t.std(axis=0, ddof=1) / np.sqrt(len(t))
     assert np.all(np.abs(t.mean(axis=0) - ref) <= 4.5 * stderr + TOL_TRANSPORT["wall_quadrature"])
-    exact = np.asarray(prt.CellBasis(d).unshadowed(jax.numpy.array([[0, 0, 1.0]])))[0]
+    exact = np.asarray(model.CellBasis(d).unshadowed(jax.numpy.array([[0, 0, 1.0]])))[0]
     free = stderr == 0
     assert 0 < free.sum() < d.k
     np.testing.assert_allclose(
@@ -466,12 +466,12 @@ def test_cell_sampling_reduces_variance_near_the_horizon(getkey):
     zenith cells it is the other way round: see `CellBasis`)."""
     d = preset("110d")
     wall, _ = _wall(2.0, 1.5, 0.35)
-    cells = prt.CellBasis(d, sampling="cells")
+    cells = model.CellBasis(d, sampling="cells")
     up = np.array([[0.0, 0.0, 1.0]])
     cast = int(np.sum(cells.sample(up, 512, np.full((1, 2), 0.5))[0] @ up[0] > 0))
     exact = np.asarray(cells.unshadowed(jax.numpy.asarray(up)))[0]
     relative = {}
-    for basis, s in ((cells, 512), (prt.CellBasis(d, sampling="cosine"), cast)):
+    for basis, s in ((cells, 512), (model.CellBasis(d, sampling="cosine"), cast)):
         t = _copies_transport(wall, basis, s, getkey(), copies=128)
         relative[basis.sampling] = float(
             np.sum(t.var(axis=0, ddof=1)[exact > 0] / exact[exact > 0] ** 2)
@@ -497,7 +497,7 @@ def test_transport_cli(tmp_path, capsys):
     # The files hold what the API computes with the same key (seed 0, basis 0).
     mesh = prt.load_mesh(tmp_path / "s.ply")
     key = jax.random.fold_in(jax.random.key(0), 0)
-    ref = prt.precompute_transport(mesh, prt.CellBasis(preset("6d")), ground=0.0, bounces=1,
+    ref = prt.precompute_transport(mesh, model.CellBasis(preset("6d")), ground=0.0, bounces=1,
                                    n_directions=32, key=key)  # fmt: skip
     back = prt.load_transport_npz(out / "transport.npz")
     np.testing.assert_array_equal(np.asarray(back.bounces), np.asarray(ref.bounces))

@@ -29,7 +29,7 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
     import trimesh
 
-    from probeopt import prt
+    from probeopt import model, prt
     from probeopt.design import preset
     from probeopt.fabricate import ray_intersector
 
@@ -40,7 +40,7 @@ def main() -> None:
     mesh = trimesh.util.concatenate(
         [mesh, trimesh.creation.box([4, 4, 0.2]).apply_translation([0, 0, -1.3])]
     )
-    basis = prt.CellBasis(preset(args.design), sampling=args.sampling)
+    basis = model.CellBasis(preset(args.design), sampling=args.sampling)
     s = args.directions
     v = len(mesh.vertices)
     # The rays transport actually casts: the samples above each point's tangent plane.

@@ -1,8 +1,8 @@
 """probeopt.prt: precomputed radiance transport with the probe's basis, and the tables an app
 needs to use a photographed probe.
 
-- Bases (`probeopt.model`'s, re-exported: `CellBasis`: cell indicators, coefficients L_i;
-  `SHBasis`: real SH) and transport
+- Transport of `probeopt.model`'s bases (`CellBasis`: cell indicators, coefficients L_i;
+  `SHBasis`: real SH),
   t_m(x) = (1/π) ∫ V (n·ω)⁺ B_m dω on meshes (Embree visibility, Sloan–Kautz–Snyder
   interreflections), stored as NPZ, glTF vertex attributes or per-texel maps.
 - `basis_tables` / `write_tables`: cell geometry, the patch-value → coefficient conversion,
@@ -12,10 +12,6 @@ needs to use a photographed probe.
   complete export of a design (fabrication and tables, one atomic folder).
 """
 
-from ..model import AbstractBasis as AbstractBasis
-from ..model import CellBasis as CellBasis
-from ..model import SHBasis as SHBasis
-from ..model import cosine_lobe_sh as cosine_lobe_sh
 from ._camera import eotf as eotf
 from ._camera import exposure_from_reference as exposure_from_reference
 from ._camera import linearise as linearise

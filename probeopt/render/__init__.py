@@ -6,9 +6,9 @@ analytic sun), shaded three ways:
 
 - Monte Carlo ground truth: next-event estimation towards the sun's disk and cosine-weighted
   sky sampling with shadow rays, optional diffuse interreflection paths (`render_ground_truth`);
-- PRT with a probe design's measured cell radiances L_i (`probeopt.prt.CellBasis`), ideal or
+- PRT with a probe design's measured cell radiances L_i (`probeopt.model.CellBasis`), ideal or
   through the printed probe's simulated response and calibration;
-- PRT with SH-25 (`probeopt.prt.SHBasis(4)`).
+- PRT with SH-25 (`probeopt.model.SHBasis(4)`).
 
 `render_comparison` does all three for a list of designs and returns the images, the
 environment as each method sees it, and the errors (relative RMSE, shadow error, shadow-edge

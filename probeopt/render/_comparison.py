@@ -16,7 +16,7 @@ from .._atomic import write_text
 from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..fabricate import ProbeExport, Response, load_response
-from ..prt import CellBasis, SHBasis
+from ..model import CellBasis, SHBasis
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (

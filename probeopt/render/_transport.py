@@ -21,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import PRNGKeyArray
 
-from ..prt import AbstractBasis, precompute_transport
+from ..model import AbstractBasis
+from ..prt import precompute_transport
 from ._gbuffer import GBuffer
 from ._scene import Scene
 
