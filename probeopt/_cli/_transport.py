@@ -48,9 +48,8 @@ def _cmd_transport(args: argparse.Namespace) -> int:
 
     from probeopt._atomic import atomic_folder
     from probeopt.design import load_design
+    from probeopt.model import CellBasis, SHBasis
     from probeopt.prt import (
-        CellBasis,
-        SHBasis,
         check_manifold,
         load_mesh,
         precompute_transport,
