@@ -74,21 +74,15 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _prior_sun_path(design):
-    """The sun path of a design's sun-path prior (ENU directions), or None."""
+    """The sun path of a design's sun-path prior (ENU directions), or None: the prior rebuilt
+    from its record, so every way of naming the days (`dates`, `date_range`) draws the same path
+    the design was optimized on."""
     prior = design.prior
     if prior is None or prior.get("kind") != "sunpath":
         return None
-    from probeopt.solar import local_sun_path
+    from probeopt.lighting.priors import prior_from_json
 
-    hours = prior.get("hours")
-    path = local_sun_path(
-        prior["latitude"],
-        prior["longitude"],
-        list(prior["dates"]),
-        hours=None if hours is None else tuple(hours),
-        tz=prior.get("tz", "UTC"),
-    )
-    return path.directions
+    return prior_from_json(prior).directions
 
 
 def _export_summary(result) -> dict:
