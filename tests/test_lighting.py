@@ -19,7 +19,7 @@ LAYERS = ("images", "outdoor", "rooms", "priors")
 # Below the four layers: scalar argument checks that every layer may use.
 SHARED = {"probeopt.lighting._checks"}
 # Outside lighting, the packages lighting may use (all lower in probeopt's map).
-OUTSIDE = ("probeopt.sphere", "probeopt.solar", "probeopt._atomic")
+OUTSIDE = ("probeopt.sphere", "probeopt.solar", "probeopt.partition", "probeopt._atomic")
 
 
 def _module_name(path: pathlib.Path) -> str:

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Real
 
+from ...partition import nearest_cell
 from ...sphere import (
     SphereGrid,
     check_directions,
@@ -209,7 +210,7 @@ class EnvMap(eqx.Module):
         omega = self.solid_angles
         dtype = jnp.result_type(omega.dtype, self.radiance.dtype)
         radiance = self.radiance.astype(dtype)
-        nearest = jax.lax.map(lambda row: jnp.argmax(row @ nodes.T, axis=-1), self.directions)
+        nearest = jax.lax.map(lambda row: nearest_cell(row, nodes), self.directions)
         index = nearest.reshape(-1)
         n = grid.size
         area = jax.ops.segment_sum(omega.reshape(-1), index, num_segments=n)

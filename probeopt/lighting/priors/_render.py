@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
+from ...partition import nearest_cell
 from ...sphere import SphereGrid, equirect_directions, equirect_grid, equirect_solid_angles
 from .._checks import check_int
 from ..images import EnvMap
@@ -16,7 +17,7 @@ from ._prior import AbstractPrior, EnvironmentBatch, Split
 
 @eqx.filter_jit
 def _nearest_nodes(height: int, nodes: Float[Array, "m 3"]) -> Array:
-    return jax.lax.map(lambda row: jnp.argmax(row @ nodes.T, axis=-1), equirect_directions(height))
+    return jax.lax.map(lambda row: nearest_cell(row, nodes), equirect_directions(height))
 
 
 def sample_envmap(
