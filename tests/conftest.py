@@ -17,7 +17,7 @@ jax.config.update(
 # of the same small programs, and a cache hit costs less than a recompile.
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_numpy_rank_promotion", "raise")
-jax.config.update("jax_numpy_dtype_promotion", "standard")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 #: CI sets PROBEOPT_QUICK=1: tests marked ``slow`` run at their quick sizes.
 QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"

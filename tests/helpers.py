@@ -1,5 +1,7 @@
 """Shared test helpers: tolerances (in one place, each with its reason), tree comparison,
-finite-difference checks."""
+finite-difference checks, trace counting."""
+
+import contextlib
 
 import equinox as eqx
 import jax
@@ -63,3 +65,20 @@ def random_directions(rng: np.random.Generator, k: int) -> np.ndarray:
         v /= np.linalg.norm(v, axis=-1, keepdims=True)
         if k < 4 or contains_origin(v):
             return v
+
+
+@contextlib.contextmanager
+def count_traces():
+    """Record every jaxpr JAX traces inside the block (one per new compiled program, including
+    eager operations on new shapes): yields a list that gains one entry per trace."""
+    traces = []
+
+    def listener(event, _, **kwargs):
+        if "jaxpr_trace" in event:
+            traces.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield traces
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import random_directions
+from helpers import count_traces, random_directions
 
 from probeopt.design import ProbeDesign, preset
 from probeopt.lighting import AbstractPrior, EnvironmentBatch, split_key
@@ -166,6 +166,35 @@ def test_piecewise_constant_environment_is_reconstructed_exactly(getkey):
     # ...and a non-constant environment is not.
     wavy = EnvironmentBatch.without_sun(envs.radiance * (1.5 + grid.directions[None, :, :1]))
     assert float(RadianceLoss()(design, wavy, grid)) > 1e-3
+
+
+def test_design_metadata_does_not_recompile(getkey):
+    # A design's name, prior and provenance are static fields: reaching a compiled function,
+    # they would compile a new program for every design file. Same arrays, new metadata: no
+    # trace at all once the first design has compiled everything.
+    grid = fibonacci_grid(512)
+    envs = SmoothPrior().sample(getkey(), 2, grid)
+    base = preset("6d")
+    named = [
+        ProbeDesign(
+            base.directions, base.normals, name=f"d{i}", prior={"i": i}, provenance={"i": i}
+        )
+        for i in range(3)
+    ]
+    key = getkey()
+
+    def use(design):
+        coefficients = probe_coefficients(design, envs, grid)
+        measure(design, envs, grid)
+        reconstruct(design, coefficients, grid.directions[:7])
+        design_metrics(design, envs, grid, key=key)
+        ShadingLoss(n_transport=4)(design, envs, grid, key=key)
+
+    use(base)
+    with count_traces() as traces:
+        for design in named:
+            use(design)
+    assert traces == []
 
 
 def test_constant_environment_gives_its_value(getkey):

@@ -16,14 +16,13 @@ from test_model import IndoorPrior, SmoothPrior, SunPathPrior
 
 from probeopt.design import preset, validate_design
 from probeopt.lighting import split_key
-from probeopt.model import RadianceLoss, ShadingLoss, design_metrics
+from probeopt.model import RadianceLoss, ShadingLoss, design_metrics, evaluation_loss
 from probeopt.optimize import (
     DesignError,
     Outcome,
     Solution,
     compare_designs,
     design,
-    evaluation_loss,
     paired_difference,
     table_markdown,
 )

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import QUICK
-from helpers import TOL, check_grad_fd
+from helpers import TOL, check_grad_fd, count_traces
 from scipy.integrate import quad
 from scipy.spatial import ConvexHull, SphericalVoronoi
 
@@ -167,17 +167,8 @@ def test_one_compilation_serves_every_topology_of_k_directions():
     topologies = [pp.voronoi_topology(random_directions(14, s)) for s in range(6)]
     assert len({t for t in topologies}) == 6
     assert len({t.max_degree for t in topologies}) > 1
-    traces = []
-
-    def listener(event, _, **kw):
-        if "jaxpr_trace" in event:
-            traces.append(event)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with count_traces() as traces:
         _check_one_program(topologies, traces)
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
 
 
 def _check_one_program(topologies, traces):

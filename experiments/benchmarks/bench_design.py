@@ -25,8 +25,8 @@ def main() -> None:
 
     from probeopt.design import preset
     from probeopt.lighting import SunPathPrior, split_key
-    from probeopt.model import design_metrics
-    from probeopt.optimize import design, evaluation_loss
+    from probeopt.model import design_metrics, evaluation_loss
+    from probeopt.optimize import design
 
     # What `probeopt optimize --prior sunpath --lat 47.3769 --lon 8.5417 --date 2026-06-21` builds.
     prior = SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"])

@@ -11,8 +11,13 @@ from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
 from ._assign import default_temperature as default_temperature
 from ._basis import CellBasis as CellBasis
 from ._basis import cell_basis as cell_basis
+from ._evaluate import EVAL_TRANSPORT as EVAL_TRANSPORT
 from ._evaluate import design_metrics as design_metrics
+from ._evaluate import evaluation_loss as evaluation_loss
+from ._evaluate import prepare_loss as prepare_loss
+from ._evaluate import score_design as score_design
 from ._evaluate import sh_metrics as sh_metrics
+from ._evaluate import shading_per_environment as shading_per_environment
 from ._jitter import RotationJitter as RotationJitter
 from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR
 from ._loss import AbstractLoss as AbstractLoss

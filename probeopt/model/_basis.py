@@ -19,10 +19,17 @@ from ._assign import CellAssignment, assign_cells
 from ._rows import Rows
 
 
+def wider(*dtypes) -> jnp.dtype:
+    """The float dtype with the most bits: what standard promotion gives, stated explicitly
+    (the tests run with strict promotion, where float32 and float64 do not mix)."""
+    return max((jnp.dtype(d) for d in dtypes), key=lambda d: jnp.finfo(d).bits)
+
+
 def safe_divide(num: Array, den: Array) -> Array:
     """num / den, and 0 (with a zero gradient) where den <= 0 (double where)."""
     ok = den > 0
-    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+    wide = wider(num.dtype, den.dtype)
+    return jnp.where(ok, num.astype(wide) / jnp.where(ok, den, 1.0).astype(wide), 0.0)
 
 
 class AbstractBasis(eqx.Module):
@@ -82,7 +89,11 @@ class CellBasis(AbstractBasis):
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
         # The big product runs in the rows' dtype (float32 rows halve the memory traffic).
         s = rows.values @ self.cosine.astype(rows.values.dtype)
-        return s + self.sun_measurement(rows) if sun else s
+        if not sun:
+            return s
+        sun_s = self.sun_measurement(rows)
+        wide = wider(s.dtype, sun_s.dtype)
+        return s.astype(wide) + sun_s.astype(wide)
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """L_i = S_i / (ρ/π C_i), with the quadrature C_i of the same rule as S_i (so a

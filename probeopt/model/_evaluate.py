@@ -1,18 +1,53 @@
-"""Evaluating losses and the metrics table for probe designs and the SH baseline."""
+"""Scoring probe designs and the SH baseline on environments: one prepare-then-score path.
+
+Every score in the library takes two compiled steps. `prepare_loss` does a loss's
+design-independent work on a batch of environments once (`AbstractLoss.prepare`: the rows, the
+transport functions, the exact shading ∫ T L); `score_design` then discretises one design on the
+grid and scores it with the prepared loss. The metrics table (`design_metrics`, `sh_metrics`),
+the per-environment errors (`shading_per_environment`), calling a loss on a design and the
+optimiser's training and validation all go through these two steps, so each compiles once per
+batch shape and a design's name and metadata never reach the compiled programs.
+"""
+
+from typing import Literal
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid
 from ._assign import default_temperature
-from ._basis import cell_basis, sh_grid_basis
-from ._loss import AbstractLoss, RadianceLoss, ShadingLoss, check_loss
+from ._basis import AbstractBasis, cell_basis, sh_grid_basis
+from ._loss import AbstractLoss, AbstractPrepared, RadianceLoss, ShadingLoss, check_loss
 from ._measure import check_inputs
 from ._sh import Window, sh_window
+
+#: Transport functions behind the evaluation's shading errors. The shading error is an
+#: expectation over random transport; with 64 functions the paired difference of two k = 14
+#: designs under the indoor prior moved by ±0.4 percentage points between transport draws,
+#: more than its 95 % interval over environments. 512 functions bring that spread to
+#: ~0.1 points at a small cost (the environments dominate).
+EVAL_TRANSPORT = 512
+
+
+def evaluation_loss(loss: ShadingLoss | None = None) -> ShadingLoss:
+    """`loss` (default `ShadingLoss()`) with at least `EVAL_TRANSPORT` transport functions: the
+    same metric, estimated with less noise."""
+    loss = ShadingLoss() if loss is None else loss
+    return ShadingLoss(
+        loss.transport,
+        max(loss.n_transport, EVAL_TRANSPORT),
+        channels=loss.channels,
+        subset=loss.subset,
+    )
+
+
+Output = Literal["value", "metrics", "rows"]
+_OUTPUTS = ("value", "metrics", "rows")
 
 
 def check_temperature(temperature: float | None, grid: SphereGrid) -> float:
@@ -24,9 +59,69 @@ def check_temperature(temperature: float | None, grid: SphereGrid) -> float:
 
 
 @eqx.filter_jit
-def _loss_value(loss, directions, normals, envs, grid, key, temperature):
-    prepared = loss.prepare(envs, grid, key=key)
-    return prepared(cell_basis(directions, normals, grid, temperature))
+def prepare_loss(
+    loss: AbstractLoss,
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    *,
+    key: PRNGKeyArray | None = None,
+    pad_to: int = 1,
+) -> AbstractPrepared:
+    """`loss.prepare(envs, grid, key=key, pad_to=pad_to)` as one compiled program (eagerly,
+    each of its many small operations would compile on its own for every batch shape). Prepare
+    once, then score any number of designs on the same environments with `score_design`."""
+    return loss.prepare(envs, grid, key=key, pad_to=pad_to)
+
+
+class _Cells(eqx.Module):
+    """A probe's arrays, discretised on the grid inside the compiled score (the design itself
+    stays outside: its name and metadata are static and would recompile per design)."""
+
+    directions: Float[Array, "k 3"]
+    normals: Float[Array, "k 3"]
+    temperature: float = eqx.field(static=True)
+
+    def __call__(self, grid: SphereGrid) -> AbstractBasis:
+        return cell_basis(self.directions, self.normals, grid, self.temperature)
+
+
+class _SH(eqx.Module):
+    window: Float[Array, " s"]
+    lmax: int = eqx.field(static=True)
+
+    def __call__(self, grid: SphereGrid) -> AbstractBasis:
+        return sh_grid_basis(grid, self.lmax, self.window)
+
+
+@eqx.filter_jit
+def _score(prepared: AbstractPrepared, basis: _Cells | _SH, grid: SphereGrid, output: Output):
+    discretised = basis(grid)
+    if output == "value":
+        return prepared(discretised)
+    if output == "metrics":
+        return prepared.metrics(discretised)
+    return prepared.per_row(discretised)
+
+
+def score_design(
+    prepared: AbstractPrepared,
+    design: ProbeDesign,
+    grid: SphereGrid,
+    *,
+    temperature: float | None = None,
+    output: Output = "value",
+) -> Float[Array, ""] | dict[str, Float[Array, "..."]]:
+    """Score `design` (its cells on `grid`, with its normals) with a loss prepared on the same
+    grid by `prepare_loss`: the hard loss value (`output="value"`), every metric averaged over
+    the environment rows (`"metrics"`) or every metric per row (`"rows"`). Differentiable in the
+    design's arrays (straight-through, surrogate width `temperature` in radians, default 1.5
+    grid spacings)."""
+    if not isinstance(design, ProbeDesign):
+        raise ValueError(f"`design` must be a ProbeDesign, got {type(design).__name__}")
+    if output not in _OUTPUTS:
+        raise ValueError(f"`output` must be one of {_OUTPUTS}, got {output!r}")
+    t = check_temperature(temperature, grid)
+    return _score(prepared, _Cells(design.directions, design.normals, t), grid, output)
 
 
 def evaluate_loss(
@@ -38,41 +133,28 @@ def evaluate_loss(
     key: PRNGKeyArray | None,
     temperature: float | None,
 ) -> Float[Array, ""]:
+    """`loss(design, envs, grid, key=key, temperature=temperature)`."""
     check_loss(loss)
     check_inputs(design, envs, grid)
     if isinstance(loss, ShadingLoss) and key is None:
         raise ValueError("ShadingLoss needs `key` to draw its transport functions")
-    t = check_temperature(temperature, grid)
-    # Pass the arrays, not the design: its static metadata would recompile per design name.
-    return _loss_value(loss, design.directions, design.normals, envs, grid, key, t)
+    prepared = prepare_loss(loss, envs, grid, key=key)
+    return score_design(prepared, design, grid, temperature=temperature)
 
 
-@eqx.filter_jit
-def _metrics(basis_fn, envs, grid, key, shading, radiance):
-    basis = basis_fn(grid)
-    out = dict(shading.prepare(envs, grid, key=key).metrics(basis))
-    out.update(radiance.prepare(envs, grid).metrics(basis))
-    return out
-
-
-class _Cells(eqx.Module):
-    directions: Float[Array, "k 3"]
-    normals: Float[Array, "k 3"]
-
-    def __call__(self, grid):
-        return cell_basis(self.directions, self.normals, grid, default_temperature(grid.size))
-
-
-class _SH(eqx.Module):
-    window: Float[Array, " s"]
-    lmax: int = eqx.field(static=True)
-
-    def __call__(self, grid):
-        return sh_grid_basis(grid, self.lmax, self.window)
-
-
-def _floats(metrics: dict) -> dict[str, float]:
-    return {name: float(v) for name, v in jax.device_get(metrics).items()}
+def _table_row(
+    basis: _Cells | _SH,
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    key: PRNGKeyArray,
+    shading: AbstractLoss | None,
+    radiance: AbstractLoss | None,
+) -> dict[str, float]:
+    shading = ShadingLoss() if shading is None else check_loss(shading)
+    radiance = RadianceLoss() if radiance is None else check_loss(radiance)
+    out = dict(_score(prepare_loss(shading, envs, grid, key=key), basis, grid, "metrics"))
+    out.update(_score(prepare_loss(radiance, envs, grid), basis, grid, "metrics"))
+    return {name: float(v) for name, v in jax.device_get(out).items()}
 
 
 def design_metrics(
@@ -94,10 +176,8 @@ def design_metrics(
     to compare designs on the same T. Returns plain floats.
     """
     check_inputs(design, envs, grid)
-    shading = ShadingLoss() if shading is None else check_loss(shading)
-    radiance = RadianceLoss() if radiance is None else check_loss(radiance)
-    cells = _Cells(design.directions, design.normals)
-    return _floats(_metrics(cells, envs, grid, key, shading, radiance))
+    probe = _Cells(design.directions, design.normals, default_temperature(grid.size))
+    return _table_row(probe, envs, grid, key, shading, radiance)
 
 
 def sh_metrics(
@@ -113,7 +193,23 @@ def sh_metrics(
 ) -> dict[str, float]:
     """`design_metrics` for the SH baseline (SH-25 for `lmax=4`), the sun projected as a delta
     (windowed by `window`/`width`, see `sh_window`)."""
-    shading = ShadingLoss() if shading is None else check_loss(shading)
-    radiance = RadianceLoss() if radiance is None else check_loss(radiance)
     basis = _SH(jnp.asarray(sh_window(lmax, window, width)), lmax)
-    return _floats(_metrics(basis, envs, grid, key, shading, radiance))
+    return _table_row(basis, envs, grid, key, shading, radiance)
+
+
+def shading_per_environment(
+    design: ProbeDesign,
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    *,
+    key: PRNGKeyArray,
+    loss: ShadingLoss | None = None,
+) -> np.ndarray:
+    """ε_e, the `ShadingLoss` relative RMSE of each environment e (shape `(b,)`; the mean is
+    `design_metrics`' "shading"), with the transport functions drawn from `key`. With
+    `channels="rgb"` the environment's value is the mean of its three channel rows."""
+    check_inputs(design, envs, grid)
+    loss = ShadingLoss() if loss is None else loss
+    prepared = prepare_loss(loss, envs, grid, key=key)
+    rows = score_design(prepared, design, grid, output="rows")["shading"]
+    return np.asarray(rows, np.float64).reshape(envs.size, -1).mean(axis=1)

@@ -16,7 +16,7 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid
-from ._basis import AbstractBasis, safe_divide
+from ._basis import AbstractBasis, safe_divide, wider
 from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
@@ -121,11 +121,14 @@ class RadianceLoss(AbstractLoss):
     def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedRadiance":
         del key
         rows = as_rows(envs, self.channels, pad_to=pad_to)
-        norm2 = rows.values**2 @ grid.weights
+        # The norms in the wider of the rows' and the grid's dtypes (float32 training rows).
+        wide = wider(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
+        norm2 = (rows.values**2).astype(wide) @ grid.weights.astype(wide)
         if self.sun == "disk":
             nearest = jnp.argmax(rows.sun_direction @ grid.directions.T, axis=1)
             sky_at_sun = jnp.take_along_axis(rows.values, nearest[:, None], axis=1)[:, 0]
-            e = rows.sun_irradiance
+            sky_at_sun = sky_at_sun.astype(wide)
+            e = rows.sun_irradiance.astype(wide)
             norm2 = norm2 + 2 * e * sky_at_sun + e**2 / SUN_SOLID_ANGLE_SR
         return PreparedRadiance(rows, norm2, self.sun == "disk")
 
@@ -144,7 +147,9 @@ class PreparedRadiance(AbstractPrepared):
         c = basis.coefficients(rows, sun=self.with_sun)
         proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
-            proj = proj + rows.sun_irradiance[:, None] * basis.at(rows.sun_direction)
+            sun = rows.sun_irradiance[:, None] * basis.at(rows.sun_direction)
+            proj = proj.astype(wider(proj.dtype, sun.dtype)) + sun
+        proj = proj.astype(wider(proj.dtype, c.dtype))
         err2 = basis.quadratic(c) - 2 * jnp.sum(c * proj, axis=1) + self.norm2
         return {"radiance": safe_divide(err2, self.norm2)}
 
@@ -191,14 +196,16 @@ class ShadingLoss(AbstractLoss):
             raise ValueError("ShadingLoss needs `key` to draw its transport functions")
         rows = as_rows(envs, self.channels, pad_to=pad_to)
         batch = self.transport.sample(key, self.n_transport)
+        # The table per_row multiplies runs in the rows' dtype (float32 rows in training); the
+        # design-independent truth and scale are summed once, in the wider of the rows' and
+        # the grid's dtypes (the table is rounded to the rows' dtype first in both).
         t_grid = batch(grid.directions).astype(rows.values.dtype)  # (M, n)
-        e = rows.sun_irradiance[:, None]
-        truth = rows.values @ (t_grid * grid.weights[None, :]).T + e * batch(rows.sun_direction).T
+        wide = wider(rows.values.dtype, grid.weights.dtype)
+        values, w = rows.values.astype(wide), grid.weights[None, :].astype(wide)
+        e = rows.sun_irradiance[:, None].astype(wide)
+        truth = values @ (t_grid.astype(wide) * w).T + e * batch(rows.sun_direction).T
         u_grid = batch.unshadowed(grid.directions)
-        lit = (
-            rows.values @ (u_grid * grid.weights[None, :]).T
-            + e * batch.unshadowed(rows.sun_direction).T
-        )
+        lit = values @ (u_grid * w).T + e * batch.unshadowed(rows.sun_direction).T
         occluded = batch.occluded.astype(t_grid.dtype)
         metric = "shading" if self.subset == "all" else "shadow"
         return PreparedShading(rows, t_grid, truth, jnp.mean(lit, axis=1), occluded, metric)
@@ -225,9 +232,13 @@ class PreparedShading(AbstractPrepared):
         c = basis.coefficients(self.rows)
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
         cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
-        err2 = (c @ cell_transport.T - self.truth) ** 2
+        # The errors in the widest of the three (float64 truth against float32 training rows).
+        wide = wider(c.dtype, cell_transport.dtype, self.truth.dtype)
+        estimate = c.astype(wide) @ cell_transport.T.astype(wide)
+        err2 = (estimate - self.truth.astype(wide)) ** 2
         mse_all = jnp.mean(err2, axis=1)
-        mse_occ = safe_divide(err2 @ self.occluded, jnp.sum(self.occluded))
+        occluded = self.occluded.astype(wide)
+        mse_occ = safe_divide(err2 @ occluded, jnp.sum(occluded))
         return {
             "shading": safe_divide(safe_sqrt(mse_all), self.scale),
             "shadow": safe_divide(safe_sqrt(mse_occ), self.scale),

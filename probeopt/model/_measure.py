@@ -31,8 +31,10 @@ def check_inputs(design: ProbeDesign, envs: EnvironmentBatch, grid: SphereGrid) 
 
 
 @eqx.filter_jit
-def _measure(design, envs, grid, albedo):
-    basis = cell_basis(design.directions, design.normals, grid, default_temperature(grid.size))
+def _measure(directions, normals, envs, grid, albedo):
+    # The design's arrays only: its name and metadata are static fields, and would compile a
+    # new program for every design name or provenance.
+    basis = cell_basis(directions, normals, grid, default_temperature(grid.size))
     s = basis.measurement(as_rows(envs, "rgb"))
     return albedo / jnp.pi * unrow(s, envs.size, "rgb"), basis.cosine_integrals
 
@@ -62,7 +64,7 @@ def measure(
     **Returns:** (b, k, 3) patch radiance S_i in W·sr⁻¹·m⁻² per RGB channel.
     """
     check_inputs(design, envs, grid)
-    return _measure(design, envs, grid, albedo)[0]
+    return _measure(design.directions, design.normals, envs, grid, albedo)[0]
 
 
 def probe_coefficients(
@@ -88,7 +90,7 @@ def probe_coefficients(
         raise ValueError(
             f"`cosine_integrals` must be 'quadrature' or 'exact', got {cosine_integrals!r}"
         )
-    s, c = _measure(design, envs, grid, jnp.pi)
+    s, c = _measure(design.directions, design.normals, envs, grid, jnp.pi)
     if cosine_integrals == "exact":
         from ..partition import cell_cosine_integrals, voronoi_topology
 
@@ -98,6 +100,10 @@ def probe_coefficients(
 
 
 @eqx.filter_jit
+def _reconstruct(generators, coefficients, directions):
+    return coefficients[:, hard_cells(generators, directions), :]
+
+
 def reconstruct(
     design: ProbeDesign, coefficients: Float[Array, "b k c"], directions: Float[Array, "p 3"]
 ) -> Float[Array, "b p c"]:
@@ -107,7 +113,7 @@ def reconstruct(
         raise ValueError(
             f"`coefficients` must have shape (b, {design.k}, c), got {tuple(coefficients.shape)}"
         )
-    return coefficients[:, hard_cells(design.directions, directions), :]
+    return _reconstruct(design.directions, coefficients, directions)
 
 
 def basis_coefficients(

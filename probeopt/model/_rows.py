@@ -74,7 +74,7 @@ def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> R
 
 def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:
     """The mean of a per-row quantity over the real (unpadded) rows."""
-    w = rows.weight
+    w = rows.weight.astype(per_row.dtype)  # float32 training rows may score in float64
     # Padding rows may hold anything (a 0/0 guarded to 0): where, not multiply, keeps NaN out.
     return jnp.sum(jnp.where(w > 0, per_row, 0.0) * w) / jnp.sum(w)
 

@@ -1,71 +1,24 @@
-"""Held-out comparison of designs and the SH baseline: the evaluation table, with paired
-differences of the shading error and their confidence intervals."""
+"""Held-out comparison of designs and the SH baseline on a prior: the evaluation table, with
+paired differences of the shading error and their confidence intervals.
+
+The scores themselves come from `probeopt.model` (`design_metrics`, `sh_metrics`,
+`shading_per_environment`, one prepare-then-score path); this layer draws the held-out
+environments from a prior and compares methods on them."""
 
 import math
 from collections.abc import Mapping, Sequence
 
-import equinox as eqx
 import jax
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
+from jaxtyping import ArrayLike, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
-from ..lighting import AbstractPrior, EnvironmentBatch
-from ..model import ShadingLoss, cell_basis, default_temperature, design_metrics, sh_metrics
+from ..lighting import AbstractPrior
+from ..model import design_metrics, evaluation_loss, sh_metrics, shading_per_environment
 from ..sphere import SphereGrid, fibonacci_grid
 
 #: Columns of the evaluation table, all relative errors (lower is better).
 METRICS = ("radiance", "shading", "shadow")
-#: Transport functions behind the evaluation's shading errors. The shading error is an
-#: expectation over random transport; with 64 functions the paired difference of two k = 14
-#: designs under the indoor prior moved by ±0.4 percentage points between transport draws,
-#: more than its 95 % interval over environments. 512 functions bring that spread to
-#: ~0.1 points at a small cost (the environments dominate).
-EVAL_TRANSPORT = 512
-
-
-def evaluation_loss(loss: ShadingLoss | None = None) -> ShadingLoss:
-    """`loss` (default `ShadingLoss()`) with at least `EVAL_TRANSPORT` transport functions: the
-    same metric, estimated with less noise."""
-    loss = ShadingLoss() if loss is None else loss
-    return ShadingLoss(
-        loss.transport,
-        max(loss.n_transport, EVAL_TRANSPORT),
-        channels=loss.channels,
-        subset=loss.subset,
-    )
-
-
-@eqx.filter_jit
-def _per_environment(
-    directions: Float[Array, "k 3"],
-    normals: Float[Array, "k 3"],
-    envs: EnvironmentBatch,
-    grid: SphereGrid,
-    key: PRNGKeyArray,
-    loss: ShadingLoss,
-) -> Float[Array, " r"]:
-    basis = cell_basis(directions, normals, grid, default_temperature(grid.size))
-    return loss.prepare(envs, grid, key=key).per_row(basis)["shading"]
-
-
-def shading_per_environment(
-    design: ProbeDesign,
-    envs: EnvironmentBatch,
-    grid: SphereGrid,
-    *,
-    key: PRNGKeyArray,
-    loss: ShadingLoss | None = None,
-) -> np.ndarray:
-    """ε_e, the `ShadingLoss` relative RMSE of each environment e (shape `(b,)`; the mean is
-    `design_metrics`' "shading"), with the transport functions drawn from `key`. With
-    `channels="rgb"` the environment's value is the mean of its three channel rows."""
-    loss = ShadingLoss() if loss is None else loss
-    # Pass the arrays, not the design: its static metadata would recompile per design name.
-    rows = np.asarray(
-        _per_environment(design.directions, design.normals, envs, grid, key, loss), np.float64
-    )
-    return rows.reshape(envs.size, -1).mean(axis=1)
 
 
 def paired_difference(
@@ -111,7 +64,8 @@ def compare_designs(
     """Evaluate ``designs`` and SH baselines on ``n`` held-out samples of ``prior``.
 
     Every method sees the same environments (the ``"test"`` split of ``key``) and the same
-    transport functions (`EVAL_TRANSPORT` of them), so rows compare like with like. Each row is
+    transport functions (`probeopt.model.EVAL_TRANSPORT` of them), so rows compare like with
+    like. Each row is
     ``{"method", "k", "radiance", "shading", "shadow"}`` with the errors of
     `probeopt.model.design_metrics`: radiance ‖L̂ − L‖²/‖L‖², shading relative RMSE of ∫T L̂
     over all transport functions, shadow the same over occluded ones only. ``sh_lmax`` lists

@@ -1,45 +1,43 @@
-"""`design`: optimise a probe's partition for a lighting prior."""
+"""`design`: optimise a probe's partition for a lighting prior.
+
+A run has five stages, each a function below: check the arguments (`_checked`), draw the
+environments and transport keys of each split (`_sample`), solve every start at once
+(`_solve_starts`), choose the winner on validation (`_choose`) and report its metrics and
+provenance in a `Solution` (`_assemble`)."""
 
 import importlib.metadata
 import math
 import operator
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
 from ..design import Metadata, ProbeDesign
 from ..lighting import AbstractPrior, EnvironmentBatch, split_key
-from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
-from ..model._evaluate import design_metrics
+from ..model import (
+    AbstractLoss,
+    RadianceLoss,
+    ShadingLoss,
+    default_temperature,
+    design_metrics,
+    evaluation_loss,
+    prepare_loss,
+)
 from ..sphere import SphereGrid, fibonacci_grid
-from ._compare import evaluation_loss
+from ._defaults import DEFAULT_GRID_SIZE, default_solver
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
-from ._select import evaluate_candidates, evaluate_presets, select
+from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
 from ._starts import preset_starts, random_starts
-
-#: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
-DEFAULT_GRID_SIZE = 2**14
-
-
-def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
-    """Adam over `steps` with a cosine-decayed step of 0.03 mean cell spacings √(4π/k) (rad)
-    down to 5 % of it. The hard objective is piecewise constant on the grid, so solvers that
-    line-search on its value (BFGS) stall; Adam uses only the (straight-through) gradient.
-    The tolerances are 0: the schedule runs to the end, which counts as success."""
-    lr = 0.03 * math.sqrt(4 * math.pi / k)
-    schedule = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
-    return optx.OptaxMinimiser(optax.adam(schedule), rtol=0.0, atol=0.0)
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
@@ -76,20 +74,16 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
 
     def one(y0, token):
         args = (prepared, grid, token)
-        sol = optx.minimise(
-            objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
-        )
+        # optax's Adam raises a float to its int32 step count, which strict promotion refuses:
+        # the solver runs under standard promotion, the objective under the caller's own.
+        with jax.numpy_dtype_promotion("standard"):
+            sol = optx.minimise(
+                objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
+            )
         value = prepared(objective.basis(sol.value, grid))
         return sol.value, sol.result, value
 
     return jax.vmap(one)(y0, tokens)
-
-
-@eqx.filter_jit
-def _prepare(loss, envs, grid, key, pad_to=1):
-    """`loss.prepare` as one compiled program (eagerly, each of its many small operations
-    would compile on its own for every batch shape)."""
-    return loss.prepare(envs, grid, key=key, pad_to=pad_to)
 
 
 def _unit_rows(x):
@@ -105,6 +99,290 @@ def _verdict(ran_out: bool, converged: bool, default: bool) -> str:
     if ran_out:
         return "successful" if default else "max_steps_reached"
     return "successful" if converged else "nonfinite"
+
+
+class _Run(NamedTuple):
+    """The checked arguments of a run, and what follows from them alone."""
+
+    k: int
+    loss: AbstractLoss
+    solver: optx.AbstractMinimiser
+    default_solver: bool
+    n_train: int
+    n_val: int
+    n_test: int
+    grid: SphereGrid
+    starts: int
+    presets: bool
+    min_solid_angle_sr: float
+    max_angle_to_normal_deg: float
+    optimize_normals: bool
+    steps: int
+    temperature: float
+    constraints: Constraints
+
+
+class _Splits(NamedTuple):
+    """The environments of each split and the keys of their transport functions."""
+
+    train: EnvironmentBatch
+    val: EnvironmentBatch
+    test: EnvironmentBatch
+    train_transport: PRNGKeyArray
+    val_transport: PRNGKeyArray
+    test_transport: PRNGKeyArray
+
+
+class _Solved(NamedTuple):
+    """Every start's final iterate: unit directions (and normals), hard training loss (inf
+    where not finite), the solver's verdict and the loss history."""
+
+    directions: np.ndarray
+    normals: np.ndarray | None
+    values: np.ndarray
+    verdicts: list[str]
+    histories: list[list[float]]
+
+
+def _checked(
+    prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
+    min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+) -> _Run:  # fmt: skip
+    if not isinstance(prior, AbstractPrior):
+        raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
+    k = _int("k", k, 4)
+    loss = ShadingLoss() if loss is None else loss
+    if not isinstance(loss, AbstractLoss):
+        raise ValueError(
+            "`loss` must be a probeopt.model loss such as ShadingLoss() or RadianceLoss(), "
+            f"got {loss!r}"
+        )
+    steps = _int("steps", steps, 1)
+    if solver is None:
+        solver = default_solver(k, steps)
+        default = True
+    elif isinstance(solver, optx.AbstractMinimiser):
+        default = False
+    else:
+        raise ValueError(
+            "`solver` must be an optimistix minimiser such as "
+            f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
+        )
+    n_train = _int("n_train", n_train, 1)
+    n_val = _int("n_val", n_val, 1)
+    n_test = _int("n_test", n_test, 1)
+    starts = _int("starts", starts, 0)
+    grid = fibonacci_grid(DEFAULT_GRID_SIZE) if grid is None else grid
+    if not isinstance(grid, SphereGrid):
+        raise ValueError(f"`grid` must be a SphereGrid, got {type(grid).__name__}")
+    if min_solid_angle_sr is None:
+        min_solid_angle_sr = 0.2 * 4 * math.pi / k
+    if not 0 < min_solid_angle_sr < 4 * math.pi / k:
+        raise ValueError(
+            f"`min_solid_angle_sr` must be in (0, 4π/k) = (0, {4 * math.pi / k:.4g}), "
+            f"got {min_solid_angle_sr!r}"
+        )
+    if not 0 < max_angle_to_normal_deg <= 90:
+        raise ValueError(
+            f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
+        )
+    spacing = math.sqrt(4 * math.pi / grid.size)
+    constraints = Constraints(
+        float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
+    )
+    return _Run(
+        k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
+        float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
+        default_temperature(grid.size), constraints,
+    )  # fmt: skip
+
+
+def _start_list(key: PRNGKeyArray, run: _Run) -> list[tuple[str, np.ndarray, bool]]:
+    """(name, directions, is_preset) of every start: the k-matching presets, then the random
+    starts."""
+    out = [(name, d, True) for name, d in (preset_starts(run.k) if run.presets else [])]
+    out += [
+        (name, d, False) for name, d in random_starts(jax.random.fold_in(key, 2), run.k, run.starts)
+    ]
+    if not out:
+        raise ValueError(f"no starts: `starts` is 0 and no preset has k = {run.k} directions")
+    return out
+
+
+def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run) -> _Splits:
+    env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    return _Splits(
+        prior.sample(env_key, run.n_train, run.grid, split="train"),
+        # Validation: the training stream of the prior (a held-out test split stays untouched)
+        # under its own key, so the samples are independent of the training ones.
+        prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="train"),
+        prior.sample(env_key, run.n_test, run.grid, split="test"),
+        split_key(transport_key, "train"),
+        jax.random.fold_in(transport_key, 2),
+        split_key(transport_key, "test"),
+    )
+
+
+def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Reporter) -> _Solved:
+    """Minimise the training loss from every start at once."""
+    # The training products run in float32: half the memory traffic of float64, and the loss
+    # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
+    train = splits.train
+    train32 = EnvironmentBatch(
+        jnp.asarray(train.radiance, jnp.float32), train.sun_direction, train.sun_irradiance
+    )
+    prepared = prepare_loss(
+        run.loss, train32, run.grid, key=splits.train_transport, pad_to=device_count()
+    )
+    prepared = shard_rows(prepared)
+    objective = Objective(run.constraints, run.temperature, jax.config.jax_numpy_dtype_promotion)
+
+    histories: list[list[float]] = [[] for _ in start_list]
+    tokens = [
+        register(reporter.start(i, name, histories[i])) for i, (name, _, _) in enumerate(start_list)
+    ]
+    try:
+        d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
+        y0 = {"p": d0, "q": d0} if run.optimize_normals else {"p": d0}
+        y, result, values = _solve(
+            objective, run.solver, y0, prepared, run.grid, jnp.asarray(tokens), run.steps
+        )
+        y, values = jax.device_get((y, values))
+        ran_out = np.asarray(result == optx.RESULTS.nonlinear_max_steps_reached)
+        converged = np.asarray(result == optx.RESULTS.successful)
+    finally:
+        for token in tokens:
+            unregister(token)
+        reporter.close()
+    verdicts = [
+        _verdict(bool(r), bool(c), run.default_solver)
+        for r, c in zip(ran_out, converged, strict=True)
+    ]
+    return _Solved(
+        _unit_rows(y["p"]),
+        _unit_rows(y["q"]) if run.optimize_normals else None,
+        np.where(np.isfinite(values), values, np.inf),
+        verdicts,
+        histories,
+    )
+
+
+def _choose(
+    run: _Run, splits: _Splits, start_list: list, solved: _Solved
+) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
+    """Check every start exactly and pick the winner on validation: (outcome, start index,
+    directions, normals, candidates, kept presets)."""
+    # Validation estimates the shading error with many transport functions.
+    scoring = evaluation_loss(run.loss) if isinstance(run.loss, ShadingLoss) else run.loss
+    validation = prepare_loss(scoring, splits.val, run.grid, key=splits.val_transport)
+    names = [name for name, _, _ in start_list]
+    candidates = evaluate_candidates(
+        names,
+        solved.directions,
+        solved.normals,
+        solved.values,
+        solved.verdicts,
+        validation,
+        run.grid,
+        run.temperature,
+        run.constraints,
+    )
+    kept = evaluate_presets(start_list, validation, run.grid, run.temperature, run.constraints)
+    chosen = select(candidates, kept)
+    if chosen is not None:
+        return chosen.status, chosen.index, chosen.directions, chosen.normals, candidates, kept
+    # No start is usable: report the most telling failure on the first start as it began.
+    statuses = [c.status for c in candidates]
+    order = ("constraint_violated", "invalid_partition", "nonfinite")
+    status = next((s for s in order if s in statuses), "nonfinite")
+    violated = [c for c in candidates if c.status == "constraint_violated"]
+    if violated:
+        closest = min(violated, key=lambda c: c.train_loss)
+        return status, closest.index, closest.directions, closest.normals, candidates, kept
+    return status, 0, np.asarray(start_list[0][1]), None, candidates, kept
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def _assemble(
+    prior: AbstractPrior,
+    key: PRNGKeyArray,
+    run: _Run,
+    splits: _Splits,
+    start_list: list,
+    solved: _Solved,
+    chosen: tuple,
+) -> Solution:
+    """The winner's metrics on every split, its provenance and the `Solution`."""
+    status, i, d, n, candidates, kept = chosen
+    loss, k = run.loss, run.k
+    if isinstance(loss, ShadingLoss):
+        shading = evaluation_loss(loss)
+    else:
+        shading = evaluation_loss(ShadingLoss(channels=loss.channels))
+    radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
+    provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
+
+    def metrics(envs, transport):
+        return design_metrics(
+            provisional, envs, run.grid, key=transport, shading=shading, radiance=radiance
+        )
+
+    train_metrics = metrics(splits.train, splits.train_transport)
+    val_metrics = metrics(splits.val, splits.val_transport)
+    test_metrics = metrics(splits.test, splits.test_transport)
+    summaries = tuple(
+        Metadata(
+            {
+                "name": c.name,
+                "train_loss": _finite(c.train_loss),
+                "val_loss": _finite(c.val_loss),
+                "outcome": c.status,
+            }
+        )
+        for c in candidates
+    )
+    provenance = {
+        "built_by": "probeopt.optimize.design",
+        "versions": _versions(),
+        "loss": loss.describe(),
+        "key": _key_json(key),
+        "k": k,
+        "steps": run.steps,
+        "n_train": run.n_train,
+        "n_val": run.n_val,
+        "n_test": run.n_test,
+        "grid_size": run.grid.size,
+        "temperature_rad": run.temperature,
+        "start": start_list[i][0],
+        "starts": [dict(s) for s in summaries],
+        "presets_val_loss": {c.name: c.val_loss for c in kept},
+        "optimize_normals": run.optimize_normals,
+        "min_solid_angle_sr": run.min_solid_angle_sr,
+        "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
+        "outcome": status,
+        "train_metrics": train_metrics,
+        "val_metrics": val_metrics,
+        "test_metrics": test_metrics,
+    }
+    result_design = ProbeDesign(
+        provisional.directions,
+        provisional.normals,
+        name=f"optimized-{k}d",
+        prior=prior.describe(),
+        provenance=provenance,
+    )
+    return Solution(
+        result_design,
+        getattr(Outcome, status),
+        np.asarray(solved.histories[i]),
+        train_metrics,
+        val_metrics,
+        test_metrics,
+        summaries,
+    )
 
 
 def design(
@@ -168,194 +446,16 @@ def design(
 
     Environment rows are split across all devices (`jax.devices()`) when there are several.
     """
-    if not isinstance(prior, AbstractPrior):
-        raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
-    k = _int("k", k, 4)
-    loss = ShadingLoss() if loss is None else loss
-    if not isinstance(loss, AbstractLoss):
-        raise ValueError(
-            "`loss` must be a probeopt.model loss such as ShadingLoss() or RadianceLoss(), "
-            f"got {loss!r}"
-        )
-    steps = _int("steps", steps, 1)
-    if solver is None:
-        solver = default_solver(k, steps)
-        default = True
-    elif isinstance(solver, optx.AbstractMinimiser):
-        default = False
-    else:
-        raise ValueError(
-            "`solver` must be an optimistix minimiser such as "
-            f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
-        )
-    n_train = _int("n_train", n_train, 1)
-    n_val = _int("n_val", n_val, 1)
-    n_test = _int("n_test", n_test, 1)
-    starts = _int("starts", starts, 0)
-    grid = fibonacci_grid(DEFAULT_GRID_SIZE) if grid is None else grid
-    if not isinstance(grid, SphereGrid):
-        raise ValueError(f"`grid` must be a SphereGrid, got {type(grid).__name__}")
-    if min_solid_angle_sr is None:
-        min_solid_angle_sr = 0.2 * 4 * math.pi / k
-    if not 0 < min_solid_angle_sr < 4 * math.pi / k:
-        raise ValueError(
-            f"`min_solid_angle_sr` must be in (0, 4π/k) = (0, {4 * math.pi / k:.4g}), "
-            f"got {min_solid_angle_sr!r}"
-        )
-    if not 0 < max_angle_to_normal_deg <= 90:
-        raise ValueError(
-            f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
-        )
-    start_list = [(name, d, True) for name, d in (preset_starts(k) if presets else [])]
-    start_list += [
-        (name, d, False) for name, d in random_starts(jax.random.fold_in(key, 2), k, starts)
-    ]
-    if not start_list:
-        raise ValueError(f"no starts: `starts` is 0 and no preset has k = {k} directions")
-    reporter = Reporter(progress, steps)  # validates `progress` before any work
-
-    temperature = default_temperature(grid.size)
-    spacing = math.sqrt(4 * math.pi / grid.size)
-    constraints = Constraints(
-        float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
-    )
-    env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
-    train_envs = prior.sample(env_key, n_train, grid, split="train")
-    # Validation: the training stream of the prior (a held-out test split stays untouched)
-    # under its own key, so the samples are independent of the training ones.
-    val_envs = prior.sample(jax.random.fold_in(key, 3), n_val, grid, split="train")
-    test_envs = prior.sample(env_key, n_test, grid, split="test")
-    train_transport = split_key(transport_key, "train")
-    val_transport = jax.random.fold_in(transport_key, 2)
-    # The training products run in float32: half the memory traffic of float64, and the loss
-    # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
-    train32 = EnvironmentBatch(
-        jnp.asarray(train_envs.radiance, jnp.float32),
-        train_envs.sun_direction,
-        train_envs.sun_irradiance,
-    )
-    prepared = _prepare(loss, train32, grid, train_transport, device_count())
-    prepared = shard_rows(prepared)
-    objective = Objective(constraints, temperature)
-
-    histories: list[list[float]] = [[] for _ in start_list]
-    tokens = [
-        register(reporter.start(i, name, histories[i])) for i, (name, _, _) in enumerate(start_list)
-    ]
-    try:
-        d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
-        y0 = {"p": d0, "q": d0} if optimize_normals else {"p": d0}
-        y, result, values = _solve(
-            objective, solver, y0, prepared, grid, jnp.asarray(tokens), steps
-        )
-        y, values = jax.device_get((y, values))
-        ran_out = np.asarray(result == optx.RESULTS.nonlinear_max_steps_reached)
-        converged = np.asarray(result == optx.RESULTS.successful)
-    finally:
-        for token in tokens:
-            unregister(token)
-        reporter.close()
-
-    directions = _unit_rows(y["p"])
-    normals = _unit_rows(y["q"]) if optimize_normals else None
-    values = np.where(np.isfinite(values), values, np.inf)
-    verdicts = [
-        _verdict(bool(r), bool(c), default) for r, c in zip(ran_out, converged, strict=True)
-    ]
-    # Validation and metrics estimate the shading error with many transport functions.
-    shading = evaluation_loss(loss if isinstance(loss, ShadingLoss) else None)
-    scoring = shading if isinstance(loss, ShadingLoss) else loss
-    validation = _prepare(scoring, val_envs, grid, val_transport)
-    names = [name for name, _, _ in start_list]
-    candidates = evaluate_candidates(
-        names, directions, normals, values, verdicts, validation, grid, temperature, constraints
-    )
-    kept = evaluate_presets(start_list, validation, grid, temperature, constraints)
-    chosen = select(candidates, kept)
-    if chosen is None:
-        # No start is usable: report the most telling failure on the first start as it began.
-        statuses = [c.status for c in candidates]
-        order = ("constraint_violated", "invalid_partition", "nonfinite")
-        status = next((s for s in order if s in statuses), "nonfinite")
-        violated = [c for c in candidates if c.status == "constraint_violated"]
-        if violated:
-            closest = min(violated, key=lambda c: c.train_loss)
-            i, d, n = closest.index, closest.directions, closest.normals
-        else:
-            i, d, n = 0, np.asarray(start_list[0][1]), None
-    else:
-        status, i, d, n = chosen.status, chosen.index, chosen.directions, chosen.normals
-    name = start_list[i][0]
-    history = np.asarray(histories[i])
-
-    if not isinstance(loss, ShadingLoss):
-        shading = evaluation_loss(ShadingLoss(channels=loss.channels))
-    radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
-    provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
-
-    def metrics(envs, transport):
-        return design_metrics(
-            provisional, envs, grid, key=transport, shading=shading, radiance=radiance
-        )
-
-    train_metrics = metrics(train_envs, train_transport)
-    val_metrics = metrics(val_envs, val_transport)
-    test_metrics = metrics(test_envs, split_key(transport_key, "test"))
-
-    def finite(x):
-        return x if math.isfinite(x) else None
-
-    summaries = tuple(
-        Metadata(
-            {
-                "name": c.name,
-                "train_loss": finite(c.train_loss),
-                "val_loss": finite(c.val_loss),
-                "outcome": c.status,
-            }
-        )
-        for c in candidates
-    )
-    preset_losses = {c.name: c.val_loss for c in kept}
-    provenance = {
-        "built_by": "probeopt.optimize.design",
-        "versions": _versions(),
-        "loss": loss.describe(),
-        "key": _key_json(key),
-        "k": k,
-        "steps": steps,
-        "n_train": n_train,
-        "n_val": n_val,
-        "n_test": n_test,
-        "grid_size": grid.size,
-        "temperature_rad": temperature,
-        "start": name,
-        "starts": [dict(s) for s in summaries],
-        "presets_val_loss": preset_losses,
-        "optimize_normals": optimize_normals,
-        "min_solid_angle_sr": float(min_solid_angle_sr),
-        "max_angle_to_normal_deg": float(max_angle_to_normal_deg),
-        "outcome": status,
-        "train_metrics": train_metrics,
-        "val_metrics": val_metrics,
-        "test_metrics": test_metrics,
-    }
-    result_design = ProbeDesign(
-        provisional.directions,
-        provisional.normals,
-        name=f"optimized-{k}d",
-        prior=prior.describe(),
-        provenance=provenance,
-    )
-    solution = Solution(
-        result_design,
-        getattr(Outcome, status),
-        history,
-        train_metrics,
-        val_metrics,
-        test_metrics,
-        summaries,
-    )
-    if throw and status not in USABLE:
+    run = _checked(
+        prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
+        min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+    )  # fmt: skip
+    start_list = _start_list(key, run)
+    reporter = Reporter(progress, run.steps)  # validates `progress` before any work
+    splits = _sample(prior, key, run)
+    solved = _solve_starts(run, splits, start_list, reporter)
+    chosen = _choose(run, splits, start_list, solved)
+    solution = _assemble(prior, key, run, splits, start_list, solved, chosen)
+    if throw and chosen[0] not in USABLE:
         raise DesignError(f"design failed: {Outcome[solution.outcome]}")
     return solution

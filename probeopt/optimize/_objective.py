@@ -92,16 +92,24 @@ def directions_and_normals(y: PyTree) -> tuple[Float[Array, "k 3"], Float[Array,
 
 class Objective(eqx.Module):
     """fn(y, args) -> (loss + penalty, (loss, penalty)) for `optx.minimise`, with
-    args = (prepared loss, grid, recorder token)."""
+    args = (prepared loss, grid, recorder token). With `promotion` ("standard" or "strict")
+    it is traced under that dtype promotion whatever the solver around it runs under."""
 
     constraints: Constraints
     temperature: float = eqx.field(static=True)
+    promotion: str | None = eqx.field(static=True, default=None)
 
     def basis(self, y: PyTree, grid: SphereGrid) -> CellBasis:
         d, n = directions_and_normals(y)
         return cell_basis(d, n, grid, self.temperature)
 
     def __call__(self, y: PyTree, args: tuple[AbstractPrepared, SphereGrid, Int[Array, ""]]):
+        if self.promotion is None:
+            return self._value(y, args)
+        with jax.numpy_dtype_promotion(self.promotion):
+            return self._value(y, args)
+
+    def _value(self, y, args):
         prepared, grid, token = args
         basis = self.basis(y, grid)
         value = prepared(basis)

@@ -5,10 +5,10 @@ optimised start beats it there."""
 import math
 from typing import NamedTuple
 
-import equinox as eqx
 import numpy as np
 
-from ..model import AbstractPrepared, cell_basis
+from ..design import ProbeDesign
+from ..model import AbstractPrepared, score_design
 from ..sphere import SphereGrid
 from ._objective import Constraints
 from ._outcome import USABLE
@@ -46,9 +46,9 @@ def check_design(
     return ("successful" if feasible else "constraint_violated"), n
 
 
-@eqx.filter_jit
 def _hard_loss(prepared, directions, normals, grid, temperature):
-    return prepared(cell_basis(directions, normals, grid, temperature))
+    design = ProbeDesign(directions, normals)
+    return score_design(prepared, design, grid, temperature=temperature)
 
 
 class Candidate(NamedTuple):
