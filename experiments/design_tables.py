@@ -31,36 +31,27 @@ def main(argv=None) -> int:
     from probeopt._atomic import write_text
     from probeopt.design import outdoor_preset, preset
     from probeopt.lighting import IndoorPrior, SunPathPrior
-    from probeopt.model import ShadingLoss
     from probeopt.optimize import compare_designs, design, table_markdown
 
-    # Training options per case: the rooms of the indoor prior vary far more than one site's
-    # sun path, and 256 of them overfit (see probeopt/_cli/_options.py).
-    n_val, n_test, steps = (16, 16, 20) if args.quick else (128, 256, 200)
-    indoor_train = 16 if args.quick else 1024
+    # The full run trains as the library does by default (`probeopt.optimize.design`: the
+    # indoor rooms on more environments, `default_n_train`), the quick one small.
+    sizes = dict(n_train=16, n_val=16, n_test=16, steps=20) if args.quick else {}
     cases = {
         "sunpath": (
             "Sun-path prior, Zürich (47.3769 N, 8.5417 E), 21 June, whole daylight",
             SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"]),
             {"14d-outdoor": outdoor_preset(47.3769, 8.5417, "2026-06-21")},
-            dict(n_train=16 if args.quick else 256),
         ),
-        "indoor": (
-            "Indoor prior (procedural rooms, radiosity)",
-            IndoorPrior(),
-            {},
-            dict(n_train=indoor_train, loss=ShadingLoss(n_transport=128)),
-        ),
+        "indoor": ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), {}),
     }
     key = jax.random.key(args.seed)
     report, results = [], {}
-    for name, (title, prior, extra, options) in cases.items():
-        n_train = options["n_train"]
+    for name, (title, prior, extra) in cases.items():
         start = time.perf_counter()
-        solution = design(
-            prior, 14, key=key, n_val=n_val, n_test=n_test, steps=steps, progress=False, **options
-        )
+        solution = design(prior, 14, key=key, progress=False, **sizes)
         seconds = time.perf_counter() - start
+        used = solution.design.provenance
+        n_train, n_val, n_test = used["n_train"], used["n_val"], used["n_test"]
         methods = {"optimized": solution.design, "14d": preset("14d")}
         methods["14d-indoor"] = preset("14d-indoor")
         methods.update(extra)

@@ -145,7 +145,7 @@ def main(argv=None) -> int:
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
     from probeopt.model import ShadingLoss
-    from probeopt.optimize import compare_designs, design, table_markdown
+    from probeopt.optimize import compare_designs, default_n_train, design, table_markdown
     from probeopt.sphere import fibonacci_grid
 
     if args.quick:
@@ -176,10 +176,10 @@ def main(argv=None) -> int:
 
     priors = {}
     # The rooms of the indoor prior vary far more than one site's sun path: 64 of them overfit,
-    # so the indoor designs train as `probeopt optimize --prior indoor` does (1024 rooms, see
-    # probeopt/_cli/_options.py) with 128 transport functions, as experiments/design_tables.py.
-    indoor_train, indoor_loss = 1024, ShadingLoss(n_transport=128)
-    train_options = {"indoor": dict(n_train=indoor_train, loss=indoor_loss)}
+    # so the indoor designs train on the library's default count (`default_n_train`), as
+    # `probeopt optimize --prior indoor` and experiments/design_tables.py do.
+    indoor_train, indoor_loss = default_n_train(IndoorPrior()), ShadingLoss()
+    train_options = {"indoor": {}}
     if not args.quick:
         priors["indoor"] = ("Indoor prior (procedural rooms, radiosity)", IndoorPrior(), None)
     for lat, date in sunpath:

@@ -320,6 +320,55 @@ def test_hdri_folder_without_maps(tmp_path, capsys):
     assert code == 2 and "maps" in _one_line_error(err)
 
 
+def test_cli_defaults_are_the_librarys(tmp_path, monkeypatch):
+    # With no options, `probeopt design` asks `probeopt.optimize.design` for exactly what a
+    # Python user calling design(IndoorPrior(), 14, key=...) gets: no size or loss of its own.
+    import inspect
+
+    import equinox as eqx
+    import jax
+
+    import probeopt.optimize
+    from probeopt.lighting import IndoorPrior
+
+    class Stop(Exception):
+        pass
+
+    calls = []
+    signature = inspect.signature(probeopt.optimize.design)
+
+    def capture(prior, k, **kwargs):
+        calls.append(signature.bind(prior, k, **kwargs))
+        raise Stop
+
+    monkeypatch.setattr(probeopt.optimize, "design", capture)
+    with pytest.raises(Stop):
+        main(["design", "-o", str(tmp_path / "job"), "--quiet"])
+    with pytest.raises(Stop):
+        probeopt.optimize.design(IndoorPrior(), 14, key=jax.random.key(0))
+    cli, library = calls
+    for bound in calls:
+        bound.apply_defaults()
+    differ = {"key", "progress", "n_test"}  # the seed's key; no bar; the job's own small n_test
+    for name, value in library.arguments.items():
+        if name not in differ:
+            assert eqx.tree_equal(cli.arguments[name], value), name
+
+
+def test_design_error_exits_2_on_one_line(tmp_path, capsys, monkeypatch):
+    import probeopt.optimize
+    from probeopt.optimize import DesignError, Outcome
+
+    def failing(*args, **kwargs):
+        raise DesignError(f"design failed: {Outcome[Outcome.constraint_violated]}")
+
+    monkeypatch.setattr(probeopt.optimize, "design", failing)
+    code, _, err = run(capsys, "optimize", *SUNPATH, "--k", "6", "-o", tmp_path / "d.json")
+    line = _one_line_error(err)
+    assert code == 2 and line.startswith("probeopt:") and "fabrication constraints" in line
+    assert not (tmp_path / "d.json").exists()
+
+
 def test_optimize_then_evaluate(tmp_path, capsys):
     out = tmp_path / "opt.json"
     small = ["--k", "6", "--steps", "3", "--n-train", "4", "--quiet"]

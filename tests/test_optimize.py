@@ -22,6 +22,7 @@ from probeopt.optimize import (
     Outcome,
     Solution,
     compare_designs,
+    default_n_train,
     design,
     paired_difference,
     table_markdown,
@@ -350,3 +351,30 @@ def test_solution_outcome_is_an_enumeration(grid):
     sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
     assert bool(jnp.asarray(sol.outcome == Outcome.successful))
     assert Outcome[Outcome.nonfinite].startswith("the loss or the design")
+
+
+def test_library_defaults_are_the_documented_ones(monkeypatch):
+    # `design(IndoorPrior(), 14, key=key)` trains as the command line and the README do: 1024
+    # rooms and 128 transport functions; other priors train on 256 environments.
+    from probeopt.lighting import EnvironmentBatch
+    from probeopt.lighting import IndoorPrior as Rooms
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def sample(self, key, n, grid, *, split="train"):
+        seen.append((n, split))
+        return EnvironmentBatch.without_sun(jnp.ones((n, grid.size, 3)))
+
+    def prepare(self, envs, grid, *, key=None, pad_to=1):
+        seen.append(self.n_transport)
+        raise Stop
+
+    monkeypatch.setattr(Rooms, "sample", sample)
+    monkeypatch.setattr(ShadingLoss, "prepare", prepare)
+    with pytest.raises(Stop):
+        design(Rooms(), 14, key=jax.random.key(0), grid=fibonacci_grid(64), progress=False)
+    assert seen == [(1024, "train"), (128, "train"), (256, "test"), 128]
+    assert default_n_train(Rooms()) == 1024 and default_n_train(SmoothPrior()) == 256

@@ -13,7 +13,16 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from ._capture import _add_capture_options, _cmd_capture
-from ._common import EXIT_USAGE, UsageError, _finite, _latitude, _path, _sh_list, _size
+from ._common import (
+    EXIT_USAGE,
+    UsageError,
+    _finite,
+    _latitude,
+    _one_line,
+    _path,
+    _sh_list,
+    _size,
+)
 from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
@@ -204,7 +213,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("probeopt: interrupted\n")
         return 130
-
-
-def _one_line(e: BaseException) -> str:
-    return " ".join(str(e).split()) or type(e).__name__

@@ -13,6 +13,10 @@ class UsageError(Exception):
     """Bad input from the user: reported on one line, exit code 2."""
 
 
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
 def _enable_float64() -> None:
     import jax
 

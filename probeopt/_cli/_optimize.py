@@ -7,13 +7,14 @@ from ._common import (
     UsageError,
     _enable_float64,
     _key,
+    _one_line,
     _output_folder,
     _print_json,
     _progress,
     _write_json,
 )
 from ._geometry import _prior_sun_path, export_with_tables
-from ._options import _loss, _n_train, _parameters, _prior_from_args
+from ._options import _design_sizes, _loss, _parameters, _prior_from_args
 
 
 def _run_optimize(args: argparse.Namespace, prior, *, n_test: int = 256):
@@ -21,36 +22,26 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int = 256):
     command-line seed and loss, so the file says how to make it again. `n_test` held-out
     samples give the solution's test metrics."""
     from probeopt.design import ProbeDesign
-    from probeopt.optimize import design
+    from probeopt.optimize import DesignError, design
 
     if args.k < 4:
         raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
-    if args.steps < 1:
-        raise UsageError(f"--steps must be >= 1, got {args.steps}")
-    n_train = _n_train(args)
-    for flag, value in (("--n-train", n_train), ("--n-val", args.n_val)):
-        if value < 1:
-            raise UsageError(f"{flag} must be >= 1, got {value}")
-    solution = design(
-        prior,
-        args.k,
-        key=_key(args.seed),
-        loss=_loss(args.loss),
-        steps=args.steps,
-        n_train=n_train,
-        n_val=args.n_val,
-        n_test=n_test,
-        progress=not (args.quiet or args.json),
-    )
+    try:
+        solution = design(
+            prior,
+            args.k,
+            key=_key(args.seed),
+            loss=_loss(args.loss),
+            n_test=n_test,
+            progress=not (args.quiet or args.json),
+            **_design_sizes(args),
+        )
+    except DesignError as e:
+        # A failed run (e.g. no start met the fabrication constraints): one line, exit code 2.
+        raise UsageError(f"probeopt: error: {_one_line(e)}") from None
     made = solution.design
-    provenance = {
-        **made.provenance.to_json(),
-        "seed": args.seed,
-        "loss_name": args.loss,
-        "steps": args.steps,
-        "n_train": n_train,
-        "n_val": args.n_val,
-    }
+    # The library records the sizes it used (steps, n_train, n_val); the file adds the flags.
+    provenance = {**made.provenance.to_json(), "seed": args.seed, "loss_name": args.loss}
     result = ProbeDesign(
         made.directions, made.normals, name=made.name, prior=made.prior, provenance=provenance
     )

@@ -73,31 +73,28 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
         g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
     g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
-    g.add_argument("--steps", type=int, default=200, help="optimizer steps per start")
+    # Unset sizes are the library's (`probeopt.optimize.design`), never copied here.
+    g.add_argument("--steps", type=int, help="optimizer steps per start (default: the library's)")
     g.add_argument(
         "--n-train",
         type=int,
-        help=f"training environments (default {INDOOR_TRAIN} for --prior indoor, else "
-        f"{DEFAULT_TRAIN})",
+        help="training environments (default: the library's for the prior, "
+        "probeopt.optimize.default_n_train; more for the varied indoor rooms)",
     )
     g.add_argument(
-        "--n-val", type=int, default=128, help="validation environments (choose the winner)"
+        "--n-val",
+        type=int,
+        help="validation environments, which choose the winner (default: the library's)",
     )
 
 
-#: Training sizes. Procedural rooms vary far more than one site's sun path: with 256 rooms a
-#: k = 14 design fitted them (training error 9.6 %) but gained only 0.4 points held out over
-#: 14d-indoor; with 1024 it gained 0.8 points (experiments/design_tables.py).
-DEFAULT_TRAIN = 256
-INDOOR_TRAIN = 1024
-#: Transport functions of the shading loss in training (the library default is 64).
-TRAIN_TRANSPORT = 128
-
-
-def _n_train(args: argparse.Namespace) -> int:
-    if args.n_train is not None:
-        return args.n_train
-    return INDOOR_TRAIN if args.prior == "indoor" else DEFAULT_TRAIN
+def _design_sizes(args: argparse.Namespace) -> dict[str, int]:
+    """The optimizer sizes given on the command line (checked); the rest stay the library's."""
+    given = {"steps": args.steps, "n_train": args.n_train, "n_val": args.n_val}
+    for name, value in given.items():
+        if value is not None and value < 1:
+            raise UsageError(f"--{name.replace('_', '-')} must be >= 1, got {value}")
+    return {name: value for name, value in given.items() if value is not None}
 
 
 def _fabrication_options(p: argparse.ArgumentParser) -> None:
@@ -123,6 +120,7 @@ def _parameters(args: argparse.Namespace):
 
 
 def _loss(name: str):
-    from probeopt.model import RadianceLoss, ShadingLoss
+    """The --loss objective; "shading" is the library's default loss (None)."""
+    from probeopt.model import RadianceLoss
 
-    return ShadingLoss(n_transport=TRAIN_TRANSPORT) if name == "shading" else RadianceLoss()
+    return None if name == "shading" else RadianceLoss()

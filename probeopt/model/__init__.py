@@ -20,6 +20,7 @@ from ._evaluate import sh_metrics as sh_metrics
 from ._evaluate import shading_per_environment as shading_per_environment
 from ._jitter import RotationJitter as RotationJitter
 from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR
+from ._loss import TRAIN_TRANSPORT as TRAIN_TRANSPORT
 from ._loss import AbstractLoss as AbstractLoss
 from ._loss import AbstractPrepared as AbstractPrepared
 from ._loss import RadianceLoss as RadianceLoss

@@ -20,6 +20,10 @@ from ._basis import AbstractBasis, safe_divide, wider
 from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
+#: `ShadingLoss`'s default number of transport functions M: what `probeopt.optimize.design`
+#: and the command line train with (the estimate's variance over draws of T falls as 1/M).
+#: Evaluations use more (`EVAL_TRANSPORT`).
+TRAIN_TRANSPORT = 128
 #: Solid angle of the sun's disk, 0.533° across: 2π(1 − cos 0.2665°) sr.
 SUN_SOLID_ANGLE_SR = 6.8e-5
 
@@ -176,7 +180,7 @@ class ShadingLoss(AbstractLoss):
     """
 
     transport: AbstractTransport = RandomOccluders()
-    n_transport: int = eqx.field(static=True, default=64)
+    n_transport: int = eqx.field(static=True, default=TRAIN_TRANSPORT)
     channels: Channels = eqx.field(static=True, default="luminance")
     subset: Literal["all", "occluded"] = eqx.field(static=True, default="all")
 

@@ -6,6 +6,9 @@ from ._compare import compare_designs as compare_designs
 from ._compare import paired_difference as paired_difference
 from ._compare import table_markdown as table_markdown
 from ._defaults import DEFAULT_GRID_SIZE as DEFAULT_GRID_SIZE
+from ._defaults import DEFAULT_TRAIN as DEFAULT_TRAIN
+from ._defaults import INDOOR_TRAIN as INDOOR_TRAIN
+from ._defaults import default_n_train as default_n_train
 from ._defaults import default_solver as default_solver
 from ._design import design as design
 from ._objective import PENALTY_WEIGHT as PENALTY_WEIGHT

@@ -1,12 +1,28 @@
-"""The optimiser's defaults: the training grid and the solver."""
+"""The optimiser's defaults: the training grid, the solver and how many environments a prior
+trains on. The command line and the experiments read them from here."""
 
 import math
 
 import optax
 import optimistix as optx
 
+from ..lighting import AbstractPrior, IndoorPrior
+
 #: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
 DEFAULT_GRID_SIZE = 2**14
+#: Training environments: procedural rooms vary far more than one site's sun path. With 256
+#: rooms a k = 14 design fitted them (training error 9.6 %) but gained only 0.4 points held out
+#: over 14d-indoor; with 1024 it gained 0.8 points (experiments/design_tables.py).
+DEFAULT_TRAIN = 256
+INDOOR_TRAIN = 1024
+
+
+def default_n_train(prior: AbstractPrior) -> int:
+    """The number of training environments `design` draws from `prior` unless told:
+    `INDOOR_TRAIN` (1024) for the `IndoorPrior`, `DEFAULT_TRAIN` (256) for every other prior."""
+    # A policy of the optimiser's, not a property of the lighting: it is tuned on how well
+    # designs generalise, so it lives here rather than as a field every prior must carry.
+    return INDOOR_TRAIN if isinstance(prior, IndoorPrior) else DEFAULT_TRAIN
 
 
 def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:

@@ -30,7 +30,7 @@ from ..model import (
     prepare_loss,
 )
 from ..sphere import SphereGrid, fibonacci_grid
-from ._defaults import DEFAULT_GRID_SIZE, default_solver
+from ._defaults import DEFAULT_GRID_SIZE, default_n_train, default_solver
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
@@ -168,7 +168,7 @@ def _checked(
             "`solver` must be an optimistix minimiser such as "
             f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
         )
-    n_train = _int("n_train", n_train, 1)
+    n_train = _int("n_train", default_n_train(prior) if n_train is None else n_train, 1)
     n_val = _int("n_val", n_val, 1)
     n_test = _int("n_test", n_test, 1)
     starts = _int("starts", starts, 0)
@@ -392,7 +392,7 @@ def design(
     key: PRNGKeyArray,
     loss: AbstractLoss | None = None,
     solver: optx.AbstractMinimiser | None = None,
-    n_train: int = 256,
+    n_train: int | None = None,
     n_val: int = 128,
     n_test: int = 256,
     grid: SphereGrid | None = None,
@@ -408,12 +408,13 @@ def design(
     """Optimise the partition of a k-patch shading probe for the lighting `prior`.
 
     Minimises the hard `loss` (default `ShadingLoss()`: the relative RMSE of diffuse shading
-    under random occluded transport) over `n_train` environments drawn from `prior` onto
-    `grid`, from several starts: every preset with k directions (when `presets`) and `starts`
-    randomly rotated and jittered Fibonacci sets. Each start runs `optx.minimise` with `solver`
-    (default `default_solver(k, steps)`, Adam) for at most `steps` steps on d_i = p_i/|p_i|,
-    with the straight-through gradient and a fabrication penalty (see `Constraints`). The
-    normals are the cells' mean directions, or optimised too with `optimize_normals`.
+    under 128 random occluded transport functions) over `n_train` environments drawn from
+    `prior` onto `grid`, from several starts: every preset with k directions (when
+    `presets`) and `starts` randomly rotated and jittered Fibonacci sets. Each start runs
+    `optx.minimise` with `solver` (default `default_solver(k, steps)`, Adam) for at most
+    `steps` steps on d_i = p_i/|p_i|, with the straight-through gradient and a fabrication
+    penalty (see `Constraints`). The normals are the cells' mean directions, or optimised too
+    with `optimize_normals`.
 
     The winner is chosen on `n_val` validation environments (drawn from the training stream
     with their own key, and their own transport functions), not on the training loss: among
@@ -432,7 +433,8 @@ def design(
     - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
       rtol=1e-6, atol=1e-6)`.
     - `n_train`, `n_val`, `n_test`: environments for training, for choosing the winner and for
-      the held-out metrics.
+      the held-out metrics. `n_train=None` takes `default_n_train(prior)`: 1024 rooms for the
+      `IndoorPrior`, 256 environments for the others (what the command line uses).
     - `grid`: the quadrature grid (default `fibonacci_grid(2**14)`).
     - `starts`: the number of random starts; `presets`: whether the k-matching presets start.
     - `min_solid_angle_sr`: the smallest allowed cell, sr (default 20 % of the mean, 0.8π/k).
