@@ -470,3 +470,21 @@ def test_transport_functions_are_clamped_cosines_times_masks(getkey):
     np.testing.assert_array_equal(t[~occluded], u[~occluded])
     assert np.all((u - t)[occluded].sum(axis=1) > 0)
     assert 0.3 < occluded.mean() < 0.7
+
+
+def test_ground_tilt_direction_and_magnitude_are_independent():
+    # Drawn from one key, uniform(key, (m, 1))[i] and normal(key, (m, 3)).ravel()[i] are
+    # functions of the same random bits: the tilt magnitude of ground normal 3j then follows
+    # the tilt direction of normal j (rank correlation 0.80). From independent keys it is noise.
+    from scipy.stats import spearmanr
+
+    m = 30_000
+    g = np.asarray(RandomOccluders().sample(jax.random.key(0), m).ground_normals)
+    magnitude = np.arccos(g[:, 2])  # the tilt from Up
+    direction = g[:, 0] / np.hypot(g[:, 0], g[:, 1])  # cos of its azimuth
+    j = np.arange(m // 3)
+    # 10^4 pairs: the rank correlation of independent samples has a spread of 0.01.
+    assert abs(spearmanr(magnitude[3 * j], direction[j])[0]) < 0.05
+    assert abs(spearmanr(magnitude, direction)[0]) < 0.05
+    # The tilt stays within the documented 15°, its azimuth uniform.
+    assert np.degrees(magnitude.max()) <= 15.0 + 1e-9 and abs(direction.mean()) < 0.05

@@ -85,6 +85,17 @@ def _unit(key: PRNGKeyArray, shape: tuple, dtype) -> Array:
     return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def ground_normals(key: PRNGKeyArray, m: int, tilt_deg: float, dtype) -> Float[Array, "m 3"]:
+    """m unit ground normals g ∝ Up + u sin(tilt) a: Up tilted towards a uniformly random
+    direction a by a fraction u ~ U(0, 1) of sin(`tilt_deg`). The direction and the magnitude
+    come from independent sub-keys of `key`."""
+    k_direction, k_magnitude = jax.random.split(key)
+    tilt = _unit(k_direction, (m,), dtype) * np.sin(np.radians(tilt_deg))
+    up = jnp.zeros((m, 3), dtype).at[:, 2].set(1.0)
+    g = up + tilt * jax.random.uniform(k_magnitude, (m, 1), dtype)
+    return g / jnp.linalg.norm(g, axis=-1, keepdims=True)
+
+
 class RandomOccluders(AbstractTransport):
     """Clamped cosines for uniformly random normals; a fraction `occluded_fraction` of them are
     shadowed by 1 to `max_caps` spherical caps of angular radius uniform in `cap_radius_deg`
@@ -126,10 +137,7 @@ class RandomOccluders(AbstractTransport):
         lo, hi = np.radians(self.cap_radius_deg)
         radius = jax.random.uniform(kr, (m, c), dtype, lo, hi)
         cap_cos = jnp.where(use, jnp.cos(radius), 2.0)
-        tilt = _unit(kt, (m,), dtype) * np.sin(np.radians(self.ground_tilt_deg))
-        up = jnp.zeros((m, 3), dtype).at[:, 2].set(1.0)
-        g = up + tilt * jax.random.uniform(kt, (m, 1), dtype)
-        g = g / jnp.linalg.norm(g, axis=-1, keepdims=True)
+        g = ground_normals(kt, m, self.ground_tilt_deg, dtype)
         return OccludedCosines(normals, axes, cap_cos, g, ground)
 
     def describe(self) -> dict:
