@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import random_directions
+from helpers import count_traces, random_directions
 
 from probeopt.design import ProbeDesign, preset
 from probeopt.lighting import AbstractPrior, EnvironmentBatch
@@ -167,6 +167,35 @@ def test_piecewise_constant_environment_is_reconstructed_exactly(getkey):
     # ...and a non-constant environment is not.
     wavy = EnvironmentBatch.without_sun(envs.radiance * (1.5 + grid.directions[None, :, :1]))
     assert float(RadianceLoss()(design, wavy, grid)) > 1e-3
+
+
+def test_design_metadata_does_not_recompile(getkey):
+    # A design's name, prior and provenance are static fields: reaching a compiled function,
+    # they would compile a new program for every design file. Same arrays, new metadata: no
+    # trace at all once the first design has compiled everything.
+    grid = fibonacci_grid(512)
+    envs = SmoothPrior().sample(getkey(), 2, grid)
+    base = preset("6d")
+    named = [
+        ProbeDesign(
+            base.directions, base.normals, name=f"d{i}", prior={"i": i}, provenance={"i": i}
+        )
+        for i in range(3)
+    ]
+    key = getkey()
+
+    def use(design):
+        coefficients = probe_coefficients(design, envs, grid)
+        measure(design, envs, grid)
+        reconstruct(design, coefficients, grid.directions[:7])
+        design_metrics(design, envs, grid, key=key)
+        ShadingLoss(n_transport=4)(design, envs, grid, key=key)
+
+    use(base)
+    with count_traces() as traces:
+        for design in named:
+            use(design)
+    assert traces == []
 
 
 def test_constant_environment_gives_its_value(getkey):
@@ -507,3 +536,21 @@ def test_rotated_sh_closed_forms():
     c = jnp.asarray(np.random.default_rng(0).normal(size=(5, 16)))
     np.testing.assert_allclose(turned.quadratic(c), jnp.sum(c * c, axis=1), rtol=1e-12)
     np.testing.assert_allclose(nominal.quadratic(c), jnp.sum(c * c, axis=1), rtol=1e-12)
+
+
+def test_ground_tilt_direction_and_magnitude_are_independent():
+    # Drawn from one key, uniform(key, (m, 1))[i] and normal(key, (m, 3)).ravel()[i] are
+    # functions of the same random bits: the tilt magnitude of ground normal 3j then follows
+    # the tilt direction of normal j (rank correlation 0.80). From independent keys it is noise.
+    from scipy.stats import spearmanr
+
+    m = 30_000
+    g = np.asarray(RandomOccluders().sample(jax.random.key(0), m).ground_normals)
+    magnitude = np.arccos(g[:, 2])  # the tilt from Up
+    direction = g[:, 0] / np.hypot(g[:, 0], g[:, 1])  # cos of its azimuth
+    j = np.arange(m // 3)
+    # 10^4 pairs: the rank correlation of independent samples has a spread of 0.01.
+    assert abs(spearmanr(magnitude[3 * j], direction[j])[0]) < 0.05
+    assert abs(spearmanr(magnitude, direction)[0]) < 0.05
+    # The tilt stays within the documented 15°, its azimuth uniform.
+    assert np.degrees(magnitude.max()) <= 15.0 + 1e-9 and abs(direction.mean()) < 0.05

@@ -21,10 +21,16 @@ from ._discrete import AbstractDiscrete as AbstractDiscrete
 from ._discrete import DiscreteCells as DiscreteCells
 from ._discrete import DiscreteSH as DiscreteSH
 from ._discrete import cell_basis as cell_basis
+from ._evaluate import EVAL_TRANSPORT as EVAL_TRANSPORT
 from ._evaluate import design_metrics as design_metrics
+from ._evaluate import evaluation_loss as evaluation_loss
+from ._evaluate import prepare_loss as prepare_loss
+from ._evaluate import score_design as score_design
 from ._evaluate import sh_metrics as sh_metrics
+from ._evaluate import shading_per_environment as shading_per_environment
 from ._jitter import RotationJitter as RotationJitter
 from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR
+from ._loss import TRAIN_TRANSPORT as TRAIN_TRANSPORT
 from ._loss import AbstractLoss as AbstractLoss
 from ._loss import AbstractPrepared as AbstractPrepared
 from ._loss import RadianceLoss as RadianceLoss

@@ -1,46 +1,44 @@
-"""`design`: optimise a probe's partition for a lighting prior."""
+"""`design`: optimise a probe's partition for a lighting prior.
+
+A run has five stages, each a function below: check the arguments (`_checked`), draw the
+environments and transport keys of each split (`_sample`), solve every start at once
+(`_solve_starts`), choose the winner on validation (`_choose`) and report its metrics and
+provenance in a `Solution` (`_assemble`)."""
 
 import importlib.metadata
 import math
 import operator
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
 from ..design import Metadata, ProbeDesign
 from ..lighting import AbstractPrior, EnvironmentBatch
 from ..lighting.priors import split_key
-from ..model import AbstractLoss, RadianceLoss, ShadingLoss, default_temperature
-from ..model._evaluate import design_metrics
+from ..model import (
+    AbstractLoss,
+    RadianceLoss,
+    ShadingLoss,
+    default_temperature,
+    design_metrics,
+    evaluation_loss,
+    prepare_loss,
+)
 from ..sphere import SphereGrid, fibonacci_grid
-from ._compare import evaluation_loss
+from ._defaults import DEFAULT_GRID_SIZE, default_n_train, default_solver
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
-from ._select import evaluate_candidates, evaluate_presets, select
+from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
 from ._starts import preset_starts, random_starts
-
-#: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
-DEFAULT_GRID_SIZE = 2**14
-
-
-def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
-    """Adam over `steps` with a cosine-decayed step of 0.03 mean cell spacings √(4π/k) (rad)
-    down to 5 % of it. The hard objective is piecewise constant on the grid, so solvers that
-    line-search on its value (BFGS) stall; Adam uses only the (straight-through) gradient.
-    The tolerances are 0: the schedule runs to the end, which counts as success."""
-    lr = 0.03 * math.sqrt(4 * math.pi / k)
-    schedule = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
-    return optx.OptaxMinimiser(optax.adam(schedule), rtol=0.0, atol=0.0)
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
@@ -77,20 +75,16 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
 
     def one(y0, token):
         args = (prepared, grid, token)
-        sol = optx.minimise(
-            objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
-        )
+        # optax's Adam raises a float to its int32 step count, which strict promotion refuses:
+        # the solver runs under standard promotion, the objective under the caller's own.
+        with jax.numpy_dtype_promotion("standard"):
+            sol = optx.minimise(
+                objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
+            )
         value = prepared(objective.basis(sol.value, grid))
         return sol.value, sol.result, value
 
     return jax.vmap(one)(y0, tokens)
-
-
-@eqx.filter_jit
-def _prepare(loss, envs, grid, key, pad_to=1):
-    """`loss.prepare` as one compiled program (eagerly, each of its many small operations
-    would compile on its own for every batch shape)."""
-    return loss.prepare(envs, grid, key=key, pad_to=pad_to)
 
 
 def _unit_rows(x):
@@ -108,67 +102,53 @@ def _verdict(ran_out: bool, converged: bool, default: bool) -> str:
     return "successful" if converged else "nonfinite"
 
 
-def design(
-    prior: AbstractPrior,
-    k: int,
-    *,
-    key: PRNGKeyArray,
-    loss: AbstractLoss | None = None,
-    solver: optx.AbstractMinimiser | None = None,
-    n_train: int = 256,
-    n_val: int = 128,
-    n_test: int = 256,
-    grid: SphereGrid | None = None,
-    starts: int = 2,
-    presets: bool = True,
-    min_solid_angle_sr: float | None = None,
-    max_angle_to_normal_deg: float = 80.0,
-    optimize_normals: bool = False,
-    steps: int = 200,
-    progress: bool | Callable[[dict], None] = True,
-    throw: bool = True,
-) -> Solution:
-    """Optimise the partition of a k-patch shading probe for the lighting `prior`.
+class _Run(NamedTuple):
+    """The checked arguments of a run, and what follows from them alone."""
 
-    Minimises the hard `loss` (default `ShadingLoss()`: the relative RMSE of diffuse shading
-    under random occluded transport) over `n_train` environments drawn from `prior` onto
-    `grid`, from several starts: every preset with k directions (when `presets`) and `starts`
-    randomly rotated and jittered Fibonacci sets. Each start runs `optx.minimise` with `solver`
-    (default `default_solver(k, steps)`, Adam) for at most `steps` steps on d_i = p_i/|p_i|,
-    with the straight-through gradient and a fabrication penalty (see `Constraints`). The
-    normals are the cells' mean directions, or optimised too with `optimize_normals`.
+    k: int
+    loss: AbstractLoss
+    solver: optx.AbstractMinimiser
+    default_solver: bool
+    n_train: int
+    n_val: int
+    n_test: int
+    grid: SphereGrid
+    starts: int
+    presets: bool
+    min_solid_angle_sr: float
+    max_angle_to_normal_deg: float
+    optimize_normals: bool
+    steps: int
+    temperature: float
+    constraints: Constraints
 
-    The winner is chosen on `n_val` validation environments (drawn from the training stream
-    with their own key, and their own transport functions), not on the training loss: among
-    the starts whose final design meets the constraints exactly (closed forms), the one with
-    the lowest validation loss. Each preset start is also scored unchanged; when none of the
-    optimised designs beats the best of them on validation, that preset is returned as it is
-    (outcome `preset_kept`), so a run never returns a design worse on validation than the
-    best preset it started from. The winner's metrics on the training, validation and
-    `n_test` held-out environments (split "test", fresh transport functions) are reported.
 
-    **Arguments:**
+class _Splits(NamedTuple):
+    """The environments of each split and the keys of their transport functions."""
 
-    - `prior`: an `AbstractPrior`. `k`: the number of patches, >= 4.
-    - `key`: a JAX PRNG key; the same key gives the same design, bit for bit on one machine.
-    - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`).
-    - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
-      rtol=1e-6, atol=1e-6)`.
-    - `n_train`, `n_val`, `n_test`: environments for training, for choosing the winner and for
-      the held-out metrics.
-    - `grid`: the quadrature grid (default `fibonacci_grid(2**14)`).
-    - `starts`: the number of random starts; `presets`: whether the k-matching presets start.
-    - `min_solid_angle_sr`: the smallest allowed cell, sr (default 20 % of the mean, 0.8π/k).
-    - `max_angle_to_normal_deg`: the largest allowed angle between a cell and its patch normal,
-      degrees, in (0, 90].
-    - `optimize_normals`: optimise the patch normals as well.
-    - `steps`: the step budget per start.
-    - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
-      dict per step (see `Reporter`).
-    - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
+    train: EnvironmentBatch
+    val: EnvironmentBatch
+    test: EnvironmentBatch
+    train_transport: PRNGKeyArray
+    val_transport: PRNGKeyArray
+    test_transport: PRNGKeyArray
 
-    Environment rows are split across all devices (`jax.devices()`) when there are several.
-    """
+
+class _Solved(NamedTuple):
+    """Every start's final iterate: unit directions (and normals), hard training loss (inf
+    where not finite), the solver's verdict and the loss history."""
+
+    directions: np.ndarray
+    normals: np.ndarray | None
+    values: np.ndarray
+    verdicts: list[str]
+    histories: list[list[float]]
+
+
+def _checked(
+    prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
+    min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+) -> _Run:  # fmt: skip
     if not isinstance(prior, AbstractPrior):
         raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
     k = _int("k", k, 4)
@@ -189,7 +169,7 @@ def design(
             "`solver` must be an optimistix minimiser such as "
             f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
         )
-    n_train = _int("n_train", n_train, 1)
+    n_train = _int("n_train", default_n_train(prior) if n_train is None else n_train, 1)
     n_val = _int("n_val", n_val, 1)
     n_test = _int("n_test", n_test, 1)
     starts = _int("starts", starts, 0)
@@ -207,37 +187,56 @@ def design(
         raise ValueError(
             f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
         )
-    start_list = [(name, d, True) for name, d in (preset_starts(k) if presets else [])]
-    start_list += [
-        (name, d, False) for name, d in random_starts(jax.random.fold_in(key, 2), k, starts)
-    ]
-    if not start_list:
-        raise ValueError(f"no starts: `starts` is 0 and no preset has k = {k} directions")
-    reporter = Reporter(progress, steps)  # validates `progress` before any work
-
-    temperature = default_temperature(grid.size)
     spacing = math.sqrt(4 * math.pi / grid.size)
     constraints = Constraints(
         float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
     )
+    return _Run(
+        k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
+        float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
+        default_temperature(grid.size), constraints,
+    )  # fmt: skip
+
+
+def _start_list(key: PRNGKeyArray, run: _Run) -> list[tuple[str, np.ndarray, bool]]:
+    """(name, directions, is_preset) of every start: the k-matching presets, then the random
+    starts."""
+    out = [(name, d, True) for name, d in (preset_starts(run.k) if run.presets else [])]
+    out += [
+        (name, d, False) for name, d in random_starts(jax.random.fold_in(key, 2), run.k, run.starts)
+    ]
+    if not out:
+        raise ValueError(f"no starts: `starts` is 0 and no preset has k = {run.k} directions")
+    return out
+
+
+def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run) -> _Splits:
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
-    train_envs = prior.sample(env_key, n_train, grid, split="train")
-    # Validation: the training stream of the prior (a held-out test split stays untouched)
-    # under its own key, so the samples are independent of the training ones.
-    val_envs = prior.sample(jax.random.fold_in(key, 3), n_val, grid, split="train")
-    test_envs = prior.sample(env_key, n_test, grid, split="test")
-    train_transport = split_key(transport_key, "train")
-    val_transport = jax.random.fold_in(transport_key, 2)
+    return _Splits(
+        prior.sample(env_key, run.n_train, run.grid, split="train"),
+        # Validation: the training stream of the prior (a held-out test split stays untouched)
+        # under its own key, so the samples are independent of the training ones.
+        prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="train"),
+        prior.sample(env_key, run.n_test, run.grid, split="test"),
+        split_key(transport_key, "train"),
+        jax.random.fold_in(transport_key, 2),
+        split_key(transport_key, "test"),
+    )
+
+
+def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Reporter) -> _Solved:
+    """Minimise the training loss from every start at once."""
     # The training products run in float32: half the memory traffic of float64, and the loss
     # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
+    train = splits.train
     train32 = EnvironmentBatch(
-        jnp.asarray(train_envs.radiance, jnp.float32),
-        train_envs.sun_direction,
-        train_envs.sun_irradiance,
+        jnp.asarray(train.radiance, jnp.float32), train.sun_direction, train.sun_irradiance
     )
-    prepared = _prepare(loss, train32, grid, train_transport, device_count())
+    prepared = prepare_loss(
+        run.loss, train32, run.grid, key=splits.train_transport, pad_to=device_count()
+    )
     prepared = shard_rows(prepared)
-    objective = Objective(constraints, temperature)
+    objective = Objective(run.constraints, run.temperature, jax.config.jax_numpy_dtype_promotion)
 
     histories: list[list[float]] = [[] for _ in start_list]
     tokens = [
@@ -245,9 +244,9 @@ def design(
     ]
     try:
         d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
-        y0 = {"p": d0, "q": d0} if optimize_normals else {"p": d0}
+        y0 = {"p": d0, "q": d0} if run.optimize_normals else {"p": d0}
         y, result, values = _solve(
-            objective, solver, y0, prepared, grid, jnp.asarray(tokens), steps
+            objective, run.solver, y0, prepared, run.grid, jnp.asarray(tokens), run.steps
         )
         y, values = jax.device_get((y, values))
         ran_out = np.asarray(result == optx.RESULTS.nonlinear_max_steps_reached)
@@ -256,86 +255,114 @@ def design(
         for token in tokens:
             unregister(token)
         reporter.close()
-
-    directions = _unit_rows(y["p"])
-    normals = _unit_rows(y["q"]) if optimize_normals else None
-    values = np.where(np.isfinite(values), values, np.inf)
     verdicts = [
-        _verdict(bool(r), bool(c), default) for r, c in zip(ran_out, converged, strict=True)
+        _verdict(bool(r), bool(c), run.default_solver)
+        for r, c in zip(ran_out, converged, strict=True)
     ]
-    # Validation and metrics estimate the shading error with many transport functions.
-    shading = evaluation_loss(loss if isinstance(loss, ShadingLoss) else None)
-    scoring = shading if isinstance(loss, ShadingLoss) else loss
-    validation = _prepare(scoring, val_envs, grid, val_transport)
+    return _Solved(
+        _unit_rows(y["p"]),
+        _unit_rows(y["q"]) if run.optimize_normals else None,
+        np.where(np.isfinite(values), values, np.inf),
+        verdicts,
+        histories,
+    )
+
+
+def _choose(
+    run: _Run, splits: _Splits, start_list: list, solved: _Solved
+) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
+    """Check every start exactly and pick the winner on validation: (outcome, start index,
+    directions, normals, candidates, kept presets)."""
+    # Validation estimates the shading error with many transport functions.
+    scoring = evaluation_loss(run.loss) if isinstance(run.loss, ShadingLoss) else run.loss
+    validation = prepare_loss(scoring, splits.val, run.grid, key=splits.val_transport)
     names = [name for name, _, _ in start_list]
     candidates = evaluate_candidates(
-        names, directions, normals, values, verdicts, validation, grid, temperature, constraints
+        names,
+        solved.directions,
+        solved.normals,
+        solved.values,
+        solved.verdicts,
+        validation,
+        run.grid,
+        run.temperature,
+        run.constraints,
     )
-    kept = evaluate_presets(start_list, validation, grid, temperature, constraints)
+    kept = evaluate_presets(start_list, validation, run.grid, run.temperature, run.constraints)
     chosen = select(candidates, kept)
-    if chosen is None:
-        # No start is usable: report the most telling failure on the first start as it began.
-        statuses = [c.status for c in candidates]
-        order = ("constraint_violated", "invalid_partition", "nonfinite")
-        status = next((s for s in order if s in statuses), "nonfinite")
-        violated = [c for c in candidates if c.status == "constraint_violated"]
-        if violated:
-            closest = min(violated, key=lambda c: c.train_loss)
-            i, d, n = closest.index, closest.directions, closest.normals
-        else:
-            i, d, n = 0, np.asarray(start_list[0][1]), None
-    else:
-        status, i, d, n = chosen.status, chosen.index, chosen.directions, chosen.normals
-    name = start_list[i][0]
-    history = np.asarray(histories[i])
+    if chosen is not None:
+        return chosen.status, chosen.index, chosen.directions, chosen.normals, candidates, kept
+    # No start is usable: report the most telling failure on the first start as it began.
+    statuses = [c.status for c in candidates]
+    order = ("constraint_violated", "invalid_partition", "nonfinite")
+    status = next((s for s in order if s in statuses), "nonfinite")
+    violated = [c for c in candidates if c.status == "constraint_violated"]
+    if violated:
+        closest = min(violated, key=lambda c: c.train_loss)
+        return status, closest.index, closest.directions, closest.normals, candidates, kept
+    return status, 0, np.asarray(start_list[0][1]), None, candidates, kept
 
-    if not isinstance(loss, ShadingLoss):
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def _assemble(
+    prior: AbstractPrior,
+    key: PRNGKeyArray,
+    run: _Run,
+    splits: _Splits,
+    start_list: list,
+    solved: _Solved,
+    chosen: tuple,
+) -> Solution:
+    """The winner's metrics on every split, its provenance and the `Solution`."""
+    status, i, d, n, candidates, kept = chosen
+    loss, k = run.loss, run.k
+    if isinstance(loss, ShadingLoss):
+        shading = evaluation_loss(loss)
+    else:
         shading = evaluation_loss(ShadingLoss(channels=loss.channels))
     radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
     provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
 
     def metrics(envs, transport):
         return design_metrics(
-            provisional, envs, grid, key=transport, shading=shading, radiance=radiance
+            provisional, envs, run.grid, key=transport, shading=shading, radiance=radiance
         )
 
-    train_metrics = metrics(train_envs, train_transport)
-    val_metrics = metrics(val_envs, val_transport)
-    test_metrics = metrics(test_envs, split_key(transport_key, "test"))
-
-    def finite(x):
-        return x if math.isfinite(x) else None
-
+    train_metrics = metrics(splits.train, splits.train_transport)
+    val_metrics = metrics(splits.val, splits.val_transport)
+    test_metrics = metrics(splits.test, splits.test_transport)
     summaries = tuple(
         Metadata(
             {
                 "name": c.name,
-                "train_loss": finite(c.train_loss),
-                "val_loss": finite(c.val_loss),
+                "train_loss": _finite(c.train_loss),
+                "val_loss": _finite(c.val_loss),
                 "outcome": c.status,
             }
         )
         for c in candidates
     )
-    preset_losses = {c.name: c.val_loss for c in kept}
     provenance = {
         "built_by": "probeopt.optimize.design",
         "versions": _versions(),
         "loss": loss.describe(),
         "key": _key_json(key),
         "k": k,
-        "steps": steps,
-        "n_train": n_train,
-        "n_val": n_val,
-        "n_test": n_test,
-        "grid_size": grid.size,
-        "temperature_rad": temperature,
-        "start": name,
+        "steps": run.steps,
+        "n_train": run.n_train,
+        "n_val": run.n_val,
+        "n_test": run.n_test,
+        "grid_size": run.grid.size,
+        "temperature_rad": run.temperature,
+        "start": start_list[i][0],
         "starts": [dict(s) for s in summaries],
-        "presets_val_loss": preset_losses,
-        "optimize_normals": optimize_normals,
-        "min_solid_angle_sr": float(min_solid_angle_sr),
-        "max_angle_to_normal_deg": float(max_angle_to_normal_deg),
+        "presets_val_loss": {c.name: c.val_loss for c in kept},
+        "optimize_normals": run.optimize_normals,
+        "min_solid_angle_sr": run.min_solid_angle_sr,
+        "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
         "outcome": status,
         "train_metrics": train_metrics,
         "val_metrics": val_metrics,
@@ -348,15 +375,90 @@ def design(
         prior=prior.describe(),
         provenance=provenance,
     )
-    solution = Solution(
+    return Solution(
         result_design,
         getattr(Outcome, status),
-        history,
+        np.asarray(solved.histories[i]),
         train_metrics,
         val_metrics,
         test_metrics,
         summaries,
     )
-    if throw and status not in USABLE:
+
+
+def design(
+    prior: AbstractPrior,
+    k: int,
+    *,
+    key: PRNGKeyArray,
+    loss: AbstractLoss | None = None,
+    solver: optx.AbstractMinimiser | None = None,
+    n_train: int | None = None,
+    n_val: int = 128,
+    n_test: int = 256,
+    grid: SphereGrid | None = None,
+    starts: int = 2,
+    presets: bool = True,
+    min_solid_angle_sr: float | None = None,
+    max_angle_to_normal_deg: float = 80.0,
+    optimize_normals: bool = False,
+    steps: int = 200,
+    progress: bool | Callable[[dict], None] = True,
+    throw: bool = True,
+) -> Solution:
+    """Optimise the partition of a k-patch shading probe for the lighting `prior`.
+
+    Minimises the hard `loss` (default `ShadingLoss()`: the relative RMSE of diffuse shading
+    under 128 random occluded transport functions) over `n_train` environments drawn from
+    `prior` onto `grid`, from several starts: every preset with k directions (when
+    `presets`) and `starts` randomly rotated and jittered Fibonacci sets. Each start runs
+    `optx.minimise` with `solver` (default `default_solver(k, steps)`, Adam) for at most
+    `steps` steps on d_i = p_i/|p_i|, with the straight-through gradient and a fabrication
+    penalty (see `Constraints`). The normals are the cells' mean directions, or optimised too
+    with `optimize_normals`.
+
+    The winner is chosen on `n_val` validation environments (drawn from the training stream
+    with their own key, and their own transport functions), not on the training loss: among
+    the starts whose final design meets the constraints exactly (closed forms), the one with
+    the lowest validation loss. Each preset start is also scored unchanged; when none of the
+    optimised designs beats the best of them on validation, that preset is returned as it is
+    (outcome `preset_kept`), so a run never returns a design worse on validation than the
+    best preset it started from. The winner's metrics on the training, validation and
+    `n_test` held-out environments (split "test", fresh transport functions) are reported.
+
+    **Arguments:**
+
+    - `prior`: an `AbstractPrior`. `k`: the number of patches, >= 4.
+    - `key`: a JAX PRNG key; the same key gives the same design, bit for bit on one machine.
+    - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`).
+    - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
+      rtol=1e-6, atol=1e-6)`.
+    - `n_train`, `n_val`, `n_test`: environments for training, for choosing the winner and for
+      the held-out metrics. `n_train=None` takes `default_n_train(prior)`: 1024 rooms for the
+      `IndoorPrior`, 256 environments for the others (what the command line uses).
+    - `grid`: the quadrature grid (default `fibonacci_grid(2**14)`).
+    - `starts`: the number of random starts; `presets`: whether the k-matching presets start.
+    - `min_solid_angle_sr`: the smallest allowed cell, sr (default 20 % of the mean, 0.8π/k).
+    - `max_angle_to_normal_deg`: the largest allowed angle between a cell and its patch normal,
+      degrees, in (0, 90].
+    - `optimize_normals`: optimise the patch normals as well.
+    - `steps`: the step budget per start.
+    - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
+      dict per step (see `Reporter`).
+    - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
+
+    Environment rows are split across all devices (`jax.devices()`) when there are several.
+    """
+    run = _checked(
+        prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
+        min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+    )  # fmt: skip
+    start_list = _start_list(key, run)
+    reporter = Reporter(progress, run.steps)  # validates `progress` before any work
+    splits = _sample(prior, key, run)
+    solved = _solve_starts(run, splits, start_list, reporter)
+    chosen = _choose(run, splits, start_list, solved)
+    solution = _assemble(prior, key, run, splits, start_list, solved, chosen)
+    if throw and chosen[0] not in USABLE:
         raise DesignError(f"design failed: {Outcome[solution.outcome]}")
     return solution
