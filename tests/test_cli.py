@@ -480,3 +480,48 @@ def test_bad_environment_files_exit_2(tmp_path, capsys):
         _one_line_error(err)
         (folder / name).unlink()
     assert not (tmp_path / "out").exists() and not (tmp_path / "g.png").exists()
+
+
+def test_evaluate_defaults_are_the_librarys(tmp_path, capsys, monkeypatch):
+    # Without -n and --sh, `probeopt evaluate` passes neither: compare_designs' own defaults
+    # (N_HELD_OUT environments, SH_BASELINES) are the only statement of them.
+    import probeopt.optimize
+
+    class Stop(Exception):
+        pass
+
+    calls = []
+
+    def capture(designs, prior, **kwargs):
+        calls.append(kwargs)
+        raise Stop
+
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    monkeypatch.setattr(probeopt.optimize, "compare_designs", capture)
+    with pytest.raises(Stop):
+        main(["evaluate", str(design), "--prior", "indoor"])
+    with pytest.raises(Stop):
+        main(["evaluate", str(design), "--prior", "indoor", "-n", "8", "--sh", "9"])
+    assert set(calls[0]) == {"key"}
+    assert calls[1]["n"] == 8 and list(calls[1]["sh_lmax"]) == [2]
+
+
+def test_plot_draws_the_sun_path_of_a_date_range_prior(tmp_path, capsys):
+    # A design whose sun-path prior names its days as a range (`--dates A..B`) has no `dates`
+    # list: the plot rebuilds the prior from its record (it crashed on list(None) before).
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from probeopt.design import ProbeDesign, preset, save_design
+    from probeopt.lighting import SunPathPrior
+
+    prior = SunPathPrior(
+        52.52, 13.405, date_range=("2026-06-01", "2026-06-03"), hours=(14, 18), tz="Europe/Berlin"
+    )
+    assert prior.describe()["dates"] is None
+    base = preset("14d")
+    path = tmp_path / "berlin.json"
+    save_design(ProbeDesign(base.directions, base.normals, prior=prior.describe()), path)
+    assert main(["plot", str(path), "-o", str(tmp_path / "berlin.png")]) == 0
+    assert (tmp_path / "berlin.png").stat().st_size > 10_000

@@ -102,7 +102,11 @@ def _build_parser() -> _Parser:
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     _add_prior_options(p, default="indoor")
     _optimize_options(p, default_k=14)
-    p.add_argument("--n-test", type=int, default=256, help="held-out samples for the table")
+    p.add_argument(
+        "--n-test",
+        type=int,
+        help="held-out samples for the table (default: the library's, 256)",
+    )
     _fabrication_options(p)
 
     p = command("optimize", _cmd_optimize, "Optimize a design's partition for a lighting prior.")
@@ -119,8 +123,12 @@ def _build_parser() -> _Parser:
     )
     p.add_argument("designs", type=_path, nargs="+", help="probeopt.design/1 JSON files")
     _add_prior_options(p, required=False)
-    p.add_argument("--sh", type=_sh_list, default=[4], help="SH baselines by count (default 25)")
-    p.add_argument("-n", type=int, default=256, help="held-out samples (default 256)")
+    p.add_argument("--sh", type=_sh_list, help="SH baselines by count (default: the library's, 25)")
+    p.add_argument(
+        "-n",
+        type=int,
+        help="held-out samples (default: the library's, 256)",
+    )
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the held-out samples")
     p.add_argument("--json", action="store_true", help="machine-readable output")
 

@@ -17,10 +17,10 @@ from ._geometry import _prior_sun_path
 from ._options import _design_sizes, _loss, _parameters, _prior_from_args
 
 
-def _run_optimize(args: argparse.Namespace, prior, *, n_test: int = 256):
+def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None):
     """Run the optimizer and return (solution, design); the design's provenance gains the
     command-line seed and loss, so the file says how to make it again. `n_test` held-out
-    samples give the solution's test metrics."""
+    samples give the solution's test metrics (default: the library's)."""
     from probeopt.design import ProbeDesign
     from probeopt.optimize import DesignError, design
 
@@ -32,7 +32,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int = 256):
             args.k,
             key=_key(args.seed),
             loss=_loss(args.loss),
-            n_test=n_test,
+            **({} if n_test is None else {"n_test": n_test}),
             progress=not (args.quiet or args.json),
             **_design_sizes(args),
         )
@@ -91,7 +91,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         if not recorded:
             raise UsageError("give --prior: none of the designs records the prior it was made for")
         prior = prior_from_json(recorded[0].to_json())
-    rows = compare_designs(designs, prior, key=_key(args.seed), n=args.n, sh_lmax=args.sh)
+    given = {"n": args.n, "sh_lmax": args.sh}
+    rows = compare_designs(
+        designs, prior, key=_key(args.seed), **{k: v for k, v in given.items() if v is not None}
+    )
     if args.json:
         _print_json({"prior": prior.describe(), "rows": rows})
     else:
@@ -116,7 +119,7 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
 def _cmd_design(args: argparse.Namespace) -> int:
     from probeopt._atomic import atomic_folder, write_text
     from probeopt.design import save_design
-    from probeopt.optimize import compare_designs, table_markdown
+    from probeopt.optimize import N_HELD_OUT, compare_designs, table_markdown
     from probeopt.plot import partition_figure, plot_loss_history, save_figure
 
     _enable_float64()
@@ -126,15 +129,14 @@ def _cmd_design(args: argparse.Namespace) -> int:
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
     _output_folder(args.output, force=args.force)
     say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
-    if args.n_test < 2:
-        raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {args.n_test}")
+    n_test = N_HELD_OUT if args.n_test is None else args.n_test
+    if n_test < 2:
+        raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
     # The table's own held-out draw is the evaluation: keep the optimizer's small.
-    solution, design = _run_optimize(args, prior, n_test=min(args.n_test, 32))
+    solution, design = _run_optimize(args, prior, n_test=min(n_test, 32))
     say("evaluating against the presets and SH-25 on held-out samples")
     methods = {"optimized": design, **_comparison_presets(args, args.k)}
-    rows = compare_designs(
-        methods, prior, key=_key(args.seed + 1), n=args.n_test, paired="optimized"
-    )
+    rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized")
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
         _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})

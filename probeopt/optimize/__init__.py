@@ -2,6 +2,8 @@
 outcome and metrics in a `Solution`."""
 
 from ._compare import METRICS as METRICS
+from ._compare import N_HELD_OUT as N_HELD_OUT
+from ._compare import SH_BASELINES as SH_BASELINES
 from ._compare import compare_designs as compare_designs
 from ._compare import paired_difference as paired_difference
 from ._compare import table_markdown as table_markdown

@@ -51,14 +51,21 @@ def paired_difference(
     }
 
 
+#: Held-out environments of a comparison (`compare_designs`, `probeopt evaluate`, the table of
+#: `probeopt design`): enough for a paired 95 % CI of about ±0.5 points on indoor shading.
+N_HELD_OUT = 256
+#: The SH baselines of a comparison, by lmax: SH-25.
+SH_BASELINES = (4,)
+
+
 def compare_designs(
     designs: Mapping[str, ProbeDesign] | Sequence[ProbeDesign],
     prior: AbstractPrior,
     *,
     key: PRNGKeyArray,
-    n: int = 256,
+    n: int = N_HELD_OUT,
     grid: SphereGrid | None = None,
-    sh_lmax: Sequence[int] = (4,),
+    sh_lmax: Sequence[int] = SH_BASELINES,
     paired: str | None = None,
 ) -> list[dict]:
     """Evaluate ``designs`` and SH baselines on ``n`` held-out samples of ``prior``.
