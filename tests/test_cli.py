@@ -525,3 +525,21 @@ def test_plot_draws_the_sun_path_of_a_date_range_prior(tmp_path, capsys):
     save_design(ProbeDesign(base.directions, base.normals, prior=prior.describe()), path)
     assert main(["plot", str(path), "-o", str(tmp_path / "berlin.png")]) == 0
     assert (tmp_path / "berlin.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["sun", "--lat", "10", "--lon", "500", "--time", "2026-06-21T12:00Z"], "--lon"),
+        (["design", "-o", "{out}", "--k", "3", "--quiet"], "--k"),
+    ],
+)
+def test_out_of_range_values_are_refused_up_front(tmp_path, capsys, argv, flag):
+    # One line starting `probeopt`, naming the flag, exit 2, before any work is announced.
+    argv = [a.format(out=tmp_path / "job") for a in argv]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("probeopt") and flag in lines[0], lines
+    assert "optimizing" not in captured.err + captured.out
+    assert not (tmp_path / "job").exists()

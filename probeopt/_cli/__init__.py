@@ -18,6 +18,7 @@ from ._common import (
     UsageError,
     _finite,
     _latitude,
+    _longitude,
     _one_line,
     _path,
     _sh_list,
@@ -59,7 +60,7 @@ def _build_parser() -> _Parser:
     p.add_argument("name", choices=PRESET_NAMES, help="the preset")
     p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
     p.add_argument("--lat", type=_latitude, help="14d-outdoor: latitude, degrees north")
-    p.add_argument("--lon", type=_finite, help="14d-outdoor: longitude, degrees east")
+    p.add_argument("--lon", type=_longitude, help="14d-outdoor: longitude, degrees east")
     p.add_argument("--date", help="14d-outdoor: the day, YYYY-MM-DD")
     p.add_argument(
         "--hours", help="14d-outdoor: clock hours H0-H1 in --tz (default: the whole daylight)"
@@ -68,7 +69,7 @@ def _build_parser() -> _Parser:
 
     p = command("sun", _cmd_sun, "Solar position by the NREL SPA (degrees; azimuth from North).")
     p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
-    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--lon", type=_longitude, required=True, help="longitude, degrees east")
     p.add_argument("--elevation", type=_finite, default=0.0, help="site elevation, m")
     p.add_argument("--pressure", type=_finite, default=1013.25, help="pressure, hPa")
     p.add_argument("--temperature", type=_finite, default=12.0, help="temperature, °C")
@@ -134,7 +135,7 @@ def _build_parser() -> _Parser:
 
     p = command("sky", _cmd_sky, "Write a clear-sky environment map (Preetham sky, SPA sun).")
     p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
-    p.add_argument("--lon", type=_finite, required=True, help="longitude, degrees east")
+    p.add_argument("--lon", type=_longitude, required=True, help="longitude, degrees east")
     p.add_argument("--time", required=True, help="the instant, ISO-8601 with Z or an offset")
     p.add_argument("--turbidity", type=_finite, default=3.0, help="Preetham turbidity (1.7-10)")
     p.add_argument("--ground-albedo", type=_finite, default=0.2, help="ground albedo (0-1)")
@@ -214,7 +215,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write(f"probeopt: warning: {w.message}\n")
         return code
     except UsageError as e:
-        sys.stderr.write(f"{e}\n")
+        # Every message is one line that starts with the program's name (argparse's own say
+        # "probeopt COMMAND: ..."; the handlers' name only the flag or file).
+        message = str(e)
+        sys.stderr.write(
+            f"{message if message.startswith('probeopt') else 'probeopt: ' + message}\n"
+        )
         return EXIT_USAGE
     except (ValueError, OSError) as e:
         sys.stderr.write(f"probeopt: error: {_one_line(e)}\n")

@@ -54,6 +54,15 @@ def _latitude(value: str) -> float:
     return x
 
 
+def _longitude(value: str) -> float:
+    x = _finite(value)
+    if not -180.0 <= x <= 180.0:
+        raise argparse.ArgumentTypeError(
+            f"longitude must be within [-180, 180] degrees east, got {value}"
+        )
+    return x
+
+
 def _finite(value: str) -> float:
     try:
         x = float(value)

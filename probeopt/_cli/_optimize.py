@@ -17,6 +17,11 @@ from ._geometry import _prior_sun_path
 from ._options import _design_sizes, _loss, _parameters, _prior_from_args
 
 
+def _check_k(args: argparse.Namespace) -> None:
+    if args.k < 4:
+        raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
+
+
 def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None):
     """Run the optimizer and return (solution, design); the design's provenance gains the
     command-line seed and loss, so the file says how to make it again. `n_test` held-out
@@ -24,8 +29,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
     from probeopt.design import ProbeDesign
     from probeopt.optimize import DesignError, design
 
-    if args.k < 4:
-        raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
+    _check_k(args)
     try:
         solution = design(
             prior,
@@ -128,10 +132,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
     say = _progress(args) or (lambda message: None)
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
     _output_folder(args.output, force=args.force)
-    say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
+    _check_k(args)
     n_test = N_HELD_OUT if args.n_test is None else args.n_test
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
+    say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
     # The table's own held-out draw is the evaluation: keep the optimizer's small.
     solution, design = _run_optimize(args, prior, n_test=min(n_test, 32))
     say("evaluating against the presets and SH-25 on held-out samples")

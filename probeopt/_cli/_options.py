@@ -2,7 +2,7 @@
 
 import argparse
 
-from ._common import UsageError, _finite, _hours, _latitude, _path
+from ._common import UsageError, _finite, _hours, _latitude, _longitude, _path
 
 
 def _add_prior_options(
@@ -17,7 +17,7 @@ def _add_prior_options(
         help=f"the prior (default {default})" if default else "the prior",
     )
     g.add_argument("--lat", type=_latitude, help="sunpath: latitude, degrees north")
-    g.add_argument("--lon", type=_finite, help="sunpath: longitude, degrees east")
+    g.add_argument("--lon", type=_longitude, help="sunpath: longitude, degrees east")
     g.add_argument("--date", action="append", help="sunpath: a day YYYY-MM-DD (repeatable)")
     g.add_argument("--dates", help="sunpath: a date range FIRST..LAST (both included)")
     g.add_argument("--hours", help="sunpath: clock hours H0-H1 in --tz (default: all daylight)")
