@@ -158,7 +158,8 @@ def test_resample_puts_a_sun_on_its_nearest_node():
     sun = azel_to_direction(jnp.deg2rad(130.0), jnp.deg2rad(35.0))
     nearest = int(jnp.argmax(grid.directions @ sun))
     share = grid.weights[nearest] * values[nearest, 0] / grid.integrate(values)[0]
-    pixel_share = float(jnp.max(env.solid_angles * env.radiance[..., 0]) / env.integral()[0])
+    flux = env.solid_angles * env.radiance[..., 0].astype(jnp.float64)
+    pixel_share = float(jnp.max(flux) / env.integral()[0])
     assert int(jnp.argmax(values[:, 0])) == nearest
     # The node's cell area differs from its weight by a few percent only.
     assert share == pytest.approx(pixel_share, rel=0.15)

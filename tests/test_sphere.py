@@ -37,6 +37,7 @@ from probeopt.sphere import (
     sh_evaluate,
     sh_index,
     sh_project,
+    wider_float,
 )
 
 # Tolerances of this file, each with its reason.
@@ -653,3 +654,32 @@ def test_bad_inputs_raise_value_error():
     for name, fn in cases:
         with pytest.raises(ValueError, match=name):
             fn()
+
+
+# -- explicit promotion -----------------------------------------------------------------------
+
+
+def test_wider_float_is_standard_promotion():
+    assert wider_float(jnp.float32, jnp.float64) == jnp.float64
+    assert wider_float("float64", np.float32, jnp.float16) == jnp.float64
+    assert wider_float(jnp.float32) == jnp.float32
+    assert wider_float(jnp.bfloat16, jnp.float32) == jnp.float32
+    with jax.numpy_dtype_promotion("standard"):
+        for a in (jnp.float16, jnp.float32, jnp.float64):
+            for b in (jnp.float32, jnp.float64):
+                assert wider_float(a, b) == jnp.result_type(a, b)
+    with pytest.raises(ValueError, match="float dtypes"):
+        wider_float(jnp.float32, jnp.int32)
+    with pytest.raises(ValueError, match="at least one"):
+        wider_float()
+
+
+def test_equirect_lookup_of_a_float32_image_interpolates_in_float64():
+    # The image meets the float64 weights in float64, as standard promotion did: the same bits
+    # as looking up the image widened beforehand.
+    image = jax.random.uniform(jax.random.key(3), (4, 8, 3), dtype=jnp.float32)
+    d = safe_normalize(equirect_directions(4) + jnp.array([[[0.1, 0.2, 0.05]]]))
+    got = equirect_lookup(image, d)
+    assert got.dtype == jnp.float64
+    want = equirect_lookup(image.astype(jnp.float64), d)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(want))

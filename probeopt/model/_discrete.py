@@ -13,22 +13,16 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..sphere import SphereGrid, safe_normalize
+from ..sphere import SphereGrid, safe_normalize, wider_float
 from ._assign import CellAssignment, assign_cells
 from ._basis import AbstractBasis, CellBasis, SHBasis
 from ._rows import Rows
 
 
-def wider(*dtypes) -> jnp.dtype:
-    """The float dtype with the most bits: what standard promotion gives, stated explicitly
-    (the tests run with strict promotion, where float32 and float64 do not mix)."""
-    return max((jnp.dtype(d) for d in dtypes), key=lambda d: jnp.finfo(d).bits)
-
-
 def safe_divide(num: Array, den: Array) -> Array:
     """num / den, and 0 (with a zero gradient) where den <= 0 (double where)."""
     ok = den > 0
-    wide = wider(num.dtype, den.dtype)
+    wide = wider_float(num.dtype, den.dtype)
     return jnp.where(ok, num.astype(wide) / jnp.where(ok, den, 1.0).astype(wide), 0.0)
 
 
@@ -104,7 +98,7 @@ class DiscreteCells(AbstractDiscrete):
         if not sun:
             return s
         sun_s = self.sun_measurement(rows)
-        wide = wider(s.dtype, sun_s.dtype)
+        wide = wider_float(s.dtype, sun_s.dtype)
         return s.astype(wide) + sun_s.astype(wide)
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:

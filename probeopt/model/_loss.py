@@ -16,8 +16,8 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
 from ..partition import nearest_cell
-from ..sphere import SphereGrid
-from ._discrete import AbstractDiscrete, safe_divide, wider
+from ..sphere import SphereGrid, wider_float
+from ._discrete import AbstractDiscrete, safe_divide
 from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
@@ -127,7 +127,7 @@ class RadianceLoss(AbstractLoss):
         del key
         rows = as_rows(envs, self.channels, pad_to=pad_to)
         # The norms in the wider of the rows' and the grid's dtypes (float32 training rows).
-        wide = wider(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
+        wide = wider_float(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
         norm2 = (rows.values**2).astype(wide) @ grid.weights.astype(wide)
         if self.sun == "disk":
             nearest = nearest_cell(rows.sun_direction, grid.directions)
@@ -153,8 +153,8 @@ class PreparedRadiance(AbstractPrepared):
         proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
             sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
-            proj = proj.astype(wider(proj.dtype, sun.dtype)) + sun
-        proj = proj.astype(wider(proj.dtype, c.dtype))
+            proj = proj.astype(wider_float(proj.dtype, sun.dtype)) + sun
+        proj = proj.astype(wider_float(proj.dtype, c.dtype))
         err2 = basis.quadratic(c) - 2 * jnp.sum(c * proj, axis=1) + self.norm2
         return {"radiance": safe_divide(err2, self.norm2)}
 
@@ -205,7 +205,7 @@ class ShadingLoss(AbstractLoss):
         # design-independent truth and scale are summed once, in the wider of the rows' and
         # the grid's dtypes (the table is rounded to the rows' dtype first in both).
         t_grid = batch(grid.directions).astype(rows.values.dtype)  # (M, n)
-        wide = wider(rows.values.dtype, grid.weights.dtype)
+        wide = wider_float(rows.values.dtype, grid.weights.dtype)
         values, w = rows.values.astype(wide), grid.weights[None, :].astype(wide)
         e = rows.sun_irradiance[:, None].astype(wide)
         truth = values @ (t_grid.astype(wide) * w).T + e * batch(rows.sun_direction).T
@@ -238,7 +238,7 @@ class PreparedShading(AbstractPrepared):
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
         cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
         # The errors in the widest of the three (float64 truth against float32 training rows).
-        wide = wider(c.dtype, cell_transport.dtype, self.truth.dtype)
+        wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)
         estimate = c.astype(wide) @ cell_transport.T.astype(wide)
         err2 = (estimate - self.truth.astype(wide)) ** 2
         mse_all = jnp.mean(err2, axis=1)

@@ -1,12 +1,14 @@
 """Directions on the unit sphere: the ENU frame, azimuth/elevation, equirect images,
 quadrature grids and real spherical harmonics (conventions in docs/conventions.md), and the
 vector primitives that the higher packages share: `dot`, `safe_norm`, `safe_normalize` and
-`angle_between` (NaN-safe gradients at zero and parallel vectors) and `check_directions`."""
+`angle_between` (NaN-safe gradients at zero and parallel vectors), `check_directions` and
+`wider_float` (explicit float promotion)."""
 
 from ._angles import azel_to_direction as azel_to_direction
 from ._angles import direction_to_azel as direction_to_azel
 from ._checks import check_directions as check_directions
 from ._checks import check_lmax as check_lmax
+from ._dtypes import wider_float as wider_float
 from ._equirect import direction_to_equirect as direction_to_equirect
 from ._equirect import equirect_directions as equirect_directions
 from ._equirect import equirect_grid as equirect_grid

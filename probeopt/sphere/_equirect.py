@@ -12,6 +12,7 @@ from jaxtyping import Array, Float
 
 from ._angles import azel_to_direction, direction_to_azel
 from ._checks import check_directions, check_positive_int
+from ._dtypes import wider_float
 from ._grid import SphereGrid
 
 
@@ -173,6 +174,12 @@ def equirect_lookup(image: Float[Array, "h w *c"], d: Float[Array, "*b 3"]) -> F
     extra = (1,) * (image.ndim - 2)
     fu = fu.reshape(fu.shape + extra)
     fv = fv.reshape(fv.shape + extra)
-    top = (1.0 - fu) * image[r0, c0] + fu * image[r0, c1]
-    bottom = (1.0 - fu) * image[r1, c0] + fu * image[r1, c1]
-    return (1.0 - fv) * top + fv * bottom
+    # The weights and the image meet in the wider of their dtypes (a float32 image looked up
+    # along float64 directions is interpolated in float64), cast explicitly.
+    wide = wider_float(image.dtype, fu.dtype)
+    image = image.astype(wide)
+    gu, fu = (1.0 - fu).astype(wide), fu.astype(wide)
+    gv, fv = (1.0 - fv).astype(wide), fv.astype(wide)
+    top = gu * image[r0, c0] + fu * image[r0, c1]
+    bottom = gu * image[r1, c0] + fu * image[r1, c1]
+    return gv * top + fv * bottom

@@ -17,6 +17,7 @@ from ...sphere import (
     equirect_lookup,
     equirect_solid_angles,
     safe_normalize,
+    wider_float,
 )
 from ._tonemap import Tonemap, tonemap_srgb
 
@@ -156,7 +157,10 @@ class EnvMap(eqx.Module):
     @eqx.filter_jit
     def integral(self) -> Float[Array, "3"]:
         """∫ L(ω) dω = Σ_p ΔΩ_p L_p per channel (W·m⁻² per channel in physical units)."""
-        return jnp.tensordot(self.solid_angles, self.radiance, axes=2)
+        omega = self.solid_angles
+        return jnp.tensordot(
+            omega, self.radiance.astype(wider_float(omega.dtype, self.radiance.dtype)), axes=2
+        )
 
     @eqx.filter_jit
     def irradiance(self, normal: Float[Array, "*b 3"]) -> Float[Array, "*b 3"]:
@@ -177,8 +181,13 @@ class EnvMap(eqx.Module):
         """
         check_directions("normal", normal)
         n = safe_normalize(normal)
-        cosine = jnp.maximum(jnp.einsum("hwk,...k->...hw", _pixel_moments(self.height), n), 0.0)
-        return jnp.einsum("...hw,hwc->...c", cosine, self.radiance)
+        moments = _pixel_moments(self.height)
+        wide = wider_float(moments.dtype, n.dtype)
+        cosine = jnp.maximum(
+            jnp.einsum("hwk,...k->...hw", moments.astype(wide), n.astype(wide)), 0.0
+        )
+        wide = wider_float(cosine.dtype, self.radiance.dtype)
+        return jnp.einsum("...hw,hwc->...c", cosine.astype(wide), self.radiance.astype(wide))
 
     @eqx.filter_jit
     def resample(self, grid: SphereGrid) -> Float[Array, "n 3"]:
@@ -208,7 +217,7 @@ class EnvMap(eqx.Module):
         """
         nodes = grid.directions
         omega = self.solid_angles
-        dtype = jnp.result_type(omega.dtype, self.radiance.dtype)
+        dtype = wider_float(omega.dtype, self.radiance.dtype)
         radiance = self.radiance.astype(dtype)
         nearest = jax.lax.map(lambda row: nearest_cell(row, nodes), self.directions)
         index = nearest.reshape(-1)
@@ -291,11 +300,16 @@ class EnvMap(eqx.Module):
         """
         if exposure is None:
             omega = self.solid_angles
-            log_mean = jnp.sum(omega * jnp.log(1e-6 + self.luminance())) / jnp.sum(omega)
+            log_y = jnp.log(1e-6 + self.luminance())
+            wide = wider_float(omega.dtype, log_y.dtype)
+            log_mean = jnp.sum(omega.astype(wide) * log_y.astype(wide)) / jnp.sum(omega)
             scale = 0.18 / jnp.exp(log_mean)
+            # The float64 key value scales the map in float64 (as standard promotion did).
+            radiance = self.radiance.astype(wider_float(scale.dtype, self.radiance.dtype))
         else:
             scale = 2.0 ** float(exposure)
-        return tonemap_srgb(self.radiance, scale=scale, operator=operator)
+            radiance = self.radiance
+        return tonemap_srgb(radiance, scale=scale, operator=operator)
 
     def save_preview(
         self,

@@ -348,6 +348,6 @@ def _sample(
     radiance = jax.vmap(lambda i, s: EnvMap(jnp.roll(maps[i], s, axis=1)).resample(grid))(
         index, shift
     )
-    delta = shift * (2.0 * jnp.pi / width)
+    delta = shift.astype(sun_directions.dtype) * (2.0 * jnp.pi / width)
     direction = jax.vmap(lambda i, d: yaw_matrix(d) @ sun_directions[i])(index, delta)
     return EnvironmentBatch(radiance, direction, sun_irradiances[index])

@@ -249,7 +249,8 @@ def box_room(
     lamps = sphere_irradiance(points, normals_s, lamp_centres, lamp_radii, lamp_radiance)
     sun = outdoor.sun
     patch, _ = exit_patch(size, n, points, jnp.broadcast_to(sun.direction, points.shape))
-    sunlit = window[patch][..., None] * sun.irradiance_on(normals_s)
+    on_normals = sun.irradiance_on(normals_s)
+    sunlit = window[patch][..., None].astype(on_normals.dtype) * on_normals
     direct = jnp.einsum("s,psc->pc", weights, lamps + sunlit)
     external = direct + _window_irradiance(centres, ff, window, outdoor, max_window_patches)
 
