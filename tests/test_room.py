@@ -280,7 +280,7 @@ def test_random_room_is_deterministic_and_varied():
         lo = 0.5 - 1e-12
         assert jnp.all(room.probe >= lo) and jnp.all(room.probe <= room.size - lo)
         assert jnp.all(
-            (room.size >= jnp.array([3, 3, 2.4])) & (room.size <= jnp.array([10, 10, 4]))
+            (room.size >= jnp.array([3.0, 3.0, 2.4])) & (room.size <= jnp.array([10.0, 10.0, 4.0]))
         )
         assert jnp.all(jnp.isfinite(room.radiosity)) and jnp.all(room.radiosity >= 0)
         # At least one emitter is on.
