@@ -129,7 +129,8 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--replot",
         action="store_true",
-        help="only redraw error_vs_k.png from the output folder's results.json",
+        help="only redraw error_vs_k.png and the summary of results.md from the output "
+        "folder's results.json",
     )
     args = parser.parse_args(argv)
     if args.replot:
@@ -140,6 +141,7 @@ def main(argv=None) -> int:
         except (OSError, ValueError) as e:
             parser.error(f"--replot needs a results.json from a run in {args.output}: {e}")
         save_figure(curve_figure(saved["priors"]), args.output / "error_vs_k.png")
+        _replace_summary(args.output / "results.md", saved["priors"])
         return 0
     if args.ks is not None and any(k < 4 for k in args.ks):
         parser.error(f"--ks must be integers >= 4, got {args.ks}")
@@ -275,18 +277,61 @@ def main(argv=None) -> int:
     return 0
 
 
+def summary_table(results: dict) -> str:
+    """The held-out shading error of each prior's optimized design at each k, and in brackets
+    how much lower it is than the best hand-made design with as many cells, or which preset
+    `design` kept (outcome `preset_kept`: the optimized row is that preset's exactly)."""
+    ks = sorted({g["k"] for prior in results.values() for g in prior["gains"]})
+    lines = [
+        "| prior | " + " | ".join(f"k = {k}" for k in ks) + " |",
+        "| --- |" + " ---: |" * len(ks),
+    ]
+    for prior in results.values():
+        cells = {}
+        for g in prior["gains"]:
+            opt = next(
+                r["shading"]
+                for r in prior["rows"]
+                if r["method"] == "optimized" and r["k"] == g["k"]
+            )
+            note = (
+                f"{g['best_handmade']} kept"
+                if g["gain"] == 0.0
+                else f"{-100 * g['gain']:+.1f} % vs {g['best_handmade']}"
+            )
+            cells[g["k"]] = f"{100 * opt:.1f} % ({note})"
+        name = prior["title"].split(" (")[0]  # the title without its parenthesised details
+        lines.append(f"| {name} | " + " | ".join(cells.get(k, "") for k in ks) + " |")
+    return "\n".join(lines)
+
+
+def _replace_summary(path: pathlib.Path, results: dict) -> None:
+    """Rewrite the summary and the closing line of a finished run's results.md."""
+    from probeopt._atomic import write_text
+
+    text = path.read_text(encoding="utf-8")
+    cut = min(i for i in (text.find("## Summary"), text.find("Curve: `error_vs_k.png`")) if i >= 0)
+    write_text(path, text[:cut] + "\n".join(_closing(results, final=True)) + "\n")
+
+
+def _closing(results: dict, *, final: bool) -> list[str]:
+    end = (
+        "Curve: `error_vs_k.png` (held-out shading error vs k, log–log)."
+        if final
+        else "(Run in progress: priors still to come.)"
+    )
+    return ["## Summary", "", summary_table(results), "", end]
+
+
 def _write(out: pathlib.Path, report: list, results: dict, settings: dict, *, final: bool):
     """results.md, results.json and (when `final`) the curve, after each prior: a long run
     leaves its finished priors on disk."""
     from probeopt._atomic import write_text
     from probeopt.plot import save_figure
 
-    lines = list(report)
+    lines = [*report, *_closing(results, final=final)]
     if final:
         save_figure(curve_figure(results), out / "error_vs_k.png")
-        lines.append("Curve: `error_vs_k.png` (held-out shading error vs k, log–log).")
-    else:
-        lines.append("(Run in progress: priors still to come.)")
     write_text(out / "results.md", "\n".join(lines) + "\n")
     blob = {"settings": settings, "priors": results}
     write_text(out / "results.json", json.dumps(blob, indent=1, default=_json) + "\n")

@@ -130,8 +130,17 @@ def check_optimized_vs_handmade(out: pathlib.Path) -> None:
     assert {p.name for p in (out / "hdri").glob("*.exr")} == generated
     priors = report["priors"]
     assert list(priors) == ["sunpath-47.3769N-06-21", "hdri"]
-    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
+    *tables, summary = _tables((out / "results.md").read_text(encoding="utf-8"))
     assert len(tables) == len(priors)
+    # The summary: one row per prior, the optimized shading error and its gain at each k.
+    assert summary[0] == ["prior", "k = 6"] and len(summary) == 2 + len(priors)
+    for prior, row in zip(priors.values(), summary[2:], strict=True):
+        (gain,) = prior["gains"]
+        opt = next(r["shading"] for r in prior["rows"] if r["method"] == "optimized")
+        assert row[0] == prior["title"].split(" (")[0] and row[1].startswith(
+            f"{100 * opt:.1f} % ("
+        ), row
+        assert (f"{gain['best_handmade']} kept" in row[1]) == (gain["gain"] == 0.0), row
     for (name, prior), table in zip(priors.items(), tables, strict=True):
         rows = {r["method"]: r for r in prior["rows"]}
         assert list(rows) == ["optimized", "6d", "SH-9", "SH-25"], name  # the sorted order
