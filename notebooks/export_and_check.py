@@ -174,7 +174,7 @@ print((probe_dir / "prt_shading.glsl").read_text(encoding="utf-8").splitlines()[
 # ## A photograph of the probe, decoded with the tables
 #
 # Under a clear sky (the sun at azimuth 160°, 60° up: about a June noon at Zürich; see
-# `probeopt.lighting.sky_environment` for the sky at a place and time), the printed patches
+# `probeopt.lighting.outdoor.sky_environment` for the sky at a place and time), the printed patches
 # read S = ρ/π (M L + the sun's term) (`probeopt.render.probe_readings`, what
 # `probeopt.render.measured_probe_coefficients` calibrates). A camera of exposure k records
 # v = OETF(S / k) in 16 bits; `probeopt.prt.patch_coefficients` undoes it with the tables:

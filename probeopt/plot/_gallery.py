@@ -44,7 +44,7 @@ def prior_gallery(
     the zenith) with the analytic sun painted as a small disk.
 
     Samples are drawn at the pixel centres (`prior.sample` on `equirect_grid(height)`), the sun
-    painted by `probeopt.lighting.sample_envmap` and each picture tone-mapped by
+    painted by `probeopt.lighting.priors.sample_envmap` and each picture tone-mapped by
     `EnvMap.preview_srgb` (ACES curve; the log-average luminance to middle grey unless
     `exposure`, in stops, is given). A panel with a sun is labelled with its elevation and
     normal irradiance (luminance-weighted, W/m² in physical units).
