@@ -58,8 +58,8 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 # %% [markdown]
 # ## Two skies
 #
-# Clear Preetham skies over a grey ground (`probeopt.lighting.outdoor.outdoor_environment`): a
-# high sun (60°, about a June noon at Zürich) and a low afternoon sun (25°, in the West-South-West). The
+# Clear Preetham skies over a grey ground (`probeopt.lighting.outdoor.outdoor_environment`): a high
+# sun (60°, about a June noon at Zürich) and a low afternoon sun (25°, in the West-South-West). The
 # sky radiance is sampled on the grid's nodes; the sun is carried analytically (direction and
 # normal irradiance, W/m²), as everywhere in probeopt. `probeopt.lighting.SunPathPrior` draws
 # such skies for a place and date (see design_for_your_place.py); fixed suns keep this
