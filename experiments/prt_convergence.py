@@ -5,9 +5,9 @@ The environments are clear skies (Preetham sky, ESRA sun,
 `probeopt.lighting.outdoor.sky_environment`) at Zürich (47.3769 N, 8.5417 E) on 21 June 2024, every
 hour from 07:00 to 19:00 CEST (quick: 09, 11, 15, 17). The per-pixel transport does not depend on
 the lighting, so it is computed once for all methods; each instant costs a ground truth and the
-coefficients. Errors are over surface pixels: relative RMSE ‖I − G‖/‖G‖, and the same over the sun's
-cast-shadow mask
-(`probeopt.render._metrics`). Reported per instant and as the mean over the path.
+coefficients. Errors are over surface pixels: relative RMSE ‖I − G‖/‖G‖, and the same over the
+sun's cast-shadow mask (`probeopt.render._metrics`). Reported per instant and as the mean over
+the path.
 
 Writes ``convergence.png`` (errors vs k, with image rows at three instants),
 ``convergence.md`` and ``convergence.json`` to the output folder. Seeds are fixed.
