@@ -13,6 +13,8 @@ ROOT = pathlib.Path(probeopt.__file__).resolve().parent
 #: What each subpackage may import from the others: the data flow of the package docstring,
 #: sphere → partition → design → model → optimize → fabricate / prt → render → capture, with
 #: solar and lighting feeding the model and plot drawing what the layers below it produce.
+_MODEL = {"sphere", "solar", "partition", "design", "lighting"}
+_EXPORT = {"_atomic", "_progress", *_MODEL, "model", "fabricate", "prt"}
 ALLOWED = {
     "_atomic": set(),
     "_progress": set(),
@@ -21,37 +23,13 @@ ALLOWED = {
     "partition": {"sphere"},
     "design": {"_atomic", "sphere", "solar", "partition"},
     "lighting": {"_atomic", "sphere", "solar", "partition"},
-    "model": {"sphere", "solar", "partition", "design", "lighting"},
-    "optimize": {"_progress", "sphere", "solar", "partition", "design", "lighting", "model"},
+    "model": _MODEL,
+    "optimize": {"_progress", *_MODEL, "model"},
     "fabricate": {"_atomic", "_progress", "sphere", "partition", "design", "model"},
     "prt": {"_atomic", "_progress", "sphere", "partition", "design", "model", "fabricate"},
-    "plot": {"_atomic", "sphere", "solar", "partition", "design", "lighting", "model"},
-    "render": {
-        "_atomic",
-        "_progress",
-        "sphere",
-        "solar",
-        "partition",
-        "design",
-        "lighting",
-        "model",
-        "fabricate",
-        "prt",
-        "plot",
-    },
-    "capture": {
-        "_atomic",
-        "_progress",
-        "sphere",
-        "solar",
-        "partition",
-        "design",
-        "lighting",
-        "model",
-        "fabricate",
-        "prt",
-        "render",
-    },
+    "plot": {"_atomic", *_MODEL, "model"},
+    "render": _EXPORT | {"plot"},
+    "capture": _EXPORT | {"render"},
 }
 
 #: Heavy engines, and the only subpackages that may import them.
