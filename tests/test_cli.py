@@ -527,11 +527,16 @@ def test_plot_draws_the_sun_path_of_a_date_range_prior(tmp_path, capsys):
     assert (tmp_path / "berlin.png").stat().st_size > 10_000
 
 
+_ZURICH_NOON = ["--lat", "47.3769", "--lon", "8.5417", "--time", "2026-06-21T11:00Z"]
+
+
 @pytest.mark.parametrize(
     "argv, flag",
     [
         (["sun", "--lat", "10", "--lon", "500", "--time", "2026-06-21T12:00Z"], "--lon"),
         (["design", "-o", "{out}", "--k", "3", "--quiet"], "--k"),
+        (["sky", *_ZURICH_NOON, "--turbidity", "50", "-o", "{out}.exr"], "--turbidity"),
+        (["sky", *_ZURICH_NOON, "--ground-albedo", "5", "-o", "{out}.exr"], "--ground-albedo"),
     ],
 )
 def test_out_of_range_values_are_refused_up_front(tmp_path, capsys, argv, flag):
@@ -542,4 +547,4 @@ def test_out_of_range_values_are_refused_up_front(tmp_path, capsys, argv, flag):
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("probeopt") and flag in lines[0], lines
     assert "optimizing" not in captured.err + captured.out
-    assert not (tmp_path / "job").exists()
+    assert not list(tmp_path.iterdir())

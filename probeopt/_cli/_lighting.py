@@ -71,12 +71,19 @@ def _cmd_sun(args: argparse.Namespace) -> int:
 
 def _cmd_sky(args: argparse.Namespace) -> int:
     from probeopt.lighting import save_envmap
-    from probeopt.lighting.outdoor import sky_envmap
+    from probeopt.lighting.outdoor import TURBIDITY_RANGE, sky_envmap
     from probeopt.solar import parse_time
 
     _enable_float64()
     if args.output.suffix.lower() not in {".exr", ".hdr"}:
         raise UsageError(f"output {str(args.output)!r} must end in .exr or .hdr")
+    lo, hi = TURBIDITY_RANGE  # the sky model's own range, checked before any work
+    if not lo <= args.turbidity <= hi:
+        raise UsageError(f"--turbidity must be within [{lo}, {hi}], got {args.turbidity}")
+    if not 0.0 <= args.ground_albedo <= 1.0:
+        raise UsageError(f"--ground-albedo must be within [0, 1], got {args.ground_albedo}")
+    if args.height < 2:
+        raise UsageError(f"--height must be >= 2 pixels, got {args.height}")
     env = sky_envmap(
         args.lat,
         args.lon,
