@@ -548,3 +548,35 @@ def test_out_of_range_values_are_refused_up_front(tmp_path, capsys, argv, flag):
     assert len(lines) == 1 and lines[0].startswith("probeopt") and flag in lines[0], lines
     assert "optimizing" not in captured.err + captured.out
     assert not list(tmp_path.iterdir())
+
+
+def test_hours_need_a_zone(tmp_path, capsys):
+    # "14-18" names different instants in every zone: --hours without --tz is refused, with
+    # the flags named, before any sun path is computed.
+    argv = ["--lat", "52.52", "--lon", "13.405", "--date", "2026-06-21", "--hours", "14-18"]
+    code, _, err = run(capsys, "preset", "14d-outdoor", *argv, "-o", tmp_path / "o.json")
+    line = _one_line_error(err)
+    assert code == 2 and "--hours" in line and "--tz" in line
+    code, _, err = run(
+        capsys, "optimize", "--prior", "sunpath", *argv, "--k", "6", "-o", tmp_path / "d.json"
+    )
+    assert code == 2 and "--tz" in _one_line_error(err)
+    assert not list(tmp_path.iterdir())
+
+
+def test_keep_orientation_turns_the_random_yaw_off(tmp_path):
+    import numpy as np
+
+    from probeopt._cli import _build_parser
+    from probeopt._cli._options import _prior_from_args
+    from probeopt.lighting import EnvMap, save_envmap
+
+    save_envmap(tmp_path / "site.exr", EnvMap(np.ones((8, 16, 3), np.float32)))
+    base = ["prior", "preview", "--prior", "hdri", "--hdri", str(tmp_path), "-o", "g.png"]
+    parse = _build_parser().parse_args
+    assert _prior_from_args(parse(base)).random_yaw
+    assert not _prior_from_args(parse([*base, "--keep-orientation"])).random_yaw
+    with pytest.raises(Exception, match="--keep-orientation only applies to --prior hdri"):
+        _prior_from_args(
+            parse(["prior", "preview", "--prior", "indoor", "--keep-orientation", "-o", "g"])
+        )

@@ -65,7 +65,7 @@ def _build_parser() -> _Parser:
     p.add_argument(
         "--hours", help="14d-outdoor: clock hours H0-H1 in --tz (default: the whole daylight)"
     )
-    p.add_argument("--tz", default="UTC", help="IANA time zone of --hours (default UTC)")
+    p.add_argument("--tz", help="IANA time zone of --hours (needed with --hours)")
 
     p = command("sun", _cmd_sun, "Solar position by the NREL SPA (degrees; azimuth from North).")
     p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")

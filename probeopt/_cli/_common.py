@@ -47,6 +47,17 @@ def _hours(text: str) -> tuple[float, float]:
     return parse_hours(text)
 
 
+def _zone(args: argparse.Namespace) -> str:
+    """The time zone of --dates/--hours: --tz, or UTC. Clock hours need the zone said out loud:
+    "14-18" means different instants in every zone, so --hours without --tz is refused."""
+    if args.hours is not None and args.tz is None:
+        raise UsageError(
+            f"--hours {args.hours} needs --tz ZONE, the IANA zone of those clock hours "
+            "(e.g. Europe/Berlin, or UTC)"
+        )
+    return "UTC" if args.tz is None else args.tz
+
+
 def _latitude(value: str) -> float:
     x = _finite(value)
     if not -90.0 <= x <= 90.0:

@@ -10,6 +10,7 @@ from ._common import (
     _output_folder,
     _print_json,
     _progress,
+    _zone,
 )
 from ._options import _parameters
 
@@ -24,7 +25,7 @@ def _cmd_preset(args: argparse.Namespace) -> int:
         if missing:
             raise UsageError(f"preset 14d-outdoor needs {', '.join(missing)} (the sun path's day)")
         hours = None if args.hours is None else _hours(args.hours)
-        design = outdoor_preset(args.lat, args.lon, args.date, hours=hours, tz=args.tz)
+        design = outdoor_preset(args.lat, args.lon, args.date, hours=hours, tz=_zone(args))
     else:
         given = [flag for flag, value in place.items() if value is not None]
         if given or args.hours is not None:

@@ -12,6 +12,7 @@ from ._common import (
     _print_json,
     _progress,
     _write_json,
+    _zone,
 )
 from ._geometry import _prior_sun_path
 from ._options import _design_sizes, _loss, _parameters, _prior_from_args
@@ -114,7 +115,7 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
     out = {name: preset(name) for name in names}
     if k == 14 and prior_args.prior == "sunpath" and prior_args.date:
         out["14d-outdoor"] = outdoor_preset(
-            prior_args.lat, prior_args.lon, prior_args.date[0], tz=prior_args.tz
+            prior_args.lat, prior_args.lon, prior_args.date[0], tz=_zone(prior_args)
         )
     out.setdefault("14d", preset("14d"))
     return out

@@ -2,7 +2,7 @@
 
 import argparse
 
-from ._common import UsageError, _finite, _hours, _latitude, _longitude, _path
+from ._common import UsageError, _finite, _hours, _latitude, _longitude, _path, _zone
 
 
 def _add_prior_options(
@@ -21,8 +21,17 @@ def _add_prior_options(
     g.add_argument("--date", action="append", help="sunpath: a day YYYY-MM-DD (repeatable)")
     g.add_argument("--dates", help="sunpath: a date range FIRST..LAST (both included)")
     g.add_argument("--hours", help="sunpath: clock hours H0-H1 in --tz (default: all daylight)")
-    g.add_argument("--tz", default="UTC", help="sunpath: IANA time zone of the dates and hours")
+    g.add_argument(
+        "--tz",
+        help="sunpath: IANA time zone of the dates and hours (needed with --hours; else UTC)",
+    )
     g.add_argument("--hdri", type=_path, action="append", help="hdri: a folder or file of maps")
+    g.add_argument(
+        "--keep-orientation",
+        action="store_true",
+        help="hdri: keep each map's own orientation (North-aligned maps of the site) instead of "
+        "turning every sample by a random yaw",
+    )
 
 
 def _prior_from_args(args: argparse.Namespace):
@@ -38,14 +47,15 @@ def _prior_from_args(args: argparse.Namespace):
     given_sun = [flag for flag, value in sun_options.items() if value is not None]
     if args.prior != "sunpath" and given_sun:
         raise UsageError(f"{given_sun[0]} only applies to --prior sunpath")
-    if args.prior != "hdri" and args.hdri:
-        raise UsageError("--hdri only applies to --prior hdri")
+    if args.prior != "hdri" and (args.hdri or args.keep_orientation):
+        flag = "--hdri" if args.hdri else "--keep-orientation"
+        raise UsageError(f"{flag} only applies to --prior hdri")
     if args.prior == "indoor":
         return IndoorPrior()
     if args.prior == "hdri":
         if not args.hdri:
             raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
-        return HDRIPrior([str(p) for p in args.hdri])
+        return HDRIPrior([str(p) for p in args.hdri], random_yaw=not args.keep_orientation)
     missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
     if missing:
         raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")
@@ -61,7 +71,7 @@ def _prior_from_args(args: argparse.Namespace):
         date_range = (first, last)
     hours = None if args.hours is None else _hours(args.hours)
     return SunPathPrior(
-        args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=args.tz
+        args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=_zone(args)
     )
 
 
