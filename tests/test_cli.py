@@ -580,3 +580,23 @@ def test_keep_orientation_turns_the_random_yaw_off(tmp_path):
         _prior_from_args(
             parse(["prior", "preview", "--prior", "indoor", "--keep-orientation", "-o", "g"])
         )
+
+
+def test_render_without_openexr_fails_up_front(tmp_path, capsys, monkeypatch):
+    # A plain install without the [hdr] extra: render refuses before any work, names the
+    # package and the install command, and leaves nothing behind.
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "OpenEXR" else find_spec(name, *a),
+    )
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    out = tmp_path / "render"
+    code, _, err = run(capsys, "render", design, "--scene", "poles", "--prior", "indoor", "-o", out)
+    line = _one_line_error(err)
+    assert code == 2 and "OpenEXR" in line and "probeopt[hdr]" in line, line
+    assert not out.exists()

@@ -77,6 +77,9 @@ def _cmd_sky(args: argparse.Namespace) -> int:
     _enable_float64()
     if args.output.suffix.lower() not in {".exr", ".hdr"}:
         raise UsageError(f"output {str(args.output)!r} must end in .exr or .hdr")
+    from probeopt.lighting.images import check_format_available
+
+    check_format_available(args.output)
     lo, hi = TURBIDITY_RANGE  # the sky model's own range, checked before any work
     if not lo <= args.turbidity <= hi:
         raise UsageError(f"--turbidity must be within [{lo}, {hi}], got {args.turbidity}")

@@ -94,6 +94,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise UsageError("give --env FILE or --prior ..., not both")
     if args.env is None and args.prior is None:
         raise UsageError("give --env FILE (an .exr/.hdr map) or --prior ... --sample N")
+    from probeopt.lighting.images import check_format_available
+
+    # The renders are written as linear EXR: refuse now, not after minutes of rendering.
+    check_format_available(args.output / "render.exr")
+    if args.env is not None:
+        check_format_available(args.env)
     scene = as_scene(args.scene)
     camera = _camera(args, scene)
     designs = {}

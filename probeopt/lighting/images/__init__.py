@@ -12,6 +12,7 @@ It imports nothing from the other lighting layers.
 
 from ._envmap import EnvMap as EnvMap
 from ._io import HDRFileError as HDRFileError
+from ._io import check_format_available as check_format_available
 from ._io import load_envmap as load_envmap
 from ._io import read_hdr_image as read_hdr_image
 from ._io import save_envmap as save_envmap

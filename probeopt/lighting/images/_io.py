@@ -11,6 +11,7 @@ the target's folder, which then replaces the target with `os.replace`.
 """
 
 import contextlib
+import importlib.util
 import io
 import os
 from pathlib import Path
@@ -36,6 +37,22 @@ class HDRFileError(ValueError):
     def __init__(self, path: str | os.PathLike, message: str):
         self.path = os.fspath(path)
         super().__init__(f"{self.path!r}: {message}")
+
+
+#: The library behind each format, and how to install it when it is missing.
+_BACKENDS = {
+    ".exr": ("OpenEXR", "pip install 'probeopt[hdr]'"),
+    ".hdr": ("cv2", "pip install opencv-python-headless"),
+}
+
+
+def check_format_available(path: str | os.PathLike) -> None:
+    """Raise `HDRFileError` naming ``path`` and the install command when the library that
+    reads and writes its format is not installed (OpenEXR for ``.exr``, OpenCV for ``.hdr``):
+    a cheap check to make before minutes of work that end in writing such a file."""
+    backend = _BACKENDS.get(Path(path).suffix.lower())
+    if backend is not None and importlib.util.find_spec(backend[0]) is None:
+        raise HDRFileError(path, f"needs the {backend[0]} package, not installed: {backend[1]}")
 
 
 def _suffix(path: Path) -> str:
