@@ -600,3 +600,16 @@ def test_render_without_openexr_fails_up_front(tmp_path, capsys, monkeypatch):
     line = _one_line_error(err)
     assert code == 2 and "OpenEXR" in line and "probeopt[hdr]" in line, line
     assert not out.exists()
+
+
+def test_unprintable_probe_names_the_flags_to_change(tmp_path, capsys):
+    # Berlin's afternoon 14d-outdoor has cells too small for the default 30 mm shell: the
+    # refusal names the command line's flags, never the library's field names.
+    design, out = tmp_path / "berlin.json", tmp_path / "export"
+    place = ["--lat", "52.52", "--lon", "13.405", "--date", "2026-06-21"]
+    zone = ["--hours", "14-18", "--tz", "Europe/Berlin"]
+    run(capsys, "preset", "14d-outdoor", *place, *zone, "-o", design)
+    code, _, err = run(capsys, "export", design, "-o", out, "--quiet")
+    line = _one_line_error(err)
+    assert code == 2 and "--radius-mm" in line and "--margin-deg" in line, line
+    assert "_mm`" not in line and "_deg`" not in line and not out.exists()

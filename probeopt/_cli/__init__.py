@@ -27,7 +27,7 @@ from ._common import (
 from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
-from ._options import _add_prior_options, _fabrication_options, _optimize_options
+from ._options import _add_prior_options, _fabrication_options, _optimize_options, _with_flags
 from ._render import _add_camera_options, _cmd_render
 from ._transport import _add_transport_options, _cmd_transport
 
@@ -223,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return EXIT_USAGE
     except (ValueError, OSError) as e:
-        sys.stderr.write(f"probeopt: error: {_one_line(e)}\n")
+        sys.stderr.write(f"probeopt: error: {_with_flags(_one_line(e))}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
         sys.stderr.write("probeopt: interrupted\n")

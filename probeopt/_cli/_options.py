@@ -114,17 +114,38 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--patch-radius-mm", type=_finite, help="radius a of each patch disk")
     g.add_argument("--min-wall-mm", type=_finite, help="thinnest shell wall (default 1.2)")
     g.add_argument("--clearance-mm", type=_finite, help="kernel-to-shell gap (default 0.2)")
+    g.add_argument(
+        "--margin-deg",
+        type=_finite,
+        help="how far outside its cell a patch may see when sizes are chosen (default 4.5)",
+    )
+
+
+#: The printed probe's flags and the `ProbeParameters` fields they set: the library's messages
+#: name the fields, and the command line shows the flags instead.
+_PARAMETER_FLAGS = {
+    "shell_radius_mm": "--radius-mm",
+    "kernel_radius_mm": "--kernel-radius-mm",
+    "patch_radius_mm": "--patch-radius-mm",
+    "min_wall_mm": "--min-wall-mm",
+    "clearance_mm": "--clearance-mm",
+    "target_margin_deg": "--margin-deg",
+}
+
+
+def _with_flags(message: str) -> str:
+    """``message`` with each `ProbeParameters` field name (in backticks) replaced by its flag."""
+    for field, flag in _PARAMETER_FLAGS.items():
+        message = message.replace(f"`{field}`", flag)
+    return message
 
 
 def _parameters(args: argparse.Namespace):
     from probeopt.fabricate import ProbeParameters
 
     given = {
-        "shell_radius_mm": args.radius_mm,
-        "kernel_radius_mm": args.kernel_radius_mm,
-        "patch_radius_mm": args.patch_radius_mm,
-        "min_wall_mm": args.min_wall_mm,
-        "clearance_mm": args.clearance_mm,
+        field: getattr(args, flag.removeprefix("--").replace("-", "_"))
+        for field, flag in _PARAMETER_FLAGS.items()
     }
     return ProbeParameters(**{k: v for k, v in given.items() if v is not None})
 
