@@ -299,6 +299,7 @@ def test_validation_chooses_the_winner_and_guards_the_best_preset(grid):
     best = min(usable, key=lambda s: s["val_loss"])
     p = sol.design.provenance
     assert p["start"] == best["name"]
+    assert sol.design.name == f"optimized-k6-from-{best['name']}"  # says k and the winning start
     assert best["val_loss"] < min(p["presets_val_loss"].values())
     np.testing.assert_allclose(sol.val_metrics["shading"], best["val_loss"], rtol=1e-12)
     # Gradient ascent (a negative step) makes every optimised start worse than where it began:
@@ -306,7 +307,7 @@ def test_validation_chooses_the_winner_and_guards_the_best_preset(grid):
     ascent = optx.OptaxMinimiser(optax.adam(-0.05), rtol=0.0, atol=0.0)
     kept = design(SmoothPrior(), 6, key=jax.random.key(4), grid=grid, solver=ascent, **SMALL)
     assert kept.outcome == Outcome.preset_kept and "preset" in kept.message
-    assert kept.design.provenance["start"] == "6d"
+    assert kept.design.provenance["start"] == "6d" and kept.design.name == "optimized-k6-from-6d"
     np.testing.assert_array_equal(kept.design.directions, preset("6d").directions)
     assert kept.history.shape == (12,) and kept.history[-1] > kept.history[0]
 

@@ -324,7 +324,9 @@ def _assemble(
     else:
         shading = evaluation_loss(ShadingLoss(channels=loss.channels))
     radiance = loss if isinstance(loss, RadianceLoss) else RadianceLoss(channels=loss.channels)
-    provisional = ProbeDesign(d, n, name=f"optimized-{k}d")
+    # "optimized-14d" read as "optimized from the 14d preset": the name says k and the start.
+    name = f"optimized-k{k}-from-{start_list[i][0]}"
+    provisional = ProbeDesign(d, n, name=name)
 
     def metrics(envs, transport):
         return design_metrics(
@@ -371,7 +373,7 @@ def _assemble(
     result_design = ProbeDesign(
         provisional.directions,
         provisional.normals,
-        name=f"optimized-{k}d",
+        name=name,
         prior=prior.describe(),
         provenance=provenance,
     )
