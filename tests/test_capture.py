@@ -374,6 +374,13 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     assert "no registration board" in err and len(err.strip().splitlines()) == 1
     assert main(["capture", str(tmp_path), str(blank), "-o", str(tmp_path / "q")]) == 2
     assert "has no tables.json" in capsys.readouterr().err
+    # One photo and no --intrinsics: say what to give, not what self-calibration needs.
+    assert main(["capture", folder, paths[0], "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "--intrinsics" in err and "at least 3 photos" in err and len(err.strip().splitlines()) == 1
+    )
+    assert not (tmp_path / "r").exists()
 
 
 def test_probe_folder_read_once(probes, monkeypatch):

@@ -118,6 +118,14 @@ def capture(
     board = charuco_board(probe.marker)
     frames = list(frames) if intrinsics is None else frames
     if intrinsics is None:
+        if len(frames) < 3:
+            # Self-calibration solves for the lens from several views; with fewer, say what
+            # the user can do rather than what the calibration needs.
+            raise CaptureError(
+                f"{len(frames)} photo(s) and no `intrinsics`: give the camera's intrinsics "
+                "(--intrinsics FILE, from `calibrate_camera` or a pinhole model), or at least "
+                "3 photos showing the board, from which capture calibrates the camera itself"
+            )
         intrinsics = calibrate_camera([image for _, image in frames], probe.marker)
     elif not isinstance(intrinsics, Intrinsics):
         intrinsics = load_intrinsics(intrinsics)
