@@ -11,10 +11,17 @@ def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[i
     if progress is None or progress is False:
         yield lambda n: None
         return
+    from rich.console import Console
     from rich.progress import Progress
 
     if progress is True:
-        with Progress(transient=True) as bar:
+        # On stderr, so that stdout carries only results (`--json`), and only on a terminal
+        # (a log file or a pipe gets no bar, not even its closing newline).
+        console = Console(stderr=True)
+        if not console.is_terminal:
+            yield lambda n: None
+            return
+        with Progress(transient=True, console=console) as bar:
             task = bar.add_task(description, total=total)
             yield lambda n: bar.advance(task, n)
     elif isinstance(progress, Progress):

@@ -613,3 +613,14 @@ def test_unprintable_probe_names_the_flags_to_change(tmp_path, capsys):
     line = _one_line_error(err)
     assert code == 2 and "--radius-mm" in line and "--margin-deg" in line, line
     assert "_mm`" not in line and "_deg`" not in line and not out.exists()
+
+
+def test_progress_bars_leave_stdout_to_the_results(capsys):
+    # `--json` output must parse: a bar draws on stderr, and only on a terminal (here, under
+    # capture, neither stream gets a byte, not even the bar's closing newline).
+    from probeopt._progress import progress_bar
+
+    with progress_bar(True, 3, "work") as advance:
+        advance(3)
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
