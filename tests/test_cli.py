@@ -363,7 +363,9 @@ def test_design_error_exits_2_on_one_line(tmp_path, capsys, monkeypatch):
         raise DesignError(f"design failed: {Outcome[Outcome.constraint_violated]}")
 
     monkeypatch.setattr(probeopt.optimize, "design", failing)
-    code, _, err = run(capsys, "optimize", *SUNPATH, "--k", "6", "-o", tmp_path / "d.json")
+    code, _, err = run(
+        capsys, "optimize", *SUNPATH, "--k", "6", "--quiet", "-o", tmp_path / "d.json"
+    )
     line = _one_line_error(err)
     assert code == 2 and line.startswith("probeopt:") and "fabrication constraints" in line
     assert not (tmp_path / "d.json").exists()
@@ -624,3 +626,27 @@ def test_progress_bars_leave_stdout_to_the_results(capsys):
         advance(3)
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err == ""
+
+
+def test_design_says_what_it_understood():
+    # The echo names the site, the days, the clock hours with their zone and the sample counts
+    # (the library's where no flag is given), before any optimisation starts.
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from probeopt._cli import _build_parser
+    from probeopt._cli._optimize import _prior_line, _sizes_line
+    from probeopt._cli._options import _prior_from_args
+    from probeopt.optimize import INDOOR_TRAIN
+
+    argv = ["design", "-o", "x", "--prior", "sunpath", "--lat", "52.52", "--lon", "13.405"]
+    argv += ["--dates", "2026-06-01..2026-06-03", "--hours", "14-18", "--tz", "Europe/Berlin"]
+    args = _build_parser().parse_args([*argv, "--n-val", "7"])
+    prior = _prior_from_args(args)
+    line = _prior_line(prior)
+    for part in ("52.52° N", "13.405° E", "2026-06-01..2026-06-03", "14-18 h", "Europe/Berlin"):
+        assert part in line, (part, line)
+    sizes = _sizes_line(args, prior, None)
+    assert "k = 14: 256 training, 7 validation and 256 held-out" in sizes, sizes
+    indoor = _build_parser().parse_args(["design", "-o", "x"])
+    assert f"{INDOOR_TRAIN} training" in _sizes_line(indoor, _prior_from_args(indoor), 32)

@@ -18,6 +18,38 @@ from ._geometry import _prior_sun_path
 from ._options import _design_sizes, _loss, _parameters, _prior_from_args
 
 
+def _prior_line(prior) -> str:
+    """The prior as the command understood it: for a sun path the site, the days and the clock
+    hours with their zone (`describe()`'s record, the same one the design file keeps)."""
+    d = prior.describe()
+    if d["kind"] == "sunpath":
+        days = "..".join(d["date_range"]) if d["date_range"] else ", ".join(d["dates"])
+        hours = "all daylight" if d["hours"] is None else f"{d['hours'][0]:g}-{d['hours'][1]:g} h"
+        return (
+            f"sun-path prior at {d['latitude']:g}° N {d['longitude']:g}° E, {days}, {hours} "
+            f"({d['tz']}; {d['daylight_hours']:.1f} h of daylight in {d['path_samples']} samples)"
+        )
+    if d["kind"] == "hdri":
+        yaw = "random yaw" if d["random_yaw"] else "orientation kept"
+        return f"HDRI prior over {len(d['paths'])} maps ({yaw}, {d['convention']} layout)"
+    return f"{d['kind']} prior"
+
+
+def _sizes_line(args: argparse.Namespace, prior, n_test: int | None) -> str:
+    """The sample counts the optimizer will use: the flags given, else the library's."""
+    from probeopt.optimize import DEFAULT_STEPS, DEFAULT_TEST, DEFAULT_VAL, default_n_train
+
+    given = _design_sizes(args)
+    n_train = given.get("n_train", default_n_train(prior))
+    n_val = given.get("n_val", DEFAULT_VAL)
+    steps = given.get("steps", DEFAULT_STEPS)
+    n_test = DEFAULT_TEST if n_test is None else n_test
+    return (
+        f"k = {args.k}: {n_train} training, {n_val} validation and {n_test} held-out "
+        f"environments, {steps} steps per start"
+    )
+
+
 def _check_k(args: argparse.Namespace) -> None:
     if args.k < 4:
         raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
@@ -31,6 +63,8 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
     from probeopt.optimize import DesignError, design
 
     _check_k(args)
+    say = _progress(args) or (lambda message: None)
+    say(f"understood: {_prior_line(prior)}; {_sizes_line(args, prior, n_test)}")
     try:
         solution = design(
             prior,

@@ -15,6 +15,13 @@ DEFAULT_GRID_SIZE = 2**14
 #: over 14d-indoor; with 1024 it gained 0.8 points (experiments/design_tables.py).
 DEFAULT_TRAIN = 256
 INDOOR_TRAIN = 1024
+#: Validation environments, drawn from the training stream with their own key: they choose the
+#: winning start and guard the best unchanged preset.
+DEFAULT_VAL = 128
+#: Held-out environments behind a `Solution`'s test metrics.
+DEFAULT_TEST = 256
+#: Optimiser steps per start.
+DEFAULT_STEPS = 200
 
 
 def default_n_train(prior: AbstractPrior) -> int:

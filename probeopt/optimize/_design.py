@@ -31,7 +31,14 @@ from ..model import (
     prepare_loss,
 )
 from ..sphere import SphereGrid, fibonacci_grid
-from ._defaults import DEFAULT_GRID_SIZE, default_n_train, default_solver
+from ._defaults import (
+    DEFAULT_GRID_SIZE,
+    DEFAULT_STEPS,
+    DEFAULT_TEST,
+    DEFAULT_VAL,
+    default_n_train,
+    default_solver,
+)
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
@@ -396,15 +403,15 @@ def design(
     loss: AbstractLoss | None = None,
     solver: optx.AbstractMinimiser | None = None,
     n_train: int | None = None,
-    n_val: int = 128,
-    n_test: int = 256,
+    n_val: int = DEFAULT_VAL,
+    n_test: int = DEFAULT_TEST,
     grid: SphereGrid | None = None,
     starts: int = 2,
     presets: bool = True,
     min_solid_angle_sr: float | None = None,
     max_angle_to_normal_deg: float = 80.0,
     optimize_normals: bool = False,
-    steps: int = 200,
+    steps: int = DEFAULT_STEPS,
     progress: bool | Callable[[dict], None] = True,
     throw: bool = True,
 ) -> Solution:
