@@ -387,6 +387,11 @@ def test_optimize_then_evaluate(tmp_path, capsys):
     assert [r["method"] for r in rows][-1] == "SH-25" and len(rows) == 3
     for r in rows:
         assert all(np.isfinite(r[m]) and r[m] >= 0 for m in ("radiance", "shading", "shadow"))
+    # The first design is paired with the others, and the table says which prior it used.
+    assert set(rows[0]["paired"]) == {"6d"}
+    code, stdout, err = run(capsys, "evaluate", out, preset_path, "-n", "4")
+    assert code == 0 and "understood: sun-path prior" in err and "recorded in" in err, err
+    assert "Paired differences" in stdout and "`6d`" in stdout, stdout
     code, _, err = run(capsys, "evaluate", preset_path, "-n", "4")
     assert code == 2 and "--prior" in _one_line_error(err)
     code, _, err = run(capsys, "optimize", *SUNPATH, "--k", "3", "-o", tmp_path / "x.json")

@@ -125,14 +125,24 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         designs[design.name if design.name not in designs else f"{design.name} ({path})"] = design
     if args.prior is not None:
         prior = _prior_from_args(args)
+        source = "--prior"
     else:
-        recorded = [d.prior for d in designs.values() if d.prior is not None]
+        recorded = [(name, d.prior) for name, d in designs.items() if d.prior is not None]
         if not recorded:
             raise UsageError("give --prior: none of the designs records the prior it was made for")
-        prior = prior_from_json(recorded[0].to_json())
+        source = f"the prior recorded in {recorded[0][0]!r}"
+        prior = prior_from_json(recorded[0][1].to_json())
+    say = _progress(args) or (lambda message: None)
+    say(f"understood: {_prior_line(prior)}, from {source}")
     given = {"n": args.n, "sh_lmax": args.sh}
+    # The first design is the one the others are compared with, environment by environment.
+    paired = next(iter(designs)) if len(designs) > 1 else None
     rows = compare_designs(
-        designs, prior, key=_key(args.seed), **{k: v for k, v in given.items() if v is not None}
+        designs,
+        prior,
+        key=_key(args.seed),
+        paired=paired,
+        **{k: v for k, v in given.items() if v is not None},
     )
     if args.json:
         _print_json({"prior": prior.describe(), "rows": rows})
