@@ -343,7 +343,12 @@ def test_compare_designs_reports_paired_differences(grid):
     np.testing.assert_allclose(d["mean"], by["turned"]["shading"] - by["6d"]["shading"], rtol=1e-9)
     assert d["ci"][0] < d["mean"] < d["ci"][1] and d["n"] == 12 and "paired" not in by["6d"]
     table = table_markdown(rows)
-    assert "`turned` − `6d`" in table and "95 % CI" in table and "of 12 environments" in table
+    assert (
+        "`turned` − `6d`" in table
+        and " pp [" in table
+        and "95 % CI" in table
+        and "of 12 environments" in table
+    )
     with pytest.raises(ValueError, match="`paired`"):
         compare_designs(designs, SmoothPrior(), paired="14d", **kwargs)
 

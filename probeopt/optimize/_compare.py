@@ -126,9 +126,9 @@ def compare_designs(
 
 def table_markdown(rows: Sequence[Mapping]) -> str:
     """The evaluation rows as a Markdown table (errors in percent), followed by one line per
-    paired difference (see `compare_designs`' ``paired``), in percentage points:
-    "`optimized` − `14d-indoor`: −0.43 % [−0.61, −0.25] 95 % CI, lower in 71 % of 256
-    environments"."""
+    paired difference (see `compare_designs`' ``paired``), in percentage points (pp: a
+    difference of two errors, not a relative change): "`optimized` − `14d-indoor`: −0.43 pp
+    [−0.61, −0.25] 95 % CI, lower in 71 % of 256 environments"."""
     lines = [
         "| method | k | radiance error | shading error | shadow error |",
         "| --- | ---: | ---: | ---: | ---: |",
@@ -143,7 +143,7 @@ def table_markdown(rows: Sequence[Mapping]) -> str:
         for other, d in r.get("paired", {}).items():
             lo, hi = (100 * c for c in d["ci"])
             notes.append(
-                f"- shading error, `{r['method']}` − `{other}`: {_signed(100 * d['mean'])} % "
+                f"- shading error, `{r['method']}` − `{other}`: {_signed(100 * d['mean'])} pp "
                 f"[{_signed(lo)}, {_signed(hi)}] {100 * d['level']:.0f} % CI, lower in "
                 f"{100 * d['a_better']:.0f} % of {d['n']} environments"
             )
