@@ -157,6 +157,11 @@ def test_design_main_job(tmp_path, capsys):
     assert tables["schema"] == "probeopt.tables/1" and len(tables["cells"]) == 6
     design = json.loads((out / "design.json").read_text(encoding="utf-8"))
     assert design["prior"]["kind"] == "sunpath" and "seed" in json.dumps(design["provenance"])
+    # The evaluation says that its table is the ideal basis, and how much the print leaks.
+    report = (out / "evaluation.md").read_text(encoding="utf-8")
+    response = json.loads((out / "export" / "response.json").read_text(encoding="utf-8"))
+    leak = response["summary"]["leakage_max"]
+    assert "ideal basis" in report and f"{100 * leak:.1f} % at most" in report
     code, _, err = run(capsys, "design", "-o", out, *small)
     assert code == 2 and "--force" in _one_line_error(err)
 

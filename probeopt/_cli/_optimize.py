@@ -151,6 +151,22 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _printed_note(response: dict | None) -> str:
+    """What the table above does not show: it scores the ideal basis, while the printed probe's
+    patches also see light from outside their cells (its simulated response)."""
+    if response is None:
+        return "The errors above are of the ideal basis; no printed response was simulated."
+    s = response["summary"]
+    return (
+        "The errors above are of the ideal basis (each patch sees exactly its cell). The "
+        "printed probe (export/response.json, rays cast through the exported shell) reads "
+        f"{100 * s['leakage_mean']:.1f} % of each patch's light from outside its cell on "
+        f"average and {100 * s['leakage_max']:.1f} % at most, and sees up to "
+        f"{s['margin_deg_max']:.1f}° beyond its cell's edge; the calibration matrix in "
+        "export/tables.json (`conversion`) corrects for most of it (docs/capture.md)."
+    )
+
+
 def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
     """The presets the main job compares its optimized design with."""
     from probeopt.design import outdoor_preset, preset
@@ -190,7 +206,6 @@ def _cmd_design(args: argparse.Namespace) -> int:
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
         _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})
-        write_text(staging / "evaluation.md", table_markdown(rows) + "\n")
         save_figure(
             partition_figure(design, sun_path=_prior_sun_path(design)), staging / "partition.png"
         )
@@ -202,6 +217,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
             design, staging / "export", parameters=parameters, force=False, progress=say
         )
         exported = sorted(result.files)
+        report = [table_markdown(rows), "", _printed_note(result.response)]
+        write_text(staging / "evaluation.md", "\n".join(report) + "\n")
     files = [
         "design.json",
         "evaluation.json",
