@@ -58,8 +58,7 @@ def check_output_folder(path: str | os.PathLike, *, force: bool = False) -> None
     path = pathlib.Path(path)
     if path.exists() and (not path.is_dir() or any(path.iterdir())) and not force:
         raise FileExistsError(
-            f"output folder {str(path)!r} exists and is not empty; pass --force (force=True) "
-            "to replace it"
+            f"output folder {str(path)!r} exists and is not empty (`force=True` replaces it)"
         )
 
 

@@ -660,3 +660,23 @@ def test_design_says_what_it_understood():
     assert "k = 14: 256 training, 7 validation and 256 held-out" in sizes, sizes
     indoor = _build_parser().parse_args(["design", "-o", "x"])
     assert f"{INDOOR_TRAIN} training" in _sizes_line(indoor, _prior_from_args(indoor), 32)
+
+
+def test_the_site_preset_follows_the_prior_window():
+    # With --dates and --hours, the main job's 14d-outdoor is built for the first day and the
+    # same clock window (it was missing, or ignored --hours), and the note says which.
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from probeopt._cli import _build_parser
+    from probeopt._cli._optimize import _comparison_presets
+    from probeopt.design import outdoor_preset
+
+    argv = ["design", "-o", "x", "--prior", "sunpath", "--lat", "52.52", "--lon", "13.405"]
+    argv += ["--dates", "2026-06-01..2026-08-31", "--hours", "14-18", "--tz", "Europe/Berlin"]
+    presets, notes = _comparison_presets(_build_parser().parse_args(argv), 14)
+    want = outdoor_preset(52.52, 13.405, "2026-06-01", hours=(14.0, 18.0), tz="Europe/Berlin")
+    np.testing.assert_array_equal(presets["14d-outdoor"].directions, want.directions)
+    assert notes == [
+        "`14d-outdoor`: the paper's sun-path design for 2026-06-01, 14-18 h Europe/Berlin."
+    ]

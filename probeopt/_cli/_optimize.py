@@ -6,6 +6,7 @@ import sys
 from ._common import (
     UsageError,
     _enable_float64,
+    _hours,
     _key,
     _one_line,
     _output_folder,
@@ -167,18 +168,26 @@ def _printed_note(response: dict | None) -> str:
     )
 
 
-def _comparison_presets(prior_args: argparse.Namespace, k: int) -> dict:
-    """The presets the main job compares its optimized design with."""
+def _comparison_presets(prior_args: argparse.Namespace, k: int) -> tuple[dict, list[str]]:
+    """The presets the main job compares its optimized design with, and a note on each that
+    is built for the site: the paper's 14d-outdoor is made for one day and clock window, so
+    it takes the prior's first day and its --hours, and the note says so."""
     from probeopt.design import outdoor_preset, preset
 
     names = {14: ["14d", "14d-indoor"], 6: ["6d"], 110: ["110d"]}.get(k, [])
     out = {name: preset(name) for name in names}
-    if k == 14 and prior_args.prior == "sunpath" and prior_args.date:
+    notes = []
+    if k == 14 and prior_args.prior == "sunpath":
+        day = prior_args.date[0] if prior_args.date else prior_args.dates.partition("..")[0]
+        hours = None if prior_args.hours is None else _hours(prior_args.hours)
+        zone = _zone(prior_args)
         out["14d-outdoor"] = outdoor_preset(
-            prior_args.lat, prior_args.lon, prior_args.date[0], tz=_zone(prior_args)
+            prior_args.lat, prior_args.lon, day, hours=hours, tz=zone
         )
+        window = "the whole daylight" if hours is None else f"{hours[0]:g}-{hours[1]:g} h {zone}"
+        notes.append(f"`14d-outdoor`: the paper's sun-path design for {day}, {window}.")
     out.setdefault("14d", preset("14d"))
-    return out
+    return out, notes
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -201,7 +210,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
     # The table's own held-out draw is the evaluation: keep the optimizer's small.
     solution, design = _run_optimize(args, prior, n_test=min(n_test, 32))
     say("evaluating against the presets and SH-25 on held-out samples")
-    methods = {"optimized": design, **_comparison_presets(args, args.k)}
+    presets, notes = _comparison_presets(args, args.k)
+    methods = {"optimized": design, **presets}
     rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized")
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
@@ -217,7 +227,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             design, staging / "export", parameters=parameters, force=False, progress=say
         )
         exported = sorted(result.files)
-        report = [table_markdown(rows), "", _printed_note(result.response)]
+        report = [table_markdown(rows), "", *notes, _printed_note(result.response)]
         write_text(staging / "evaluation.md", "\n".join(report) + "\n")
     files = [
         "design.json",
@@ -231,6 +241,6 @@ def _cmd_design(args: argparse.Namespace) -> int:
         _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
                      "files": files})  # fmt: skip
     else:
-        sys.stdout.write(table_markdown(rows) + "\n")
+        sys.stdout.write("\n".join([table_markdown(rows), *notes]) + "\n")
         sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
     return 0

@@ -134,10 +134,11 @@ _PARAMETER_FLAGS = {
 
 
 def _with_flags(message: str) -> str:
-    """``message`` with each `ProbeParameters` field name (in backticks) replaced by its flag."""
+    """``message`` with each `ProbeParameters` field name (in backticks), and the library's
+    `force=True`, replaced by its flag."""
     for field, flag in _PARAMETER_FLAGS.items():
         message = message.replace(f"`{field}`", flag)
-    return message
+    return message.replace("`force=True`", "--force")
 
 
 def _parameters(args: argparse.Namespace):
