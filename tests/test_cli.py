@@ -680,3 +680,14 @@ def test_the_site_preset_follows_the_prior_window():
     assert notes == [
         "`14d-outdoor`: the paper's sun-path design for 2026-06-01, 14-18 h Europe/Berlin."
     ]
+
+
+def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    # Checked up front (root passes any permission check, so the denial is simulated).
+    import os
+
+    monkeypatch.setattr(os, "access", lambda path, mode: False)
+    code, _, err = run(capsys, "design", "-o", tmp_path / "a" / "job", "--quiet")
+    line = _one_line_error(err)
+    assert code == 2 and "cannot write in" in line and str(tmp_path) in line, line
+    assert not list(tmp_path.iterdir())

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 from typing import Any
@@ -38,6 +39,12 @@ def _output_folder(path: pathlib.Path, *, force: bool) -> pathlib.Path:
         raise UsageError(f"output {str(path)!r} exists and is not a folder")
     if path.is_dir() and any(path.iterdir()) and not force:
         raise UsageError(f"output folder {str(path)!r} is not empty; pass --force to overwrite")
+    # The folder is staged beside itself: its nearest existing ancestor must take new entries.
+    ancestor = path.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UsageError(f"output {str(path)!r}: cannot write in {str(ancestor)!r}")
     return path
 
 
