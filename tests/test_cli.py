@@ -515,7 +515,7 @@ def test_evaluate_defaults_are_the_librarys(tmp_path, capsys, monkeypatch):
         main(["evaluate", str(design), "--prior", "indoor"])
     with pytest.raises(Stop):
         main(["evaluate", str(design), "--prior", "indoor", "-n", "8", "--sh", "9"])
-    assert set(calls[0]) == {"key"}
+    assert set(calls[0]) == {"key", "paired"} and calls[0]["paired"] is None  # one design
     assert calls[1]["n"] == 8 and list(calls[1]["sh_lmax"]) == [2]
 
 
@@ -691,3 +691,66 @@ def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys, monkeypa
     line = _one_line_error(err)
     assert code == 2 and "cannot write in" in line and str(tmp_path) in line, line
     assert not list(tmp_path.iterdir())
+
+
+def _option_actions(parser, prefix=()):
+    """(argv prefix, action) of every option of every subcommand, nested ones included."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _option_actions(sub, (*prefix, name))
+        elif action.option_strings and (action.type is not None or action.choices):
+            yield prefix, action
+
+
+def test_cli_contract_every_typed_option_refuses_a_malformed_value(tmp_path, capsys):
+    # For every subcommand and every option that takes a number or one of a set: a malformed
+    # value exits 2 with one line that starts with `probeopt`, names the flag as typed, and
+    # leaves no output behind (argparse refuses it before the command runs).
+    from probeopt._cli import _build_parser
+
+    checked = 0
+    for prefix, action in _option_actions(_build_parser()):
+        if action.type is not None and getattr(action.type, "__name__", "") in {"_path", "str"}:
+            continue
+        flag = action.option_strings[-1]
+        code, out, err = run(capsys, *prefix, flag, "not-a-value")
+        line = _one_line_error(err)
+        assert code == 2 and line.startswith("probeopt") and flag in line, (prefix, flag, line)
+        assert out == ""
+        checked += 1
+    assert checked >= 80  # every numeric and choice option of every command (80 today)
+    assert list(tmp_path.iterdir()) == []
+
+
+_SUN = ["--prior", "sunpath", "--lat", "47.4", "--lon", "8.5"]
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["sun", "--lat", "1", "--lon", "1", "--time", "garbage"], "--time"),
+        (["sun", "--lat", "1", "--lon", "1", "--date", "garbage"], "--date"),
+        (
+            ["preset", "14d-outdoor", "--lat", "1", "--lon", "1", "--date", "x", "-o", "{o}.json"],
+            "--date",
+        ),
+        (["optimize", *_SUN, "--date", "2026-06-21", "--hours", "x", "--tz", "UTC"], "--hours"),
+        (["optimize", *_SUN, "--date", "2026-06-21", "--hours", "9-17", "--tz", "Mars/X"], "--tz"),
+        (["optimize", *_SUN, "--dates", "2026-06-21"], "--dates"),
+        (["sky", "--lat", "1", "--lon", "1", "--time", "garbage", "-o", "{o}.exr"], "--time"),
+    ],
+)
+def test_cli_contract_text_options(tmp_path, capsys, argv, flag):
+    # Options whose text the command parses itself: the one line names the flag as typed,
+    # not the library's argument name.
+    argv = [a.format(o=tmp_path / "out") for a in argv]
+    if argv[0] == "optimize":
+        argv += ["--k", "6", "-o", str(tmp_path / "out.json")]
+    code, out, err = run(capsys, *argv)
+    line = _one_line_error(err)
+    assert code == 2 and line.startswith("probeopt") and flag in line, line
+    assert "`" + flag.removeprefix("--") + "`" not in line and out == ""
+    assert list(tmp_path.iterdir()) == []

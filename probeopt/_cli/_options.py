@@ -133,12 +133,28 @@ _PARAMETER_FLAGS = {
 }
 
 
+#: The library's argument names that the command line spells as another flag.
+_ARGUMENT_FLAGS = {
+    **_PARAMETER_FLAGS,
+    "latitude": "--lat",
+    "longitude": "--lon",
+    "dates": "--date",
+    "date_range": "--dates",
+    "step_minutes": "--step",
+    "force=True": "--force",
+}
+#: Library argument names that are flags of the same name (`time` is --time).
+_SAME_FLAGS = ("time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure")
+
+
 def _with_flags(message: str) -> str:
-    """``message`` with each `ProbeParameters` field name (in backticks), and the library's
-    `force=True`, replaced by its flag."""
-    for field, flag in _PARAMETER_FLAGS.items():
-        message = message.replace(f"`{field}`", flag)
-    return message.replace("`force=True`", "--force")
+    """``message`` with each library argument name it quotes in backticks (`ProbeParameters`
+    fields, `time`, `tz`, ...) replaced by the flag a user types."""
+    for name, flag in _ARGUMENT_FLAGS.items():
+        message = message.replace(f"`{name}`", flag)
+    for name in _SAME_FLAGS:
+        message = message.replace(f"`{name}`", "--" + name.replace("_", "-"))
+    return message
 
 
 def _parameters(args: argparse.Namespace):
