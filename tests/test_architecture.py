@@ -23,7 +23,7 @@ ALLOWED = {
     "partition": {"sphere"},
     "design": {"_atomic", "sphere", "solar", "partition"},
     "lighting": {"_atomic", "sphere", "solar", "partition"},
-    "model": _MODEL,
+    "model": {"_atomic", *_MODEL},
     "optimize": {"_progress", *_MODEL, "model"},
     "fabricate": {"_atomic", "_progress", "sphere", "partition", "design", "model"},
     "prt": {"_atomic", "_progress", "sphere", "partition", "design", "model", "fabricate"},

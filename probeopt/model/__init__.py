@@ -11,6 +11,10 @@ library (`probeopt.prt` precomputes their transport); `AbstractDiscrete` is a ba
 quadrature grid with the coefficients its device infers, what the losses score.
 """
 
+from ._apply import ReconstructedLighting as ReconstructedLighting
+from ._apply import ideal_sun_signature as ideal_sun_signature
+from ._apply import reconstruct_lighting as reconstruct_lighting
+from ._apply import train_estimator as train_estimator
 from ._assign import TEMPERATURE_SPACINGS as TEMPERATURE_SPACINGS
 from ._assign import default_temperature as default_temperature
 from ._basis import AbstractBasis as AbstractBasis
@@ -21,6 +25,12 @@ from ._discrete import AbstractDiscrete as AbstractDiscrete
 from ._discrete import DiscreteCells as DiscreteCells
 from ._discrete import DiscreteSH as DiscreteSH
 from ._discrete import cell_basis as cell_basis
+from ._estimator import READING_NOISE as READING_NOISE
+from ._estimator import LinearEstimator as LinearEstimator
+from ._estimator import fit_estimator as fit_estimator
+from ._estimator_file import ESTIMATOR_SCHEMA as ESTIMATOR_SCHEMA
+from ._estimator_file import load_estimator as load_estimator
+from ._estimator_file import save_estimator as save_estimator
 from ._evaluate import EVAL_TRANSPORT as EVAL_TRANSPORT
 from ._evaluate import design_metrics as design_metrics
 from ._evaluate import evaluation_loss as evaluation_loss
@@ -39,6 +49,14 @@ from ._measure import basis_coefficients as basis_coefficients
 from ._measure import measure as measure
 from ._measure import probe_coefficients as probe_coefficients
 from ._measure import reconstruct as reconstruct
+from ._reconstruction import RECONSTRUCTIONS as RECONSTRUCTIONS
+from ._reconstruction import AbstractReconstruction as AbstractReconstruction
+from ._reconstruction import Estimate as Estimate
+from ._reconstruction import PiecewiseConstant as PiecewiseConstant
+from ._reconstruction import PriorLinear as PriorLinear
+from ._reconstruction import SunAware as SunAware
+from ._reconstruction import SunSight as SunSight
+from ._reconstruction import reconstruction_from_name as reconstruction_from_name
 from ._sh import sh_coefficients as sh_coefficients
 from ._sh import sh_window as sh_window
 from ._transport import AbstractTransport as AbstractTransport

@@ -8,15 +8,21 @@ readings; the SH baseline (`DiscreteSH`) projects, c_lm = σ_l ∫ L Y_lm (windo
 """
 
 import abc
+from collections.abc import Callable
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from ..sphere import SphereGrid, safe_normalize, wider_float
 from ._assign import CellAssignment, assign_cells
 from ._basis import AbstractBasis, CellBasis, SHBasis
+from ._estimator import LinearEstimator
+from ._reconstruction import MIN_SIGNATURE, AbstractReconstruction, SunSight
 from ._rows import Rows
+
+#: A function that fits the prior estimate for a discretised probe (the loss provides it).
+Fit = Callable[["DiscreteCells"], LinearEstimator]
 
 
 def safe_divide(num: Array, den: Array) -> Array:
@@ -45,6 +51,41 @@ class AbstractDiscrete(eqx.Module):
     @abc.abstractmethod
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         """∫ L̂² = cᵀ G c with the Gram matrix G_il = ∫ B_i B_l (grid quadrature)."""
+
+    @abc.abstractmethod
+    def estimate_from(
+        self,
+        c: Float[Array, "r k"],
+        reconstruction: AbstractReconstruction,
+        *,
+        sun_direction: Float[Array, "r 3"],
+        seen: Bool[Array, " k"],
+        fit: Fit,
+    ) -> tuple[Float[Array, "r k"], Float[Array, " r"]]:
+        """The coefficients ĉ and the sun's irradiance Ê (0 without a sun term) that
+        `reconstruction` makes of the device's coefficients `c` (a probe's; SH has its own
+        projection and returns c), with the sun assumed at `sun_direction`, the patches `seen`
+        and the prior estimate from `fit`."""
+
+    def estimate(
+        self,
+        rows: Rows,
+        reconstruction: AbstractReconstruction,
+        *,
+        sun: bool,
+        sun_direction: Float[Array, "r 3"],
+        seen: Bool[Array, " k"],
+        fit: Fit,
+    ) -> tuple[Float[Array, "r k"], Float[Array, " r"]]:
+        """`estimate_from` of the coefficients of `rows` (their sky, and their analytic sun
+        when `sun`)."""
+        return self.estimate_from(
+            self.coefficients(rows, sun=sun),
+            reconstruction,
+            sun_direction=sun_direction,
+            seen=seen,
+            fit=fit,
+        )
 
     @abc.abstractmethod
     def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "AbstractDiscrete":
@@ -85,11 +126,34 @@ class DiscreteCells(AbstractDiscrete):
         """C_i = Σ_j w_j a_ji (n_i·ω_j)⁺ (quadrature), sr."""
         return jnp.sum(self.cosine, axis=0)
 
+    def sun_response(self, directions: Float[Array, "r 3"]) -> tuple[Float[Array, "r k"], Array]:
+        """(n_i·s)⁺ [s ∈ P_i] for unit sun directions s (r, 3) (straight-through), and the cell
+        that holds each (r,)."""
+        cells = assign_cells(self.directions, directions, self.temperature)
+        cos = jnp.einsum("rcx,rx->rc", cells.gather(self.normals), directions)
+        return cells.densify(cells.weight * jnp.maximum(cos, 0.0)), cells.index[:, 0]
+
     def sun_measurement(self, rows: Rows) -> Float[Array, "r k"]:
         """E (n_i·s)⁺ [s ∈ P_i]: the sun's exact term of S_i / (ρ/π)."""
-        cells = assign_cells(self.directions, rows.sun_direction, self.temperature)
-        cos = jnp.einsum("rcx,rx->rc", cells.gather(self.normals), rows.sun_direction)
-        return rows.sun_irradiance[:, None] * cells.densify(cells.weight * jnp.maximum(cos, 0.0))
+        return rows.sun_irradiance[:, None] * self.sun_response(rows.sun_direction)[0]
+
+    def sun_sight(self, directions: Float[Array, "r 3"]) -> SunSight:
+        """The ideal probe's view of a sun at `directions` (r, 3): signature
+        v_i = (n_i·s)⁺ [s ∈ P_i] / C_i; usable above the horizon with the cell's patch facing
+        the sun by at least `MIN_SIGNATURE`."""
+        response, cell = self.sun_response(directions)
+        signature = safe_divide(response, self.cosine_integrals[None, :])
+        facing = jnp.take_along_axis(response, cell[:, None], axis=1)[:, 0]
+        usable = (directions[:, 2] > 0) & (facing >= MIN_SIGNATURE)
+        return SunSight(directions, cell, signature, usable)
+
+    def estimate_from(self, c, reconstruction, *, sun_direction, seen, fit):
+        sight = self.sun_sight(sun_direction) if reconstruction.uses_sun else None
+        estimator = fit(self) if reconstruction.prior is not None else None
+        out = reconstruction.estimate(
+            c, seen, sun=sight, estimator=estimator, directions=self.directions
+        )
+        return out.coefficients, out.sun_irradiance
 
     def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
@@ -158,6 +222,10 @@ class DiscreteSH(AbstractDiscrete):
         if sun:
             c = c + rows.sun_irradiance[:, None] * self.evaluate(rows.sun_direction)
         return c * self.window[None, :]
+
+    def estimate_from(self, c, reconstruction, *, sun_direction, seen, fit):
+        del reconstruction, sun_direction, seen, fit
+        return c, jnp.zeros(c.shape[0], c.dtype)
 
     def quadratic(self, c: Float[Array, "r s"]) -> Float[Array, " r"]:
         gram = self.weights.T @ self.values

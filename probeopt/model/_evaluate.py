@@ -9,6 +9,7 @@ optimiser's training and validation all go through these two steps, so each comp
 batch shape and a design's name and metadata never reach the compiled programs.
 """
 
+import dataclasses
 from typing import Literal
 
 import equinox as eqx
@@ -38,12 +39,7 @@ def evaluation_loss(loss: ShadingLoss | None = None) -> ShadingLoss:
     """`loss` (default `ShadingLoss()`) with at least `EVAL_TRANSPORT` transport functions: the
     same metric, estimated with less noise."""
     loss = ShadingLoss() if loss is None else loss
-    return ShadingLoss(
-        loss.transport,
-        max(loss.n_transport, EVAL_TRANSPORT),
-        channels=loss.channels,
-        subset=loss.subset,
-    )
+    return dataclasses.replace(loss, n_transport=max(loss.n_transport, EVAL_TRANSPORT))
 
 
 Output = Literal["value", "metrics", "rows"]

@@ -73,6 +73,12 @@ class _Misregistered(AbstractDiscrete):
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         return self.nominal.quadratic(c)
 
+    def estimate_from(self, c, reconstruction, *, sun_direction, seen, fit):
+        # The app reconstructs with the nominal cells (and a prior fitted to them).
+        return self.nominal.estimate_from(
+            c, reconstruction, sun_direction=sun_direction, seen=seen, fit=fit
+        )
+
     def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "_Misregistered":
         return _Misregistered(self.nominal, self.rotated_device.rotated(rotation, grid))
 
@@ -91,6 +97,18 @@ class PreparedJitter(AbstractPrepared):
     @property
     def metric(self) -> str:
         return self.inner.metric
+
+    @property
+    def reconstruction(self):
+        return self.inner.reconstruction
+
+    @property
+    def sun_direction(self) -> Float[Array, "r 3"]:
+        return self.inner.sun_direction
+
+    @property
+    def hidden(self) -> tuple[int, ...]:
+        return self.inner.hidden
 
     def per_row(self, basis: AbstractDiscrete) -> dict[str, Float[Array, " r"]]:
         def one(rotation):
@@ -161,6 +179,14 @@ class RotationJitter(AbstractLoss):
     @property
     def channels(self):
         return self.loss.channels
+
+    @property
+    def reconstruction(self):
+        return self.loss.reconstruction
+
+    @property
+    def hidden(self) -> tuple[int, ...]:
+        return self.loss.hidden
 
     def prepare(
         self,

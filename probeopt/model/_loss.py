@@ -17,7 +17,13 @@ from jaxtyping import Array, Float, PRNGKeyArray
 from ..lighting import EnvironmentBatch
 from ..partition import nearest_cell
 from ..sphere import SphereGrid, wider_float
-from ._discrete import AbstractDiscrete, safe_divide
+from ._discrete import AbstractDiscrete, DiscreteCells, safe_divide
+from ._estimator import LinearEstimator, fit_estimator
+from ._reconstruction import (
+    AbstractReconstruction,
+    PiecewiseConstant,
+    check_reconstruction,
+)
 from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
@@ -40,6 +46,26 @@ class AbstractPrepared(eqx.Module):
 
     rows: eqx.AbstractVar[Rows]
     metric: eqx.AbstractVar[str]
+    reconstruction: eqx.AbstractVar[AbstractReconstruction]
+    #: (r, 3) the sun's direction as the reconstruction assumes it.
+    sun_direction: eqx.AbstractVar[Float[Array, "r 3"]]
+    #: (k,) which patches were read (all unless the loss hides some).
+    hidden: eqx.AbstractVar[tuple[int, ...]]
+
+    def seen(self, basis: AbstractDiscrete) -> Array:
+        k = basis.weights.shape[1]
+        return jnp.ones(k, bool).at[jnp.asarray(self.hidden, int)].set(False)
+
+    def estimate(self, basis: AbstractDiscrete, *, sun: bool, fit) -> tuple[Array, Array]:
+        """ĉ and Ê of every row through the loss's reconstruction."""
+        return basis.estimate(
+            self.rows,
+            self.reconstruction,
+            sun=sun,
+            sun_direction=self.sun_direction,
+            seen=self.seen(basis),
+            fit=fit,
+        )
 
     @abc.abstractmethod
     def per_row(self, basis: AbstractDiscrete) -> dict[str, Float[Array, " r"]]:
@@ -62,10 +88,14 @@ class AbstractLoss(eqx.Module):
     """A loss of a probe design against a batch of environments.
 
     Calling a loss, ``loss(design, envs, grid, key=key)``, evaluates the *hard* objective (the
-    exact Voronoi cells on the grid) with the straight-through gradient in the design.
+    exact Voronoi cells on the grid) with the straight-through gradient in the design. The
+    probe's lighting is its `reconstruction`'s (default `PiecewiseConstant()`, the paper's),
+    from every patch but those in `hidden` (patches no camera sees).
     """
 
     channels: eqx.AbstractVar[Channels]
+    reconstruction: eqx.AbstractVar[AbstractReconstruction]
+    hidden: eqx.AbstractVar[tuple[int, ...]]
 
     @abc.abstractmethod
     def prepare(
@@ -117,15 +147,30 @@ class RadianceLoss(AbstractLoss):
 
     channels: Channels = eqx.field(static=True, default="luminance")
     sun: Literal["exclude", "disk"] = eqx.field(static=True, default="exclude")
+    reconstruction: AbstractReconstruction = PiecewiseConstant()
+    hidden: tuple[int, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
         check_channels(self.channels)
         if self.sun not in ("exclude", "disk"):
             raise ValueError(f"`sun` must be 'exclude' or 'disk', got {self.sun!r}")
+        check_reconstruction(self.reconstruction)
+        if self.sun == "disk" and not isinstance(self.reconstruction, PiecewiseConstant):
+            raise ValueError(
+                "RadianceLoss(sun='disk') scores the piecewise-constant reconstruction only: "
+                "a reconstruction's sun is a direction, not a disk; use sun='exclude'"
+            )
+        check_hidden(self.hidden)
 
     def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedRadiance":
         del key
         rows = as_rows(envs, self.channels, pad_to=pad_to)
+        sun_direction = assumed_sun(self.reconstruction, rows)
+        fit = None
+        prior = self.reconstruction.prior
+        if prior is not None and prior.samples is not None:
+            fit_rows = as_rows(check_samples(prior.samples, grid), self.channels)
+            fit = (fit_rows, sky_norm2(fit_rows, grid))
         # The norms in the wider of the rows' and the grid's dtypes (float32 training rows).
         wide = wider_float(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
         norm2 = (rows.values**2).astype(wide) @ grid.weights.astype(wide)
@@ -135,21 +180,55 @@ class RadianceLoss(AbstractLoss):
             sky_at_sun = sky_at_sun.astype(wide)
             e = rows.sun_irradiance.astype(wide)
             norm2 = norm2 + 2 * e * sky_at_sun + e**2 / SUN_SOLID_ANGLE_SR
-        return PreparedRadiance(rows, norm2, self.sun == "disk")
+        return PreparedRadiance(
+            rows,
+            norm2,
+            self.sun == "disk",
+            self.reconstruction,
+            sun_direction,
+            self.hidden,
+            fit,
+        )
 
     def describe(self) -> dict:
-        return {"type": "RadianceLoss", "channels": self.channels, "sun": self.sun}
+        out = {"type": "RadianceLoss", "channels": self.channels, "sun": self.sun}
+        return out | describe_reconstruction(self.reconstruction, self.hidden)
+
+
+def sky_norm2(rows: Rows, grid: SphereGrid) -> Float[Array, " r"]:
+    """‖L_sky‖² per row, in the wider of the rows' and the grid's dtypes."""
+    wide = wider_float(rows.values.dtype, grid.weights.dtype)
+    return (rows.values**2).astype(wide) @ grid.weights.astype(wide)
 
 
 class PreparedRadiance(AbstractPrepared):
     rows: Rows
     norm2: Float[Array, " r"]
     with_sun: bool = eqx.field(static=True)
+    reconstruction: AbstractReconstruction
+    sun_direction: Float[Array, "r 3"]
+    hidden: tuple[int, ...] = eqx.field(static=True)
+    #: The prior's samples (rows and their ‖L‖²), or None to fit on `rows`.
+    fit_data: tuple | None = None
     metric: str = eqx.field(static=True, default="radiance")
+
+    def fit(self, basis: DiscreteCells) -> LinearEstimator:
+        """The prior estimate for `basis`: sky cell means y_i = ∫_{P_i} L / |P_i| from the
+        sky's coefficients, every sample weighted by 1/‖L‖², in the metric diag |P_i|."""
+        rows, norm2 = (self.rows, self.norm2) if self.fit_data is None else self.fit_data
+        c = basis.coefficients(rows, sun=False)
+        omega = basis.solid_angles
+        y = safe_divide(rows.values @ basis.weights.astype(rows.values.dtype), omega[None, :])
+        w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
+        prior = self.reconstruction.prior
+        return fit_estimator(c, y.astype(c.dtype), w, metric=jnp.diag(omega), noise=prior.noise)
 
     def per_row(self, basis):
         rows = self.rows
-        c = basis.coefficients(rows, sun=self.with_sun)
+        # A sun-aware reconstruction reads the sun and returns the sky; the others are scored on
+        # the sky's readings (the sun excluded by linearity) unless the sun is a disk.
+        sun = self.with_sun or self.reconstruction.uses_sun
+        c, _ = self.estimate(basis, sun=sun, fit=self.fit)
         proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
             sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
@@ -160,7 +239,14 @@ class PreparedRadiance(AbstractPrepared):
 
     def row_arrays(self):
         r = self.rows
-        return (r.values, r.sun_direction, r.sun_irradiance, r.weight, self.norm2)
+        return (
+            r.values,
+            r.sun_direction,
+            r.sun_irradiance,
+            r.weight,
+            self.norm2,
+            self.sun_direction,
+        )
 
 
 class ShadingLoss(AbstractLoss):
@@ -184,6 +270,8 @@ class ShadingLoss(AbstractLoss):
     n_transport: int = eqx.field(static=True, default=TRAIN_TRANSPORT)
     channels: Channels = eqx.field(static=True, default="luminance")
     subset: Literal["all", "occluded"] = eqx.field(static=True, default="all")
+    reconstruction: AbstractReconstruction = PiecewiseConstant()
+    hidden: tuple[int, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
         check_channels(self.channels)
@@ -195,6 +283,8 @@ class ShadingLoss(AbstractLoss):
             raise ValueError(f"`n_transport` must be an integer >= 1, got {self.n_transport!r}")
         if self.subset not in ("all", "occluded"):
             raise ValueError(f"`subset` must be 'all' or 'occluded', got {self.subset!r}")
+        check_reconstruction(self.reconstruction)
+        check_hidden(self.hidden)
 
     def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedShading":
         if key is None:
@@ -205,41 +295,119 @@ class ShadingLoss(AbstractLoss):
         # design-independent truth and scale are summed once, in the wider of the rows' and
         # the grid's dtypes (the table is rounded to the rows' dtype first in both).
         t_grid = batch(grid.directions).astype(rows.values.dtype)  # (M, n)
-        wide = wider_float(rows.values.dtype, grid.weights.dtype)
-        values, w = rows.values.astype(wide), grid.weights[None, :].astype(wide)
-        e = rows.sun_irradiance[:, None].astype(wide)
-        truth = values @ (t_grid.astype(wide) * w).T + e * batch(rows.sun_direction).T
-        u_grid = batch.unshadowed(grid.directions)
-        lit = values @ (u_grid * w).T + e * batch.unshadowed(rows.sun_direction).T
+        truth = shading_truth(rows, batch, t_grid, grid)
+        sun_direction = assumed_sun(self.reconstruction, rows)
+        sun_transport = batch(sun_direction).T.astype(truth.sky.dtype)
+        fit = None
+        prior = self.reconstruction.prior
+        if prior is not None and prior.samples is not None:
+            fit_rows = as_rows(check_samples(prior.samples, grid), self.channels)
+            fit = shading_truth(fit_rows, batch, t_grid, grid)
         occluded = batch.occluded.astype(t_grid.dtype)
         metric = "shading" if self.subset == "all" else "shadow"
-        return PreparedShading(rows, t_grid, truth, jnp.mean(lit, axis=1), occluded, metric)
+        return PreparedShading(
+            rows,
+            t_grid,
+            truth,
+            occluded,
+            self.reconstruction,
+            sun_direction,
+            sun_transport,
+            self.hidden,
+            fit,
+            metric,
+        )
 
     def describe(self) -> dict:
-        return {
+        out = {
             "type": "ShadingLoss",
             "transport": self.transport.describe(),
             "n_transport": self.n_transport,
             "channels": self.channels,
             "subset": self.subset,
         }
+        return out | describe_reconstruction(self.reconstruction, self.hidden)
+
+
+class ShadingTruth(eqx.Module):
+    """The exact shading of r rows under M transport functions, and its scale.
+
+    - `rows`: the environments; `sky`: (r, M) ∫ T_m L_sky; `sun`: (r, M) E T_m(s);
+    - `scale`: (r,) D, the mean unshadowed shading (sun included).
+    """
+
+    rows: Rows
+    sky: Float[Array, "r m"]
+    sun: Float[Array, "r m"]
+    scale: Float[Array, " r"]
+
+    @property
+    def total(self) -> Float[Array, "r m"]:
+        return self.sky + self.sun
+
+
+def shading_truth(rows: Rows, batch, t_grid: Array, grid: SphereGrid) -> ShadingTruth:
+    """∫ T L of every row, summed in the wider of the rows' and the grid's dtypes."""
+    wide = wider_float(rows.values.dtype, grid.weights.dtype)
+    values, w = rows.values.astype(wide), grid.weights[None, :].astype(wide)
+    e = rows.sun_irradiance[:, None].astype(wide)
+    sky = values @ (t_grid.astype(wide) * w).T
+    sun = e * batch(rows.sun_direction).T
+    u_grid = batch.unshadowed(grid.directions)
+    lit = values @ (u_grid * w).T + e * batch.unshadowed(rows.sun_direction).T
+    return ShadingTruth(rows, sky, sun.astype(sky.dtype), jnp.mean(lit, axis=1))
 
 
 class PreparedShading(AbstractPrepared):
     rows: Rows
     transport: Float[Array, "m n"]
-    truth: Float[Array, "r m"]
-    scale: Float[Array, " r"]
+    truth_parts: ShadingTruth
     occluded: Float[Array, " m"]
+    reconstruction: AbstractReconstruction
+    sun_direction: Float[Array, "r 3"]
+    #: (r, M) T_m at the assumed sun: the sun term's exact visibility.
+    sun_transport: Float[Array, "r m"]
+    hidden: tuple[int, ...] = eqx.field(static=True)
+    #: The prior's samples' shading, or None to fit on the scored rows.
+    fit_data: ShadingTruth | None
     metric: str = eqx.field(static=True)
 
+    @property
+    def truth(self) -> Float[Array, "r m"]:
+        """(r, M) ∫ T_m L, the sun included."""
+        return self.truth_parts.total
+
+    @property
+    def scale(self) -> Float[Array, " r"]:
+        return self.truth_parts.scale
+
+    def fit(self, basis: DiscreteCells, cell_transport: Array) -> LinearEstimator:
+        """The prior estimate for `basis`: targets y = argmin Σ_m (yᵀ t_m − ∫ T_m L)², the
+        shading-optimal cell coefficients (G y = H, G = (1/M) Σ t_m t_mᵀ, t_m = ∫_{P_i} T_m),
+        every sample weighted by 1/D², in the metric G. A sun-aware reconstruction fits the
+        sky alone (the sun taken out of the readings and the truth)."""
+        data = self.truth_parts if self.fit_data is None else self.fit_data
+        sky_only = self.reconstruction.uses_sun
+        c = basis.coefficients(data.rows, sun=not sky_only)
+        target = data.sky if sky_only else data.total
+        wide = wider_float(c.dtype, cell_transport.dtype, target.dtype)
+        t = cell_transport.astype(wide)
+        m = t.shape[0]
+        gram = t.T @ t / m
+        gram = gram + 1e-9 * jnp.trace(gram) / gram.shape[0] * jnp.eye(gram.shape[0], dtype=wide)
+        y = jnp.linalg.solve(gram, (target.astype(wide) @ t / m).T).T
+        w = safe_divide(data.rows.weight.astype(wide), data.scale.astype(wide) ** 2)
+        prior = self.reconstruction.prior
+        return fit_estimator(c.astype(wide), y, w, metric=gram, noise=prior.noise)
+
     def per_row(self, basis):
-        c = basis.coefficients(self.rows)
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
         cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
+        c, e = self.estimate(basis, sun=True, fit=lambda b: self.fit(b, cell_transport))
         # The errors in the widest of the three (float64 truth against float32 training rows).
         wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)
         estimate = c.astype(wide) @ cell_transport.T.astype(wide)
+        estimate = estimate + e[:, None].astype(wide) * self.sun_transport.astype(wide)
         err2 = (estimate - self.truth.astype(wide)) ** 2
         mse_all = jnp.mean(err2, axis=1)
         occluded = self.occluded.astype(wide)
@@ -250,8 +418,18 @@ class PreparedShading(AbstractPrepared):
         }
 
     def row_arrays(self):
-        r = self.rows
-        return (r.values, r.sun_direction, r.sun_irradiance, r.weight, self.truth, self.scale)
+        r, t = self.rows, self.truth_parts
+        return (
+            r.values,
+            r.sun_direction,
+            r.sun_irradiance,
+            r.weight,
+            t.sky,
+            t.sun,
+            t.scale,
+            self.sun_direction,
+            self.sun_transport,
+        )
 
 
 def check_loss(loss: object) -> AbstractLoss:
@@ -261,3 +439,32 @@ def check_loss(loss: object) -> AbstractLoss:
             f"got {loss!r}"
         )
     return loss
+
+
+def check_hidden(hidden: object) -> None:
+    if not (isinstance(hidden, tuple) and all(isinstance(i, int) and i >= 0 for i in hidden)):
+        raise ValueError(f"`hidden` must be a tuple of patch indices >= 0, got {hidden!r}")
+
+
+def check_samples(samples: object, grid: SphereGrid) -> EnvironmentBatch:
+    if not isinstance(samples, EnvironmentBatch):
+        raise ValueError(
+            f"PriorLinear's `samples` must be an EnvironmentBatch, got {type(samples).__name__}"
+        )
+    if samples.radiance.shape[1] != grid.size:
+        raise ValueError(
+            f"PriorLinear's `samples` were sampled on {samples.radiance.shape[1]} directions, "
+            f"the loss's grid has {grid.size}"
+        )
+    return samples
+
+
+def assumed_sun(reconstruction: AbstractReconstruction, rows: Rows) -> Float[Array, "r 3"]:
+    """The sun's direction as `reconstruction` assumes it (its heading error applied)."""
+    return reconstruction.assumed_sun(rows.sun_direction)
+
+
+def describe_reconstruction(reconstruction: AbstractReconstruction, hidden) -> dict:
+    if isinstance(reconstruction, PiecewiseConstant) and not hidden:
+        return {}  # the paper's: recorded as before
+    return {"reconstruction": reconstruction.describe(), "hidden": list(hidden)}

@@ -1,0 +1,129 @@
+"""The prior-trained linear estimate of a probe's coefficients: a Wiener filter on its readings.
+
+A probe's piecewise-constant coefficients c_i = S_i / (ρ/π C_i) are noisy, biased views of the
+coefficients y_i that reproduce the lighting best (for shading: y = argmin E_T |∫ T (L̂ − L)|²,
+the transport-weighted projection of L on the cells). Over samples e of a lighting prior, the
+linear minimum-mean-square-error estimate of y from the coefficients that were seen, O, is
+
+    ŷ = A_O c_O,   A_O = Σ_yO (Σ_OO + σ² diag Σ_OO)⁻¹,
+
+with the weighted second moments Σ_cc = Σ_e w_e c_e c_eᵀ and Σ_yc = Σ_e w_e y_e c_eᵀ, w_e = 1/D_e²
+(D_e the environment's shading scale, so every environment counts by its relative error) and σ
+the relative reading noise. The estimate has no intercept: it is *linear*, so it scales with
+the lighting. (An affine estimate μ + R(S − Mμ) is dominated by the brightest rooms of a prior
+that spans two decades in brightness; on held-out rooms it had 2–3× the error of the
+piecewise-constant estimate, against 18 % less for the linear one; docs/model.md.)
+
+Shrinkage toward the piecewise-constant estimate: on the seen cells the estimate is
+(1 − λ) ŷ + λ c, with λ ∈ [0, 1] chosen by K-fold cross-validation over the samples, so a prior
+that does not help yields λ = 1, the piecewise-constant estimate itself. Unseen cells (hidden,
+saturated or rejected patches) take ŷ alone: filled from the seen ones.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float
+
+#: The relative noise of a reading (σ above): 1 %, what an exposure-bracketed photo of a
+#: matte patch reaches (docs/model.md). It regularises the regression.
+READING_NOISE = 0.01
+#: Folds of the cross-validation that picks the shrinkage λ.
+SHRINKAGE_FOLDS = 5
+#: The λ the cross-validation chooses from.
+SHRINKAGE_GRID = tuple(i / 10 for i in range(11))
+
+
+class LinearEstimator(eqx.Module):
+    """A fitted linear estimate of k coefficients from any subset of the k seen ones.
+
+    - `second_moment`: (k, k) Σ_cc of the piecewise-constant coefficients, (W·sr⁻¹·m⁻²)².
+    - `cross_moment`: (k, k) Σ_yc of the target coefficients with them.
+    - `shrinkage`: λ toward the piecewise-constant estimate on seen cells.
+    - `noise`: σ, the relative reading noise it was fitted for.
+    """
+
+    second_moment: Float[Array, "k k"]
+    cross_moment: Float[Array, "k k"]
+    shrinkage: Float[Array, ""]
+    noise: float = eqx.field(static=True, default=READING_NOISE)
+
+    @property
+    def k(self) -> int:
+        return self.second_moment.shape[0]
+
+    def _normal(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one."""
+        m = seen.astype(self.second_moment.dtype)
+        diag = jnp.diagonal(self.second_moment)
+        sxx = self.second_moment * m[:, None] * m[None, :]
+        # A relative floor keeps a cell that no sample lit (Σ_ii = 0) invertible.
+        floor = 1e-12 * jnp.maximum(jnp.max(diag), jnp.finfo(diag.dtype).tiny)
+        return sxx + jnp.diag(m * (self.noise**2 * diag + floor) + (1.0 - m))
+
+    def regression(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """A_O: (k, k), zero columns on unseen cells (the Wiener filter, before shrinkage)."""
+        m = seen.astype(self.second_moment.dtype)
+        syx = self.cross_moment * m[None, :]
+        return jnp.linalg.solve(self._normal(seen), syx.T).T
+
+    def matrix(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """The estimate's matrix W (ŷ = W c, c zero on unseen cells): (1 − λ) A_O + λ I on the
+        rows of seen cells, A_O on the rows of unseen ones."""
+        a = self.regression(seen)
+        m = seen.astype(a.dtype)
+        return a - self.shrinkage * m[:, None] * (a - jnp.diag(m))
+
+    def reading(self, cell: int | Array, seen: Bool[Array, " k"]) -> Float[Array, " k"]:
+        """The weights (k,) of the linear estimate of c_cell from the other seen coefficients:
+        the row of Σ_cc's regression with `cell` held out (zero at `cell` and unseen cells)."""
+        seen = seen & (jnp.arange(self.k) != cell)
+        m = seen.astype(self.second_moment.dtype)
+        target = self.second_moment[cell] * m
+        return jnp.linalg.solve(self._normal(seen), target)
+
+    def describe(self) -> dict:
+        return {"noise": self.noise, "shrinkage": float(self.shrinkage), "k": self.k}
+
+
+def _moments(c, y, w):
+    w = w / jnp.maximum(jnp.sum(w), jnp.finfo(w.dtype).tiny)
+    return (c * w[:, None]).T @ c, (y * w[:, None]).T @ c
+
+
+def fit_estimator(
+    coefficients: Float[Array, "e k"],
+    targets: Float[Array, "e k"],
+    weights: Float[Array, " e"],
+    *,
+    metric: Float[Array, "k k"] | None = None,
+    noise: float = READING_NOISE,
+    folds: int = SHRINKAGE_FOLDS,
+) -> LinearEstimator:
+    """Fit a `LinearEstimator` on samples: their piecewise-constant `coefficients` (with the
+    reading noise σ = `noise` applied in the moments), the `targets` y and the sample
+    `weights` (0 drops a sample, e.g. padding). λ minimises the cross-validated error
+    Σ_e w_e (ŷ_e − y_e)ᵀ G (ŷ_e − y_e) over `SHRINKAGE_GRID`, G = `metric` (default I),
+    with the samples dealt to `folds` folds in turn. Differentiable in the moments (λ is a
+    choice: no gradient)."""
+    e, k = coefficients.shape
+    dtype = coefficients.dtype
+    g = jnp.eye(k, dtype=dtype) if metric is None else metric
+    fold = jnp.arange(e) % folds
+    grid = jnp.asarray(SHRINKAGE_GRID, dtype)
+    seen = jnp.ones(k, bool)
+
+    def fold_error(f):
+        held = (fold == f).astype(dtype) * weights
+        sxx, syx = _moments(coefficients, targets, weights - held)
+        a = LinearEstimator(sxx, syx, jnp.zeros((), dtype), noise).regression(seen)
+        wiener = coefficients @ a.T  # (e, k)
+        # ŷ(λ) − y = (wiener − y) + λ (c − wiener): a quadratic in λ per sample.
+        r0, r1 = wiener - targets, coefficients - wiener
+        q = lambda u, v: jnp.sum(held * jnp.einsum("ei,ij,ej->e", u, g, v))
+        return q(r0, r0) + 2 * grid * q(r0, r1) + grid**2 * q(r1, r1)
+
+    errors = sum(fold_error(f) for f in range(folds))
+    shrinkage = jax.lax.stop_gradient(grid[jnp.argmin(errors)])
+    sxx, syx = _moments(coefficients, targets, weights)
+    return LinearEstimator(sxx, syx, shrinkage, noise)

@@ -1,0 +1,92 @@
+"""The prior estimate's file, `probeopt.estimator/1`: saved beside the design it was fitted to.
+
+```json
+{"schema": "probeopt.estimator/1", "design": NAME, "k": k, "reconstruction": {...},
+ "prior": {...}, "noise": σ, "shrinkage": λ,
+ "second_moment": [[...k...] × k], "cross_moment": [[...k...] × k]}
+```
+
+The moments are those of `LinearEstimator` (docs/formats.md); any subset of seen patches is
+solved from them when the lighting is reconstructed.
+"""
+
+import json
+import os
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._atomic import write_text
+from ..design import ProbeDesign
+from ._estimator import LinearEstimator
+
+ESTIMATOR_SCHEMA = "probeopt.estimator/1"
+
+
+def save_estimator(
+    path: str | os.PathLike,
+    estimator: LinearEstimator,
+    design: ProbeDesign,
+    *,
+    reconstruction: dict,
+    prior: dict,
+) -> None:
+    """Write `estimator` (fitted to `design`) atomically as `probeopt.estimator/1` JSON, with
+    the reconstruction and prior it was fitted for (their `describe()`)."""
+    data = {
+        "schema": ESTIMATOR_SCHEMA,
+        "design": design.name,
+        "k": design.k,
+        "directions": np.asarray(design.directions, np.float64).tolist(),
+        "reconstruction": reconstruction,
+        "prior": prior,
+        "noise": estimator.noise,
+        "shrinkage": float(estimator.shrinkage),
+        "second_moment": np.asarray(estimator.second_moment, np.float64).tolist(),
+        "cross_moment": np.asarray(estimator.cross_moment, np.float64).tolist(),
+    }
+    write_text(path, json.dumps(data, indent=1) + "\n")
+
+
+def load_estimator(
+    path: str | os.PathLike, design: ProbeDesign | None = None
+) -> tuple[LinearEstimator, dict]:
+    """Read a `probeopt.estimator/1` file: the estimator and its JSON header (design, prior,
+    reconstruction). With `design`, check it was fitted to this design (same k and cells)."""
+    try:
+        data = json.loads(open(path, encoding="utf-8").read())
+    except (OSError, ValueError) as err:
+        raise ValueError(
+            f"{os.fspath(path)}: not a readable {ESTIMATOR_SCHEMA} file ({err})"
+        ) from None
+    if not isinstance(data, dict) or data.get("schema") != ESTIMATOR_SCHEMA:
+        raise ValueError(f"{os.fspath(path)}: expected schema {ESTIMATOR_SCHEMA!r}")
+    try:
+        k = int(data["k"])
+        sxx = np.asarray(data["second_moment"], np.float64)
+        syx = np.asarray(data["cross_moment"], np.float64)
+        estimator = LinearEstimator(
+            jnp.asarray(sxx),
+            jnp.asarray(syx),
+            jnp.asarray(float(data["shrinkage"])),
+            float(data["noise"]),
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{os.fspath(path)}: malformed {ESTIMATOR_SCHEMA} file ({err})") from None
+    if sxx.shape != (k, k) or syx.shape != (k, k):
+        raise ValueError(f"{os.fspath(path)}: the moments must be {k}×{k}")
+    if design is not None:
+        same = design.k == k and np.allclose(
+            np.asarray(data.get("directions", []), np.float64).reshape(-1, 3)[:k]
+            if len(data.get("directions", [])) == k
+            else np.zeros((0, 3)),
+            np.asarray(design.directions, np.float64),
+            atol=1e-9,
+        )
+        if not same:
+            raise ValueError(
+                f"{os.fspath(path)}: fitted to design {data.get('design')!r} (k = {k}), not to "
+                f"{design.name!r} (k = {design.k})"
+            )
+    header = {key: data.get(key) for key in ("design", "k", "reconstruction", "prior")}
+    return estimator, header
