@@ -13,6 +13,7 @@ from probeopt.design import ProbeDesign, preset
 from probeopt.lighting import AbstractPrior, EnvironmentBatch
 from probeopt.lighting.priors import split_key
 from probeopt.model import (
+    PriorLinear,
     RadianceLoss,
     RandomOccluders,
     ShadingLoss,
@@ -344,10 +345,11 @@ def _hard_objective(p, prepared, grid, temperature, normals):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("which", ["shading", "radiance"])
+@pytest.mark.parametrize("which", ["shading", "radiance", "shading, prior"])
 def test_gradient_matches_fine_finite_differences(getkey, quick, which):
     """The straight-through gradient on the training grid against central differences of the
-    hard objective on a 32x finer grid, the step (0.015) 3x (quick) or 4x the fine spacing."""
+    hard objective on a 32x finer grid, the step (0.015) 3x (quick) or 4x the fine spacing.
+    "shading, prior": through the prior estimate fitted on the scored environments."""
     k = 6 if quick else 8
     coarse, fine = (
         (fibonacci_grid(2**13), fibonacci_grid(2**18))
@@ -357,11 +359,16 @@ def test_gradient_matches_fine_finite_differences(getkey, quick, which):
             fibonacci_grid(2**19),
         )
     )
-    loss = ShadingLoss(n_transport=32) if which == "shading" else RadianceLoss()
+    loss = {
+        "shading": ShadingLoss(n_transport=32),
+        "radiance": RadianceLoss(),
+        "shading, prior": ShadingLoss(n_transport=32, reconstruction=PriorLinear()),
+    }[which]
     key, env_key = getkey(), getkey()
     prior = SmoothPrior(sun_irradiance=0.0)  # a sun is a point: its hard objective jumps
-    pc = loss.prepare(prior.sample(env_key, 4, coarse), coarse, key=key)
-    pf = loss.prepare(prior.sample(env_key, 4, fine), fine, key=key)
+    n_envs = 16 if which == "shading, prior" else 4  # the estimate fits k² moments on them
+    pc = loss.prepare(prior.sample(env_key, n_envs, coarse), coarse, key=key)
+    pf = loss.prepare(prior.sample(env_key, n_envs, fine), fine, key=key)
     tau = default_temperature(coarse.size)
     grad = jax.jit(jax.grad(_hard_objective), static_argnums=(3,))
     value = jax.jit(_hard_objective, static_argnums=(3,))

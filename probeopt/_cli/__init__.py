@@ -27,7 +27,13 @@ from ._common import (
 from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
-from ._options import _add_prior_options, _fabrication_options, _optimize_options, _with_flags
+from ._options import (
+    _add_prior_options,
+    _fabrication_options,
+    _optimize_options,
+    _reconstruction_option,
+    _with_flags,
+)
 from ._render import _add_camera_options, _cmd_render
 from ._transport import _add_transport_options, _cmd_transport
 
@@ -131,6 +137,7 @@ def _build_parser() -> _Parser:
         help="held-out samples (default: the library's, 256)",
     )
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the held-out samples")
+    _reconstruction_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("sky", _cmd_sky, "Write a clear-sky environment map (Preetham sky, SPA sun).")

@@ -16,7 +16,13 @@ from ._common import (
     _zone,
 )
 from ._geometry import _prior_sun_path
-from ._options import _design_sizes, _loss, _parameters, _prior_from_args
+from ._options import (
+    _design_sizes,
+    _loss,
+    _parameters,
+    _prior_from_args,
+    _reconstruction,
+)
 
 
 def _prior_line(prior) -> str:
@@ -64,14 +70,15 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
     from probeopt.optimize import DesignError, design
 
     _check_k(args)
+    reconstruction, phrase = _reconstruction(args, prior)
     say = _progress(args) or (lambda message: None)
-    say(f"understood: {_prior_line(prior)}; {_sizes_line(args, prior, n_test)}")
+    say(f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}")
     try:
         solution = design(
             prior,
             args.k,
             key=_key(args.seed),
-            loss=_loss(args.loss),
+            loss=_loss(args.loss, reconstruction),
             **({} if n_test is None else {"n_test": n_test}),
             progress=not (args.quiet or args.json),
             **_design_sizes(args),
@@ -133,8 +140,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             raise UsageError("give --prior: none of the designs records the prior it was made for")
         source = f"the prior recorded in {recorded[0][0]!r}"
         prior = prior_from_json(recorded[0][1].to_json())
+    reconstruction, phrase = _reconstruction(args, prior)
     say = _progress(args) or (lambda message: None)
-    say(f"understood: {_prior_line(prior)}, from {source}")
+    say(f"understood: {_prior_line(prior)}, from {source}; {phrase}")
     given = {"n": args.n, "sh_lmax": args.sh}
     # The first design is the one the others are compared with, environment by environment.
     paired = next(iter(designs)) if len(designs) > 1 else None
@@ -143,6 +151,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         prior,
         key=_key(args.seed),
         paired=paired,
+        reconstruction=reconstruction,
         **{k: v for k, v in given.items() if v is not None},
     )
     if args.json:

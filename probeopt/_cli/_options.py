@@ -82,6 +82,7 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
     else:
         g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
+    _reconstruction_option(g)
     g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
     # Unset sizes are the library's (`probeopt.optimize.design`), never copied here.
     g.add_argument("--steps", type=int, help="optimizer steps per start (default: the library's)")
@@ -167,8 +168,40 @@ def _parameters(args: argparse.Namespace):
     return ProbeParameters(**{k: v for k, v in given.items() if v is not None})
 
 
-def _loss(name: str):
-    """The --loss objective; "shading" is the library's default loss (None)."""
-    from probeopt.model import RadianceLoss
+def _reconstruction_option(p) -> None:
+    p.add_argument(
+        "--reconstruction",
+        help="how the probe's readings become lighting: piecewise (the paper's), sun (the sun "
+        "as a light from the SPA), prior (the prior's linear estimate) or sun+prior (default: "
+        "the library's for the prior, probeopt.optimize.default_reconstruction)",
+    )
 
-    return None if name == "shading" else RadianceLoss()
+
+def _reconstruction(args: argparse.Namespace, prior):
+    """(the --reconstruction as a library object, a phrase for the echo)."""
+    from probeopt.model import RECONSTRUCTIONS, reconstruction_from_name
+    from probeopt.optimize import default_reconstruction
+
+    if args.reconstruction is None:
+        r = default_reconstruction(prior)
+        return r, f"reconstruction {r.name} (the default for this prior)"
+    try:
+        return reconstruction_from_name(
+            args.reconstruction
+        ), f"reconstruction {args.reconstruction}"
+    except ValueError:
+        raise UsageError(
+            f"--reconstruction must be one of {', '.join(RECONSTRUCTIONS)}, "
+            f"got {args.reconstruction!r}"
+        ) from None
+    return r, f"reconstruction {r.name}"
+
+
+def _loss(name: str, reconstruction):
+    """The --loss objective with the reconstruction it scores."""
+    from probeopt.model import RadianceLoss, ShadingLoss
+
+    if name == "shading":
+        return ShadingLoss(reconstruction=reconstruction)
+    # The radiance error scores the sky (a sun-aware reconstruction's sun is scored by shading).
+    return RadianceLoss(reconstruction=reconstruction)

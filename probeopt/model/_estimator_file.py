@@ -12,6 +12,7 @@ solved from them when the lighting is reconstructed.
 
 import json
 import os
+import pathlib
 
 import jax.numpy as jnp
 import numpy as np
@@ -54,7 +55,7 @@ def load_estimator(
     """Read a `probeopt.estimator/1` file: the estimator and its JSON header (design, prior,
     reconstruction). With `design`, check it was fitted to this design (same k and cells)."""
     try:
-        data = json.loads(open(path, encoding="utf-8").read())
+        data = json.loads(pathlib.Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise ValueError(
             f"{os.fspath(path)}: not a readable {ESTIMATOR_SCHEMA} file ({err})"

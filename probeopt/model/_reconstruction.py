@@ -113,6 +113,12 @@ class AbstractReconstruction(eqx.Module):
         """Where it takes the sun at `directions` (r, 3) to be (for robustness studies)."""
 
     @abc.abstractmethod
+    def fitted_on(self, samples) -> "AbstractReconstruction":
+        """The same reconstruction with its prior estimate fitted on `samples` (an
+        `EnvironmentBatch`) when a loss scores it, rather than on the scored environments;
+        itself when it has no prior."""
+
+    @abc.abstractmethod
     def describe(self) -> dict:
         """The reconstruction as JSON."""
 
@@ -150,6 +156,10 @@ class PiecewiseConstant(AbstractReconstruction):
 
     def assumed_sun(self, directions):
         return directions
+
+    def fitted_on(self, samples) -> "PiecewiseConstant":
+        del samples
+        return self
 
     def describe(self) -> dict:
         return {"name": self.name}
@@ -192,6 +202,9 @@ class PriorLinear(AbstractReconstruction):
 
     def assumed_sun(self, directions):
         return directions
+
+    def fitted_on(self, samples) -> "PriorLinear":
+        return PriorLinear(self.noise, samples)
 
     def describe(self) -> dict:
         return {"name": self.name, "noise": self.noise}
@@ -268,6 +281,9 @@ class SunAware(AbstractReconstruction):
         w = jnp.where(detected[:, None, None], held_out[cell], estimator.matrix(seen)[None])
         out = jnp.einsum("rij,rj->ri", w.astype(c.dtype), jnp.where(read, x, 0.0))
         return Estimate(out, e, jnp.ones_like(read), ~read, detected)
+
+    def fitted_on(self, samples) -> "SunAware":
+        return SunAware(self.sky.fitted_on(samples), self.heading_error_deg)
 
     def assumed_sun(self, directions):
         if not self.heading_error_deg:

@@ -14,6 +14,7 @@ from ._defaults import DEFAULT_TRAIN as DEFAULT_TRAIN
 from ._defaults import DEFAULT_VAL as DEFAULT_VAL
 from ._defaults import INDOOR_TRAIN as INDOOR_TRAIN
 from ._defaults import default_n_train as default_n_train
+from ._defaults import default_reconstruction as default_reconstruction
 from ._defaults import default_solver as default_solver
 from ._design import design as design
 from ._objective import PENALTY_WEIGHT as PENALTY_WEIGHT

@@ -14,8 +14,17 @@ from jaxtyping import ArrayLike, Float, PRNGKeyArray
 
 from ..design import ProbeDesign
 from ..lighting import AbstractPrior
-from ..model import design_metrics, evaluation_loss, sh_metrics, shading_per_environment
+from ..model import (
+    AbstractReconstruction,
+    RadianceLoss,
+    ShadingLoss,
+    design_metrics,
+    evaluation_loss,
+    sh_metrics,
+    shading_per_environment,
+)
 from ..sphere import SphereGrid, fibonacci_grid
+from ._defaults import default_n_train, default_reconstruction
 
 #: Columns of the evaluation table, all relative errors (lower is better).
 METRICS = ("radiance", "shading", "shadow")
@@ -67,6 +76,8 @@ def compare_designs(
     grid: SphereGrid | None = None,
     sh_lmax: Sequence[int] = SH_BASELINES,
     paired: str | None = None,
+    reconstruction: AbstractReconstruction | None = None,
+    n_train: int | None = None,
 ) -> list[dict]:
     """Evaluate ``designs`` and SH baselines on ``n`` held-out samples of ``prior``.
 
@@ -83,6 +94,10 @@ def compare_designs(
     difference of the per-environment shading errors with its 95 % confidence interval.
     Because both methods see the same environments and transport functions, this interval is
     much narrower than the spread of either mean between evaluation draws.
+
+    Every probe is scored with `reconstruction` (default `default_reconstruction(prior)`); a
+    prior estimate in it is fitted on ``n_train`` samples of the ``"train"`` split (default
+    `default_n_train(prior)`), so the held-out scores are out of sample.
     """
     if isinstance(designs, Mapping):
         named = dict(designs)
@@ -99,10 +114,23 @@ def compare_designs(
     grid = fibonacci_grid(2**14) if grid is None else grid
     env_key, transport_key = jax.random.split(key)
     envs = prior.sample(env_key, n, grid, split="test")
-    shading = evaluation_loss()
+    reconstruction = default_reconstruction(prior) if reconstruction is None else reconstruction
+    if not isinstance(reconstruction, AbstractReconstruction):
+        raise ValueError(
+            f"`reconstruction` must be a probeopt.model reconstruction, got {reconstruction!r}"
+        )
+    if reconstruction.prior is not None:
+        n_train = default_n_train(prior) if n_train is None else n_train
+        reconstruction = reconstruction.fitted_on(
+            prior.sample(env_key, n_train, grid, split="train")
+        )
+    shading = evaluation_loss(ShadingLoss(reconstruction=reconstruction))
+    radiance = RadianceLoss(reconstruction=reconstruction)
     rows = []
     for name, design in named.items():
-        metrics = design_metrics(design, envs, grid, key=transport_key, shading=shading)
+        metrics = design_metrics(
+            design, envs, grid, key=transport_key, shading=shading, radiance=radiance
+        )
         rows.append({"method": name, "k": design.k, **{m: metrics[m] for m in METRICS}})
     if paired is not None:
         errors = {

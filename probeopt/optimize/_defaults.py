@@ -6,7 +6,8 @@ import math
 import optax
 import optimistix as optx
 
-from ..lighting import AbstractPrior, IndoorPrior
+from ..lighting import AbstractPrior, IndoorPrior, SunPathPrior
+from ..model import AbstractReconstruction, PiecewiseConstant, PriorLinear, SunAware
 
 #: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
 DEFAULT_GRID_SIZE = 2**14
@@ -40,3 +41,14 @@ def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
     lr = 0.03 * math.sqrt(4 * math.pi / k)
     schedule = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
     return optx.OptaxMinimiser(optax.adam(schedule), rtol=0.0, atol=0.0)
+
+
+def default_reconstruction(prior: AbstractPrior) -> AbstractReconstruction:
+    """The reconstruction a design is made and scored for unless told: for a `SunPathPrior`,
+    `SunAware(PriorLinear())`, the sun as a light from the SPA and the prior's estimate of the
+    sky, which won on held-out skies (Zürich 21 June, 14d: 0.7 % shading error, against 1.6 %
+    for `SunAware()` and 42 % for `PiecewiseConstant()`; experiments/reconstructions.py); the
+    paper's `PiecewiseConstant()` for every other prior."""
+    if isinstance(prior, SunPathPrior):
+        return SunAware(PriorLinear())
+    return PiecewiseConstant()

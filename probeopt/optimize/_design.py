@@ -5,6 +5,7 @@ environments and transport keys of each split (`_sample`), solve every start at 
 (`_solve_starts`), choose the winner on validation (`_choose`) and report its metrics and
 provenance in a `Solution` (`_assemble`)."""
 
+import dataclasses
 import importlib.metadata
 import math
 import operator
@@ -37,6 +38,7 @@ from ._defaults import (
     DEFAULT_TEST,
     DEFAULT_VAL,
     default_n_train,
+    default_reconstruction,
     default_solver,
 )
 from ._objective import Constraints, Objective, register, unregister
@@ -159,7 +161,7 @@ def _checked(
     if not isinstance(prior, AbstractPrior):
         raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
     k = _int("k", k, 4)
-    loss = ShadingLoss() if loss is None else loss
+    loss = ShadingLoss(reconstruction=default_reconstruction(prior)) if loss is None else loss
     if not isinstance(loss, AbstractLoss):
         raise ValueError(
             "`loss` must be a probeopt.model loss such as ShadingLoss() or RadianceLoss(), "
@@ -275,13 +277,23 @@ def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Report
     )
 
 
+def held_out(loss: AbstractLoss, train: EnvironmentBatch) -> AbstractLoss:
+    """`loss` with its reconstruction's prior estimate fitted on the training environments
+    (scores on validation and test environments are then out of sample)."""
+    if isinstance(loss, ShadingLoss | RadianceLoss):
+        return dataclasses.replace(loss, reconstruction=loss.reconstruction.fitted_on(train))
+    return loss  # a wrapped loss (RotationJitter) fits on the environments it scores
+
+
 def _choose(
     run: _Run, splits: _Splits, start_list: list, solved: _Solved
 ) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
     """Check every start exactly and pick the winner on validation: (outcome, start index,
     directions, normals, candidates, kept presets)."""
-    # Validation estimates the shading error with many transport functions.
-    scoring = evaluation_loss(run.loss) if isinstance(run.loss, ShadingLoss) else run.loss
+    # Validation estimates the shading error with many transport functions, a prior estimate
+    # fitted on the training environments.
+    scoring = held_out(run.loss, splits.train)
+    scoring = evaluation_loss(scoring) if isinstance(scoring, ShadingLoss) else scoring
     validation = prepare_loss(scoring, splits.val, run.grid, key=splits.val_transport)
     names = [name for name, _, _ in start_list]
     candidates = evaluate_candidates(
@@ -325,7 +337,7 @@ def _assemble(
 ) -> Solution:
     """The winner's metrics on every split, its provenance and the `Solution`."""
     status, i, d, n, candidates, kept = chosen
-    loss, k = run.loss, run.k
+    loss, k = held_out(run.loss, splits.train), run.k
     if isinstance(loss, ShadingLoss):
         shading = evaluation_loss(loss)
     else:
@@ -439,7 +451,11 @@ def design(
 
     - `prior`: an `AbstractPrior`. `k`: the number of patches, >= 4.
     - `key`: a JAX PRNG key; the same key gives the same design, bit for bit on one machine.
-    - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`).
+    - `loss`: an `AbstractLoss` (`ShadingLoss(...)` or `RadianceLoss(...)`); default
+      `ShadingLoss(reconstruction=default_reconstruction(prior))`: designed for the reconstruction
+      that will be used (the sun as a light for a sun-path prior). A prior estimate
+      (`PriorLinear`) is fitted on the environments it trains on; for validation and the test
+      metrics it is fitted on the training environments.
     - `solver`: an `optx.AbstractMinimiser` such as `optx.OptaxMinimiser(optax.adam(1e-2),
       rtol=1e-6, atol=1e-6)`.
     - `n_train`, `n_val`, `n_test`: environments for training, for choosing the winner and for
