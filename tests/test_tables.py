@@ -365,7 +365,8 @@ def test_complete_export_one_writer(tmp_path, monkeypatch, fabricated_6d):
     # Today's two stages: fabricate's folder, then write_tables merging into its tables.json.
     staged = tmp_path / "staged"
     fabricated_6d.export.save(staged)
-    prt.write_tables(prt.basis_tables(design, calibration=staged), staged)
+    printed = fabricated_6d.export.response
+    prt.write_tables(prt.basis_tables(design, calibration=staged, response=printed), staged)
     # The complete export, with the probe built above (build_export is minutes for big k).
     monkeypatch.setattr(_write, "build_export", lambda design, **options: fabricated_6d)
     writes = _writes_of(monkeypatch, "tables.json")
@@ -406,3 +407,70 @@ def test_lookup_names_are_files(tmp_path, tables):
 def test_with_tables_refuses_another_design(fabricated_6d, tables):
     with pytest.raises(ValueError, match="cells"):
         prt.with_tables(fabricated_6d.export, tables)  # 14 cells' tables on a 6-cell export
+
+
+def _apply_tables(arrays, design, readings, s, name):
+    """The tables' reconstructions applied as docs/formats.md says an app does (NumPy only)."""
+    c = arrays["reconstruction_piecewise"] @ readings
+    if name == "prior":
+        return arrays["reconstruction_prior"] @ readings, np.zeros(3)
+    d = np.asarray(design.directions)
+    i = int(np.argmax(d @ s))
+    a = arrays["sun_neighbours" if name == "sun" else "sun_prior_reading"][i]
+    cos = np.asarray(design.normals)[i] @ s
+    v = np.zeros(len(d))
+    # v_i = (n_i·s)⁺ / C_i, and C_i = π / (ρ · scale_i) with the scale on the diagonal.
+    v[i] = max(cos, 0.0) * 0.8 * arrays["reconstruction_piecewise"][i, i] / np.pi
+    e = (c[i] - a @ c) / (v[i] - a @ v)
+    e = np.where(e > 0, e, 0.0)
+    x = c - np.outer(v, e)
+    x[i] = a @ x
+    if name == "sun":
+        return x, e
+    x[i] = 0.0
+    return arrays["sun_prior_matrices"][i] @ x, e
+
+
+def test_reconstruction_tables_apply_like_the_library(design):
+    """Applied by the documented formulas, the tables' matrices give what
+    `probeopt.model.reconstruct_lighting` gives, for every reconstruction."""
+    import jax
+
+    from probeopt.lighting import SunPathPrior
+    from probeopt.model import (
+        PriorLinear,
+        SunAware,
+        reconstruct_lighting,
+        reconstruction_from_name,
+        train_estimator,
+    )
+
+    prior = SunPathPrior(47.37, 8.54, dates="2026-06-21", tz="Europe/Zurich")
+    estimator = train_estimator(
+        design, prior, SunAware(PriorLinear()), fibonacci_grid(1024), key=jax.random.key(0), n=64
+    )
+    tables = prt.basis_tables(design, albedo=0.8, lookup_resolution=8, estimator=estimator)
+    arrays = tables.reconstructions
+    assert set(arrays) >= {"reconstruction_piecewise", "sun_neighbours", "sun_prior_matrices"}
+    np.testing.assert_allclose(arrays["sun_neighbours"].sum(axis=1), 1.0, rtol=1e-12)
+    rng = np.random.default_rng(0)
+    s = _unit([0.2, -0.4, 0.9])
+    readings = 0.8 / np.pi * tables.cosine_integrals[:, None] * rng.uniform(1, 2, (14, 3))
+    i = int(np.argmax(tables.directions @ s))
+    readings[i] += 0.8 / np.pi * 500.0 * max(tables.normals[i] @ s, 0.0)
+    c = tables.coefficient_scale[:, None] * readings
+    for name in ("sun", "sun+prior"):
+        got, e = _apply_tables(arrays, design, readings, s, name)
+        ref = reconstruct_lighting(
+            design,
+            c,
+            reconstruction=reconstruction_from_name(name),
+            sun_direction=s,
+            estimator=estimator,
+        )
+        np.testing.assert_allclose(got, ref.coefficients, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(e, ref.sun_irradiance, rtol=1e-9)
+    # The prior's matrix is its estimate with every patch seen (sun excluded in its fit).
+    got, _ = _apply_tables(arrays, design, readings, s, "prior")
+    w = np.asarray(estimator.matrix(jnp.ones(14, bool)))
+    np.testing.assert_allclose(got, w @ c, rtol=1e-9)

@@ -221,7 +221,26 @@ def _cmd_design(args: argparse.Namespace) -> int:
     say("evaluating against the presets and SH-25 on held-out samples")
     presets, notes = _comparison_presets(args, args.k)
     methods = {"optimized": design, **presets}
-    rows = compare_designs(methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized")
+    reconstruction, _ = _reconstruction(args, prior)
+    rows = compare_designs(
+        methods,
+        prior,
+        key=_key(args.seed + 1),
+        n=n_test,
+        paired="optimized",
+        reconstruction=reconstruction,
+    )
+    estimator = None
+    if reconstruction.prior is not None:
+        from probeopt.model import train_estimator
+        from probeopt.optimize import default_n_train, estimator_grid
+
+        say(f"fitting the {reconstruction.name} estimate to the design")
+        estimator = train_estimator(
+            design, prior, reconstruction, estimator_grid(), key=_key(args.seed + 2),
+            n=default_n_train(prior),
+        )  # fmt: skip
+    info = {"reconstruction": reconstruction.describe(), "prior": prior.describe()}
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
         _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})
@@ -233,7 +252,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
         from probeopt.prt import export_with_tables
 
         result = export_with_tables(
-            design, staging / "export", parameters=parameters, force=False, progress=say
+            design,
+            staging / "export",
+            parameters=parameters,
+            force=False,
+            progress=say,
+            estimator=estimator,
+            estimator_info=info,
         )
         exported = sorted(result.files)
         report = [table_markdown(rows), "", *notes, _printed_note(result.response)]

@@ -29,6 +29,7 @@ from ._estimator import READING_NOISE as READING_NOISE
 from ._estimator import LinearEstimator as LinearEstimator
 from ._estimator import fit_estimator as fit_estimator
 from ._estimator_file import ESTIMATOR_SCHEMA as ESTIMATOR_SCHEMA
+from ._estimator_file import estimator_json as estimator_json
 from ._estimator_file import load_estimator as load_estimator
 from ._estimator_file import save_estimator as save_estimator
 from ._evaluate import EVAL_TRANSPORT as EVAL_TRANSPORT
@@ -57,6 +58,7 @@ from ._reconstruction import PriorLinear as PriorLinear
 from ._reconstruction import SunAware as SunAware
 from ._reconstruction import SunSight as SunSight
 from ._reconstruction import reconstruction_from_name as reconstruction_from_name
+from ._reconstruction import sun_neighbour_weights as sun_neighbour_weights
 from ._sh import sh_coefficients as sh_coefficients
 from ._sh import sh_window as sh_window
 from ._transport import AbstractTransport as AbstractTransport

@@ -34,6 +34,14 @@ def save_estimator(
 ) -> None:
     """Write `estimator` (fitted to `design`) atomically as `probeopt.estimator/1` JSON, with
     the reconstruction and prior it was fitted for (their `describe()`)."""
+    text = estimator_json(estimator, design, reconstruction=reconstruction, prior=prior)
+    write_text(path, text)
+
+
+def estimator_json(
+    estimator: LinearEstimator, design: ProbeDesign, *, reconstruction: dict, prior: dict
+) -> str:
+    """The `probeopt.estimator/1` document of `save_estimator`, as text."""
     data = {
         "schema": ESTIMATOR_SCHEMA,
         "design": design.name,
@@ -46,7 +54,7 @@ def save_estimator(
         "second_moment": np.asarray(estimator.second_moment, np.float64).tolist(),
         "cross_moment": np.asarray(estimator.cross_moment, np.float64).tolist(),
     }
-    write_text(path, json.dumps(data, indent=1) + "\n")
+    return json.dumps(data, indent=1) + "\n"
 
 
 def load_estimator(

@@ -210,7 +210,7 @@ class PriorLinear(AbstractReconstruction):
         return {"name": self.name, "noise": self.noise}
 
 
-def neighbour_weights(
+def sun_neighbour_weights(
     directions: Float[Array, "k 3"], cell: Int[Array, " r"], seen: Bool[Array, " k"]
 ) -> Float[Array, "r k"]:
     """a (r, k): the mean of the `SUN_NEIGHBOURS` seen cells whose generators are nearest
@@ -257,8 +257,10 @@ class SunAware(AbstractReconstruction):
         r, k = c.shape
         v, cell = sun.signature.astype(c.dtype), sun.cell
         rows = jnp.arange(r)
-        if estimator is None:
-            a = neighbour_weights(directions.astype(c.dtype), cell, seen)
+        if self.sky.prior is None:
+            a = sun_neighbour_weights(directions.astype(c.dtype), cell, seen)
+        elif estimator is None:
+            raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         else:
             a = jnp.stack([estimator.reading(i, seen) for i in range(k)])[cell].astype(c.dtype)
         g = -a.at[rows, cell].add(-1.0)  # e_{i*} − a (a is zero at i*)
@@ -274,8 +276,6 @@ class SunAware(AbstractReconstruction):
         if self.sky.prior is None:
             known = _seen_rows(seen, c)
             return Estimate(x, e, known, known & ~read, detected)
-        if estimator is None:
-            raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         # The prior, with each row's sun cell held out when the sun was taken out of it.
         held_out = jnp.stack([estimator.matrix(seen & (jnp.arange(k) != i)) for i in range(k)])
         w = jnp.where(detected[:, None, None], held_out[cell], estimator.matrix(seen)[None])

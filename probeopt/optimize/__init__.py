@@ -12,10 +12,12 @@ from ._defaults import DEFAULT_STEPS as DEFAULT_STEPS
 from ._defaults import DEFAULT_TEST as DEFAULT_TEST
 from ._defaults import DEFAULT_TRAIN as DEFAULT_TRAIN
 from ._defaults import DEFAULT_VAL as DEFAULT_VAL
+from ._defaults import ESTIMATOR_GRID_SIZE as ESTIMATOR_GRID_SIZE
 from ._defaults import INDOOR_TRAIN as INDOOR_TRAIN
 from ._defaults import default_n_train as default_n_train
 from ._defaults import default_reconstruction as default_reconstruction
 from ._defaults import default_solver as default_solver
+from ._defaults import estimator_grid as estimator_grid
 from ._design import design as design
 from ._objective import PENALTY_WEIGHT as PENALTY_WEIGHT
 from ._objective import Constraints as Constraints

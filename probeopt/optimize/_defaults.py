@@ -52,3 +52,16 @@ def default_reconstruction(prior: AbstractPrior) -> AbstractReconstruction:
     if isinstance(prior, SunPathPrior):
         return SunAware(PriorLinear())
     return PiecewiseConstant()
+
+
+#: The grid the prior estimate of a finished design is fitted on (`estimator_grid`): 2^12
+#: Fibonacci nodes (3.2° spacing). The estimate's k × k moments settle long before the training
+#: grid's resolution matters, and the fit is then a few seconds.
+ESTIMATOR_GRID_SIZE = 2**12
+
+
+def estimator_grid():
+    """`fibonacci_grid(ESTIMATOR_GRID_SIZE)`."""
+    from ..sphere import fibonacci_grid
+
+    return fibonacci_grid(ESTIMATOR_GRID_SIZE)

@@ -6,10 +6,13 @@ import os
 import numpy as np
 
 from ..design import ProbeDesign
+from ..fabricate import Response
+from ..model import LinearEstimator, estimator_json
 from ._camera import check_transfer
 from ._engines import ENGINES, engine_heading, engine_matrix
 from ._lookup import cell_index, cubemap_directions
 from ._projection import cell_polygons, sh_projection_matrix
+from ._reconstructions import reconstruction_arrays
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,6 +31,8 @@ class Tables:
       engine's nine SH values (see `probeopt.prt.sh_to_engine` for the layouts).
     - `heading_deg`: the azimuth of the engines' −Z axis (0: North); ARKit's matrix is
       North-fixed whatever it is (`probeopt.prt.engine_matrix`).
+    - `reconstructions`: the arrays that apply each reconstruction (`_reconstructions.py`);
+      `estimator`: the prior estimate's `probeopt.estimator/1` text, or None.
     """
 
     name: str
@@ -48,6 +53,8 @@ class Tables:
     projection_pinv: np.ndarray
     engines: dict
     heading_deg: float
+    reconstructions: dict
+    estimator: str | None
 
 
 def calibration_from_response(path: "str | os.PathLike[str]") -> np.ndarray:
@@ -66,6 +73,9 @@ def basis_tables(
     calibration=None,
     lookup_resolution: int = 256,
     heading_deg: float = 0.0,
+    estimator: LinearEstimator | None = None,
+    estimator_info: dict | None = None,
+    response: Response | None = None,
 ) -> Tables:
     """Tables for ``design``: cell geometry, the patch-value → coefficient conversion
 
@@ -84,6 +94,10 @@ def basis_tables(
     - `lookup_resolution`: the equirect height H (width 2H) and the cubemap face size R.
     - `heading_deg`: azimuth (clockwise from North) of the engines' −Z axis (and of the cubemap's);
       ARKit's frame is North-fixed, so its matrix ignores it.
+    - `estimator`: the fitted prior estimate (`probeopt.model.train_estimator`), which adds the
+      prior's reconstructions; `estimator_info`: its reconstruction and prior (`describe()`).
+    - `response`: a printed probe's `probeopt.fabricate.Response`, which adds its sun
+      signature table.
     """
     if not isinstance(design, ProbeDesign):
         raise ValueError(f"`design` must be a ProbeDesign, got {type(design).__name__}")
@@ -117,6 +131,17 @@ def basis_tables(
         e: engine_matrix(e, heading_deg=engine_heading(e, heading_deg)) @ projection[:9]
         for e in ENGINES
     }
+    conversion = scale[:, None] * (np.eye(k) if q is None else q)
+    arrays = reconstruction_arrays(design, conversion, estimator=estimator, response=response)
+    text = None
+    if estimator is not None:
+        info = estimator_info or {}
+        text = estimator_json(
+            estimator,
+            design,
+            reconstruction=info.get("reconstruction", {}),
+            prior=info.get("prior", {}),
+        )
     return Tables(
         name=design.name,
         k=k,
@@ -136,4 +161,6 @@ def basis_tables(
         projection_pinv=np.linalg.pinv(projection),
         engines=engines,
         heading_deg=float(heading_deg),
+        reconstructions=arrays,
+        estimator=text,
     )

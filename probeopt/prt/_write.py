@@ -23,14 +23,24 @@ from ..fabricate import (
     load_tables,
     save_tables,
 )
+from ..model import ESTIMATOR_SCHEMA, LinearEstimator
 from ._engines import ENGINES
 from ._lookup import FACE_FILES, FACES, lookup_dtype
+from ._reconstructions import reconstructions_doc
 from ._shaders import MAX_ATTRIBUTES, glsl_snippet, hlsl_snippet
 from ._storage import _npz_bytes, atomic_write_bytes
 from ._tables import Tables, basis_tables
 
 #: The top-level keys this module owns; all others in an existing tables.json are kept.
-OWN_KEYS = ("conversion", "lookup", "sh_projection", "engines", "shaders", "arrays")
+OWN_KEYS = (
+    "conversion",
+    "lookup",
+    "sh_projection",
+    "engines",
+    "shaders",
+    "arrays",
+    "reconstructions",
+)
 
 CONVERSION_FORMULA = (
     "v -> u = EOTF(v / v_max) (v_max = 255 for 8-bit, 65535 for 16-bit; u = v for linear "
@@ -111,6 +121,7 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
         "projection": tables.projection,
         "projection_pinv": tables.projection_pinv,
         **{f"engine_{name}": tables.engines[name] for name in ENGINES},
+        **tables.reconstructions,
     }
     if tables.calibration is not None:
         arrays["calibration"] = tables.calibration
@@ -175,6 +186,11 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
         ),
     }
     doc["shaders"] = shaders
+    estimator = None
+    if tables.estimator is not None:
+        files["estimator.json"] = tables.estimator.encode()
+        estimator = {"file": "estimator.json", "schema": ESTIMATOR_SCHEMA}
+    doc["reconstructions"] = reconstructions_doc(tables.reconstructions, estimator)
     doc["arrays"] = {"file": "tables.npz", "names": sorted(arrays)}
     return files, doc
 
@@ -231,11 +247,14 @@ def export_with_tables(
     force: bool = False,
     response: bool = True,
     progress: Callable[[str], None] | None = None,
+    estimator: LinearEstimator | None = None,
+    estimator_info: dict | None = None,
 ) -> ExportResult:
     """The complete export: the printable probe of ``design`` (`probeopt.fabricate.build_export`:
     meshes, probe.3mf, marker, preview, simulated response) and its PRT tables (`basis_tables`
-    with the response's calibration Q, added by `with_tables`), written into ``out_dir`` as one
-    atomic folder (`ProbeExport.save`), tables.json once.
+    with the response's calibration Q and sun signature, and the prior's reconstructions when an
+    `estimator` is given, added by `with_tables`), written into ``out_dir`` as one atomic
+    folder (`ProbeExport.save`), tables.json once.
 
     **Returns:** the `ExportResult` (its `export` holds the tables). **Raises:**
     `FabricationError` (nothing written) for a design that cannot be built; `FileExistsError`
@@ -246,8 +265,16 @@ def export_with_tables(
     if progress is not None:
         progress("computing the PRT tables")
     fabricated = result.export
-    calibration = None if fabricated.response is None else fabricated.response.calibration
-    export = with_tables(fabricated, basis_tables(design, calibration=calibration))
+    printed = fabricated.response
+    calibration = None if printed is None else printed.calibration
+    tables = basis_tables(
+        design,
+        calibration=calibration,
+        estimator=estimator,
+        estimator_info=estimator_info,
+        response=printed,
+    )
+    export = with_tables(fabricated, tables)
     if progress is not None:
         progress("writing files")
     return dataclasses.replace(result, export=export).save(out_dir, force=force)
