@@ -2,9 +2,15 @@
 the truth (radiance and shading losses), with the SH baseline for comparison.
 
 A design's patch i measures S_i = ρ/π ∫_{P_i} L(ω)(n_i·ω)⁺ dω (the analytic sun added exactly)
-and infers the cell's mean radiance L_i = S_i / (ρ/π C_i); the reconstruction is piecewise
-constant, L̂(ω) = L_{i(ω)}. Integrals over the sky use a quadrature grid; the cells are the exact
-Voronoi cells of its nodes, with a straight-through gradient (see docs/model.md).
+and infers the cell's mean radiance c_i = S_i / (ρ/π C_i). Integrals over the sky use a
+quadrature grid; the cells are the exact Voronoi cells of its nodes, with a straight-through
+gradient (see docs/model.md).
+
+The reconstructions (`AbstractReconstruction`) turn those readings into lighting:
+`PiecewiseConstant` (the paper's L̂(ω) = c_{i(ω)}), `SunAware` (the sun as a directional light
+at its known direction, the cells for the sky) and `PriorLinear` (a Wiener estimate trained on a
+prior, `LinearEstimator`, which also fills unseen patches); `reconstruct_lighting` applies one to
+real readings. The losses take the reconstruction they score.
 
 The lighting bases B_m(ω) (`AbstractBasis`: `CellBasis`, `SHBasis`) live here, for the whole
 library (`probeopt.prt` precomputes their transport); `AbstractDiscrete` is a basis on a
