@@ -28,6 +28,7 @@ from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
 from ._options import _add_prior_options, _fabrication_options, _optimize_options, _with_flags
+from ._reconstruct import _add_reconstruct_options, _cmd_reconstruct
 from ._render import _add_camera_options, _cmd_render
 from ._transport import _add_transport_options, _cmd_transport
 
@@ -194,6 +195,13 @@ def _build_parser() -> _Parser:
         "Measure lighting coefficients from photos or videos of the printed probe.",
     )
     _add_capture_options(p)
+
+    p = command(
+        "reconstruct",
+        _cmd_reconstruct,
+        "Reconstruct the lighting from a probe's readings: sky map, sun, engine lighting.",
+    )
+    _add_reconstruct_options(p)
 
     p = command(
         "transport",

@@ -8,6 +8,10 @@ visible, unsaturated, non-grazing patch footprint to a trimmed linear mean. Over
 values are averaged with weights cos θ, and turned into coefficients with the tables'
 conversion L_i = π (Q S)_i / (ρ C_i). Unseen patches stay missing (NaN, null in JSON).
 
+The readings (S_i, `probeopt.readings/1`, `Readings`) become lighting through a
+reconstruction of `probeopt.model` (`reconstruct_readings`, with the sun in the probe frame
+from `probe_sun`), written as `probeopt.lighting/1` with its sky map (`save_lighting`).
+
 `SyntheticProbe` renders the exported probe under known lighting for the closed loop.
 """
 
@@ -20,21 +24,45 @@ from ._board import estimate_pose as estimate_pose
 from ._capture import CaptureSettings as CaptureSettings
 from ._capture import capture as capture
 from ._errors import CaptureError as CaptureError
+from ._exif import exif_time as exif_time
+from ._exif import photos_time as photos_time
 from ._frames import read_frames as read_frames
 from ._intrinsics import Intrinsics as Intrinsics
 from ._intrinsics import calibrate_camera as calibrate_camera
 from ._intrinsics import load_intrinsics as load_intrinsics
 from ._intrinsics import pinhole as pinhole
 from ._intrinsics import save_intrinsics as save_intrinsics
+from ._lighting_file import LIGHTING_SCHEMA as LIGHTING_SCHEMA
+from ._lighting_file import LUMINOUS_EFFICACY as LUMINOUS_EFFICACY
+from ._lighting_file import SKY_MAP_HEIGHT as SKY_MAP_HEIGHT
+from ._lighting_file import engine_lighting as engine_lighting
+from ._lighting_file import lighting_document as lighting_document
+from ._lighting_file import lighting_summary as lighting_summary
+from ._lighting_file import save_lighting as save_lighting
+from ._lighting_file import sky_envmap as sky_envmap
+from ._lighting_file import sky_map_name as sky_map_name
+from ._lighting_file import sky_sh9 as sky_sh9
 from ._overlay import draw_overlay as draw_overlay
 from ._patches import PatchView as PatchView
 from ._patches import project_centres as project_centres
 from ._patches import view_patches as view_patches
 from ._probe import ProbeFiles as ProbeFiles
 from ._probe import load_probe as load_probe
+from ._readings import READINGS_SCHEMA as READINGS_SCHEMA
+from ._readings import Readings as Readings
+from ._readings import load_readings as load_readings
+from ._readings import save_readings as save_readings
+from ._reconstruct import ESTIMATOR_GRID_SIZE as ESTIMATOR_GRID_SIZE
+from ._reconstruct import ESTIMATOR_TRAIN as ESTIMATOR_TRAIN
+from ._reconstruct import fit_probe_estimator as fit_probe_estimator
+from ._reconstruct import load_probe_design as load_probe_design
+from ._reconstruct import reconstruct_readings as reconstruct_readings
 from ._result import COEFFICIENTS_SCHEMA as COEFFICIENTS_SCHEMA
 from ._result import CaptureResult as CaptureResult
 from ._sampling import robust_sample as robust_sample
+from ._sun import ProbeSun as ProbeSun
+from ._sun import given_sun as given_sun
+from ._sun import probe_sun as probe_sun
 from ._synthetic import SyntheticProbe as SyntheticProbe
 from ._synthetic import camera_pose as camera_pose
 from ._synthetic import orbit_cameras as orbit_cameras

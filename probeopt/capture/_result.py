@@ -7,7 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model import ReconstructedLighting
 from ._probe import ProbeFiles
+from ._readings import Readings
+from ._sun import ProbeSun
 
 COEFFICIENTS_SCHEMA = "probeopt.coefficients/1"
 
@@ -47,17 +50,8 @@ def coefficients_from_values(
     q, note = None, False
     response = probe.response
     if calibrated and response is not None:
-        if len(index) == k:
-            q, note = np.asarray(response.calibration), "full"
-        else:
-            from ..fabricate import calibration_matrix
-
-            q = calibration_matrix(
-                np.asarray(response.matrix)[index],
-                np.asarray(response.ideal)[index],
-                np.asarray(response.weights),
-            )
-            note = "refit on the seen patches"
+        q = response.calibration_for(seen)
+        note = "full" if len(index) == k else "refit on the seen patches"
     out[index] = patch_coefficients(
         values[index],
         probe.cosine_integrals[index],
@@ -179,6 +173,13 @@ class CaptureResult:
             "messages": list(self.messages),
         }
 
+    def readings(self) -> Readings:
+        """The patches' readings S_i = exposure · value (`probeopt.readings/1`; NaN where
+        unseen), with the albedo of the conversion: what `probeopt reconstruct` takes."""
+        exposure = np.asarray(self.conversion["exposure"], np.float64)
+        s = np.where(self.seen[:, None], self.values * exposure, np.nan)
+        return Readings(float(self.conversion["albedo"]), s)
+
     def overlay(self) -> np.ndarray | None:
         """The overlay (H, W, 3) RGB uint8 of the best frame (`probeopt.capture.draw_overlay`)."""
         if self.overlay_frame is None:
@@ -189,17 +190,37 @@ class CaptureResult:
         record = self.frames[index]
         return draw_overlay(image, views, record.statuses, detection, self.probe.k)
 
-    def write(self, out_dir: "str | os.PathLike[str]", *, force: bool = False) -> dict:
-        """Write coefficients.json and overlay.png into ``out_dir`` (one atomic folder)."""
+    def write(
+        self,
+        out_dir: "str | os.PathLike[str]",
+        *,
+        force: bool = False,
+        lighting: ReconstructedLighting | None = None,
+        sun: ProbeSun | None = None,
+    ) -> dict:
+        """Write coefficients.json, readings.json (`readings`) and overlay.png into
+        ``out_dir`` (one atomic folder), and with `lighting` (`reconstruct_readings` of the
+        readings, the `sun` it used) lighting.json and its sky map lighting.sky.exr
+        (`save_lighting`)."""
         import cv2
 
         from .._atomic import atomic_folder
+        from ._lighting_file import save_lighting, sky_map_name
+        from ._readings import save_readings
 
         out = Path(out_dir)
         with atomic_folder(out, force=force) as staging:
             (staging / "coefficients.json").write_text(json.dumps(self.to_json(), indent=1))
+            save_readings(staging / "readings.json", self.readings())
+            files = {"readings.json": out / "readings.json"}
+            if lighting is not None:
+                extra = {"readings": "readings.json"}
+                design = self.probe.export.design
+                save_lighting(staging / "lighting.json", design, lighting, sun=sun, extra=extra)
+                files["lighting.json"] = out / "lighting.json"
+                files[sky_map_name("lighting.json")] = out / sky_map_name("lighting.json")
             overlay = self.overlay()
-            files = {"coefficients.json": out / "coefficients.json"}
+            files["coefficients.json"] = out / "coefficients.json"
             if overlay is not None:
                 if not cv2.imwrite(
                     str(staging / "overlay.png"), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR)

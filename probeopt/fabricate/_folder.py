@@ -17,6 +17,7 @@ import numpy as np
 from jaxtyping import UInt8
 
 from .._atomic import atomic_folder, write_text
+from ..design import ProbeDesign
 from ._response import Response
 
 TABLES_SCHEMA = "probeopt.tables/1"
@@ -91,6 +92,16 @@ class ProbeExport:
     @property
     def k(self) -> int:
         return len(self.tables["cells"])
+
+    @property
+    def design(self) -> ProbeDesign:
+        """The design it was exported from: tables.json's cell generators and patch normals
+        (ENU) and name (the design's prior and provenance are not part of an export)."""
+        cells = self.tables["cells"]
+        directions = np.array([c["direction"] for c in cells], np.float64)
+        normals = np.array([c.get("patch_normal", c["normal"]) for c in cells], np.float64)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        return ProbeDesign(directions, normals, name=self.name)
 
     @property
     def names(self) -> tuple[str, ...]:

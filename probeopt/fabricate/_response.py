@@ -57,6 +57,43 @@ class Response:
     rays: int
     seconds: float
 
+    def calibration_for(self, seen: np.ndarray | None = None) -> np.ndarray:
+        """Q for the patches `seen` (k,) bool: the export's `calibration` when every patch is
+        seen (or `seen` is None), else Q_s = argmin ∫|Q m_s(ω) − b_s(ω)|² dω refitted on the
+        seen rows of M and B (s × s, in the order of the seen patches): Q mixes patches, and a
+        patch that was not read has no value to mix."""
+        if seen is None or np.all(seen):
+            return np.asarray(self.calibration, np.float64)
+        index = np.flatnonzero(seen)
+        return calibration_matrix(
+            np.asarray(self.matrix)[index], np.asarray(self.ideal)[index], self.weights
+        )
+
+    def sun_signature(self, direction, *, seen: np.ndarray | None = None) -> np.ndarray:
+        """v (k,), sr⁻¹: the calibrated coefficients a unit normal irradiance (1 W·m⁻²) from
+        the ENU unit `direction` adds to the printed probe's,
+
+            v = Q m_s / C,   m_s = M[:, j*] / w_{j*},
+
+        j* the response grid node nearest the sun (its irradiance spread over that node's
+        solid angle, as `probeopt.render.probe_readings` renders it), Q the calibration
+        (`calibration_for(seen)`: refitted on the `seen` patches, zero at the others) and C
+        the cosine integrals. The reading is S = ρ/π E m_s and the coefficient π (Q S)/(ρ C):
+        the factor ρ/π cancels. For an ideal probe (M = B, Q = I) v_i = (n_i·ω_{j*})⁺
+        [ω_{j*} ∈ P_i] / C_i, `probeopt.model.ideal_sun_signature` at the node."""
+        s = np.asarray(direction, np.float64).reshape(3)
+        directions = np.asarray(self.directions, np.float64)
+        j = int(nearest_cell(s / np.linalg.norm(s), directions))
+        m = np.asarray(self.matrix, np.float64)[:, j] / float(np.asarray(self.weights)[j])
+        c = np.asarray(self.cosine_integrals, np.float64)
+        k = m.shape[0]
+        seen = np.ones(k, bool) if seen is None else np.asarray(seen, bool)
+        index = np.flatnonzero(seen)
+        v = np.zeros(k)
+        if len(index):
+            v[index] = self.calibration_for(seen) @ m[index] / c[index]
+        return v
+
 
 def calibration_matrix(matrix, ideal, weights, *, ridge=1e-10):
     """Q = (B W⁻¹ Mᵀ)(M W⁻¹ Mᵀ + λ I)⁻¹ with λ = ridge · trace / k (for cells that see

@@ -54,7 +54,8 @@ def load_estimator(
     """Read a `probeopt.estimator/1` file: the estimator and its JSON header (design, prior,
     reconstruction). With `design`, check it was fitted to this design (same k and cells)."""
     try:
-        data = json.loads(open(path, encoding="utf-8").read())
+        with open(path, encoding="utf-8") as f:
+            data = json.loads(f.read())
     except (OSError, ValueError) as err:
         raise ValueError(
             f"{os.fspath(path)}: not a readable {ESTIMATOR_SCHEMA} file ({err})"

@@ -1,0 +1,112 @@
+"""From a probe's readings to its lighting: the design or printed probe, the sun, the prior
+estimate, and `probeopt.model.reconstruct_lighting`.
+
+A design file is an ideal probe: c_i = π S_i / (ρ C_i) with the exact cosine integrals, and
+the sun's signature v_i = (n_i·s)⁺ [s ∈ P_i] / C_i. An exported folder is the printed probe: its
+simulated `probeopt.fabricate.Response` calibrates the readings (c = π (Q S) / (ρ C)) and gives
+the sun's signature through the real shell (`Response.sun_signature`), which leaks into
+neighbouring patches.
+"""
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..design import ProbeDesign
+from ..fabricate import Response
+from ..model import AbstractReconstruction, LinearEstimator, ReconstructedLighting
+from ._readings import Readings
+from ._sun import ProbeSun
+
+#: The grid the prior estimate is fitted on: 2^12 Fibonacci nodes (3.2° spacing), 4× coarser
+#: than the optimiser's training grid (2^14). The estimate needs second moments of k ≤ 110
+#: coefficients, not a design's fine cell boundaries; at 2^12 a 14-cell fit on 256 samples
+#: takes ~10 s for a sun-path prior and ~80 s for the indoor rooms on 2 cores (4× less).
+ESTIMATOR_GRID_SIZE = 2**12
+#: Prior samples the estimate is fitted on: the optimiser's `DEFAULT_TRAIN` (256).
+ESTIMATOR_TRAIN = 256
+
+
+def load_probe_design(path: str | os.PathLike) -> tuple[ProbeDesign, Response | None]:
+    """The probe at `path`: a `probeopt.design/1` file (an ideal probe: no response), or a
+    folder `probeopt export` wrote (its design and simulated response, if it has one)."""
+    p = Path(path)
+    if p.is_dir():
+        from ..fabricate import ProbeExport
+
+        export = ProbeExport.load(p)
+        return export.design, export.response
+    from ..design import load_design
+
+    return load_design(p), None
+
+
+def fit_probe_estimator(
+    design: ProbeDesign,
+    prior,
+    reconstruction: AbstractReconstruction,
+    *,
+    key,
+    n: int | None = None,
+    grid_size: int | None = None,
+) -> LinearEstimator:
+    """`probeopt.model.train_estimator` on `n` samples of `prior` (default `ESTIMATOR_TRAIN`)
+    on a Fibonacci grid of `grid_size` nodes (default `ESTIMATOR_GRID_SIZE`)."""
+    from ..model import train_estimator
+    from ..sphere import fibonacci_grid
+
+    n = ESTIMATOR_TRAIN if n is None else n
+    grid = fibonacci_grid(ESTIMATOR_GRID_SIZE if grid_size is None else grid_size)
+    return train_estimator(design, prior, reconstruction, grid, key=key, n=n)
+
+
+def _exact_cosine_integrals(design: ProbeDesign) -> np.ndarray:
+    from ..partition import cell_cosine_integrals, voronoi_topology
+
+    topology = voronoi_topology(np.asarray(design.directions))
+    return np.asarray(cell_cosine_integrals(design.directions, design.normals, topology))
+
+
+def reconstruct_readings(
+    design: ProbeDesign,
+    readings: Readings,
+    *,
+    reconstruction: AbstractReconstruction,
+    sun: ProbeSun | None = None,
+    response: Response | None = None,
+    estimator: LinearEstimator | None = None,
+) -> ReconstructedLighting:
+    """The lighting `reconstruction` makes of `readings` (one per cell of `design`), with the
+    `sun` in the probe frame (needed by a sun-aware reconstruction; below the horizon gives
+    no sun term), the printed probe's `response` (None: the ideal probe) and the fitted
+    `estimator` of a reconstruction with a prior."""
+    from ..model import reconstruct_lighting
+
+    if readings.k != design.k:
+        raise ValueError(
+            f"the readings have {readings.k} cells, the design {design.name!r} has k = {design.k}"
+        )
+    if response is not None and np.asarray(response.matrix).shape[0] != design.k:
+        raise ValueError(f"the response is not for a k = {design.k} probe")
+    if reconstruction.uses_sun and sun is None:
+        raise ValueError(f"the {reconstruction.name!r} reconstruction needs the sun (`sun`)")
+    c_int = (
+        _exact_cosine_integrals(design)
+        if response is None
+        else np.asarray(response.cosine_integrals, np.float64)
+    )
+    coefficients = readings.coefficients(c_int, response=response)
+    direction = signature = None
+    if reconstruction.uses_sun:
+        direction = sun.direction
+        if response is not None:
+            signature = response.sun_signature(direction, seen=readings.seen)
+    return reconstruct_lighting(
+        design,
+        coefficients,
+        reconstruction=reconstruction,
+        sun_direction=direction,
+        sun_signature=signature,
+        estimator=estimator,
+    )
