@@ -383,6 +383,63 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
+def _save_with_exif(path, image, stamp, offset=None):
+    from PIL import Image
+
+    exif = Image.Exif()
+    ifd = exif.get_ifd(0x8769)
+    ifd[36867] = stamp  # DateTimeOriginal
+    if offset is not None:
+        ifd[36881] = offset  # OffsetTimeOriginal
+    Image.fromarray(image).save(path, exif=exif)
+
+
+def test_cli_readings_and_lighting_with_exif_time(probes, shoot, tmp_path, capsys):
+    """capture writes readings.json and lighting.json + its sky map; with --lat/--lon and no
+    --time the instant is the photos' EXIF DateTimeOriginal − OffsetTimeOriginal."""
+    from probeopt._cli import main
+    from probeopt.capture import load_readings
+    from probeopt.lighting import load_envmap
+
+    synthetic = probes["14d"]
+    frames, exposure, cameras = shoot("14d", "indoor")
+    paths = []
+    for j, (label, image) in enumerate(frames[:4]):
+        paths.append(str(tmp_path / f"{label}.png"))
+        _save_with_exif(paths[-1], image, f"2026:06:21 10:0{j}:00", "+02:00")
+    save_intrinsics(camera_pose(cameras[0])[0], tmp_path / "k.json")
+    folder = str(synthetic.probe.folder)
+    args = ["capture", folder, *paths, "--intrinsics", str(tmp_path / "k.json"), "--exposure"]
+    site = ["--lat", "47.37", "--lon", "8.54", "--heading", "15"]
+    code = main([*args, str(1 / exposure), *site, "-o", str(tmp_path / "o")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "reconstruction: sun" in out and "readings.json" in out
+    assert "understood: --reconstruction sun" in err and "EXIF time of 4 photo(s)" in err
+    o = tmp_path / "o"
+    assert {"readings.json", "lighting.json", "lighting.sky.exr"} <= {p.name for p in o.iterdir()}
+    lighting = json.loads((o / "lighting.json").read_text(encoding="utf-8"))
+    # The median of 10:00..10:03 +02:00 is the third photo's, 08:02 UTC.
+    assert lighting["sun"]["source"]["time"] == "2026-06-21T08:02:00Z"
+    assert lighting["sun"]["source"]["heading_deg"] == 15.0
+    assert load_envmap(o / "lighting.sky.exr").radiance.shape == (128, 256, 3)
+    # readings.json holds S = exposure · value: converted as capture converts, it gives the
+    # coefficients capture reported (the calibration refitted on the same seen patches).
+    doc = json.loads((o / "coefficients.json").read_text(encoding="utf-8"))
+    readings = load_readings(o / "readings.json", k=14)
+    probe = synthetic.probe
+    c = readings.coefficients(probe.cosine_integrals, response=probe.response)
+    expected = np.array([np.full(3, np.nan) if r is None else r for r in doc["coefficients"]])
+    np.testing.assert_allclose(c, expected, rtol=1e-9)
+    # A photo with a local time and no offset: its UTC instant is unknown.
+    _save_with_exif(paths[0], frames[0][1], "2026:06:21 10:00:00")
+    code = main([*args, str(1 / exposure), *site, "-o", str(tmp_path / "n")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "no OffsetTimeOriginal" in err and "--time" in err
+    assert not (tmp_path / "n").exists()
+
+
 def test_probe_folder_read_once(probes, monkeypatch):
     """load_probe reads the export once, through `ProbeExport.load`: response.npz one time."""
     import subprocess

@@ -31,20 +31,77 @@ def _add_capture_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="print coefficients.json")
     p.add_argument("--quiet", action="store_true", help="no messages")
+    from ._reconstruct import _add_sun_options
+
+    _add_sun_options(
+        p,
+        site_help=" (default with --lat/--lon: the photos' EXIF DateTimeOriginal with its "
+        "OffsetTimeOriginal)",
+    )
+
+
+def _lighting_wanted(args: argparse.Namespace) -> bool:
+    """Whether lighting.json is written: always when OpenEXR can write its sky map; without
+    OpenEXR only a request for it (sun or reconstruction options) makes a missing one an error."""
+    from probeopt.lighting.images import check_format_available
+
+    from ._reconstruct import _sun_known
+
+    try:
+        check_format_available(args.output / "lighting.sky.exr")
+    except (ValueError, OSError):
+        if _sun_known(args) or args.reconstruction is not None:
+            raise
+        return False
+    return True
 
 
 def _cmd_capture(args: argparse.Namespace) -> int:
-    from probeopt.capture import CaptureError, capture, read_frames
+    from probeopt.capture import (
+        CaptureError,
+        capture,
+        fit_probe_estimator,
+        lighting_summary,
+        load_probe,
+        photos_time,
+        read_frames,
+        reconstruct_readings,
+    )
+    from probeopt.model import save_estimator
+    from probeopt.solar import parse_time
+
+    from ._common import _key
+    from ._reconstruct import (
+        _check_sun_options,
+        _estimator_plan,
+        _probe_sun,
+        _sun_known,
+        _sun_line,
+    )
 
     _enable_float64()
     if args.every < 1:
         raise UsageError(f"--every must be >= 1, got {args.every}")
     if not args.exposure > 0:
         raise UsageError(f"--exposure must be > 0, got {args.exposure}")
+    reconstruction = _check_sun_options(args, time_from_photos=True)
     _output_folder(args.output, force=args.force)
+    lit = _lighting_wanted(args)
+    say = (lambda m: None) if args.quiet else (lambda m: sys.stderr.write(f"probeopt: {m}\n"))
     try:
+        probe = load_probe(args.design_dir)
+        time, time_note = None if args.time is None else parse_time(args.time), None
+        if time is None and args.lat is not None:
+            time, time_note = photos_time(args.inputs)
+        design = probe.export.design
+        sun = _probe_sun(args, time)
+        estimator, prior, train, prior_line = (
+            _estimator_plan(args, design, reconstruction, time, args.output / "lighting.json")
+            if lit
+            else (None, None, None, None)
+        )
         result = capture(
-            args.design_dir,
+            probe,
             read_frames(args.inputs, every=args.every),
             intrinsics=args.intrinsics,
             transfer=args.gamma,
@@ -52,19 +109,56 @@ def _cmd_capture(args: argparse.Namespace) -> int:
             albedo=args.albedo,
             calibrated=not args.no_calibration,
         )
-        result.write(args.output, force=args.force)
+        lighting, extra = None, {}
+        if lit and (_sun_known(args) or args.reconstruction is not None):
+            # After the frames were read (their errors are one line of their own), before
+            # any training.
+            say(
+                f"understood: --reconstruction {reconstruction.name}; {_sun_line(sun, time_note)}"
+                + (f"; {prior_line}" if prior_line else "")
+            )
+        if lit:
+            if prior is not None:
+                say("training the prior estimate")
+                estimator = fit_probe_estimator(design, prior, reconstruction, key=_key(args.seed))
+                extra[train.name] = lambda path: save_estimator(
+                    path,
+                    estimator,
+                    design,
+                    reconstruction=reconstruction.describe(),
+                    prior=prior.describe(),
+                )
+            lighting = reconstruct_readings(
+                design,
+                result.readings(),
+                reconstruction=reconstruction,
+                sun=sun,
+                response=probe.response if not args.no_calibration else None,
+                estimator=estimator,
+            )
+        files = result.write(args.output, force=args.force, lighting=lighting, sun=sun, extra=extra)
     except CaptureError as e:
         raise UsageError(f"probeopt capture: {' '.join(str(e).split())}") from None
     if not args.quiet:
         for message in result.messages:
             sys.stderr.write(f"probeopt: {message}\n")
+        if not lit:
+            sys.stderr.write(
+                "probeopt: lighting.json not written: its sky map needs OpenEXR "
+                "(pip install 'probeopt[hdr]')\n"
+            )
     seen = int(result.seen.sum())
     if args.json:
         _print_json(result.to_json())
     else:
+        if lit:
+            import json
+
+            document = json.loads((args.output / "lighting.json").read_text(encoding="utf-8"))
+            sys.stdout.write(lighting_summary(document) + "\n")
         sys.stdout.write(
             f"{seen} of {result.probe.k} patches measured from "
             f"{sum(r.pose is not None for r in result.frames)} of {len(result.frames)} frames; "
-            f"wrote {args.output / 'coefficients.json'}\n"
+            f"wrote {', '.join(str(f) for f in files.values())}\n"
         )
     return 0

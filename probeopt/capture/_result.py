@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -197,11 +198,13 @@ class CaptureResult:
         force: bool = False,
         lighting: ReconstructedLighting | None = None,
         sun: ProbeSun | None = None,
+        extra: Mapping[str, Callable[[Path], None]] | None = None,
     ) -> dict:
         """Write coefficients.json, readings.json (`readings`) and overlay.png into
         ``out_dir`` (one atomic folder), and with `lighting` (`reconstruct_readings` of the
         readings, the `sun` it used) lighting.json and its sky map lighting.sky.exr
-        (`save_lighting`)."""
+        (`save_lighting`); `extra`: {file name: a function that writes it to the path it is
+        given}, for further files of the folder (such as a trained estimator)."""
         import cv2
 
         from .._atomic import atomic_folder
@@ -214,11 +217,17 @@ class CaptureResult:
             save_readings(staging / "readings.json", self.readings())
             files = {"readings.json": out / "readings.json"}
             if lighting is not None:
-                extra = {"readings": "readings.json"}
+                about = {"readings": "readings.json"}
+                trained = [n for n in extra or {} if n.endswith(".estimator.json")]
+                if trained:
+                    about["estimator"] = trained[0]
                 design = self.probe.export.design
-                save_lighting(staging / "lighting.json", design, lighting, sun=sun, extra=extra)
+                save_lighting(staging / "lighting.json", design, lighting, sun=sun, extra=about)
                 files["lighting.json"] = out / "lighting.json"
                 files[sky_map_name("lighting.json")] = out / sky_map_name("lighting.json")
+            for name, write in (extra or {}).items():
+                write(staging / name)
+                files[name] = out / name
             overlay = self.overlay()
             files["coefficients.json"] = out / "coefficients.json"
             if overlay is not None:
