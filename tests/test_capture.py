@@ -387,6 +387,8 @@ def _save_with_exif(path, image, stamp, offset=None):
     from PIL import Image
 
     exif = Image.Exif()
+    # A base-IFD tag (Make) as cameras write: Pillow's PNG writer drops an Exif IFD alone.
+    exif[271] = "probeopt"
     ifd = exif.get_ifd(0x8769)
     ifd[36867] = stamp  # DateTimeOriginal
     if offset is not None:
