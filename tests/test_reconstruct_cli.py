@@ -358,6 +358,35 @@ def test_bad_input_is_one_line_and_no_output(work, estimators, capsys, tmp_path,
 # --- the printed probe's sun signature -------------------------------------------------------
 
 
+def test_printed_probe_from_its_export(work, capsys, tmp_path):
+    """An export folder: its design, its calibration and its response's sun signature. The
+    readings are the printed patches' (`probeopt.render.probe_readings`: the sun through the
+    shell leaks into the neighbours of its cell, here near a three-cell junction)."""
+    from probeopt.fabricate import ProbeExport, export_probe
+    from probeopt.lighting import EnvMap
+    from probeopt.render import Lighting, probe_readings
+
+    _, truth = work
+    export_probe(preset("14d"), tmp_path / "export")
+    response = ProbeExport.load(tmp_path / "export").response
+    sun = truth["clear"]["sun"]
+    outdoor = outdoor_environment(jnp.asarray(sun.direction))
+    env = EnvMap(jnp.maximum(outdoor.radiance(equirect_directions(128)), 0.0))
+    s = probe_readings(response, Lighting(env, outdoor.sun), albedo=ALBEDO)
+    save_readings(tmp_path / "printed.json", Readings(ALBEDO, s))
+    out = tmp_path / "printed-lighting.json"
+    code, _, err = _run(
+        capsys, tmp_path / "export", "--readings", tmp_path / "printed.json", "--time", MORNING,
+        "--lat", SITE[0], "--lon", SITE[1], "--heading", HEADING, "-o", out,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "printed probe" in err
+    doc = json.loads(out.read_text())
+    assert doc["sun"]["detected"]
+    # Measured 1.1 %, 1.8 %, 4.6 % (R, G, B).
+    _check_irradiance(doc["sun"]["irradiance"], np.asarray(outdoor.sun.irradiance))
+
+
 def _ideal_response(design, n):
     """A `Response` whose matrix is the ideal one (every patch sees exactly its cell)."""
     from probeopt.fabricate import Response, calibration_matrix

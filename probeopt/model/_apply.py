@@ -71,7 +71,8 @@ def reconstruct_lighting(
     estimator: LinearEstimator | None = None,
 ) -> ReconstructedLighting:
     """Apply `reconstruction` to one probe's piecewise-constant `coefficients` (k, 3)
-    (W·sr⁻¹·m⁻², NaN for a patch that was not seen).
+    (W·sr⁻¹·m⁻², NaN for a patch that was not seen; a calibrated printed probe's may dip
+    below 0).
 
     - `sun_direction`: (3,) the sun in the probe frame (ENU unit vector; below the horizon is
       allowed and gives no sun term); needed by a sun-aware reconstruction.
@@ -86,9 +87,9 @@ def reconstruct_lighting(
     k = design.k
     if c.shape != (k, 3):
         raise ValueError(f"`coefficients` must have shape ({k}, 3), got {c.shape}")
+    # Seen coefficients may be slightly negative: a printed probe's calibration Q mixes
+    # patches (its readings S >= 0 are what `probeopt.capture.Readings` checks).
     seen = np.all(np.isfinite(c), axis=1)
-    if np.any(c[seen] < 0):
-        raise ValueError("`coefficients` must be >= 0 (radiance)")
     prior = reconstruction.prior
     if prior is not None and (estimator is None or estimator.k != k):
         raise ValueError(
