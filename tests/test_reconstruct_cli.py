@@ -282,6 +282,41 @@ def test_trains_and_saves_its_estimator(work, capsys, tmp_path, monkeypatch):
     )
 
 
+def test_trains_for_the_prior_the_design_records(work, capsys, tmp_path, monkeypatch):
+    import probeopt.capture._reconstruct as policy
+
+    monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", 8)
+    monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", 1024)
+    root, truth = work
+    recorded = SunPathPrior(-33.9, 18.4, dates="2026-12-21").describe()
+    design = json.loads((root / "d.json").read_text())
+    (tmp_path / "site.json").write_text(json.dumps({**design, "prior": recorded}))
+    t = truth["prior"]
+    out = tmp_path / "s.json"
+    code, _, err = _run(
+        capsys, tmp_path / "site.json", "--readings", root / "prior.json", "--reconstruction",
+        "sun+prior", "--sun-azimuth", t["azimuth"], "--sun-elevation", t["elevation"], "-o", out,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "the prior the design records" in err and "-33.9° N 18.4° E" in err
+    _, header = load_estimator(tmp_path / "s.estimator.json")
+    assert header["prior"]["latitude"] == -33.9 and header["reconstruction"]["name"] == "sun+prior"
+
+
+def test_no_json_without_its_sky_map(work, capsys, tmp_path, monkeypatch):
+    import probeopt.lighting
+
+    def fail(path, env, **kwargs):
+        raise OSError(f"disk full writing {path}")
+
+    monkeypatch.setattr(probeopt.lighting, "save_envmap", fail)
+    root, _ = work
+    out = tmp_path / "l.json"
+    code, _, err = _run(capsys, root / "d.json", "--readings", root / "prior.json", "-o", out)
+    assert code == 2 and "disk full" in err and len(err.strip().splitlines()) == 2  # + echo
+    assert list(tmp_path.iterdir()) == []
+
+
 def _bad_readings(root):
     good = json.loads((root / "prior.json").read_text())
     cases = {}

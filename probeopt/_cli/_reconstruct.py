@@ -89,10 +89,7 @@ def _check_sun_options(args: argparse.Namespace, *, time_from_photos: bool = Fal
     if args.time is not None:
         from probeopt.solar import parse_time
 
-        try:
-            parse_time(args.time)
-        except ValueError as e:
-            raise UsageError(f"--time: {' '.join(str(e).split())}") from None
+        parse_time(args.time)  # its ValueError names `time`, shown as --time
     name = args.reconstruction
     if name is None:
         name = "sun" if _sun_known(args) else "piecewise"

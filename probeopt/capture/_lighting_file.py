@@ -238,7 +238,10 @@ def lighting_summary(document: dict) -> str:
     lines = [f"reconstruction: {document['reconstruction'].get('name')}"]
     sun = document["sun"]
     if sun is None:
-        lines.append("sun: not known (no --time/--lat/--lon or --sun-azimuth/--sun-elevation)")
+        lines.append(
+            "sun: none in this lighting (its direction in the probe frame needs --time, "
+            "--lat, --lon and --heading, or --sun-azimuth and --sun-elevation)"
+        )
     elif sun["detected"]:
         e = sun["irradiance"]
         lines.append(
