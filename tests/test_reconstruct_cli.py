@@ -144,7 +144,7 @@ def test_sun_given_in_probe_frame(work, capsys, tmp_path):
     image = np.asarray(env.radiance, np.float64)
     d = np.asarray(equirect_directions(128))
     owner = np.argmax(d @ np.asarray(preset("14d").directions).T, axis=-1)
-    np.testing.assert_allclose(image, radiance[owner], rtol=1e-6)  # float32 EXR
+    np.testing.assert_allclose(image, np.maximum(radiance, 0)[owner], rtol=1e-6)  # float32
     # The sun is out of the sky: its cell's radiance is a fraction of the raw coefficient
     # c_i* = π S_i* / (ρ C_i*), which holds the sun's E (n·s)/C ≈ 10× the sky.
     from probeopt.partition import cell_cosine_integrals, voronoi_topology
@@ -315,6 +315,35 @@ def test_no_json_without_its_sky_map(work, capsys, tmp_path, monkeypatch):
     code, _, err = _run(capsys, root / "d.json", "--readings", root / "prior.json", "-o", out)
     assert code == 2 and "disk full" in err and len(err.strip().splitlines()) == 2  # + echo
     assert list(tmp_path.iterdir()) == []
+
+
+def test_lighting_file_keeps_negative_estimates_out_of_the_map(tmp_path):
+    """A cell estimate below 0 (a prior's linear estimate may dip there): kept in the cells
+    and the SH, 0 in the sky map, listed in `negative_cells`; unknown cells are null and black."""
+    from probeopt.capture import save_lighting
+    from probeopt.model import ReconstructedLighting
+
+    design = preset("6d")
+    c = np.full((6, 3), 2.0)
+    c[1] = [-0.5, 1.0, 1.0]
+    c[4] = np.nan
+    lighting = ReconstructedLighting(
+        c, np.zeros(6, bool), None, np.zeros(3), False, {"name": "prior", "noise": 0.01}
+    )
+    doc = save_lighting(tmp_path / "n.json", design, lighting, height=16)
+    assert doc["negative_cells"] == [1] and doc["unknown_cells"] == [4]
+    assert doc["cells"][1]["radiance"] == [-0.5, 1.0, 1.0] and doc["cells"][4]["radiance"] is None
+    assert doc["sun"] is None and doc["engines"]["threejs"]["directional_light"] is None
+    image = np.asarray(load_envmap(tmp_path / doc["sky_map"]).radiance)
+    owner = np.argmax(np.asarray(equirect_directions(16)) @ np.asarray(design.directions).T, -1)
+    assert np.all(image[owner == 1] == [0.0, 1.0, 1.0])
+    assert np.all(image[owner == 4] == 0) and np.all(image[owner == 0] == 2.0)
+    # The SH are those of the estimate itself (negative channel included), cells exactly.
+    from probeopt.prt import sh_projection_matrix
+
+    p = sh_projection_matrix(np.asarray(design.directions), 2)
+    np.testing.assert_allclose(doc["sh9"], p @ np.nan_to_num(c), atol=1e-12)
+    assert json.loads((tmp_path / "n.json").read_text()) == doc
 
 
 def _bad_readings(root):

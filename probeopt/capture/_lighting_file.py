@@ -60,15 +60,17 @@ def _sky_coefficients(lighting: ReconstructedLighting) -> np.ndarray:
 def sky_envmap(
     design: ProbeDesign, lighting: ReconstructedLighting, *, height: int = SKY_MAP_HEIGHT
 ):
-    """The reconstructed sky (no sun) as an `EnvMap`: each pixel the coefficient ĉ_i of the cell
-    that holds its centre (`probeopt.partition.nearest_cell`), black where ĉ_i is unknown."""
+    """The reconstructed sky (no sun) as an `EnvMap`: each pixel max(ĉ_i, 0) of the cell i that
+    holds its centre (`probeopt.partition.nearest_cell`), black where ĉ_i is unknown. A prior's
+    linear estimate is the best *shading* estimate and may dip below zero on a cell; a map
+    holds radiance, so those channels are 0 there (`negative_cells` in the document)."""
     from ..lighting import EnvMap
     from ..partition import nearest_cell
     from ..sphere import equirect_directions
 
     d = np.asarray(equirect_directions(height), np.float64)
     cells = nearest_cell(d, np.asarray(design.directions, np.float64))
-    return EnvMap(_sky_coefficients(lighting)[cells])
+    return EnvMap(np.maximum(_sky_coefficients(lighting), 0.0)[cells])
 
 
 def sky_sh9(design: ProbeDesign, lighting: ReconstructedLighting) -> np.ndarray:
@@ -177,6 +179,7 @@ def lighting_document(
         for i in range(design.k)
     ]
     sh9 = sky_sh9(design, lighting)
+    sky = _sky_coefficients(lighting)
     entry = _sun_entry(lighting, sun)
     direct = None if entry is None or not entry["detected"] else sun.direction
     e = lighting.sun_irradiance if direct is not None else np.zeros(3)
@@ -191,6 +194,7 @@ def lighting_document(
         ),
         "cells": cells,
         "unknown_cells": [int(i) for i in np.flatnonzero(~known)],
+        "negative_cells": [int(i) for i in np.flatnonzero(np.any(sky < 0, axis=1))],
         "sky_map": sky_map,
         "sun": entry,
         "sh9": sh9.tolist(),
@@ -258,5 +262,10 @@ def lighting_summary(document: dict) -> str:
     lines.append(f"estimated cells: {estimated if estimated else 'none'}")
     if unknown:
         lines.append(f"unknown cells (black in the sky map): {unknown}")
+    if document["negative_cells"]:
+        lines.append(
+            f"cells whose estimate dips below 0 (0 in the sky map; kept in the cells and the "
+            f"SH, which shade linearly): {document['negative_cells']}"
+        )
     lines.append(f"sky map: {document['sky_map']}")
     return "\n".join(lines)
