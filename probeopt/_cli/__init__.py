@@ -34,6 +34,7 @@ from ._options import (
     _reconstruction_option,
     _with_flags,
 )
+from ._reconstruct import _add_reconstruct_options, _cmd_reconstruct
 from ._render import _add_camera_options, _cmd_render
 from ._transport import _add_transport_options, _cmd_transport
 
@@ -201,6 +202,13 @@ def _build_parser() -> _Parser:
         "Measure lighting coefficients from photos or videos of the printed probe.",
     )
     _add_capture_options(p)
+
+    p = command(
+        "reconstruct",
+        _cmd_reconstruct,
+        "Reconstruct the lighting from a probe's readings: sky map, sun, engine lighting.",
+    )
+    _add_reconstruct_options(p)
 
     p = command(
         "transport",
