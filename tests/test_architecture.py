@@ -29,7 +29,7 @@ ALLOWED = {
     "prt": {"_atomic", "_progress", "sphere", "partition", "design", "model", "fabricate"},
     "plot": {"_atomic", *_MODEL, "model"},
     "render": _EXPORT | {"plot"},
-    "capture": _EXPORT | {"render"},
+    "capture": _EXPORT | {"render", "optimize"},
 }
 
 #: Heavy engines, and the only subpackages that may import them.

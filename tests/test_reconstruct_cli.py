@@ -312,7 +312,7 @@ def test_prior_reconstruction_with_estimator(work, estimators, capsys, tmp_path)
 
 
 def test_trains_and_saves_its_estimator(work, capsys, tmp_path, monkeypatch):
-    import probeopt.capture._reconstruct as policy
+    import probeopt.optimize as policy
 
     # The library's training size, made tiny through its own constants (test speed only).
     monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", 8)
@@ -345,7 +345,7 @@ def test_trains_and_saves_its_estimator(work, capsys, tmp_path, monkeypatch):
 
 
 def test_trains_for_the_prior_the_design_records(work, capsys, tmp_path, monkeypatch):
-    import probeopt.capture._reconstruct as policy
+    import probeopt.optimize as policy
 
     monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", 8)
     monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", 1024)

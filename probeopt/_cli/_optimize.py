@@ -78,7 +78,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
             prior,
             args.k,
             key=_key(args.seed),
-            loss=_loss(args.loss, reconstruction),
+            loss=_loss(args, reconstruction),
             **({} if n_test is None else {"n_test": n_test}),
             progress=not (args.quiet or args.json),
             **_design_sizes(args),
@@ -144,6 +144,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     say = _progress(args) or (lambda message: None)
     say(f"understood: {_prior_line(prior)}, from {source}; {phrase}")
     given = {"n": args.n, "sh_lmax": args.sh}
+    if args.reconstruction is not None:
+        given["reconstruction"] = reconstruction
     # The first design is the one the others are compared with, environment by environment.
     paired = next(iter(designs)) if len(designs) > 1 else None
     rows = compare_designs(
@@ -151,7 +153,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         prior,
         key=_key(args.seed),
         paired=paired,
-        reconstruction=reconstruction,
         **{k: v for k, v in given.items() if v is not None},
     )
     if args.json:
@@ -222,23 +223,19 @@ def _cmd_design(args: argparse.Namespace) -> int:
     presets, notes = _comparison_presets(args, args.k)
     methods = {"optimized": design, **presets}
     reconstruction, _ = _reconstruction(args, prior)
+    given = {} if args.reconstruction is None else {"reconstruction": reconstruction}
     rows = compare_designs(
-        methods,
-        prior,
-        key=_key(args.seed + 1),
-        n=n_test,
-        paired="optimized",
-        reconstruction=reconstruction,
+        methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized", **given
     )
     estimator = None
     if reconstruction.prior is not None:
         from probeopt.model import train_estimator
-        from probeopt.optimize import default_n_train, estimator_grid
+        from probeopt.optimize import ESTIMATOR_TRAIN, estimator_grid
 
         say(f"fitting the {reconstruction.name} estimate to the design")
         estimator = train_estimator(
             design, prior, reconstruction, estimator_grid(), key=_key(args.seed + 2),
-            n=default_n_train(prior),
+            n=ESTIMATOR_TRAIN,
         )  # fmt: skip
     info = {"reconstruction": reconstruction.describe(), "prior": prior.describe()}
     with atomic_folder(args.output, force=args.force) as staging:

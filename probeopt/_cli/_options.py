@@ -197,11 +197,12 @@ def _reconstruction(args: argparse.Namespace, prior):
     return r, f"reconstruction {r.name}"
 
 
-def _loss(name: str, reconstruction):
-    """The --loss objective with the reconstruction it scores."""
+def _loss(args: argparse.Namespace, reconstruction):
+    """The --loss objective with the reconstruction it scores; None (the library's default
+    loss) when neither is given."""
     from probeopt.model import RadianceLoss, ShadingLoss
 
-    if name == "shading":
-        return ShadingLoss(reconstruction=reconstruction)
+    if args.loss == "shading":
+        return None if args.reconstruction is None else ShadingLoss(reconstruction=reconstruction)
     # The radiance error scores the sky (a sun-aware reconstruction's sun is scored by shading).
     return RadianceLoss(reconstruction=reconstruction)

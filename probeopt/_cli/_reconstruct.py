@@ -173,14 +173,23 @@ def _estimator_plan(args, design, reconstruction, time, out: pathlib.Path):
     """For a reconstruction with a prior: (the estimator of --estimator, checked against the
     design and the reconstruction, or None; else the prior to train one for; the file to
     save a trained one to; a line for the "understood" echo). All None without a prior."""
-    from probeopt.capture import ESTIMATOR_GRID_SIZE, ESTIMATOR_TRAIN
     from probeopt.model import load_estimator
+    from probeopt.optimize import ESTIMATOR_GRID_SIZE, ESTIMATOR_TRAIN
 
     from ._optimize import _prior_line
 
     if reconstruction.prior is None:
         return None, None, None, None
-    if args.estimator is not None:
+    given = args.estimator
+    folder = args.probe / "estimator.json"
+    if given is None and args.probe.is_dir() and folder.is_file():
+        # An export folder carries the estimate fitted with the design: use it when it is for
+        # this reconstruction.
+        fitted = (load_estimator(folder, design)[1].get("reconstruction") or {}).get("name")
+        if fitted == reconstruction.name:
+            given = folder
+    if given is not None:
+        args.estimator = given
         estimator, header = load_estimator(args.estimator, design)
         fitted = (header.get("reconstruction") or {}).get("name")
         if fitted is not None and fitted != reconstruction.name:

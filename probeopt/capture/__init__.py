@@ -52,8 +52,6 @@ from ._readings import READINGS_SCHEMA as READINGS_SCHEMA
 from ._readings import Readings as Readings
 from ._readings import load_readings as load_readings
 from ._readings import save_readings as save_readings
-from ._reconstruct import ESTIMATOR_GRID_SIZE as ESTIMATOR_GRID_SIZE
-from ._reconstruct import ESTIMATOR_TRAIN as ESTIMATOR_TRAIN
 from ._reconstruct import fit_probe_estimator as fit_probe_estimator
 from ._reconstruct import load_probe_design as load_probe_design
 from ._reconstruct import reconstruct_readings as reconstruct_readings

@@ -19,14 +19,6 @@ from ..model import AbstractReconstruction, LinearEstimator, ReconstructedLighti
 from ._readings import Readings
 from ._sun import ProbeSun
 
-#: The grid the prior estimate is fitted on: 2^12 Fibonacci nodes (3.2° spacing), 4× coarser
-#: than the optimiser's training grid (2^14). The estimate needs second moments of k ≤ 110
-#: coefficients, not a design's fine cell boundaries; at 2^12 a 14-cell fit on 256 samples
-#: takes ~10 s for a sun-path prior and ~80 s for the indoor rooms on 2 cores (4× less).
-ESTIMATOR_GRID_SIZE = 2**12
-#: Prior samples the estimate is fitted on: the optimiser's `DEFAULT_TRAIN` (256).
-ESTIMATOR_TRAIN = 256
-
 
 def load_probe_design(path: str | os.PathLike) -> tuple[ProbeDesign, Response | None]:
     """The probe at `path`: a `probeopt.design/1` file (an ideal probe: no response), or a
@@ -51,9 +43,11 @@ def fit_probe_estimator(
     n: int | None = None,
     grid_size: int | None = None,
 ) -> LinearEstimator:
-    """`probeopt.model.train_estimator` on `n` samples of `prior` (default `ESTIMATOR_TRAIN`)
-    on a Fibonacci grid of `grid_size` nodes (default `ESTIMATOR_GRID_SIZE`)."""
+    """`probeopt.model.train_estimator` on `n` samples of `prior` (default
+    `probeopt.optimize.ESTIMATOR_TRAIN`) on a Fibonacci grid of `grid_size` nodes (default
+    `probeopt.optimize.ESTIMATOR_GRID_SIZE`)."""
     from ..model import train_estimator
+    from ..optimize import ESTIMATOR_GRID_SIZE, ESTIMATOR_TRAIN
     from ..sphere import fibonacci_grid
 
     n = ESTIMATOR_TRAIN if n is None else n

@@ -13,6 +13,7 @@ from ._defaults import DEFAULT_TEST as DEFAULT_TEST
 from ._defaults import DEFAULT_TRAIN as DEFAULT_TRAIN
 from ._defaults import DEFAULT_VAL as DEFAULT_VAL
 from ._defaults import ESTIMATOR_GRID_SIZE as ESTIMATOR_GRID_SIZE
+from ._defaults import ESTIMATOR_TRAIN as ESTIMATOR_TRAIN
 from ._defaults import INDOOR_TRAIN as INDOOR_TRAIN
 from ._defaults import default_n_train as default_n_train
 from ._defaults import default_reconstruction as default_reconstruction

@@ -55,9 +55,13 @@ def default_reconstruction(prior: AbstractPrior) -> AbstractReconstruction:
 
 
 #: The grid the prior estimate of a finished design is fitted on (`estimator_grid`): 2^12
-#: Fibonacci nodes (3.2° spacing). The estimate's k × k moments settle long before the training
-#: grid's resolution matters, and the fit is then a few seconds.
+#: Fibonacci nodes (3.2° spacing), 4× coarser than the training grid. The estimate needs second
+#: moments of k ≤ 110 coefficients, not a design's fine cell boundaries; at 2^12 a 14-cell fit on
+#: 256 samples takes ~10 s for a sun-path prior and ~80 s for the indoor rooms on 2 cores.
 ESTIMATOR_GRID_SIZE = 2**12
+#: Prior samples the estimate of a finished design is fitted on (`probeopt reconstruct`, the
+#: main job's export): `DEFAULT_TRAIN`, for every prior (1024 rooms would take 5 minutes).
+ESTIMATOR_TRAIN = DEFAULT_TRAIN
 
 
 def estimator_grid():
