@@ -754,3 +754,19 @@ def test_cli_contract_text_options(tmp_path, capsys, argv, flag):
     assert code == 2 and line.startswith("probeopt") and flag in line, line
     assert "`" + flag.removeprefix("--") + "`" not in line and out == ""
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["design", "optimize", "evaluate"])
+def test_reconstruction_flag_refuses_unknown_names_before_work(tmp_path, capsys, command):
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    argv = {
+        "design": ["design", "-o", tmp_path / "job"],
+        "optimize": ["optimize", "--k", "6", "-o", tmp_path / "d.json"],
+        "evaluate": ["evaluate", design],
+    }[command]
+    code, out, err = run(capsys, *argv, "--prior", "indoor", "--reconstruction", "smooth")
+    assert code == 2 and not out
+    line = _one_line_error(err)
+    assert line.startswith("probeopt") and "--reconstruction" in line and "sun+prior" in line
+    assert not (tmp_path / "job").exists() and not (tmp_path / "d.json").exists()

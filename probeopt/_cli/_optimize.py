@@ -213,6 +213,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
     _output_folder(args.output, force=args.force)
     _check_k(args)
+    reconstruction, _ = _reconstruction(args, prior)
     n_test = N_HELD_OUT if args.n_test is None else args.n_test
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
@@ -222,7 +223,6 @@ def _cmd_design(args: argparse.Namespace) -> int:
     say("evaluating against the presets and SH-25 on held-out samples")
     presets, notes = _comparison_presets(args, args.k)
     methods = {"optimized": design, **presets}
-    reconstruction, _ = _reconstruction(args, prior)
     given = {} if args.reconstruction is None else {"reconstruction": reconstruction}
     rows = compare_designs(
         methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized", **given
