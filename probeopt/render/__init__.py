@@ -8,7 +8,10 @@ analytic sun), shaded three ways:
   sky sampling with shadow rays, optional diffuse interreflection paths (`render_ground_truth`);
 - PRT with a probe design's measured cell radiances L_i (`probeopt.model.CellBasis`), ideal or
   through the printed probe's simulated response and calibration;
-- PRT with SH-25 (`probeopt.model.SHBasis(4)`).
+- PRT with SH-25 (`probeopt.model.SHBasis(4)`);
+- PRT with what a `probeopt.model` reconstruction makes of a probe's readings
+  (`reconstructions=`): the sky's cell coefficients ĉ through the same transport, plus a
+  sun-aware reconstruction's directional sun Ê with one shadow ray per pixel (hard shadows).
 
 `render_comparison` does all three for a list of designs and returns the images, the
 environment as each method sees it, and the errors (relative RMSE, shadow error, shadow-edge
@@ -32,6 +35,9 @@ from ._metrics import shadow_boundary as shadow_boundary
 from ._metrics import shadow_mask as shadow_mask
 from ._montecarlo import monte_carlo_radiance as monte_carlo_radiance
 from ._raycast import Tracer as Tracer
+from ._reconstructed import ESTIMATOR_SAMPLES as ESTIMATOR_SAMPLES
+from ._reconstructed import reconstructed_probe_lighting as reconstructed_probe_lighting
+from ._reconstructed import response_sun_signature as response_sun_signature
 from ._scene import SCENE_NAMES as SCENE_NAMES
 from ._scene import Scene as Scene
 from ._scene import blob_scene as blob_scene

@@ -16,7 +16,14 @@ from .._atomic import write_text
 from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..fabricate import ProbeExport, Response, load_response
-from ..model import CellBasis, SHBasis
+from ..lighting import AbstractPrior
+from ..model import (
+    AbstractReconstruction,
+    CellBasis,
+    LinearEstimator,
+    ReconstructedLighting,
+    SHBasis,
+)
 from ..sphere import equirect_directions
 from ._camera import Camera
 from ._coefficients import (
@@ -34,6 +41,13 @@ from ._metrics import (
     shadow_boundary,
     shadow_crop,
     shadow_mask,
+)
+from ._reconstructed import (
+    estimator_key,
+    fitted_estimator,
+    reconstructed_probe_lighting,
+    reconstruction_preview,
+    sun_term,
 )
 from ._scene import Scene
 from ._transport import pixel_transport
@@ -161,6 +175,73 @@ def _methods(designs, include_sh: bool):
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class _Method:
+    """One rendered method: a probe design with a reconstruction (None: the piecewise-constant
+    coefficients as measured, today's render), or SH-25 (no design)."""
+
+    name: str
+    design_name: str
+    design: ProbeDesign | None
+    reconstruction: AbstractReconstruction | None
+
+
+def _reconstructed_name(design_name: str, reconstruction: AbstractReconstruction) -> str:
+    if reconstruction.name == "piecewise":
+        return design_name
+    return f"{design_name} ({reconstruction.name})"
+
+
+def _expand(methods, reconstructions) -> list[_Method]:
+    """Each design × its reconstructions (`render_comparison`'s `reconstructions`)."""
+    designs = [n for n, d in methods if d is not None]
+    if reconstructions is None:
+        per_design = {}
+    elif isinstance(reconstructions, Mapping):
+        unknown = set(reconstructions) - set(designs)
+        if unknown:
+            raise ValueError(
+                f"`reconstructions` names designs that are not given: {sorted(unknown)}"
+            )
+        per_design = dict(reconstructions)
+    elif isinstance(reconstructions, AbstractReconstruction):
+        per_design = dict.fromkeys(designs, reconstructions)
+    else:
+        per_design = dict.fromkeys(designs, tuple(reconstructions))
+    out = []
+    for name, design in methods:
+        if design is None:
+            out.append(_Method(name, name, None, None))
+            continue
+        chosen = per_design.get(name)
+        if chosen is None:
+            out.append(_Method(name, name, design, None))
+            continue
+        chosen = (chosen,) if isinstance(chosen, AbstractReconstruction) else tuple(chosen)
+        if not chosen:
+            raise ValueError(f"`reconstructions` gives design {name!r} no reconstruction")
+        for r in chosen:
+            if not isinstance(r, AbstractReconstruction):
+                raise ValueError(
+                    "`reconstructions` must hold probeopt.model reconstructions such as "
+                    f"PiecewiseConstant(), SunAware() or PriorLinear(), got {r!r}"
+                )
+            plain = r.name == "piecewise"
+            out.append(_Method(_reconstructed_name(name, r), name, design, None if plain else r))
+    names = [m.name for m in out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"the methods' names must be distinct, got {names}")
+    return out
+
+
+def _response(response) -> Response | None:
+    if isinstance(response, ProbeExport):
+        return response.response
+    if response is not None and not isinstance(response, Response):
+        return load_response(response)
+    return response
+
+
 def render_comparison(
     designs: Sequence[ProbeDesign] | Mapping[str, ProbeDesign] | ProbeDesign,
     scene: "Scene | str | os.PathLike",
@@ -177,6 +258,10 @@ def render_comparison(
     grid=None,
     camera: Camera | None = None,
     sun_disk: bool = True,
+    reconstructions: "Sequence[AbstractReconstruction] | AbstractReconstruction | "
+    "Mapping[str, AbstractReconstruction | Sequence[AbstractReconstruction]] | None" = None,
+    prior: AbstractPrior | None = None,
+    estimators: Mapping[str, LinearEstimator] | None = None,
 ) -> ComparisonResult:
     """Render `scene` under `environment` with Monte Carlo (the ground truth) and with PRT
     from each method's coefficients, and measure the errors.
@@ -191,6 +276,13 @@ def render_comparison(
     and PRT are direct lighting with shadows; with `bounces` > 0 the ground truth follows the
     paths and PRT adds per-vertex interreflection transport.
 
+    With `reconstructions`, a design is rendered with what a `probeopt.model` reconstruction
+    makes of its coefficients (`probeopt.model.reconstruct_lighting`, the sun at the
+    lighting's sun direction as the reconstruction assumes it): ρ t(x)·ĉ for the sky plus,
+    when the reconstruction detects a sun, ρ/π Ê (n·ŝ)⁺ V(x, ŝ) with one shadow ray per pixel
+    (`probeopt.render._reconstructed`). The method is named after the design
+    ("14d (sun)"; a `PiecewiseConstant` keeps the design's own name and today's render).
+
     **Arguments:**
 
     - `designs`: probe designs (a sequence named by `design.name`, or name → design).
@@ -203,14 +295,35 @@ def render_comparison(
       `rich.progress.Progress` (a task for the ground truth's passes and for the transport).
     - `camera`: overrides the scene's default camera; `sun_disk`: paint the sun in the
       background.
+    - `reconstructions`: None (every design piecewise constant, the paper's render), a
+      reconstruction or a sequence of them applied to every design (one method each), or
+      design name → reconstruction(s).
+    - `prior`: the `probeopt.lighting` prior on which the estimate of a reconstruction with a
+      prior (`PriorLinear`, `SunAware(PriorLinear())`) is trained (`train_estimator`,
+      `ESTIMATOR_SAMPLES` samples); `estimators`: method name → a fitted `LinearEstimator`
+      instead.
 
     **Returns:** a `ComparisonResult`; `.write(out_dir)` writes the images, figure and metrics.
     """
-    methods = _methods(designs, include_sh)
+    methods = _expand(_methods(designs, include_sh), reconstructions)
     responses = dict(responses or {})
-    unknown = set(responses) - {n for n, d in methods if d is not None}
+    unknown = set(responses) - {m.design_name for m in methods if m.design is not None}
     if unknown:
         raise ValueError(f"`responses` names designs that are not given: {sorted(unknown)}")
+    estimators = dict(estimators or {})
+    unknown = set(estimators) - {m.name for m in methods if m.reconstruction is not None}
+    if unknown:
+        raise ValueError(
+            f"`estimators` names methods that are not rendered with a reconstruction: "
+            f"{sorted(unknown)}"
+        )
+    for m in methods:
+        needs = m.reconstruction is not None and m.reconstruction.prior is not None
+        if needs and m.name not in estimators and prior is None:
+            raise ValueError(
+                f"method {m.name!r} needs a `prior` to train its estimate on, or its "
+                "fitted `estimators` entry"
+            )
     lighting = as_lighting(environment, grid=grid)
     k_mc, k_prt = jax.random.split(key)
     info: dict = {"spp": spp, "bounces": bounces, "n_directions": n_directions}
@@ -234,23 +347,43 @@ def render_comparison(
     info["ground_truth_seconds"] = time.perf_counter() - start
 
     coefficients, bases, previews = [], [], {}
+    basis_index: list[int] = []
+    design_basis: dict[str, int] = {}
+    reconstructed: dict[str, ReconstructedLighting] = {}
+    loaded = {name: _response(r) for name, r in responses.items()}
     d = np.asarray(equirect_directions(64))
     truth_env = lighting.background(d.reshape(-1, 3), sun_disk=True).reshape(d.shape)
     previews[GROUND_TRUTH] = truth_env
-    for name, design in methods:
-        if design is None:
+    for i, m in enumerate(methods):
+        if m.design is None:
             c = measured_sh_coefficients(lighting, lmax=4)
             bases.append(SHBasis(4))
-            previews[name] = sh_reconstruction(c, d)
+            basis_index.append(len(bases) - 1)
+            previews[m.name] = sh_reconstruction(c, d)
+            coefficients.append(c)
+            continue
+        if m.design_name not in design_basis:  # one transport per design
+            design_basis[m.design_name] = len(bases)
+            bases.append(CellBasis(m.design))
+        basis_index.append(design_basis[m.design_name])
+        response = loaded.get(m.design_name)
+        if m.reconstruction is None:
+            c = measured_probe_coefficients(m.design, lighting, response=response)
+            previews[m.name] = probe_reconstruction(m.design, c, d)
         else:
-            response = responses.get(name)
-            if isinstance(response, ProbeExport):
-                response = response.response
-            elif response is not None and not isinstance(response, Response):
-                response = load_response(response)
-            c = measured_probe_coefficients(design, lighting, response=response)
-            bases.append(CellBasis(design))
-            previews[name] = probe_reconstruction(design, c, d)
+            estimator = estimators.get(m.name)
+            if estimator is None and m.reconstruction.prior is not None:
+                start = time.perf_counter()
+                estimator = fitted_estimator(
+                    m.design, prior, m.reconstruction, key=estimator_key(key, i)
+                )
+                info.setdefault("estimator_seconds", {})[m.name] = time.perf_counter() - start
+            rec = reconstructed_probe_lighting(
+                m.design, lighting, m.reconstruction, response=response, estimator=estimator
+            )
+            reconstructed[m.name] = rec
+            c = np.nan_to_num(rec.coefficients, nan=0.0)  # an unknown cell gives no light
+            previews[m.name] = reconstruction_preview(m.design, rec, d)
         coefficients.append(c)
 
     start = time.perf_counter()
@@ -271,21 +404,52 @@ def render_comparison(
     shadow = shadow_mask(view.gbuffer, lighting, truth, cos, visible) & surface
     band = shadow_boundary(shadow, surface)
     background = background_image(view.gbuffer, lighting, sun_disk=sun_disk)
+    # The reconstructions' suns: one shadow ray per pixel towards each assumed direction.
+    start = time.perf_counter()
+    true_sun = np.asarray(lighting.sun.direction, dtype=np.float64)
+    sun_rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    for rec in reconstructed.values():
+        if rec.sun_detected:
+            s = rec.sun_direction
+            if tuple(s) not in sun_rays:
+                same = lighting.has_sun and np.array_equal(s, true_sun)
+                sun_rays[tuple(s)] = (
+                    (cos, visible)
+                    if same
+                    else sun_facing_and_visible(view.gbuffer, lighting, view.tracer, direction=s)
+                )
+    if reconstructed:
+        info["sun_ray_seconds"] = time.perf_counter() - start
+        info["reconstructions"] = {
+            m.name: {
+                "design": m.design_name,
+                "reconstruction": rec.reconstruction,
+                "sun_detected": rec.sun_detected,
+                "sun_irradiance": rec.sun_irradiance.tolist(),
+                "estimated_cells": int(np.sum(rec.estimated)),
+            }
+            for m in methods
+            if (rec := reconstructed.get(m.name)) is not None
+        }
     images = {GROUND_TRUTH: truth}
     metrics: dict[str, dict[str, float]] = {}
-    for i, (name, _) in enumerate(methods):
+    for i, m in enumerate(methods):
         start = time.perf_counter()
-        values = transport.radiance(i, coefficients[i])
+        values = transport.radiance(basis_index[i], coefficients[i])
+        rec = reconstructed.get(m.name)
+        if rec is not None and rec.sun_detected:
+            sun_cos, sun_visible = sun_rays[tuple(rec.sun_direction)]
+            values = values + sun_term(transport.albedo, sun_cos, sun_visible, rec.sun_irradiance)
         seconds = time.perf_counter() - start
         image = view.gbuffer.image(values, 0.0) + background
-        images[name] = image
-        metrics[name] = {
+        images[m.name] = image
+        metrics[m.name] = {
             "relative_rmse": relative_rmse(image, truth, surface),
             "shadow_rmse": relative_rmse(image, truth, shadow),
             "edge_sharpness": edge_sharpness(image, truth, band),
             "render_seconds": seconds,
         }
-    names = (GROUND_TRUTH, *(n for n, _ in methods))
+    names = (GROUND_TRUTH, *(m.name for m in methods))
     return ComparisonResult(
         methods=names,
         images=images,

@@ -62,11 +62,13 @@ def background_image(gbuffer: GBuffer, lighting: Lighting, *, sun_disk: bool) ->
 
 
 def sun_facing_and_visible(
-    gbuffer: GBuffer, lighting: Lighting, tracer: Tracer
+    gbuffer: GBuffer, lighting: Lighting, tracer: Tracer, *, direction: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per hit: (n·s)⁺ (h,) and whether the ray to the sun's centre escapes (h,) bool."""
+    """Per hit: (n·s)⁺ (h,) and whether the ray to the sun's centre escapes (h,) bool; s the
+    lighting's sun, or `direction` (3,) (ENU unit vector: where a reconstruction puts it)."""
     n = gbuffer.normals[gbuffer.hit]
-    s = np.broadcast_to(np.asarray(lighting.sun.direction, dtype=np.float64), n.shape)
+    s = lighting.sun.direction if direction is None else direction
+    s = np.broadcast_to(np.asarray(s, dtype=np.float64), n.shape)
     cos = np.maximum(np.einsum("ij,ij->i", n, s), 0.0)
     visible = np.zeros(len(n), dtype=bool)
     front = cos > 0

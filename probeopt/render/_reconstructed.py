@@ -1,0 +1,149 @@
+"""A probe's lighting as a reconstruction makes it, and the sun term of its PRT render.
+
+A reconstruction (`probeopt.model`: `PiecewiseConstant`, `SunAware`, `PriorLinear`) turns the
+probe's piecewise-constant coefficients c_i = π S_i / (ρ C_i) into sky cell coefficients ĉ_i and,
+when it knows the sun, a directional sun of normal irradiance Ê at the direction ŝ it assumes
+(the true sun turned by its heading error, if any). The render is then
+
+    L_o(x) = ρ t(x)·ĉ + ρ/π Ê (n(x)·ŝ)⁺ V(x, ŝ),
+
+the sky through the cell basis' precomputed transport t (`PixelTransport`), the sun with one
+shadow ray per pixel towards ŝ (hard shadows, as sharp as the pixel grid; the Monte Carlo
+ground truth samples the 0.53° disk, whose penumbra is below a pixel at the built-in scenes'
+scale). With interreflections (`bounces` > 0) the sun term is direct light only.
+
+The probe's coefficients: ideal, `probeopt.model.probe_coefficients` with the exact cosine
+integrals (so that the sun adds exactly Ê v, v the ideal signature
+`probeopt.model.ideal_sun_signature`); printed, through the simulated `Response` and its
+calibration (`measured_probe_coefficients`), with the calibrated response to a directional
+light as the signature, v = Q m_s / C, m_s = M[:, j*] / w_{j*} (j* the response node nearest ŝ).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import PRNGKeyArray
+
+from ..design import ProbeDesign
+from ..fabricate import Response
+from ..lighting import AbstractPrior
+from ..model import (
+    AbstractReconstruction,
+    LinearEstimator,
+    ReconstructedLighting,
+    probe_coefficients,
+    reconstruct_lighting,
+    train_estimator,
+)
+from ..partition import nearest_cell
+from ..sphere import fibonacci_grid
+from ._coefficients import measured_probe_coefficients, probe_reconstruction
+from ._environment import Lighting
+
+#: Samples of the prior a comparison trains a reconstruction's estimate on (`train_estimator`).
+ESTIMATOR_SAMPLES = 256
+#: Nodes of the Fibonacci grid it trains on: cells of 110d hold ~37 nodes each.
+ESTIMATOR_GRID = 4096
+#: The sun's disk in an environment preview, in pixel pitches of radius: the true 0.27° disk is
+#: far below a preview pixel (2.8° at 64 rows), so it is painted larger, its energy kept.
+PREVIEW_SUN_PIXELS = 1.5
+#: Where the sun is taken to be when the lighting has none: below the horizon, so a sun-aware
+#: reconstruction detects no sun (`probeopt.model.reconstruct_lighting`).
+_NO_SUN = np.array([0.0, 0.0, -1.0])
+
+
+def response_sun_signature(response: Response, direction: np.ndarray) -> np.ndarray:
+    """v (k,), sr⁻¹: the calibrated coefficients a unit normal irradiance from `direction`
+    (ENU unit vector) adds to a printed probe's, v = Q m_s / C with m_s = M[:, j*] / w_{j*}
+    (j* the response node nearest the direction; `measured_probe_coefficients`' sun)."""
+    m = np.asarray(response.matrix, dtype=np.float64)
+    directions = np.asarray(response.directions, dtype=np.float64)
+    j = int(nearest_cell(np.asarray(direction, dtype=np.float64), directions))
+    m_s = m[:, j] / float(response.weights[j])
+    q = np.asarray(response.calibration, dtype=np.float64)
+    return (q @ m_s) / np.asarray(response.cosine_integrals, dtype=np.float64)
+
+
+def assumed_sun(reconstruction: AbstractReconstruction, lighting: Lighting) -> np.ndarray:
+    """ŝ (3,): the lighting's sun as `reconstruction` takes it to be (below the horizon when
+    the lighting has no sun)."""
+    if not lighting.has_sun:
+        return _NO_SUN.copy()
+    s = jnp.asarray(lighting.sun.direction, jnp.float64)[None]
+    return np.asarray(reconstruction.assumed_sun(s)[0], dtype=np.float64)
+
+
+def reconstructed_probe_lighting(
+    design: ProbeDesign,
+    lighting: Lighting,
+    reconstruction: AbstractReconstruction,
+    *,
+    response: Response | None = None,
+    estimator: LinearEstimator | None = None,
+) -> ReconstructedLighting:
+    """The lighting a probe of `design` reconstructs from `lighting` (module docstring):
+    ideal, or through the printed `response`; `estimator` for a reconstruction with a prior.
+    A calibrated coefficient below zero (the calibration's ringing about a bright sun) is
+    taken as zero radiance."""
+    if response is None:
+        envs, grid = lighting.batch()
+        c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact")[0])
+    else:
+        c = measured_probe_coefficients(design, lighting, response=response)
+    s = assumed_sun(reconstruction, lighting)
+    signature = None
+    if reconstruction.uses_sun and response is not None:
+        signature = response_sun_signature(response, s)
+    return reconstruct_lighting(
+        design,
+        np.maximum(np.asarray(c, dtype=np.float64), 0.0),
+        reconstruction=reconstruction,
+        sun_direction=s if reconstruction.uses_sun else None,
+        sun_signature=signature,
+        estimator=estimator,
+    )
+
+
+def fitted_estimator(
+    design: ProbeDesign,
+    prior: AbstractPrior,
+    reconstruction: AbstractReconstruction,
+    *,
+    key: PRNGKeyArray,
+    n: int = ESTIMATOR_SAMPLES,
+) -> LinearEstimator:
+    """`train_estimator` on `n` samples of `prior` on a `ESTIMATOR_GRID`-node Fibonacci grid."""
+    grid = fibonacci_grid(ESTIMATOR_GRID)
+    return train_estimator(design, prior, reconstruction, grid, key=key, n=n)
+
+
+def sun_term(
+    albedo: np.ndarray, cos: np.ndarray, visible: np.ndarray, irradiance: np.ndarray
+) -> np.ndarray:
+    """ρ/π Ê (n·ŝ)⁺ V (h, 3) from per-hit ρ (h,), (n·ŝ)⁺ (h,), V (h,) bool and Ê (3,) W·m⁻²."""
+    weight = np.asarray(albedo, dtype=np.float64) / math.pi * cos * visible
+    return weight[:, None] * np.asarray(irradiance, dtype=np.float64)[None, :]
+
+
+def reconstruction_preview(
+    design: ProbeDesign, lighting: ReconstructedLighting, directions: np.ndarray
+) -> np.ndarray:
+    """The environment as the reconstruction sees it at equirect `directions` (h, 2h, 3): the
+    sky's L̂ (unknown cells black) plus, when detected, the sun as a disk of radius
+    `PREVIEW_SUN_PIXELS` pixel pitches and radiance Ê / Ω_disk."""
+    c = np.nan_to_num(np.asarray(lighting.coefficients, dtype=np.float64), nan=0.0)
+    out = probe_reconstruction(design, c, directions)
+    if lighting.sun_detected:
+        radius = PREVIEW_SUN_PIXELS * math.pi / directions.shape[0]
+        solid_angle = 2.0 * math.pi * (1.0 - math.cos(radius))
+        inside = directions @ np.asarray(lighting.sun_direction) >= math.cos(radius)
+        out = np.array(out)
+        out[inside] += np.asarray(lighting.sun_irradiance) / solid_angle
+    return out
+
+
+def estimator_key(key: PRNGKeyArray, index: int) -> PRNGKeyArray:
+    """The training key of method `index` of a comparison (apart from its render keys)."""
+    return jax.random.fold_in(key, 1000 + index)
