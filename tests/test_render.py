@@ -456,3 +456,198 @@ def test_shadow_direction_agrees_between_monte_carlo_and_prt(getkey):
         width = 2.0 * np.arcsin(0.05 / radius)
         assert abs(mass_mc - width) < TOL_RENDER["shadow_mass"] * width, (radius, mass_mc)
         assert abs(mass_prt - mass_mc) < TOL_RENDER["shadow_mass"] * width, (radius, mass_prt)
+
+
+# --- PRT with a reconstruction: the sun term -------------------------------------------------
+
+TOL_SUN = {
+    # The sun-aware render of a black sky is ρ/π Ê (n·s)⁺ V with Ê recovered from the
+    # coefficients c = E v exactly (ideal probe: exact cosine integrals; printed: the
+    # calibrated signature of the same response): float64 rounding only.
+    "closed_form": 1e-9,
+    # Monte Carlo samples the 0.53° disk: (n·ω) differs from (n·s) by up to ~0.5 % at 25°
+    # elevation, so a lit pixel's 4-sample mean is within a few 1e-3 of the centre ray's.
+    "mc_median": 5e-3,
+    # Pixels whose disk straddles a pole's shadow edge (penumbra 0.53° × ~1 m ≈ 1 cm against
+    # ~8 cm pixels): measured 0.9 % of the surface deviates by more than 1 % of the peak.
+    "mc_penumbra_fraction": 0.03,
+    # Ideal Response's sun column: the grid node nearest the sun, ≤ 1° off on 20 000 nodes.
+    "signature_node": 0.05,
+}
+
+
+def _sun_only(elevation_deg: float, azimuth_deg: float, irradiance=(900.0, 800.0, 700.0)):
+    el, az = np.deg2rad(elevation_deg), np.deg2rad(azimuth_deg)
+    s = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+    sun = AnalyticSun(jnp.asarray(s), jnp.asarray(irradiance))
+    return Lighting(EnvMap.constant([0.0, 0.0, 0.0], 16), sun), s
+
+
+@pytest.fixture(scope="module")
+def sun_only_poles():
+    """The poles (48 × 48) under a black sky and a sun at elevation 25°, azimuth 250°: 14d
+    piecewise and sun-aware."""
+    from probeopt.model import PiecewiseConstant, SunAware
+
+    lighting, _ = _sun_only(25.0, 250.0)
+    result = render_comparison(
+        [preset("14d")],
+        "poles",
+        lighting,
+        spp=4,
+        size=(48, 48),
+        key=jax.random.key(0),
+        n_directions=16,
+        include_sh=False,
+        reconstructions=[PiecewiseConstant(), SunAware()],
+    )
+    return lighting, result
+
+
+def test_sun_aware_render_matches_monte_carlo_under_a_sun_only_sky(sun_only_poles):
+    lighting, result = sun_only_poles
+    assert result.methods == ("ground truth", "14d", "14d (sun)")
+    found = result.info["reconstructions"]["14d (sun)"]
+    assert found["sun_detected"] and found["reconstruction"]["name"] == "sun"
+    np.testing.assert_allclose(found["sun_irradiance"], np.asarray(lighting.sun.irradiance),
+                               rtol=TOL_SUN["closed_form"])  # fmt: skip
+    truth, sun = result.images["ground truth"], result.images["14d (sun)"]
+    m = result.surface
+    peak = truth[m].max()
+    deviation = np.abs(sun - truth)[m].max(axis=1)
+    lit = truth[m].max(axis=1) > 0.05 * peak
+    assert np.median(deviation[lit] / truth[m][lit].max(axis=1)) < TOL_SUN["mc_median"]
+    assert np.mean(deviation > 0.01 * peak) < TOL_SUN["mc_penumbra_fraction"]
+    # Where the centre ray to the sun is blocked the sun-aware render is black (the sky is),
+    # and the piecewise-constant render mostly is not: it spreads the sun over its cell.
+    assert result.shadow.sum() > 10
+    assert np.all(sun[result.shadow] == 0.0)
+    assert np.mean(result.images["14d"][result.shadow].max(axis=1) > 0) > 0.5
+    s = result.metrics
+    assert s["14d (sun)"]["relative_rmse"] < 0.2 * s["14d"]["relative_rmse"], s
+    assert s["14d (sun)"]["edge_sharpness"] > s["14d"]["edge_sharpness"], s
+    # The preview paints the detected sun as a small disk at its direction.
+    preview = result.reconstructions["14d (sun)"]
+    d = np.asarray(equirect_directions(preview.shape[0]))
+    brightest = d.reshape(-1, 3)[np.argmax(preview.reshape(-1, 3)[:, 0])]
+    s_dir = np.asarray(lighting.sun.direction)
+    assert np.degrees(np.arccos(np.clip(brightest @ s_dir, -1, 1))) < 5.0
+
+
+def test_default_render_is_the_piecewise_one(sun_only_poles):
+    lighting, with_reconstructions = sun_only_poles
+    plain = render_comparison([preset("14d")], "poles", lighting, spp=4, size=(48, 48),
+                              key=jax.random.key(0), n_directions=16, include_sh=False)  # fmt: skip
+    assert plain.methods == ("ground truth", "14d")
+    assert "reconstructions" not in plain.info and "sun_ray_seconds" not in plain.info
+    for m in plain.methods:
+        np.testing.assert_array_equal(plain.images[m], with_reconstructions.images[m])
+        np.testing.assert_array_equal(
+            plain.reconstructions[m], with_reconstructions.reconstructions[m]
+        )
+    for name in ("relative_rmse", "shadow_rmse", "edge_sharpness"):
+        assert plain.metrics["14d"][name] == with_reconstructions.metrics["14d"][name]
+
+
+def _leaky_response(design, margin: float):
+    """A printed probe's `Response` on 20 000 Fibonacci nodes: patch i also sees the directions
+    just outside its cell (d_i·ω within `margin` of the nearest generator's), which no k × k
+    calibration (`calibration_matrix`) undoes exactly."""
+    from probeopt.fabricate import Response
+    from probeopt.fabricate._response import calibration_matrix
+
+    grid = fibonacci_grid(20_000)
+    w, weights = np.asarray(grid.directions), np.asarray(grid.weights)
+    d, n = np.asarray(design.directions), np.asarray(design.normals)
+    dots = w @ d.T  # (nodes, k)
+    owner = np.argmax(dots, axis=1)
+    cosine = weights[None] * np.maximum(n @ w.T, 0)
+    ideal = cosine * (owner[None] == np.arange(design.k)[:, None])
+    matrix = cosine * (dots.T >= dots.max(axis=1)[None] - margin)
+    zeros = np.zeros(design.k)
+    c = np.asarray(cell_cosine_integrals(design.directions, design.normals,
+                                         voronoi_topology(d)))  # fmt: skip
+    q = calibration_matrix(matrix, ideal, weights)
+    return Response(matrix=matrix, ideal=ideal, directions=w, weights=weights, leakage=zeros,
+                    loss=zeros, margin_deg=zeros, calibration=q, cosine_integrals=c, rays=0,
+                    seconds=0.0)  # fmt: skip
+
+
+def test_sun_aware_render_on_a_plane_is_the_closed_form(ground_only):
+    """An open plane under a black sky and a sun: ρ/π E (n·s)⁺ exactly, for an ideal probe and
+    for a leaky printed one through its calibrated sun signature v = Q m_s / C."""
+    from probeopt.model import SunAware, ideal_sun_signature
+    from probeopt.render import response_sun_signature
+
+    design = preset("14d")
+    lighting, s = _sun_only(40.0, 130.0)
+    printed = _leaky_response(design, 0.05)
+    result = render_comparison(
+        {"ideal": design, "printed": design},
+        ground_only.scene,
+        lighting,
+        spp=2,
+        size=(24, 24),
+        key=jax.random.key(1),
+        n_directions=8,
+        include_sh=False,
+        responses={"printed": printed},
+        reconstructions=SunAware(),
+    )
+    assert result.methods == ("ground truth", "ideal (sun)", "printed (sun)")
+    found = result.info["reconstructions"]
+    # The calibration rings below zero on some dark cells: rejected, taken as unseen.
+    assert found["ideal (sun)"]["unknown_cells"] == 0 < found["printed (sun)"]["unknown_cells"]
+    e = np.asarray(lighting.sun.irradiance)
+    closed = 0.6 / np.pi * e * s[2]  # the ground's albedo 0.6, normal +z
+    for m in result.methods[1:]:
+        values = result.images[m].reshape(-1, 3)
+        np.testing.assert_allclose(values, np.broadcast_to(closed, values.shape),
+                                   rtol=TOL_SUN["closed_form"])  # fmt: skip
+    # The printed probe's signature leaks into the neighbours of the sun's patch; an ideal
+    # response's is the ideal signature up to the grid node nearest the sun.
+    v = response_sun_signature(printed, s)
+    assert np.count_nonzero(np.abs(v) > 1e-3 * np.abs(v).max()) >= 3
+    ideal = _leaky_response(design, 0.0)
+    np.testing.assert_allclose(response_sun_signature(ideal, s), ideal_sun_signature(design, s),
+                               rtol=TOL_SUN["signature_node"], atol=1e-12)  # fmt: skip
+
+
+def test_sun_aware_shadows_are_sharper_under_a_clear_sky():
+    """The poles under Zürich's clear sky, 21 June 15:00 UTC (48 × 48): the sun term's hard
+    shadows keep the truth's edge gradient, the piecewise 14D's are blurred over the sun's
+    cell."""
+    from probeopt.lighting.outdoor import sky_environment
+    from probeopt.model import PiecewiseConstant, SunAware
+
+    env = sky_environment(47.3769, 8.5417, "2026-06-21T15:00:00Z")
+    lighting = Lighting(env.to_envmap(32, include_sun_disk=False), env.sun)
+    result = render_comparison([preset("14d")], "poles", lighting, spp=16, size=(48, 48),
+                               key=jax.random.key(2), n_directions=16, include_sh=False,
+                               reconstructions=[PiecewiseConstant(), SunAware()])  # fmt: skip
+    s = {m: v["edge_sharpness"] for m, v in result.metrics.items()}
+    assert s["14d (sun)"] >= 0.8 and s["14d (sun)"] > 1.5 * s["14d"], s
+    rmse = {m: v["relative_rmse"] for m, v in result.metrics.items()}
+    assert rmse["14d (sun)"] < rmse["14d"], rmse
+
+
+def test_reconstructions_reject_bad_input(no_runtime_typecheck):
+    from probeopt.model import PiecewiseConstant, PriorLinear, SunAware
+
+    lighting, _ = _sun_only(30.0, 180.0)
+    kwargs = {"spp": 1, "size": (8, 8), "key": jax.random.key(0), "include_sh": False}
+    with pytest.raises(ValueError, match="not given"):
+        render_comparison([preset("6d")], "poles", lighting, reconstructions={"14d": SunAware()},
+                          **kwargs)  # fmt: skip
+    with pytest.raises(ValueError, match="prior"):
+        render_comparison([preset("6d")], "poles", lighting, reconstructions=[PriorLinear()],
+                          **kwargs)  # fmt: skip
+    with pytest.raises(ValueError, match="reconstructions"):
+        render_comparison([preset("6d")], "poles", lighting, reconstructions=["sun"], **kwargs)
+    turned = SunAware(heading_error_deg=5.0)  # named "sun" too
+    with pytest.raises(ValueError, match="distinct"):
+        render_comparison([preset("6d")], "poles", lighting,
+                          reconstructions=[SunAware(), turned], **kwargs)  # fmt: skip
+    with pytest.raises(ValueError, match="estimators"):
+        render_comparison([preset("6d")], "poles", lighting, reconstructions=[PiecewiseConstant()],
+                          estimators={"6d": None}, **kwargs)  # fmt: skip

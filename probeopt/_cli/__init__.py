@@ -28,7 +28,7 @@ from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
 from ._options import _add_prior_options, _fabrication_options, _optimize_options, _with_flags
-from ._render import _add_camera_options, _cmd_render
+from ._render import _add_camera_options, _cmd_render, _reconstruction_names
 from ._transport import _add_transport_options, _cmd_transport
 
 
@@ -174,6 +174,15 @@ def _build_parser() -> _Parser:
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable metrics")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--reconstruction",
+        type=_reconstruction_names,
+        action="append",
+        metavar="NAME[,NAME]",
+        help="how each design's readings become lighting: piecewise (the default), sun (the sun "
+        "as a directional light with hard shadows), prior or sun+prior (estimates trained on "
+        "--prior); comma-separated or repeated, one render per design and name",
+    )
     _add_camera_options(p)
 
     p = command(

@@ -18,6 +18,36 @@ def _vector(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _reconstruction_names(text: str) -> tuple[str, ...]:
+    from probeopt.model import RECONSTRUCTIONS
+
+    names = tuple(n.strip() for n in text.split(","))
+    bad = [n for n in names if n not in RECONSTRUCTIONS]
+    if bad:
+        raise argparse.ArgumentTypeError(
+            f"expected {', '.join(RECONSTRUCTIONS)} (comma-separated), got {bad[0]!r}"
+        )
+    return names
+
+
+def _reconstructions(args: argparse.Namespace):
+    """The reconstructions of --reconstruction (None: not given, every design piecewise); one
+    with a prior needs --prior (its estimate is trained on the prior's samples)."""
+    from probeopt.model import reconstruction_from_name
+
+    if not args.reconstruction:
+        return None
+    names = list(dict.fromkeys(n for group in args.reconstruction for n in group))
+    chosen = [reconstruction_from_name(n) for n in names]
+    needs = [n for n, r in zip(names, chosen, strict=True) if r.prior is not None]
+    if needs and args.prior is None:
+        raise UsageError(
+            f"--reconstruction {needs[0]} needs --prior ... (the prior its estimate is trained "
+            "on) and --sample N rather than --env"
+        )
+    return chosen
+
+
 def _fov(text: str) -> float:
     fov = _finite(text)
     if not 0.0 < fov < 180.0:
@@ -100,6 +130,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     check_format_available(args.output / "render.exr")
     if args.env is not None:
         check_format_available(args.env)
+    reconstructions = _reconstructions(args)
     scene = as_scene(args.scene)
     camera = _camera(args, scene)
     designs = {}
@@ -108,7 +139,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         name = design.name if design.name not in designs else f"{design.name} ({path.stem})"
         designs[name] = design
     key = _key(args.seed)
-    grid = None
+    grid, prior = None, None
     if args.env is not None:
         environment = load_envmap(args.env)
     else:
@@ -129,6 +160,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         n_directions=args.rays,
         progress=None if args.quiet else True,
         camera=camera,
+        reconstructions=reconstructions,
+        prior=prior,
     )
     with atomic_folder(args.output, force=args.force) as staging:
         result.write(staging)

@@ -427,6 +427,7 @@ def render_comparison(
                 "sun_detected": rec.sun_detected,
                 "sun_irradiance": rec.sun_irradiance.tolist(),
                 "estimated_cells": int(np.sum(rec.estimated)),
+                "unknown_cells": int(np.sum(~np.isfinite(rec.coefficients).all(axis=1))),
             }
             for m in methods
             if (rec := reconstructed.get(m.name)) is not None

@@ -85,20 +85,24 @@ def reconstructed_probe_lighting(
 ) -> ReconstructedLighting:
     """The lighting a probe of `design` reconstructs from `lighting` (module docstring):
     ideal, or through the printed `response`; `estimator` for a reconstruction with a prior.
-    A calibrated coefficient below zero (the calibration's ringing about a bright sun) is
-    taken as zero radiance."""
+    A cell whose calibrated coefficient is below zero in a channel (the calibration's ringing
+    about a bright sun over a dark sky) is rejected, as a real capture rejects a reading no
+    radiance explains: the reconstruction takes it as unseen. (Clipping it to zero instead
+    would break c = x + Ê v, and bias Ê.)"""
     if response is None:
         envs, grid = lighting.batch()
         c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact")[0])
     else:
         c = measured_probe_coefficients(design, lighting, response=response)
+    c = np.asarray(c, dtype=np.float64)
+    c = np.where(np.any(c < 0, axis=1, keepdims=True), np.nan, c)
     s = assumed_sun(reconstruction, lighting)
     signature = None
     if reconstruction.uses_sun and response is not None:
         signature = response_sun_signature(response, s)
     return reconstruct_lighting(
         design,
-        np.maximum(np.asarray(c, dtype=np.float64), 0.0),
+        c,
         reconstruction=reconstruction,
         sun_direction=s if reconstruction.uses_sun else None,
         sun_signature=signature,
