@@ -33,6 +33,19 @@ S_SHARP = 0.5: a shadow edge is "sharp" when it keeps at least half of the groun
 luminance gradient across the edge band, "smooth" below. The ground truth's Monte Carlo noise
 raises its gradient, so ``--quick`` (16 spp) numbers are a smoke test, not evidence.
 
+Reconstructions (issue #14): the paper's render is piecewise constant (the claims above). The
+outdoor cases also render every probe with the sun-aware reconstructions of `probeopt.model`
+(``sun``: `SunAware()`, the sun as a directional light at the known sun direction with one
+shadow ray per pixel, the sky piecewise; ``sun+prior``: `SunAware(PriorLinear())`, the sky's
+estimate trained on the Zürich 21 June sun-path prior), named "14d (sun)" and so on, and C1
+and C2 are re-evaluated per reconstruction r with each probe m read as "m (r)" (SH-25 as it
+is), plus
+
+- C1-k14, per outdoor case and sun-aware r, "a 14-patch probe with the sun term recovers
+  sharp sun shadows": S(m (r)) >= S_SUN for m in {14d, 14d-indoor, 14d-outdoor}.
+
+S_SUN = 0.8: within 20 % of the truth's edge gradient.
+
     python experiments/reproduce_paper.py -o out/paper [--quick] [--no-optimize]
 """
 
@@ -48,8 +61,15 @@ ZURICH = (47.3769, 8.5417)
 DATE = "2026-06-21"
 #: Edge sharpness ratio (render / ground truth) at and above which a shadow counts as sharp.
 S_SHARP = 0.5
+#: Edge sharpness at and above which a 14-patch probe's sun-aware shadows count as recovered.
+S_SUN = 0.8
 METHODS = ("14d", "14d-indoor", "14d-outdoor", "SH-25", "110d")
 SMOOTH_METHODS = ("14d", "14d-indoor", "SH-25")
+K14_METHODS = ("14d", "14d-indoor", "14d-outdoor")
+#: The reconstructions the outdoor cases render every probe with (`reconstruction_from_name`);
+#: ``--quick`` leaves out sun+prior (its estimates' training and compilation take ~20 s).
+RECONSTRUCTIONS = ("piecewise", "sun", "sun+prior")
+QUICK_RECONSTRUCTIONS = ("piecewise", "sun")
 OUTDOOR = {
     "poles-sun": ("poles", f"{DATE}T15:00:00Z"),
     "blob-sun": ("blob", f"{DATE}T08:00:00Z"),
@@ -84,6 +104,26 @@ def _indoor_lighting(key, height: int):
     return as_lighting(batch, grid=grid, height=height)
 
 
+def method_name(method: str, reconstruction: str) -> str:
+    """The render's name of `method` under `reconstruction` (SH-25 has none)."""
+    if reconstruction == "piecewise" or method == "SH-25":
+        return method
+    return f"{method} ({reconstruction})"
+
+
+def case_methods(kind: str, reconstructions=RECONSTRUCTIONS, extra=()) -> list[str]:
+    """The methods of a case in render order: each design with its reconstructions (outdoor),
+    SH-25 before the first design with k > 25."""
+    out = []
+    for m in (*METHODS, *extra):
+        if m == "SH-25":
+            out.append(m)
+            continue
+        rs = reconstructions if kind == "outdoor" else ("piecewise",)
+        out += [method_name(m, r) for r in rs]
+    return out
+
+
 def _verdict(ok: bool) -> str:
     return "HOLDS" if ok else "NOT"
 
@@ -92,39 +132,65 @@ def _fmt(x: float) -> str:
     return "nan" if not np.isfinite(x) else f"{x:.3f}"
 
 
-def check_claims(cases: dict) -> list[dict]:
-    """The claims table rows from the per-case metrics (module docstring for definitions)."""
+def _sun_claims(name: str, s: dict, r: str) -> list[dict]:
+    """C1 and C2 of one outdoor case under reconstruction `r` (piecewise: the paper's), and
+    C1-k14 for a sun-aware one; `s` method → edge sharpness."""
+    at = lambda m: method_name(m, r)
+    tag = "" if r == "piecewise" else f" [{r}]"
+    read = "" if r == "piecewise" else f" (each probe m read as m ({r}))"
+    others = {at(m): s[at(m)] for m in SMOOTH_METHODS}
+    outdoor, fine = at("14d-outdoor"), at("110d")
+    ok1 = s[outdoor] >= S_SHARP and s[fine] >= S_SHARP
+    ok1 = ok1 and all(s[outdoor] > v for v in others.values())
+    figure = f"{name}/comparison.png"
+    claims = [
+        {
+            "id": f"C1 {name}{tag}",
+            "reconstruction": r,
+            "claim": "the sun-path 14D recovers high-frequency sun shadows that only the "
+            "110D matches" + read,
+            "criterion": f"S(14d-outdoor) >= {S_SHARP}, S(110d) >= {S_SHARP}, "
+            "S(14d-outdoor) > S(14d), S(14d-indoor), S(SH-25)",
+            "holds": bool(ok1),
+            "numbers": {at(m): s[at(m)] for m in METHODS},
+            "figure": figure,
+        },
+        {
+            "id": f"C2 {name}{tag}",
+            "reconstruction": r,
+            "claim": "SH-25 and the other 14D probes give smooth shadows" + read,
+            "criterion": f"S(m) < {S_SHARP} for m in 14d, 14d-indoor, SH-25",
+            "holds": bool(all(v < S_SHARP for v in others.values())),
+            "numbers": others,
+            "figure": figure,
+        },
+    ]
+    if r != "piecewise":
+        k14 = {at(m): s[at(m)] for m in K14_METHODS}
+        claims.append(
+            {
+                "id": f"C1-k14 {name}{tag}",
+                "reconstruction": r,
+                "claim": "a 14-patch probe with the sun term recovers sharp sun shadows" + read,
+                "criterion": f"S(m) >= {S_SUN} for m in 14d, 14d-indoor, 14d-outdoor",
+                "holds": bool(all(v >= S_SUN for v in k14.values())),
+                "numbers": k14,
+                "figure": figure,
+            }
+        )
+    return claims
+
+
+def check_claims(cases: dict, reconstructions=RECONSTRUCTIONS) -> list[dict]:
+    """The claims table rows from the per-case metrics (module docstring for definitions):
+    per outdoor case C1 and C2 for each reconstruction (the paper's piecewise first)."""
     claims = []
     for name, case in cases.items():
         if case["kind"] != "outdoor":
             continue
         s = {m: case["metrics"][m]["edge_sharpness"] for m in case["metrics"]}
-        others = {m: s[m] for m in SMOOTH_METHODS}
-        ok1 = s["14d-outdoor"] >= S_SHARP and s["110d"] >= S_SHARP
-        ok1 = ok1 and all(s["14d-outdoor"] > v for v in others.values())
-        claims.append(
-            {
-                "id": f"C1 {name}",
-                "claim": "the sun-path 14D recovers high-frequency sun shadows that only the "
-                "110D matches",
-                "criterion": f"S(14d-outdoor) >= {S_SHARP}, S(110d) >= {S_SHARP}, "
-                "S(14d-outdoor) > S(14d), S(14d-indoor), S(SH-25)",
-                "holds": bool(ok1),
-                "numbers": {m: s[m] for m in METHODS},
-                "figure": f"{name}/comparison.png",
-            }
-        )
-        ok2 = all(v < S_SHARP for v in others.values())
-        claims.append(
-            {
-                "id": f"C2 {name}",
-                "claim": "SH-25 and the other 14D probes give smooth shadows",
-                "criterion": f"S(m) < {S_SHARP} for m in 14d, 14d-indoor, SH-25",
-                "holds": bool(ok2),
-                "numbers": others,
-                "figure": f"{name}/comparison.png",
-            }
-        )
+        for r in reconstructions:
+            claims += _sun_claims(name, s, r)
     for name, case in cases.items():
         if case["kind"] != "indoor":
             continue
@@ -134,6 +200,7 @@ def check_claims(cases: dict) -> list[dict]:
                 claims.append(
                     {
                         "id": f"{tag} {name}",
+                        "reconstruction": "piecewise",
                         "claim": f"{probe} gives sharper shadows on the upper object than 14D",
                         "criterion": f"S_up({probe}) > S_up(14d)",
                         "holds": None,
@@ -145,6 +212,7 @@ def check_claims(cases: dict) -> list[dict]:
             claims.append(
                 {
                     "id": f"{tag} {name}",
+                    "reconstruction": "piecewise",
                     "claim": f"{probe} gives sharper shadows on the upper object than 14D",
                     "criterion": f"S_up({probe}) > S_up(14d)",
                     "holds": bool(up[probe] > up["14d"]),
@@ -168,6 +236,60 @@ def claims_markdown(claims: list[dict]) -> str:
             f"`{c['figure']}` |"
         )
     return "\n".join(lines)
+
+
+def reconstructions_markdown(cases: dict, claims: list[dict], reconstructions) -> str:
+    """Per outdoor case and reconstruction: each probe's S and the C1, C2 (and C1-k14)
+    verdicts."""
+    verdicts = {c["id"]: c["holds"] for c in claims}
+    probes = [m for m in METHODS if m != "SH-25"]
+    head = "| case | reconstruction | " + " | ".join(f"S({m})" for m in probes)
+    head += " | S(SH-25) | C1 | C2 | C1-k14 |"
+    lines = [head, "| --- | --- |" + " ---: |" * (len(probes) + 1) + " --- | --- | --- |"]
+    for name, case in cases.items():
+        if case["kind"] != "outdoor":
+            continue
+        for r in reconstructions:
+            tag = "" if r == "piecewise" else f" [{r}]"
+            s = [case["metrics"][method_name(m, r)]["edge_sharpness"] for m in probes]
+            sh = case["metrics"]["SH-25"]["edge_sharpness"]
+            word = lambda claim: (
+                "—" if claim not in verdicts else f"**{_verdict(verdicts[claim])}**"
+            )
+            lines.append(
+                f"| {name} | {r} | " + " | ".join(_fmt(v) for v in s) + f" | {_fmt(sh)} | "
+                f"{word(f'C1 {name}{tag}')} | {word(f'C2 {name}{tag}')} | "
+                f"{word(f'C1-k14 {name}{tag}')} |"
+            )
+    return "\n".join(lines)
+
+
+def sun_findings(cases: dict, reconstructions) -> list[str]:
+    """One line per sun-aware reconstruction: the 14-patch probes' sharpness range across the
+    outdoor cases and what it does to C1 and C2."""
+    lines = []
+    for r in reconstructions:
+        if r == "piecewise":
+            continue
+        s = [
+            case["metrics"][method_name(m, r)]["edge_sharpness"]
+            for case in cases.values()
+            if case["kind"] == "outdoor"
+            for m in K14_METHODS
+        ]
+        plain = [
+            case["metrics"][m]["edge_sharpness"]
+            for case in cases.values()
+            if case["kind"] == "outdoor"
+            for m in K14_METHODS
+        ]
+        lines += [
+            f"- {r}: the 14-patch probes' S is {_fmt(min(s))}-{_fmt(max(s))} over the outdoor "
+            f"cases (piecewise: {_fmt(min(plain))}-{_fmt(max(plain))}); every probe's sun "
+            "shadow is as sharp as the pixel grid, so C2 (smooth 14D shadows) cannot hold and "
+            "C1's ordering compares values within the ground truth's noise of each other.",
+        ]
+    return [*lines, ""] if lines else []
 
 
 def metrics_markdown(case: dict) -> str:
@@ -228,16 +350,21 @@ def main(argv=None) -> int:
 
     from probeopt._atomic import write_text
     from probeopt.design import outdoor_preset, preset
+    from probeopt.lighting import SunPathPrior
+    from probeopt.model import reconstruction_from_name, train_estimator
     from probeopt.plot import save_figure
 
     # The render's own edge-band and sharpness definitions (not yet exported by probeopt.render).
     from probeopt.render import (
+        ESTIMATOR_GRID,
+        ESTIMATOR_SAMPLES,
         blob_scene,
         edge_sharpness,
         make_view,
         render_comparison,
         shadow_boundary,
     )
+    from probeopt.sphere import fibonacci_grid
 
     if args.quick:
         size, spp, rays, env_height = (64, 64), 16, 32, 64
@@ -276,6 +403,22 @@ def main(argv=None) -> int:
             "steps": 100,
             "test_metrics": solution.test_metrics,
         }
+    # Every probe's sun-aware renders; a prior's estimate trained once per design on the
+    # whole day's sun path of both outdoor cases (`train_estimator`, the "train" split).
+    recon_names = QUICK_RECONSTRUCTIONS if args.quick else RECONSTRUCTIONS
+    reconstructions = [reconstruction_from_name(r) for r in recon_names]
+    t0 = time.perf_counter()
+    estimators = {}
+    sun_prior = SunPathPrior(*ZURICH, dates=DATE)
+    estimator_grid = fibonacci_grid(ESTIMATOR_GRID)
+    for j, (m, d) in enumerate(designs.items()):
+        for r in reconstructions:
+            if r.prior is not None:
+                estimators[method_name(m, r.name)] = train_estimator(
+                    d, sun_prior, r, estimator_grid, key=jax.random.fold_in(key, 50 + j),
+                    n=ESTIMATOR_SAMPLES,
+                )  # fmt: skip
+    estimator_seconds = time.perf_counter() - t0
     indoor = _indoor_lighting(jax.random.fold_in(key, 3), env_height)
     scenarios["blob-indoor"] = ("blob", indoor, "indoor", indoor_designs, "indoor prior room")
 
@@ -292,6 +435,8 @@ def main(argv=None) -> int:
             size=size,
             key=jax.random.fold_in(key, 100 + i),
             n_directions=rays,
+            reconstructions=reconstructions if kind == "outdoor" else None,
+            estimators=estimators if kind == "outdoor" else None,
         )
         result.write(out / name)
         case = {
@@ -311,7 +456,7 @@ def main(argv=None) -> int:
                 m: edge_sharpness(result.images[m], truth, band) for m in result.methods[1:]
             }
         cases[name] = case
-    claims = check_claims(cases)
+    claims = check_claims(cases, recon_names)
     save_figure(sharpness_figure(cases), out / "sharpness.png")
 
     settings = {
@@ -323,6 +468,16 @@ def main(argv=None) -> int:
         "env_height": env_height,
         "S_SHARP": S_SHARP,
         "site": {"latitude": ZURICH[0], "longitude": ZURICH[1], "date": DATE},
+        "S_SUN": S_SUN,
+        "reconstructions": list(recon_names),
+        "estimator": {
+            "prior": f"sun path, {ZURICH[0]} N {ZURICH[1]} E, {DATE}",
+            "samples": ESTIMATOR_SAMPLES,
+            "grid": ESTIMATOR_GRID,
+            "seconds": estimator_seconds,
+        }
+        if estimators
+        else None,
         "optimized_indoor": optimize_info,
         "seconds": time.perf_counter() - started,
     }
@@ -336,6 +491,21 @@ def main(argv=None) -> int:
         "",
         claims_markdown(claims),
         "",
+        "## Sun-shadow sharpness per reconstruction",
+        "",
+        "C1 and C2 re-evaluated with each probe rendered by each reconstruction "
+        f"({', '.join(recon_names)}; `probeopt.model`), and C1-k14: S >= {S_SUN} for "
+        "every 14-patch probe with the sun term."
+        + (
+            f" The sky's prior estimate (sun+prior) is trained on {ESTIMATOR_SAMPLES} samples "
+            f"of the Zürich {DATE} sun path."
+            if estimators
+            else " (sun+prior is left out in `--quick`.)"
+        ),
+        "",
+        reconstructions_markdown(cases, claims, recon_names),
+        "",
+        *sun_findings(cases, recon_names),
     ]
     for name, case in cases.items():
         report += [

@@ -420,6 +420,34 @@ def test_render(tmp_path, capsys):
     assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()
 
 
+def test_render_reconstruction_flag(tmp_path, capsys):
+    # --reconstruction: comma-separated or repeated, one render per design and name, the
+    # piecewise one under the design's own name; one with a prior needs --prior.
+    design = tmp_path / "6d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    argv = ["render", design, "--scene", "poles", *SUNPATH, "--spp", "2", "--size", "24x24",
+            "--rays", "8", "--quiet", "--json"]  # fmt: skip
+    code, out, err = run(capsys, *argv, "--reconstruction", "piecewise,sun",
+                         "--reconstruction", "sun", "-o", tmp_path / "r")  # fmt: skip
+    assert code == 0, err
+    assert list(json.loads(out)["metrics"]) == ["6d", "6d (sun)", "SH-25"]
+    info = json.loads((tmp_path / "r" / "metrics.json").read_text(encoding="utf-8"))["info"]
+    assert info["reconstructions"]["6d (sun)"]["reconstruction"]["name"] == "sun"
+    sky = tmp_path / "sky.exr"
+    from probeopt.lighting.images import write_hdr_image
+
+    write_hdr_image(sky, np.ones((8, 16, 3), np.float32))
+    for value in ("prior", "sun,sun+prior"):
+        code, out, err = run(capsys, "render", design, "--env", sky, "--reconstruction", value,
+                             "-o", tmp_path / "bad")  # fmt: skip
+        line = _one_line_error(err)
+        assert code == 2 and line.startswith("probeopt") and "--prior" in line, line
+        assert "--reconstruction" in line and out == ""
+    code, _, err = run(capsys, *argv, "--reconstruction", "sun,,prior", "-o", tmp_path / "bad")
+    assert code == 2 and "--reconstruction" in _one_line_error(err)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_render_camera_flags(tmp_path, capsys):
     from probeopt.lighting.images import write_hdr_image
 

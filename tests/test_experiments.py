@@ -47,14 +47,29 @@ def check_reproduce_paper(out: pathlib.Path) -> None:
     cases = report["cases"]
     assert list(cases) == ["poles-sun", "blob-sun", "blob-indoor"]
     assert (out / "sharpness.png").stat().st_size > 0
+    # --quick renders the outdoor cases piecewise and sun-aware (no sun+prior).
+    reconstructions = settings["reconstructions"]
+    assert reconstructions == list(module.QUICK_RECONSTRUCTIONS) == ["piecewise", "sun"]
     for name, case in cases.items():
         assert (out / name / "comparison.png").stat().st_size > 0
-        # --quick makes no optimized indoor design: exactly the paper's five methods.
-        assert list(case["metrics"]) == list(module.METHODS), name
+        # --quick makes no optimized indoor design: the paper's five methods, and outdoors
+        # each probe also as "m (sun)".
+        expected = list(module.METHODS)
+        if case["kind"] == "outdoor":
+            expected = [
+                module.method_name(m, r)
+                for m in module.METHODS
+                for r in (reconstructions if m != "SH-25" else ["piecewise"])
+            ]
+        assert (
+            list(case["metrics"]) == expected == module.case_methods(case["kind"], reconstructions)
+        ), name
         for m, v in case["metrics"].items():
-            # 16-spp ground-truth noise alone costs a few per cent, so 0 means a render compared
-            # with itself; a black render scores 1 (measured 0.12-0.49).
-            assert 0.02 < v["relative_rmse"] < 1, (name, m, v)
+            # 16-spp ground-truth noise alone costs a few per cent (measured 0.025-0.030 for
+            # the sun-aware renders, whose shading is otherwise near exact), so 0 means a
+            # render compared with itself; a black render scores 1 (measured 0.12-0.49).
+            low = 0.01 if m.endswith("(sun)") else 0.02
+            assert low < v["relative_rmse"] < 1, (name, m, v)
             assert np.isfinite(v["shadow_rmse"]) and v["edge_sharpness"] > 0, (name, m, v)
         camera = case["info"]["camera"]
         assert [camera["width"], camera["height"]] == settings["size"], name
@@ -73,22 +88,40 @@ def check_reproduce_paper(out: pathlib.Path) -> None:
     indoor = cases["blob-indoor"]
     assert set(indoor["upper_sharpness"]) == set(module.METHODS)
     assert indoor["upper_band_pixels"] > 0
+    # The sun term: every probe's sun shadows as sharp as the truth's (measured S 0.996-1.022
+    # against 0.41-0.82 piecewise) and far closer overall (relative RMSE 0.025-0.030 against
+    # 0.12-0.31).
+    for case in (poles, blob):
+        for m in module.METHODS:
+            if m == "SH-25":
+                continue
+            sun = case[module.method_name(m, "sun")]
+            assert sun["edge_sharpness"] >= module.S_SUN, (m, sun)
+            assert sun["relative_rmse"] < 0.5 * case[m]["relative_rmse"], (m, sun, case[m])
 
     # The verdicts follow from the numbers by the documented criteria (module docstring).
     sharp = module.S_SHARP
     expected = {}
     for name in ("poles-sun", "blob-sun"):
         s = {m: v["edge_sharpness"] for m, v in cases[name]["metrics"].items()}
-        smooth = [s[m] for m in module.SMOOTH_METHODS]
-        expected[f"C1 {name}"] = (
-            s["14d-outdoor"] >= sharp and s["110d"] >= sharp and s["14d-outdoor"] > max(smooth)
-        )
-        expected[f"C2 {name}"] = max(smooth) < sharp
+        for r in reconstructions:
+            at = lambda m, r=r: module.method_name(m, r)
+            tag = "" if r == "piecewise" else f" [{r}]"
+            smooth = [s[at(m)] for m in module.SMOOTH_METHODS]
+            outdoor = s[at("14d-outdoor")]
+            expected[f"C1 {name}{tag}"] = (
+                outdoor >= sharp and s[at("110d")] >= sharp and outdoor > max(smooth)
+            )
+            expected[f"C2 {name}{tag}"] = max(smooth) < sharp
+            if r != "piecewise":
+                k14 = [s[at(m)] for m in module.K14_METHODS]
+                expected[f"C1-k14 {name}{tag}"] = min(k14) >= module.S_SUN
     up = indoor["upper_sharpness"]
     expected["C3 blob-indoor"] = up["14d-indoor"] > up["14d"]
     expected["C3-opt blob-indoor"] = None  # not run: no optimized design in --quick
     claims = report["claims"]
     assert {c["id"]: c["holds"] for c in claims} == expected
+    assert len(claims) == len(expected)
     for c in claims:
         case = cases[c["id"].split()[1]]
         values = case.get("upper_sharpness") if c["id"].startswith("C3") else None
@@ -98,11 +131,24 @@ def check_reproduce_paper(out: pathlib.Path) -> None:
     # results.md: the claims table in the same order with the same verdicts, then one table
     # per case with one row per method and the JSON's numbers.
     tables = _tables((out / "results.md").read_text(encoding="utf-8"))
-    assert len(tables) == 1 + len(cases)
+    assert len(tables) == 2 + len(cases)
     words = {True: "HOLDS", False: "NOT", None: "NOT RUN"}
     verdicts = [row[1].strip("*") for row in tables[0][2:]]
     assert verdicts == [words[c["holds"]] for c in claims]
-    for table, case in zip(tables[1:], cases.values(), strict=True):
+    # The per-reconstruction table: a row per outdoor case and reconstruction, with its S
+    # and the verdicts of the claims table.
+    rows = tables[1][2:]
+    assert [(row[0], row[1]) for row in rows] == [
+        (name, r) for name in ("poles-sun", "blob-sun") for r in reconstructions
+    ]
+    for row in rows:
+        name, r = row[0], row[1]
+        tag = "" if r == "piecewise" else f" [{r}]"
+        s = cases[name]["metrics"][module.method_name("14d", r)]["edge_sharpness"]
+        assert row[2] == f"{s:.3f}", row
+        assert row[-3].strip("*") == words[expected[f"C1 {name}{tag}"]], row
+        assert row[-2].strip("*") == words[expected[f"C2 {name}{tag}"]], row
+    for table, case in zip(tables[2:], cases.values(), strict=True):
         rows = {row[0]: row for row in table[2:]}
         assert list(rows) == list(case["metrics"])
         for m, v in case["metrics"].items():

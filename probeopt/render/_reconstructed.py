@@ -12,11 +12,15 @@ shadow ray per pixel towards ŝ (hard shadows, as sharp as the pixel grid; the M
 ground truth samples the 0.53° disk, whose penumbra is below a pixel at the built-in scenes'
 scale). With interreflections (`bounces` > 0) the sun term is direct light only.
 
-The probe's coefficients: ideal, `probeopt.model.probe_coefficients` with the exact cosine
-integrals (so that the sun adds exactly Ê v, v the ideal signature
-`probeopt.model.ideal_sun_signature`); printed, through the simulated `Response` and its
-calibration (`measured_probe_coefficients`), with the calibrated response to a directional
-light as the signature, v = Q m_s / C, m_s = M[:, j*] / w_{j*} (j* the response node nearest ŝ).
+The probe's coefficients are the piecewise render's own readings
+(`measured_probe_coefficients`), and the signature v is the one those readings have: ideal,
+`probeopt.model.probe_coefficients` on the sky map's pixel grid,
+c_i = (∫_{P_i} L (n_i·ω)⁺ dω + E (n_i·s)⁺ [s ∈ P_i]) / C_i with the grid's C_i, so
+v_i = (n_i·s)⁺ [s ∈ P_i] / C_i with the same C_i (`probeopt.model.ideal_sun_signature` takes
+the exact C_i, a little different from the grid's); printed, through the simulated
+`Response` and its calibration, the calibrated response to a directional light,
+v = Q m_s / C, m_s = M[:, j*] / w_{j*} (j* the response node nearest ŝ). Either way a sun
+alone gives c = E v, and the sun-aware reconstruction recovers Ê = E exactly.
 """
 
 import math
@@ -28,12 +32,12 @@ from jaxtyping import PRNGKeyArray
 
 from ..design import ProbeDesign
 from ..fabricate import Response
-from ..lighting import AbstractPrior
+from ..lighting import AbstractPrior, EnvironmentBatch
 from ..model import (
     AbstractReconstruction,
     LinearEstimator,
     ReconstructedLighting,
-    probe_coefficients,
+    measure,
     reconstruct_lighting,
     train_estimator,
 )
@@ -66,6 +70,23 @@ def response_sun_signature(response: Response, direction: np.ndarray) -> np.ndar
     return (q @ m_s) / np.asarray(response.cosine_integrals, dtype=np.float64)
 
 
+def grid_sun_signature(
+    design: ProbeDesign, lighting: Lighting, direction: np.ndarray
+) -> np.ndarray:
+    """v (k,), sr⁻¹: an ideal probe's signature on the sky map's pixel grid (module docstring):
+    (n_{i*}·ŝ)⁺ / C_{i*} in the cell i* of ŝ, C from the readings of a unit sky."""
+    _, grid = lighting.batch()
+    unit = EnvironmentBatch(jnp.ones((1, grid.size, 3)), jnp.asarray([[0.0, 0.0, 1.0]]),
+                            jnp.zeros((1, 3)))  # fmt: skip
+    c = np.pi * np.asarray(measure(design, unit, grid)[0, :, 0], dtype=np.float64)
+    s = np.asarray(direction, dtype=np.float64)
+    cell = int(nearest_cell(s, np.asarray(design.directions, dtype=np.float64)))
+    v = np.zeros(design.k)
+    facing = max(float(np.asarray(design.normals, dtype=np.float64)[cell] @ s), 0.0)
+    v[cell] = facing / c[cell] if c[cell] > 0 else 0.0
+    return v
+
+
 def assumed_sun(reconstruction: AbstractReconstruction, lighting: Lighting) -> np.ndarray:
     """ŝ (3,): the lighting's sun as `reconstruction` takes it to be (below the horizon when
     the lighting has no sun)."""
@@ -89,17 +110,15 @@ def reconstructed_probe_lighting(
     about a bright sun over a dark sky) is rejected, as a real capture rejects a reading no
     radiance explains: the reconstruction takes it as unseen. (Clipping it to zero instead
     would break c = x + Ê v, and bias Ê.)"""
-    if response is None:
-        envs, grid = lighting.batch()
-        c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact")[0])
-    else:
-        c = measured_probe_coefficients(design, lighting, response=response)
-    c = np.asarray(c, dtype=np.float64)
+    c = measured_probe_coefficients(design, lighting, response=response)
     c = np.where(np.any(c < 0, axis=1, keepdims=True), np.nan, c)
     s = assumed_sun(reconstruction, lighting)
     signature = None
-    if reconstruction.uses_sun and response is not None:
-        signature = response_sun_signature(response, s)
+    if reconstruction.uses_sun:
+        if response is None:
+            signature = grid_sun_signature(design, lighting, s)
+        else:
+            signature = response_sun_signature(response, s)
     return reconstruct_lighting(
         design,
         c,
