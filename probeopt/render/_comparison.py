@@ -68,11 +68,15 @@ class ComparisonResult:
     - `methods`: q names, the ground truth first.
     - `images`: name → (H, W, 3) linear RGB radiance, W·sr⁻¹·m⁻² (background included).
     - `reconstructions`: name → (h, 2h, 3) the environment as the method sees it (L̂ for a
-      probe, the SH-25 expansion, the true lighting with the sun disk for the ground truth).
+      probe, with a reconstruction's detected sun painted as a small disk; the SH-25
+      expansion; the true lighting with the sun disk for the ground truth).
     - `metrics`: name → {"relative_rmse", "shadow_rmse", "edge_sharpness", "render_seconds"}.
     - `surface`, `shadow`: (H, W) bool masks (metrics are over surface pixels; see
       `probeopt.render._metrics` for the shadow mask); `crop`: (row0, row1, col0, col1).
-    - `info`: the settings and timings (JSON-ready), with the camera as `Camera.describe`.
+    - `info`: the settings and timings (JSON-ready), with the camera as `Camera.describe`;
+      with `reconstructions`, per reconstructed method its design, reconstruction
+      (`describe()`), whether it detected the sun, Ê (W·m⁻², RGB) and its estimated and
+      unknown cells (`info["reconstructions"]`).
     """
 
     methods: tuple[str, ...]
@@ -204,6 +208,11 @@ def _expand(methods, reconstructions) -> list[_Method]:
                 f"`reconstructions` names designs that are not given: {sorted(unknown)}"
             )
         per_design = dict(reconstructions)
+    elif isinstance(reconstructions, str):
+        raise ValueError(
+            "`reconstructions` must be probeopt.model reconstructions (e.g. "
+            f"reconstruction_from_name({reconstructions!r})), got the string {reconstructions!r}"
+        )
     elif isinstance(reconstructions, AbstractReconstruction):
         per_design = dict.fromkeys(designs, reconstructions)
     else:
