@@ -592,7 +592,7 @@ def test_sun_aware_render_on_a_plane_is_the_closed_form(ground_only):
         n_directions=8,
         include_sh=False,
         responses={"printed": printed},
-        reconstructions=SunAware(),
+        reconstructions={"ideal": [SunAware()], "printed": SunAware()},
     )
     assert result.methods == ("ground truth", "ideal (sun)", "printed (sun)")
     found = result.info["reconstructions"]
