@@ -289,8 +289,9 @@ def render_comparison(
     makes of its coefficients (`probeopt.model.reconstruct_lighting`, the sun at the
     lighting's sun direction as the reconstruction assumes it): ρ t(x)·ĉ for the sky plus,
     when the reconstruction detects a sun, ρ/π Ê (n·ŝ)⁺ V(x, ŝ) with one shadow ray per pixel
-    (`probeopt.render._reconstructed`). The method is named after the design
-    ("14d (sun)"; a `PiecewiseConstant` keeps the design's own name and today's render).
+    (`probeopt.render._reconstructed`; direct light only, also with `bounces` > 0). The
+    method is named after the design ("14d (sun)"; a `PiecewiseConstant` keeps the design's
+    own name and today's render).
 
     **Arguments:**
 
