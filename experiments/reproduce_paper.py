@@ -352,19 +352,17 @@ def main(argv=None) -> int:
     from probeopt.design import outdoor_preset, preset
     from probeopt.lighting import SunPathPrior
     from probeopt.model import reconstruction_from_name, train_estimator
-    from probeopt.plot import save_figure
 
     # The render's own edge-band and sharpness definitions (not yet exported by probeopt.render).
+    from probeopt.optimize import ESTIMATOR_TRAIN, estimator_grid
+    from probeopt.plot import save_figure
     from probeopt.render import (
-        ESTIMATOR_GRID,
-        ESTIMATOR_SAMPLES,
         blob_scene,
         edge_sharpness,
         make_view,
         render_comparison,
         shadow_boundary,
     )
-    from probeopt.sphere import fibonacci_grid
 
     if args.quick:
         size, spp, rays, env_height = (64, 64), 16, 32, 64
@@ -410,13 +408,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     estimators = {}
     sun_prior = SunPathPrior(*ZURICH, dates=DATE)
-    estimator_grid = fibonacci_grid(ESTIMATOR_GRID)
+    fit_grid = estimator_grid()
     for j, (m, d) in enumerate(designs.items()):
         for r in reconstructions:
             if r.prior is not None:
                 estimators[method_name(m, r.name)] = train_estimator(
-                    d, sun_prior, r, estimator_grid, key=jax.random.fold_in(key, 50 + j),
-                    n=ESTIMATOR_SAMPLES,
+                    d, sun_prior, r, fit_grid, key=jax.random.fold_in(key, 50 + j),
+                    n=ESTIMATOR_TRAIN,
                 )  # fmt: skip
     estimator_seconds = time.perf_counter() - t0
     indoor = _indoor_lighting(jax.random.fold_in(key, 3), env_height)
@@ -472,8 +470,8 @@ def main(argv=None) -> int:
         "reconstructions": list(recon_names),
         "estimator": {
             "prior": f"sun path, {ZURICH[0]} N {ZURICH[1]} E, {DATE}",
-            "samples": ESTIMATOR_SAMPLES,
-            "grid": ESTIMATOR_GRID,
+            "samples": ESTIMATOR_TRAIN,
+            "grid": fit_grid.size,
             "seconds": estimator_seconds,
         }
         if estimators
@@ -497,7 +495,7 @@ def main(argv=None) -> int:
         f"({', '.join(recon_names)}; `probeopt.model`), and C1-k14: S >= {S_SUN} for "
         "every 14-patch probe with the sun term."
         + (
-            f" The sky's prior estimate (sun+prior) is trained on {ESTIMATOR_SAMPLES} samples "
+            f" The sky's prior estimate (sun+prior) is trained on {ESTIMATOR_TRAIN} samples "
             f"of the Zürich {DATE} sun path."
             if estimators
             else " (sun+prior is left out in `--quick`.)"

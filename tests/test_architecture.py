@@ -28,7 +28,7 @@ ALLOWED = {
     "fabricate": {"_atomic", "_progress", "sphere", "partition", "design", "model"},
     "prt": {"_atomic", "_progress", "sphere", "partition", "design", "model", "fabricate"},
     "plot": {"_atomic", *_MODEL, "model"},
-    "render": _EXPORT | {"plot"},
+    "render": _EXPORT | {"plot", "optimize"},
     "capture": _EXPORT | {"render", "optimize"},
 }
 

@@ -577,7 +577,6 @@ def test_sun_aware_render_on_a_plane_is_the_closed_form(ground_only):
     """An open plane under a black sky and a sun: ρ/π E (n·s)⁺ exactly, for an ideal probe and
     for a leaky printed one through its calibrated sun signature v = Q m_s / C."""
     from probeopt.model import SunAware, ideal_sun_signature
-    from probeopt.render import response_sun_signature
 
     design = preset("14d")
     lighting, s = _sun_only(40.0, 130.0)
@@ -596,8 +595,8 @@ def test_sun_aware_render_on_a_plane_is_the_closed_form(ground_only):
     )
     assert result.methods == ("ground truth", "ideal (sun)", "printed (sun)")
     found = result.info["reconstructions"]
-    # The calibration rings below zero on some dark cells: rejected, taken as unseen.
-    assert found["ideal (sun)"]["unknown_cells"] == 0 < found["printed (sun)"]["unknown_cells"]
+    # The calibration rings below zero on some dark cells; they enter as they are.
+    assert found["ideal (sun)"]["unknown_cells"] == 0 == found["printed (sun)"]["unknown_cells"]
     e = np.asarray(lighting.sun.irradiance)
     closed = 0.6 / np.pi * e * s[2]  # the ground's albedo 0.6, normal +z
     for m in result.methods[1:]:
@@ -606,10 +605,10 @@ def test_sun_aware_render_on_a_plane_is_the_closed_form(ground_only):
                                    rtol=TOL_SUN["closed_form"])  # fmt: skip
     # The printed probe's signature leaks into the neighbours of the sun's patch; an ideal
     # response's is the ideal signature up to the grid node nearest the sun.
-    v = response_sun_signature(printed, s)
+    v = printed.sun_signature(s)
     assert np.count_nonzero(np.abs(v) > 1e-3 * np.abs(v).max()) >= 3
     ideal = _leaky_response(design, 0.0)
-    np.testing.assert_allclose(response_sun_signature(ideal, s), ideal_sun_signature(design, s),
+    np.testing.assert_allclose(ideal.sun_signature(s), ideal_sun_signature(design, s),
                                rtol=TOL_SUN["signature_node"], atol=1e-12)  # fmt: skip
 
 

@@ -35,10 +35,7 @@ from ._metrics import shadow_boundary as shadow_boundary
 from ._metrics import shadow_mask as shadow_mask
 from ._montecarlo import monte_carlo_radiance as monte_carlo_radiance
 from ._raycast import Tracer as Tracer
-from ._reconstructed import ESTIMATOR_GRID as ESTIMATOR_GRID
-from ._reconstructed import ESTIMATOR_SAMPLES as ESTIMATOR_SAMPLES
 from ._reconstructed import reconstructed_probe_lighting as reconstructed_probe_lighting
-from ._reconstructed import response_sun_signature as response_sun_signature
 from ._scene import SCENE_NAMES as SCENE_NAMES
 from ._scene import Scene as Scene
 from ._scene import blob_scene as blob_scene

@@ -310,8 +310,8 @@ def render_comparison(
       design name → reconstruction(s).
     - `prior`: the `probeopt.lighting` prior on which the estimate of a reconstruction with a
       prior (`PriorLinear`, `SunAware(PriorLinear())`) is trained (`train_estimator`,
-      `ESTIMATOR_SAMPLES` samples); `estimators`: method name → a fitted `LinearEstimator`
-      instead.
+      `probeopt.optimize.ESTIMATOR_TRAIN` samples); `estimators`: method name → a fitted
+      `LinearEstimator` instead.
 
     **Returns:** a `ComparisonResult`; `.write(out_dir)` writes the images, figure and metrics.
     """

@@ -42,32 +42,15 @@ from ..model import (
     train_estimator,
 )
 from ..partition import nearest_cell
-from ..sphere import fibonacci_grid
 from ._coefficients import measured_probe_coefficients, probe_reconstruction
 from ._environment import Lighting
 
-#: Samples of the prior a comparison trains a reconstruction's estimate on (`train_estimator`).
-ESTIMATOR_SAMPLES = 256
-#: Nodes of the Fibonacci grid it trains on: cells of 110d hold ~37 nodes each.
-ESTIMATOR_GRID = 4096
 #: The sun's disk in an environment preview, in pixel pitches of radius: the true 0.27° disk is
 #: far below a preview pixel (2.8° at 64 rows), so it is painted larger, its energy kept.
 PREVIEW_SUN_PIXELS = 1.5
 #: Where the sun is taken to be when the lighting has none: below the horizon, so a sun-aware
 #: reconstruction detects no sun (`probeopt.model.reconstruct_lighting`).
 _NO_SUN = np.array([0.0, 0.0, -1.0])
-
-
-def response_sun_signature(response: Response, direction: np.ndarray) -> np.ndarray:
-    """v (k,), sr⁻¹: the calibrated coefficients a unit normal irradiance from `direction`
-    (ENU unit vector) adds to a printed probe's, v = Q m_s / C with m_s = M[:, j*] / w_{j*}
-    (j* the response node nearest the direction; `measured_probe_coefficients`' sun)."""
-    m = np.asarray(response.matrix, dtype=np.float64)
-    directions = np.asarray(response.directions, dtype=np.float64)
-    j = int(nearest_cell(np.asarray(direction, dtype=np.float64), directions))
-    m_s = m[:, j] / float(response.weights[j])
-    q = np.asarray(response.calibration, dtype=np.float64)
-    return (q @ m_s) / np.asarray(response.cosine_integrals, dtype=np.float64)
 
 
 def grid_sun_signature(
@@ -105,20 +88,17 @@ def reconstructed_probe_lighting(
     estimator: LinearEstimator | None = None,
 ) -> ReconstructedLighting:
     """The lighting a probe of `design` reconstructs from `lighting` (module docstring):
-    ideal, or through the printed `response`; `estimator` for a reconstruction with a prior.
-    A cell whose calibrated coefficient is below zero in a channel (the calibration's ringing
-    about a bright sun over a dark sky) is rejected, as a real capture rejects a reading no
-    radiance explains: the reconstruction takes it as unseen. (Clipping it to zero instead
-    would break c = x + Ê v, and bias Ê.)"""
+    ideal, or through the printed `response` (its calibrated coefficients may ring below zero
+    next to a bright sun over a dark sky; they enter as they are, so that c = x + Ê v holds),
+    and `estimator` for a reconstruction with a prior."""
     c = measured_probe_coefficients(design, lighting, response=response)
-    c = np.where(np.any(c < 0, axis=1, keepdims=True), np.nan, c)
     s = assumed_sun(reconstruction, lighting)
     signature = None
     if reconstruction.uses_sun:
         if response is None:
             signature = grid_sun_signature(design, lighting, s)
         else:
-            signature = response_sun_signature(response, s)
+            signature = response.sun_signature(s)
     return reconstruct_lighting(
         design,
         c,
@@ -135,10 +115,14 @@ def fitted_estimator(
     reconstruction: AbstractReconstruction,
     *,
     key: PRNGKeyArray,
-    n: int = ESTIMATOR_SAMPLES,
+    n: int | None = None,
 ) -> LinearEstimator:
-    """`train_estimator` on `n` samples of `prior` on a `ESTIMATOR_GRID`-node Fibonacci grid."""
-    grid = fibonacci_grid(ESTIMATOR_GRID)
+    """`train_estimator` on `n` samples of `prior` (default `probeopt.optimize.ESTIMATOR_TRAIN`)
+    on the `probeopt.optimize.estimator_grid`."""
+    from ..optimize import ESTIMATOR_TRAIN, estimator_grid
+
+    n = ESTIMATOR_TRAIN if n is None else n
+    grid = estimator_grid()
     return train_estimator(design, prior, reconstruction, grid, key=key, n=n)
 
 
