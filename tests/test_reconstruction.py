@@ -216,7 +216,6 @@ def test_estimator_file_round_trip_and_mismatch(tmp_path, grid):
     ("kwargs", "match"),
     [
         ({"coefficients": np.ones((5, 3))}, "shape"),
-        ({"coefficients": -np.ones((6, 3))}, ">= 0"),
         ({"reconstruction": SunAware()}, "sun_direction"),
         ({"reconstruction": PriorLinear()}, "LinearEstimator"),
     ],

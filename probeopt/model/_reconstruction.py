@@ -26,6 +26,7 @@ c_i = S_i / (ρ/π C_i) (zero on cells that were not seen):
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
@@ -262,7 +263,7 @@ class SunAware(AbstractReconstruction):
         elif estimator is None:
             raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         else:
-            a = jnp.stack([estimator.reading(i, seen) for i in range(k)])[cell].astype(c.dtype)
+            a = jax.vmap(lambda i: estimator.reading(i, seen))(cell).astype(c.dtype)
         g = -a.at[rows, cell].add(-1.0)  # e_{i*} − a (a is zero at i*)
         den = jnp.sum(g * v, axis=1)
         usable = sun.usable & seen[cell] & (den > 0)
@@ -277,8 +278,9 @@ class SunAware(AbstractReconstruction):
             known = _seen_rows(seen, c)
             return Estimate(x, e, known, known & ~read, detected)
         # The prior, with each row's sun cell held out when the sun was taken out of it.
-        held_out = jnp.stack([estimator.matrix(seen & (jnp.arange(k) != i)) for i in range(k)])
-        w = jnp.where(detected[:, None, None], held_out[cell], estimator.matrix(seen)[None])
+        # One solve per row (its sun's cell held out): the same program for any k.
+        held_out = jax.vmap(lambda i: estimator.matrix(seen & (jnp.arange(k) != i)))(cell)
+        w = jnp.where(detected[:, None, None], held_out, estimator.matrix(seen)[None])
         out = jnp.einsum("rij,rj->ri", w.astype(c.dtype), jnp.where(read, x, 0.0))
         return Estimate(out, e, jnp.ones_like(read), ~read, detected)
 
