@@ -100,7 +100,7 @@ def reconstruct_lighting(
         if sun_direction is None:
             raise ValueError(f"the {reconstruction.name!r} reconstruction needs `sun_direction`")
         s = np.asarray(sun_direction, np.float64)
-        check_directions("sun_direction", s)
+        check_directions("sun_direction", jnp.asarray(s))
         norm = float(np.linalg.norm(s))
         if s.shape != (3,) or not np.isfinite(norm) or norm == 0:
             raise ValueError(f"`sun_direction` must be a non-zero 3-vector, got {s.tolist()}")
