@@ -221,8 +221,37 @@ def check_robustness(out: pathlib.Path) -> None:
         1 - j / o for j, o in zip(errors["jitter-optimized"], errors["optimized"], strict=True)
     ]
     assert report["gains"] == pytest.approx(gains, rel=1e-12)
-    # results.md: one row per method and the gain row, with the JSON's numbers.
-    (table,) = _tables((out / "results.md").read_text(encoding="utf-8"))
+    # Sun-aware reconstructions of 14d: heading error δ and the sun dimmed by a cloud.
+    settings = report["settings"]
+    headings, fractions = settings["headings_deg"], settings["sun_fractions"]
+    assert headings == [0.0, 10.0] and fractions == [0.0, 1.0]
+    sun = report["sun_aware"]
+    heading, cloud = sun["heading"], sun["cloud"]
+    assert list(heading) == list(cloud) == ["piecewise", "sun", "sun+prior"]
+    # Piecewise-constant does not use the sun: the same at every δ, and equal to the rotation
+    # study's 14d at θ = 0 (the same environments, transport functions and loss).
+    assert heading["piecewise"] == [errors["14d"][0]] * len(headings)
+    assert cloud["piecewise"][-1] == heading["piecewise"][0]
+    assert (
+        heading["sun"][0] == cloud["sun"][-1] and heading["sun+prior"][0] == cloud["sun+prior"][-1]
+    )
+    # The clear sun known: the sun-aware error is a small fraction of piecewise's (measured
+    # 2-3 % against 35-41 %), and a 10° heading error costs it (the sun read in the wrong
+    # place); it stays below piecewise-constant's.
+    for name in ("sun", "sun+prior"):
+        assert heading[name][0] < 0.2 * heading["piecewise"][0], name
+        assert heading[name][0] < heading[name][-1] < heading["piecewise"][0], name
+    # Without the sun (f = 0) every reconstruction sees the same sky-only environments: the
+    # errors are those of skies without a sun, all below the clear-sun piecewise error.
+    assert all(0 < cloud[n][0] < cloud["piecewise"][-1] for n in cloud), cloud
+    # results.md: one row per method and the gain row, with the JSON's numbers; then the
+    # heading and cloud tables.
+    table, heading_table, cloud_table = _tables((out / "results.md").read_text(encoding="utf-8"))
+    for t, axis, values in ((heading_table, headings, heading), (cloud_table, fractions, cloud)):
+        assert len(t[0]) == 1 + len(axis) and [row[0] for row in t[2:]] == list(values)
+        for row, v in zip(t[2:], values.values(), strict=True):
+            assert row[1:] == [f"{100 * x:.2f} %" for x in v], row
+    assert (out / "sun_aware.png").stat().st_size > 0
     assert table[0][1:] == [f"θ = {a:g}°" for a in angles]
     assert [row[0] for row in table[2:]] == [*errors, "gain of jitter-optimized over optimized"]
     for row, values in zip(table[2:], errors.values(), strict=False):
@@ -239,3 +268,83 @@ def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"
     assert _load("robustness").main(["--quick", "-o", str(out)]) == 0
     check_robustness(out)
+
+
+def check_reconstructions(out: pathlib.Path) -> None:
+    """What `reconstructions.py --quick` (grid 1024, 16 training and 8 held-out environments,
+    no optimized design) must write: every case, and the targets table whose verdicts follow
+    from the numbers; each assertion fails on a result with two reconstructions swapped."""
+    module = _load("reconstructions")
+    report = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    settings = report["settings"]
+    assert settings["quick"] and settings["grid_size"] == module.QUICK_GRID
+    assert settings["n_test"] == module.QUICK_TEST
+    zurich = report["zurich"]["shading"]
+    assert list(zurich) == ["14d", "6d", "14d-outdoor"]
+    for d, by in zurich.items():
+        assert list(by) == ["piecewise", "sun", "prior", "sun+prior"], d
+        # Knowing the sun removes most of the error (measured 2-5 % against 29-53 %); the
+        # prior on top of it lowers it further (measured 0.9-2.8 %).
+        assert by["sun"] < 0.25 * by["piecewise"] and by["sun+prior"] < by["sun"], (d, by)
+        assert by["prior"] <= by["piecewise"] * (1 + 1e-9), (d, by)
+    for d, by in report["e_sun"]["designs"].items():
+        v = by["sun"]
+        assert v["n"] == settings["n_test"] and 0 < v["median"] <= v["p95"] <= v["max"], (d, v)
+    rooms = report["rooms"]["shading"]
+    assert list(rooms) == ["14d-indoor", "14d"] and report["rooms"]["optimized"] is None
+    hidden = report["hidden"]
+    assert len(hidden["patches"]) == 7  # 14d's downward patches
+    for case, v in hidden["cases"].items():
+        fits = v["fits"]
+        assert list(fits) == [f"{module.QUICK_TRAIN} samples"], case
+        for f in fits.values():
+            # Hiding half the probe never helps (measured 1.06x and 2.7x).
+            assert f["hidden"] > f["full"] and f["ratio"] == pytest.approx(f["hidden"] / f["full"])
+    # The full view of the hidden study is the same score as the cases' prior column.
+    full = hidden["cases"]["Zürich"]["fits"][f"{module.QUICK_TRAIN} samples"]["full"]
+    assert full == pytest.approx(zurich["14d"]["prior"], rel=1e-12)
+
+    # The targets: the JSON's list, in order, each verdict following from its numbers.
+    targets = report["targets"]
+    names = [t["target"] for t in targets]
+    assert len(names) == 4 + 4 + 3 + 2, names
+    expected = {}
+    for d, limit in module.SUN_TARGET.items():
+        for r in ("sun", "sun+prior"):
+            expected[f"Zürich {d} {r} <= {100 * limit:.0f} %"] = zurich[d][r] <= limit
+    for d in module.SUN_TARGET:
+        v = report["e_sun"]["designs"][d]["sun"]
+        e = module.E_SUN_TARGET
+        expected[f"E_sun {d} sun: median of Ê/E error <= {100 * e:.0f} %"] = v["median"] <= e
+        expected[f"E_sun {d} sun: 95th percentile of Ê/E error <= {100 * e:.0f} %"] = v["p95"] <= e
+    gain = module.PRIOR_GAIN_TARGET
+    for d in ("14d-indoor", "14d", "optimized"):
+        name = f"rooms {d}: prior >= {100 * gain:.0f} % lower than piecewise"
+        by = rooms.get(d)
+        expected[name] = None if by is None else 1 - by["prior"] / by["piecewise"] >= gain
+    for case in ("rooms", "Zürich"):
+        f = hidden["cases"][case]["fits"][f"{module.QUICK_TRAIN} samples"]
+        name = (
+            f"hidden {case}: prior hidden <= {module.HIDDEN_RATIO_TARGET:g}× full view "
+            f"({module.QUICK_TRAIN} training samples)"
+        )
+        expected[name] = f["ratio"] <= module.HIDDEN_RATIO_TARGET
+    assert {t["target"]: t["met"] for t in targets} == expected
+    assert names == list(expected)
+
+    # results.md: one table per case and the targets table, with the JSON's numbers.
+    tables = _tables((out / "results.md").read_text(encoding="utf-8"))
+    assert len(tables) == 5
+    first = {row[0]: row[1:] for row in tables[0][2:]}
+    assert list(first) == list(zurich)
+    for d, by in zurich.items():
+        assert first[d] == [f"{100 * v:.2f} %" for v in by.values()], d
+    words = {True: "**met**", False: "**not met**", None: "not run"}
+    assert [row[0] for row in tables[-1][2:]] == names
+    assert [row[1] for row in tables[-1][2:]] == [words[t["met"]] for t in targets]
+
+
+def test_reconstructions_quick(tmp_path):
+    out = tmp_path / "reconstructions"
+    assert _load("reconstructions").main(["--quick", "-o", str(out)]) == 0
+    check_reconstructions(out)
