@@ -236,13 +236,14 @@ def check_robustness(out: pathlib.Path) -> None:
         heading["sun"][0] == cloud["sun"][-1] and heading["sun+prior"][0] == cloud["sun+prior"][-1]
     )
     # The clear sun known: the sun-aware error is a small fraction of piecewise's (measured
-    # 2-3 % against 35-41 %), and a 10° heading error costs it (the sun read in the wrong
-    # place); it stays below piecewise-constant's.
+    # 2.0 % and 1.6 % against 37 %), and a 10° heading error costs it (the sun's shadows cast
+    # in the wrong place: measured 22 % and 21 %); it stays below piecewise-constant's.
     for name in ("sun", "sun+prior"):
         assert heading[name][0] < 0.2 * heading["piecewise"][0], name
         assert heading[name][0] < heading[name][-1] < heading["piecewise"][0], name
     # Without the sun (f = 0) every reconstruction sees the same sky-only environments: the
-    # errors are those of skies without a sun, all below the clear-sun piecewise error.
+    # errors are those of skies without a sun (measured 3.0-3.9 %), all far below the
+    # clear-sun piecewise error (37 %).
     assert all(0 < cloud[n][0] < cloud["piecewise"][-1] for n in cloud), cloud
     # results.md: one row per method and the gain row, with the JSON's numbers; then the
     # heading and cloud tables.
