@@ -14,8 +14,9 @@ scored on its "test" split, `PriorLinear(samples=train)`):
    Gaussian noise per patch and channel, reconstructed by `reconstruct_lighting(SunAware(),
    sun_direction=true)`: median and 95th percentile of |Ê/E − 1| in luminance (an
    environment without a sun term counts as |0/E − 1| = 1). Target: median and 95th
-   percentile <= `E_SUN_TARGET`. For comparison, `SunAware(PriorLinear())` (its sky in the
-   sun's cell regressed on the other cells by the prior, `train_estimator`).
+   percentile <= `E_SUN_TARGET`. For comparison, the same without reading noise (what the
+   sky estimated in the sun's cell costs alone) and `SunAware(PriorLinear())` (that sky
+   regressed on the other cells by the prior, `train_estimator`; not in --quick).
 3. Held-out rooms (`IndoorPrior()`): designs 14d-indoor, 14d and an optimized k = 14 design
    (none is committed in the repository: `probeopt.optimize.design` on the indoor prior with
    the library defaults; not run in --quick, whose test must stay under a minute: even a
@@ -119,17 +120,20 @@ def pct(x: float, digits: int = 2) -> str:
     return f"{100 * x:.{digits}f} %"
 
 
-def sun_irradiance_errors(design, envs, grid, key, reconstruction, estimator=None) -> dict:
-    """|Ê/E − 1| (luminance) per environment from noisy readings through `reconstruction`
-    (sun-aware) with the true sun direction; `estimator` for one with a prior."""
+def sun_irradiance_errors(
+    design, envs, grid, key, reconstruction, *, noise: float, estimator=None
+) -> dict:
+    """|Ê/E − 1| (luminance) per environment from readings with relative Gaussian `noise`
+    through `reconstruction` (sun-aware) with the true sun direction; `estimator` for one with
+    a prior."""
     import jax.numpy as jnp
 
-    from probeopt.model import READING_NOISE, probe_coefficients, reconstruct_lighting
+    from probeopt.model import probe_coefficients, reconstruct_lighting
     from probeopt.model._rows import LUMA  # the losses' luminance weights
 
     c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact"))
-    noise = np.asarray(jax.random.normal(key, c.shape, jnp.float64))
-    readings = c * (1.0 + READING_NOISE * noise)
+    eps = np.asarray(jax.random.normal(key, c.shape, jnp.float64))
+    readings = c * (1.0 + noise * eps)
     luma = np.asarray(LUMA)
     suns = np.asarray(envs.sun_direction)
     truth = np.asarray(envs.sun_irradiance) @ luma
@@ -258,14 +262,22 @@ def main(argv=None) -> int:
     e_sun = {}
     for d, dd in designs.items():
         noise_key = jax.random.fold_in(key, 2)  # the same noise for both reconstructions
-        e_sun[d] = {"sun": sun_irradiance_errors(dd, sun_test, grid, noise_key, SunAware())}
+        e_sun[d] = {
+            "sun": sun_irradiance_errors(
+                dd, sun_test, grid, noise_key, SunAware(), noise=READING_NOISE
+            ),
+            # Without reading noise: what the sky estimate in the sun's cell costs alone.
+            "sun, no reading noise": sun_irradiance_errors(
+                dd, sun_test, grid, noise_key, SunAware(), noise=0.0
+            ),
+        }
         if not args.quick:
             sun_prior = SunAware(PriorLinear())
             fitted = train_estimator(
                 dd, sunpath, sun_prior, grid, key=jax.random.fold_in(key, 5), n=n_sun
             )
             e_sun[d]["sun+prior"] = sun_irradiance_errors(
-                dd, sun_test, grid, noise_key, sun_prior, fitted
+                dd, sun_test, grid, noise_key, sun_prior, noise=READING_NOISE, estimator=fitted
             )
     seconds["e_sun"] = time.perf_counter() - t0
     lines = [
@@ -285,8 +297,9 @@ def main(argv=None) -> int:
         f"The error |Ê/E − 1| on {n_test} held-out Zürich environments, readings with "
         f"{pct(READING_NOISE, 0)} multiplicative Gaussian noise per patch and channel (exact "
         "cosine integrals), through `reconstruct_lighting`; the target is on `SunAware()` "
-        "(sun), sun+prior (`SunAware(PriorLinear())`, fitted by `train_estimator` on "
-        f"{n_sun} training environments) for comparison; {seconds['e_sun']:.0f} s.",
+        "(sun); the same without reading noise (the error of the sky estimated in the sun's "
+        "cell alone), and sun+prior (`SunAware(PriorLinear())`, fitted by `train_estimator` "
+        f"on {n_sun} training environments), for comparison; {seconds['e_sun']:.0f} s.",
         "",
         *lines,
         "",

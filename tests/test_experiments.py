@@ -289,8 +289,9 @@ def check_reconstructions(out: pathlib.Path) -> None:
         assert by["sun"] < 0.25 * by["piecewise"] and by["sun+prior"] < by["sun"], (d, by)
         assert by["prior"] <= by["piecewise"] * (1 + 1e-9), (d, by)
     for d, by in report["e_sun"]["designs"].items():
-        v = by["sun"]
-        assert v["n"] == settings["n_test"] and 0 < v["median"] <= v["p95"] <= v["max"], (d, v)
+        assert list(by) == ["sun", "sun, no reading noise"], d
+        for v in by.values():
+            assert v["n"] == settings["n_test"] and 0 < v["median"] <= v["p95"] <= v["max"], d
     rooms = report["rooms"]["shading"]
     assert list(rooms) == ["14d-indoor", "14d"] and report["rooms"]["optimized"] is None
     hidden = report["hidden"]
