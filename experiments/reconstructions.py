@@ -62,13 +62,10 @@ QUICK_TRAIN = 16
 QUICK_TEST = 8
 
 
-def _head(n: int):
-    return lambda a: a[:n]
-
-
 def first(envs, n: int):
-    """The first `n` environments of a batch (sample i depends on (key, split, i) only)."""
-    return jax.tree.map(_head(n), envs)
+    """The first `n` environments of a batch (sample i depends on (key, split, i) only, so
+    they are the batch a draw of `n` would give)."""
+    return jax.tree.map(lambda a: a[:n], envs)
 
 
 def channel_rows(envs):
