@@ -11,7 +11,10 @@ For each prior and k, `probeopt.optimize.design` (ShadingLoss, default solver) a
 presets with k directions (6: 6d; 14: 14d, 14d-indoor, and 14d-outdoor for a sun path, built
 for its site and date; 110: 110d), the minimal-energy code at k = 30 (no preset), and SH-9 and
 SH-25, all through `probeopt.optimize.compare_designs` on the same held-out environments and
-transport functions. Writes ``results.md``, ``results.json`` and ``error_vs_k.png``.
+transport functions. Every design is made and scored with the paper's piecewise-constant
+reconstruction (`PiecewiseConstant()`): this experiment compares partitions; experiments/design_tables.py
+and experiments/reconstructions.py compare the reconstructions. Writes ``results.md``,
+``results.json`` and ``error_vs_k.png``.
 
     python experiments/optimized_vs_handmade.py -o out/optimized [--quick] [--hdri DIR]
 """
@@ -148,7 +151,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
-    from probeopt.model import ShadingLoss
+    from probeopt.model import PiecewiseConstant, ShadingLoss
     from probeopt.optimize import compare_designs, default_n_train, design, table_markdown
     from probeopt.sphere import fibonacci_grid
 
@@ -182,6 +185,7 @@ def main(argv=None) -> int:
     # The rooms of the indoor prior vary far more than one site's sun path: 64 of them overfit,
     # so the indoor designs train on the library's default count (`default_n_train`), as
     # `probeopt optimize --prior indoor` and experiments/design_tables.py do.
+    piecewise = PiecewiseConstant()
     indoor_train, indoor_loss = default_n_train(IndoorPrior()), ShadingLoss()
     train_options = {"indoor": {}}
     if not args.quick:
@@ -235,6 +239,7 @@ def main(argv=None) -> int:
                 steps=steps,
                 grid=grid,
                 progress=False,
+                loss=ShadingLoss(reconstruction=piecewise),
                 **train_options.get(name, dict(n_train=n_train)),
             )
             seconds = time.perf_counter() - t0
@@ -246,6 +251,7 @@ def main(argv=None) -> int:
                 n=n_test,
                 grid=grid,
                 sh_lmax=(2, 4) if i == 0 else (),
+                reconstruction=piecewise,
             )
             for r in part:
                 r["design_seconds"] = seconds if r["method"] == "optimized" else None

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from ..lighting import EnvironmentBatch
 from ._estimator import READING_NOISE, LinearEstimator
 
 #: The smallest sun signature v_{i*} C_{i*} = (n_{i*}·s)⁺ for which the sun is estimated: below
@@ -176,7 +177,7 @@ class PriorLinear(AbstractReconstruction):
     """
 
     noise: float = eqx.field(static=True, default=READING_NOISE)
-    samples: object | None = None
+    samples: EnvironmentBatch | None = None
 
     @property
     def name(self) -> Name:
