@@ -59,7 +59,7 @@ HIDDEN_TRAIN_FACTORS = (0.25, 1, 4)
 #: --quick: small sizes (CI).
 QUICK_GRID = 2**10
 QUICK_TRAIN = 16
-QUICK_TEST = 8
+QUICK_TEST = 16  # = QUICK_TRAIN: one compiled room sampler for both splits
 
 
 def first(envs, n: int):

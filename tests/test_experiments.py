@@ -272,7 +272,7 @@ def test_robustness_quick(tmp_path):
 
 
 def check_reconstructions(out: pathlib.Path) -> None:
-    """What `reconstructions.py --quick` (grid 1024, 16 training and 8 held-out environments,
+    """What `reconstructions.py --quick` (grid 1024, 16 training and 16 held-out environments,
     no optimized design) must write: every case, and the targets table whose verdicts follow
     from the numbers; each assertion fails on a result with two reconstructions swapped."""
     module = _load("reconstructions")
