@@ -12,9 +12,9 @@ presets with k directions (6: 6d; 14: 14d, 14d-indoor, and 14d-outdoor for a sun
 for its site and date; 110: 110d), the minimal-energy code at k = 30 (no preset), and SH-9 and
 SH-25, all through `probeopt.optimize.compare_designs` on the same held-out environments and
 transport functions. Every design is made and scored with the paper's piecewise-constant
-reconstruction (`PiecewiseConstant()`): this experiment compares partitions; experiments/design_tables.py
-and experiments/reconstructions.py compare the reconstructions. Writes ``results.md``,
-``results.json`` and ``error_vs_k.png``.
+reconstruction (`PiecewiseConstant()`): this experiment compares partitions;
+experiments/design_tables.py and experiments/reconstructions.py compare the reconstructions.
+Writes ``results.md``, ``results.json`` and ``error_vs_k.png``.
 
     python experiments/optimized_vs_handmade.py -o out/optimized [--quick] [--hdri DIR]
 """

@@ -392,6 +392,12 @@ def check_reconstructions(out: pathlib.Path) -> None:
     assert [row[1] for row in tables[-1][2:]] == [words[t["met"]] for t in targets]
 
 
+@pytest.mark.skipif(
+    QUICK,
+    reason="CI time (68-175 s, mostly compiling the room sampler): the full local suite runs it; "
+    "CI covers the reconstructions through tests/test_reconstruction.py",
+)
+@pytest.mark.slow
 def test_reconstructions_quick(tmp_path):
     out = tmp_path / "reconstructions"
     assert _load("reconstructions").main(["--quick", "-o", str(out)]) == 0
