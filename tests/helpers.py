@@ -82,3 +82,33 @@ def count_traces():
         yield traces
     finally:
         jax.monitoring.unregister_event_duration_listener(listener)
+
+
+# The engines' own shader formulas for irradiance from nine SH values, written out independently
+# of probeopt.prt; each takes a GL-frame unit normal n = (x, y, z) (x East, y Up, z South).
+
+
+def threejs_irradiance(sh, n):
+    """three.js `shGetIrradianceAt` (lights_pars_begin.glsl): E(n) from LightProbe SH."""
+    x, y, z = n
+    r = sh[0] * 0.886227
+    r = r + sh[1] * 2.0 * 0.511664 * y + sh[2] * 2.0 * 0.511664 * z + sh[3] * 2.0 * 0.511664 * x
+    r = r + sh[4] * 2.0 * 0.429043 * x * y + sh[5] * 2.0 * 0.429043 * y * z
+    r = r + sh[6] * (0.743125 * z * z - 0.247708) + sh[7] * 2.0 * 0.429043 * x * z
+    return r + sh[8] * 0.429043 * (x * x - y * y)
+
+
+def sh9_polynomial(f, n):
+    """Filament `Irradiance_SphericalHarmonics` / ARCore environmental_hdr.frag: the nine
+    pre-scaled values f (9, ...) against the polynomial basis at n (E/π)."""
+    x, y, z = n
+    return (
+        f[0] + f[1] * y + f[2] * z + f[3] * x + f[4] * y * x + f[5] * y * z
+        + f[6] * (3 * z * z - 1) + f[7] * z * x + f[8] * (x * x - y * y)
+    )  # fmt: skip
+
+
+#: The ARCore sample's pre-multipliers of its nine ambient SH values.
+ARCORE_FACTORS = np.array(
+    [0.282095, -0.325735, 0.325735, -0.325735, 0.273137, -0.273137, 0.078848, -0.273137, 0.136569]
+)

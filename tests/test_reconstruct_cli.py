@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import ARCORE_FACTORS, sh9_polynomial, threejs_irradiance
 
 from probeopt._cli import main
 from probeopt.capture import (
@@ -176,32 +177,6 @@ def test_sun_given_in_probe_frame(work, capsys, tmp_path):
     assert len(doc["engines"]["arcore"]["ambient_spherical_harmonics"]) == 27
 
 
-#: The engines' shader formulas, written out independently of probeopt.prt: three.js
-#: `shGetIrradianceAt` (lights_pars_begin.glsl.js; returns E), Filament
-#: `Irradiance_SphericalHarmonics` (returns E/π) and the ARCore sample's premultiplied
-#: polynomial (returns E/π). All take a GL-frame unit normal (x East, y Up, z South).
-def _threejs_irradiance(sh, n):
-    x, y, z = n
-    c = np.asarray(sh)
-    return (
-        c[0] * 0.886227
-        + 2 * 0.511664 * (c[1] * y + c[2] * z + c[3] * x)
-        + 2 * 0.429043 * (c[4] * x * y + c[5] * y * z + c[7] * x * z)
-        + c[6] * (0.743125 * z * z - 0.247708)
-        + c[8] * 0.429043 * (x * x - y * y)
-    )
-
-
-def _poly9(n):
-    x, y, z = n
-    return np.array([1, y, z, x, x * y, y * z, 3 * z * z - 1, x * z, x * x - y * y])
-
-
-_ARCORE_PREMULTIPLY = np.array(
-    [0.282095, -0.325735, 0.325735, -0.325735, 0.273137, -0.273137, 0.078848, -0.273137, 0.136569]
-)
-
-
 def test_engines_shade_the_sky_map(work, capsys, tmp_path):
     root, truth = work
     t = truth["prior"]
@@ -216,19 +191,22 @@ def test_engines_shade_the_sky_map(work, capsys, tmp_path):
     d = np.asarray(equirect_directions(128)).reshape(-1, 3)
     w = np.asarray(equirect_solid_angles(128)).reshape(-1)
     engines = doc["engines"]
+    filament = engines["filament"]["indirect_light"]
     rng = np.random.default_rng(0)
     for n in rng.normal(size=(8, 3)):
         n /= np.linalg.norm(n)
         exact = ((np.maximum(d @ n, 0) * w)[:, None] * image.reshape(-1, 3)).sum(axis=0)
         gl = np.array([n[0], n[2], -n[1]])
         got = {
-            "threejs": _threejs_irradiance(engines["threejs"]["light_probe_sh"], gl),
-            "filament": np.pi
-            * _poly9(gl)
-            @ np.asarray(engines["filament"]["indirect_light"]["irradiance_sh"]),
+            # three.js returns E; Filament and the ARCore sample return E/π.
+            "threejs": threejs_irradiance(np.asarray(engines["threejs"]["light_probe_sh"]), gl),
+            "filament": np.pi * sh9_polynomial(np.asarray(filament["irradiance_sh"]), gl),
             "arcore": np.pi
-            * (_ARCORE_PREMULTIPLY * _poly9(gl))
-            @ np.asarray(engines["arcore"]["ambient_spherical_harmonics"]).reshape(9, 3),
+            * sh9_polynomial(
+                ARCORE_FACTORS[:, None]
+                * np.asarray(engines["arcore"]["ambient_spherical_harmonics"]).reshape(9, 3),
+                gl,
+            ),
         }
         for name, e in got.items():
             np.testing.assert_allclose(e, exact, rtol=TOL["engine_irradiance_rel"], err_msg=name)

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import jaxtyping
 import numpy as np
 import pytest
+from helpers import ARCORE_FACTORS, sh9_polynomial, threejs_irradiance
 
 from probeopt import prt
 from probeopt.design import preset
@@ -75,28 +76,6 @@ def _l9(cos_gamma, e0):
     return e0 * (1 + 3 * cos_gamma + 5 * p2) / (4 * np.pi)
 
 
-def _threejs_irradiance(sh, n):  # lights_pars_begin.glsl: shGetIrradianceAt
-    x, y, z = n
-    r = sh[0] * 0.886227
-    r = r + sh[1] * 2.0 * 0.511664 * y + sh[2] * 2.0 * 0.511664 * z + sh[3] * 2.0 * 0.511664 * x
-    r = r + sh[4] * 2.0 * 0.429043 * x * y + sh[5] * 2.0 * 0.429043 * y * z
-    r = r + sh[6] * (0.743125 * z * z - 0.247708) + sh[7] * 2.0 * 0.429043 * x * z
-    return r + sh[8] * 0.429043 * (x * x - y * y)
-
-
-def _polynomial(f, n):  # Filament Irradiance_SphericalHarmonics / ARCore environmental_hdr.frag
-    x, y, z = n
-    return (
-        f[0] + f[1] * y + f[2] * z + f[3] * x + f[4] * y * x + f[5] * y * z
-        + f[6] * (3 * z * z - 1) + f[7] * z * x + f[8] * (x * x - y * y)
-    )  # fmt: skip
-
-
-ARCORE_FACTORS = np.array(
-    [0.282095, -0.325735, 0.325735, -0.325735, 0.273137, -0.273137, 0.078848, -0.273137, 0.136569]
-)
-
-
 def _arkit_radiance(planar, n):  # SphericalHarmonics3.getBasisAt basis, planar RGB
     x, y, z = n
     basis = np.array([
@@ -123,10 +102,10 @@ def test_engine_converters_pinned(heading):
         gl = r @ n
         cos_gamma = float(n @ light)
         e9 = np.array([_e9(cos_gamma, e) for e in e0])
-        np.testing.assert_allclose(_threejs_irradiance(three, gl), e9, rtol=rel, atol=1e-6)
-        shader = _polynomial((arcore.reshape(9, 3) * ARCORE_FACTORS[:, None]), gl)
+        np.testing.assert_allclose(threejs_irradiance(three, gl), e9, rtol=rel, atol=1e-6)
+        shader = sh9_polynomial((arcore.reshape(9, 3) * ARCORE_FACTORS[:, None]), gl)
         np.testing.assert_allclose(shader, e9 / np.pi, rtol=rel, atol=1e-6)
-        np.testing.assert_allclose(_polynomial(filament, gl), e9 / np.pi, rtol=1e-12)
+        np.testing.assert_allclose(sh9_polynomial(filament, gl), e9 / np.pi, rtol=1e-12)
         l9 = np.array([_l9(cos_gamma, e) for e in e0])
         # ARKit's .gravityAndHeading frame: x East, y Up, z South, whatever the heading.
         north_gl = prt.enu_to_gl(0.0) @ n

@@ -177,23 +177,26 @@ def _reconstruction_option(p) -> None:
     )
 
 
+def _reconstruction_named(name: str):
+    """The library's reconstruction called `name`, or one line naming --reconstruction."""
+    from probeopt.model import RECONSTRUCTIONS, reconstruction_from_name
+
+    try:
+        return reconstruction_from_name(name)
+    except ValueError:
+        raise UsageError(
+            f"--reconstruction must be one of {', '.join(RECONSTRUCTIONS)}, got {name!r}"
+        ) from None
+
+
 def _reconstruction(args: argparse.Namespace, prior):
     """(the --reconstruction as a library object, a phrase for the echo)."""
-    from probeopt.model import RECONSTRUCTIONS, reconstruction_from_name
     from probeopt.optimize import default_reconstruction
 
     if args.reconstruction is None:
         r = default_reconstruction(prior)
         return r, f"reconstruction {r.name} (the default for this prior)"
-    try:
-        return reconstruction_from_name(
-            args.reconstruction
-        ), f"reconstruction {args.reconstruction}"
-    except ValueError:
-        raise UsageError(
-            f"--reconstruction must be one of {', '.join(RECONSTRUCTIONS)}, "
-            f"got {args.reconstruction!r}"
-        ) from None
+    r = _reconstruction_named(args.reconstruction)
     return r, f"reconstruction {r.name}"
 
 

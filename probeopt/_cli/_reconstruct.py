@@ -6,6 +6,7 @@ import pathlib
 import sys
 
 from ._common import UsageError, _enable_float64, _finite, _key, _latitude, _longitude, _path
+from ._options import _reconstruction_named
 
 
 def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None:
@@ -52,8 +53,6 @@ def _check_sun_options(args: argparse.Namespace, *, time_from_photos: bool = Fal
     """Check the sun and reconstruction options before any work; returns the reconstruction.
 
     `time_from_photos`: a missing --time with --lat/--lon is read from the photos later."""
-    from probeopt.model import RECONSTRUCTIONS, reconstruction_from_name
-
     given = {
         "--sun-azimuth": args.sun_azimuth,
         "--sun-elevation": args.sun_elevation,
@@ -93,11 +92,7 @@ def _check_sun_options(args: argparse.Namespace, *, time_from_photos: bool = Fal
     name = args.reconstruction
     if name is None:
         name = "sun" if _sun_known(args) else "piecewise"
-    if name not in RECONSTRUCTIONS:
-        raise UsageError(
-            f"--reconstruction must be one of {', '.join(RECONSTRUCTIONS)}, got {name!r}"
-        )
-    reconstruction = reconstruction_from_name(name)
+    reconstruction = _reconstruction_named(name)
     if reconstruction.uses_sun:
         if not _sun_known(args):
             raise UsageError(

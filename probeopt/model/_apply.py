@@ -48,16 +48,28 @@ class ReconstructedLighting:
     reconstruction: dict
 
 
-def ideal_sun_signature(design: ProbeDesign, direction: Float[ArrayLike, " 3"]) -> np.ndarray:
-    """v_i = (n_i·s)⁺ [s ∈ P_i] / C_i (k,) of an ideal probe, with the exact C_i, sr⁻¹."""
-    from ..partition import cell_cosine_integrals, nearest_cell, voronoi_topology
+def ideal_sun_signature(
+    design: ProbeDesign,
+    direction: Float[ArrayLike, " 3"],
+    *,
+    cosine_integrals: Float[ArrayLike, " k"] | None = None,
+) -> np.ndarray:
+    """v_i = (n_i·s)⁺ [s ∈ P_i] / C_i (k,) of an ideal probe, sr⁻¹: with the exact C_i, or with
+    the given `cosine_integrals` (e.g. the quadrature of the grid the readings were taken on);
+    0 for a cell with C_i = 0."""
+    from ..partition import nearest_cell
 
     s = np.asarray(direction, np.float64)
     cell = int(nearest_cell(s, np.asarray(design.directions, np.float64)))
-    topology = voronoi_topology(np.asarray(design.directions))
-    c = np.asarray(cell_cosine_integrals(design.directions, design.normals, topology))
+    if cosine_integrals is None:
+        from ..partition import cell_cosine_integrals, voronoi_topology
+
+        topology = voronoi_topology(np.asarray(design.directions))
+        cosine_integrals = cell_cosine_integrals(design.directions, design.normals, topology)
+    c = float(np.asarray(cosine_integrals, np.float64)[cell])
     v = np.zeros(design.k)
-    v[cell] = max(float(np.asarray(design.normals)[cell] @ s), 0.0) / c[cell]
+    facing = max(float(np.asarray(design.normals, np.float64)[cell] @ s), 0.0)
+    v[cell] = facing / c if c > 0 else 0.0
     return v
 
 

@@ -85,13 +85,9 @@ def load_estimator(
     if sxx.shape != (k, k) or syx.shape != (k, k):
         raise ValueError(f"{os.fspath(path)}: the moments must be {k}×{k}")
     if design is not None:
-        same = design.k == k and np.allclose(
-            np.asarray(data.get("directions", []), np.float64).reshape(-1, 3)[:k]
-            if len(data.get("directions", [])) == k
-            else np.zeros((0, 3)),
-            np.asarray(design.directions, np.float64),
-            atol=1e-9,
-        )
+        fitted = np.asarray(data.get("directions", []), np.float64).reshape(-1, 3)
+        ours = np.asarray(design.directions, np.float64)
+        same = fitted.shape == ours.shape and np.allclose(fitted, ours, atol=1e-9)
         if not same:
             raise ValueError(
                 f"{os.fspath(path)}: fitted to design {data.get('design')!r} (k = {k}), not to "

@@ -37,11 +37,11 @@ from ..model import (
     AbstractReconstruction,
     LinearEstimator,
     ReconstructedLighting,
+    ideal_sun_signature,
     measure,
     reconstruct_lighting,
     train_estimator,
 )
-from ..partition import nearest_cell
 from ._coefficients import measured_probe_coefficients, probe_reconstruction
 from ._environment import Lighting
 
@@ -62,12 +62,7 @@ def grid_sun_signature(
     unit = EnvironmentBatch(jnp.ones((1, grid.size, 3)), jnp.asarray([[0.0, 0.0, 1.0]]),
                             jnp.zeros((1, 3)))  # fmt: skip
     c = np.pi * np.asarray(measure(design, unit, grid)[0, :, 0], dtype=np.float64)
-    s = np.asarray(direction, dtype=np.float64)
-    cell = int(nearest_cell(s, np.asarray(design.directions, dtype=np.float64)))
-    v = np.zeros(design.k)
-    facing = max(float(np.asarray(design.normals, dtype=np.float64)[cell] @ s), 0.0)
-    v[cell] = facing / c[cell] if c[cell] > 0 else 0.0
-    return v
+    return ideal_sun_signature(design, direction, cosine_integrals=c)
 
 
 def assumed_sun(reconstruction: AbstractReconstruction, lighting: Lighting) -> np.ndarray:
