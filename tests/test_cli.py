@@ -178,7 +178,13 @@ def test_export_cli(tmp_path, capsys):
     tables = json.loads((tmp_path / "probe" / "tables.json").read_text(encoding="utf-8"))
     assert {"sh_projection", "engines", "conversion"} <= set(tables)
     assert {"patch_center_mm", "polygon"} <= set(tables["cells"][0])
+    # The kernel's material, matte white PLA, is declared and converts readings (issue 15).
+    assert tables["conversion"]["albedo"] == tables["parameters"]["kernel_albedo"] == 0.8
+    scale = np.pi / (0.8 * np.asarray([c["cosine_integral_sr"] for c in tables["cells"]]))
+    np.testing.assert_allclose([c["coefficient_scale_sr_inv"] for c in tables["cells"]], scale)
     bad = [
+        ["--kernel-albedo", "0"],
+        ["--kernel-albedo", "1.5"],
         ["--radius-mm", "-5"],
         ["--radius-mm", "10", "--kernel-radius-mm", "12"],
         ["--radius-mm", "30", "--patch-radius-mm", "20"],
@@ -187,7 +193,8 @@ def test_export_cli(tmp_path, capsys):
     for options in bad:
         code, _, err = run(capsys, "export", design, "-o", tmp_path / "bad", "--quiet", *options)
         assert code == 2, options
-        _one_line_error(err)
+        line = _one_line_error(err)
+        assert options[0] != "--kernel-albedo" or "--kernel-albedo" in line, line
         assert not (tmp_path / "bad").exists()
     code, _, err = run(capsys, "export", design, "-o", tmp_path / "probe")
     assert code == 2 and "--force" in _one_line_error(err)

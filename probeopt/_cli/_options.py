@@ -116,6 +116,12 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--min-wall-mm", type=_finite, help="thinnest shell wall (default 1.2)")
     g.add_argument("--clearance-mm", type=_finite, help="kernel-to-shell gap (default 0.2)")
     g.add_argument(
+        "--kernel-albedo",
+        type=_finite,
+        help="diffuse albedo of the white kernel's material, recorded in tables.json and used by "
+        "capture (default 0.8, matte white PLA)",
+    )
+    g.add_argument(
         "--margin-deg",
         type=_finite,
         help="how far outside its cell a patch may see when sizes are chosen (default 4.5)",
@@ -131,6 +137,7 @@ _PARAMETER_FLAGS = {
     "min_wall_mm": "--min-wall-mm",
     "clearance_mm": "--clearance-mm",
     "target_margin_deg": "--margin-deg",
+    "kernel_albedo": "--kernel-albedo",
 }
 
 

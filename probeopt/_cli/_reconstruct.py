@@ -33,8 +33,8 @@ def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None
     )
     g.add_argument(
         "--reconstruction",
-        help="piecewise, sun, prior or sun+prior (default: sun when the sun is known, else "
-        "piecewise)",
+        help="piecewise, sun, prior or sun+prior (default: probeopt.capture."
+        "readings_reconstruction: sun when the sun is known, else piecewise)",
     )
     g.add_argument(
         "--estimator",
@@ -89,10 +89,13 @@ def _check_sun_options(args: argparse.Namespace, *, time_from_photos: bool = Fal
         from probeopt.solar import parse_time
 
         parse_time(args.time)  # its ValueError names `time`, shown as --time
-    name = args.reconstruction
-    if name is None:
-        name = "sun" if _sun_known(args) else "piecewise"
-    reconstruction = _reconstruction_named(name)
+    if args.reconstruction is None:
+        from probeopt.capture import readings_reconstruction
+
+        reconstruction = readings_reconstruction(_sun_known(args))
+    else:
+        reconstruction = _reconstruction_named(args.reconstruction)
+    name = reconstruction.name
     if reconstruction.uses_sun:
         if not _sun_known(args):
             raise UsageError(

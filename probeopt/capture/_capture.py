@@ -6,7 +6,7 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from ..fabricate import ProbeExport
+from ..fabricate import KERNEL_ALBEDO, ProbeExport
 from ._accumulate import OK, Accumulator, Observation
 from ._board import Detection, Pose, charuco_board, detect_board, estimate_pose
 from ._errors import CaptureError
@@ -98,7 +98,8 @@ def capture(
       frames themselves (`calibrate_camera`, needs >= 3 frames showing the board).
     - `transfer`: "srgb", a gamma, a response curve (`transfer_from`); default the tables'.
     - `exposure`: k, scalar or RGB, linear camera units → radiance (1: relative radiance).
-    - `albedo`: ρ of the white patches; default the tables' conversion albedo, else 1.
+    - `albedo`: ρ of the white patches; default the tables' conversion albedo (the export's
+      `kernel_albedo`), else `probeopt.fabricate.KERNEL_ALBEDO`.
     - `settings`: `CaptureSettings`; `progress`: called with each frame's index.
 
     **Returns:** a `CaptureResult` (coefficients with NaN for unseen patches, counts, SH,
@@ -109,7 +110,7 @@ def capture(
     transfer = transfer_from(
         transfer if transfer is not None else (probe.camera_transfer or "srgb")
     )
-    rho = float(albedo if albedo is not None else (probe.albedo or 1.0))
+    rho = float(albedo if albedo is not None else (probe.albedo or KERNEL_ALBEDO))
     if not 0.0 < rho <= 1.0:
         raise CaptureError(f"`albedo` must lie in (0, 1], got {rho!r}")
     k_exposure = np.broadcast_to(np.asarray(exposure, dtype=np.float64), (3,))

@@ -34,6 +34,20 @@ def load_probe_design(path: str | os.PathLike) -> tuple[ProbeDesign, Response | 
     return load_design(p), None
 
 
+def readings_reconstruction(sun_known: bool) -> AbstractReconstruction:
+    """The reconstruction of a probe's readings when none is asked for (`probeopt reconstruct`
+    and `probeopt capture`): `SunAware()` when the sun's direction at the capture is known (the
+    sun as a light, its cell's sky from its seen neighbours), else `PiecewiseConstant()`.
+
+    `SunAware(PriorLinear())` scores better on held-out skies (Zürich 21 June, 14d: 0.78 % against
+    1.80 % shading error; experiments/reconstructions.py) but needs a prior estimate trained for
+    the site and date first; `SunAware()` needs nothing beyond the readings and the sun, so it
+    is what a bare request gets. Ask for "sun+prior" to train or load the estimate."""
+    from ..model import PiecewiseConstant, SunAware
+
+    return SunAware() if sun_known else PiecewiseConstant()
+
+
 def fit_probe_estimator(
     design: ProbeDesign,
     prior,

@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from ..fabricate import KERNEL_ALBEDO
 from ..partition import nearest_cell
 from ..render import Camera, Lighting
 from ._intrinsics import Intrinsics, pinhole
@@ -110,7 +111,7 @@ class SyntheticProbe:
     `albedo`: ρ of the kernel; `grid`: G, lookup points across the opening.
     """
 
-    def __init__(self, design, *, albedo: float = 0.8, grid: int = 12):
+    def __init__(self, design, *, albedo: float = KERNEL_ALBEDO, grid: int = 12):
         probe = load_probe(design)
         if probe.response is None:
             raise ValueError(f"{probe.name!r} has no response.npz to shade the patches")

@@ -28,6 +28,7 @@ from ._folder import load_calibration as load_calibration
 from ._folder import load_response as load_response
 from ._folder import load_tables as load_tables
 from ._folder import save_tables as save_tables
+from ._parameters import KERNEL_ALBEDO as KERNEL_ALBEDO
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
 from ._probe import build_probe as build_probe

@@ -7,6 +7,11 @@ import equinox as eqx
 
 from ._errors import FabricationError
 
+#: The diffuse albedo ρ of the printed white kernel: matte white PLA reflects about 80 % of
+#: visible light diffusely (docs/scale.md). `ProbeParameters.kernel_albedo` defaults to it, the
+#: export records it in tables.json `conversion.albedo`, and capture divides by it.
+KERNEL_ALBEDO = 0.8
+
 
 class ProbeParameters(eqx.Module):
     """The sizes of a printed probe. Lengths in mm, in the probe frame (origin at the centre).
@@ -26,6 +31,9 @@ class ProbeParameters(eqx.Module):
       sizing aims at. Smaller → smaller patches (less light on the camera) or a thicker shell.
     - `stem_length_mm`: length of the mount stem from the shell's outer surface to the foot.
     - `stem_radius_mm`: radius of the stem's cylinder before the tunnels are cut out of it.
+    - `kernel_albedo`: ρ, the diffuse albedo of the kernel's material, in (0, 1] (default
+      `KERNEL_ALBEDO`, 0.8 for matte white PLA; measure your filament for better absolute
+      readings). Recorded in tables.json `conversion.albedo`; capture divides by it.
     - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
     - `sphere_segments`: segments around the shell's geodesic sphere.
 
@@ -41,6 +49,7 @@ class ProbeParameters(eqx.Module):
     target_margin_deg: float = 4.5
     stem_length_mm: float = 20.0
     stem_radius_mm: float = 6.0
+    kernel_albedo: float = KERNEL_ALBEDO
     circle_segments: int = 24
     sphere_segments: int = 128
 
@@ -59,6 +68,9 @@ class ProbeParameters(eqx.Module):
         for name, value in positive.items():
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise FabricationError(f"`{name}` must be a positive number of mm, got {value!r}")
+        albedo = self.kernel_albedo
+        if isinstance(albedo, bool) or not isinstance(albedo, int | float) or not 0 < albedo <= 1:
+            raise FabricationError(f"`kernel_albedo` must be in (0, 1], got {albedo!r}")
         if not (math.isfinite(self.clearance_mm) and self.clearance_mm >= 0):
             raise FabricationError(f"`clearance_mm` must be >= 0, got {self.clearance_mm!r}")
         if self.target_margin_deg >= 45:

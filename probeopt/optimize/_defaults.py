@@ -46,8 +46,8 @@ def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
 def default_reconstruction(prior: AbstractPrior) -> AbstractReconstruction:
     """The reconstruction a design is made and scored for unless told: for a `SunPathPrior`,
     `SunAware(PriorLinear())`, the sun as a light from the SPA and the prior's estimate of the
-    sky, which won on held-out skies (Zürich 21 June, 14d: 0.7 % shading error, against 1.6 %
-    for `SunAware()` and 42 % for `PiecewiseConstant()`; experiments/reconstructions.py); the
+    sky, which won on held-out skies (Zürich 21 June, 14d: 0.78 % shading error, against 1.80 %
+    for `SunAware()` and 41 % for `PiecewiseConstant()`; experiments/reconstructions.py); the
     paper's `PiecewiseConstant()` for every other prior."""
     if isinstance(prior, SunPathPrior):
         return SunAware(PriorLinear())

@@ -6,7 +6,7 @@ import os
 import numpy as np
 
 from ..design import ProbeDesign
-from ..fabricate import Response
+from ..fabricate import KERNEL_ALBEDO, Response
 from ..model import LinearEstimator, estimator_json
 from ._camera import check_transfer
 from ._engines import ENGINES, engine_heading, engine_matrix
@@ -68,7 +68,7 @@ def calibration_from_response(path: "str | os.PathLike[str]") -> np.ndarray:
 def basis_tables(
     design: ProbeDesign,
     *,
-    albedo: float = 1.0,
+    albedo: float = KERNEL_ALBEDO,
     camera_transfer: "str | float" = "srgb",
     calibration=None,
     lookup_resolution: int = 256,
@@ -87,7 +87,8 @@ def basis_tables(
     **Arguments:**
 
     - `design`: a `ProbeDesign`.
-    - `albedo`: the patches' diffuse albedo ρ in (0, 1].
+    - `albedo`: the patches' diffuse albedo ρ in (0, 1] (default
+      `probeopt.fabricate.KERNEL_ALBEDO`, 0.8: matte white PLA).
     - `camera_transfer`: "srgb" (IEC 61966-2-1 EOTF) or a gamma γ (u = v^γ).
     - `calibration`: None, a (k, k) Q, or a response.npz path (or its folder) from
       `export_probe`.

@@ -252,7 +252,8 @@ def export_with_tables(
 ) -> ExportResult:
     """The complete export: the printable probe of ``design`` (`probeopt.fabricate.build_export`:
     meshes, probe.3mf, marker, preview, simulated response) and its PRT tables (`basis_tables`
-    with the response's calibration Q and sun signature, and the prior's reconstructions when an
+    with the kernel's albedo `parameters.kernel_albedo`, the response's calibration Q and sun
+    signature, and the prior's reconstructions when an
     `estimator` is given, added by `with_tables`), written into ``out_dir`` as one atomic
     folder (`ProbeExport.save`), tables.json once.
 
@@ -269,6 +270,7 @@ def export_with_tables(
     calibration = None if printed is None else printed.calibration
     tables = basis_tables(
         design,
+        albedo=(parameters or ProbeParameters()).kernel_albedo,
         calibration=calibration,
         estimator=estimator,
         estimator_info=estimator_info,
