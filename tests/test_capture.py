@@ -347,9 +347,12 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     save_intrinsics(camera_pose(cameras[0])[0], tmp_path / "k.json")
     folder = str(synthetic.probe.folder)
     args = ["capture", folder, *paths, "--intrinsics", str(tmp_path / "k.json")]
+    # The paper's reconstruction: unseen cells stay unknown (the default would train the
+    # indoor prior's estimate for them, a minute; the sun-path test below does).
     code = main(
-        [*args, "--gamma", "srgb", "--exposure", str(1 / exposure), "-o", str(tmp_path / "o")]
-    )
+        [*args, "--gamma", "srgb", "--exposure", str(1 / exposure), "-o", str(tmp_path / "o"),
+         "--reconstruction", "piecewise"]
+    )  # fmt: skip
     assert code == 0
     doc = json.loads((tmp_path / "o" / "coefficients.json").read_text(encoding="utf-8"))
     assert sum(c is not None for c in doc["coefficients"]) >= 2
@@ -416,11 +419,19 @@ def test_cli_readings_and_lighting_with_exif_time(probes, shoot, tmp_path, capsy
     code = main([*args, str(1 / exposure), *site, "-o", str(tmp_path / "o")])
     out, err = capsys.readouterr()
     assert code == 0, err
-    assert "reconstruction: sun" in out and "readings.json" in out
-    assert "understood: --reconstruction sun" in err and "EXIF time of 4 photo(s)" in err
+    # Patches facing below the cameras were never seen: the default fills them from the
+    # site and day's prior estimate (issue 15), flagged as estimated, and saves the estimate.
+    assert "reconstruction: sun+prior" in out and "readings.json" in out
+    assert "understood: --reconstruction sun+prior" in err and "EXIF time of 4 photo(s)" in err
     o = tmp_path / "o"
-    assert {"readings.json", "lighting.json", "lighting.sky.exr"} <= {p.name for p in o.iterdir()}
+    names = {p.name for p in o.iterdir()}
+    assert {"readings.json", "lighting.json", "lighting.sky.exr"} <= names
+    assert "lighting.estimator.json" in names
     lighting = json.loads((o / "lighting.json").read_text(encoding="utf-8"))
+    unseen = [i for i, c in enumerate(load_readings(o / "readings.json", k=14).seen) if not c]
+    assert unseen
+    estimated = {c["cell"] for c in lighting["cells"] if c["estimated"]}
+    assert set(unseen) <= estimated
     # The median of 10:00..10:03 +02:00 is the third photo's, 08:02 UTC.
     assert lighting["sun"]["source"]["time"] == "2026-06-21T08:02:00Z"
     assert lighting["sun"]["source"]["heading_deg"] == 15.0

@@ -386,10 +386,11 @@ def test_design_error_exits_2_on_one_line(tmp_path, capsys, monkeypatch):
 def test_optimize_then_evaluate(tmp_path, capsys):
     out = tmp_path / "opt.json"
     small = ["--k", "6", "--steps", "3", "--n-train", "4", "--quiet"]
-    code, _, err = run(capsys, "optimize", *SUNPATH, *small, "-o", out)
+    code, _, err = run(capsys, "optimize", *SUNPATH, *small, "--camera-elevation", "5", "-o", out)
     assert code == 0, err
     design = json.loads(out.read_text(encoding="utf-8"))
     assert design["prior"]["kind"] == "sunpath" and len(design["directions"]) == 6
+    assert design["camera_elevation_deg"] == [5.0, 90.0]
     preset_path = tmp_path / "6d.json"
     run(capsys, "preset", "6d", "-o", preset_path)
     # Without --prior, evaluate uses the prior recorded in the optimized design.
@@ -775,6 +776,18 @@ _SUN = ["--prior", "sunpath", "--lat", "47.4", "--lon", "8.5"]
         (["optimize", *_SUN, "--date", "2026-06-21", "--hours", "x", "--tz", "UTC"], "--hours"),
         (["optimize", *_SUN, "--date", "2026-06-21", "--hours", "9-17", "--tz", "Mars/X"], "--tz"),
         (["optimize", *_SUN, "--dates", "2026-06-21"], "--dates"),
+        (
+            ["optimize", *_SUN, "--date", "2026-06-21", "--camera-elevation", "x"],
+            "--camera-elevation",
+        ),
+        (
+            ["optimize", *_SUN, "--date", "2026-06-21", "--camera-elevation", "50,20"],
+            "--camera-elevation",
+        ),
+        (
+            ["optimize", *_SUN, "--date", "2026-06-21", "--camera-elevation", "10,20,30"],
+            "--camera-elevation",
+        ),
         (["sky", "--lat", "1", "--lon", "1", "--time", "garbage", "-o", "{o}.exr"], "--time"),
     ],
 )

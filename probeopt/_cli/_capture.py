@@ -65,6 +65,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         load_probe,
         photos_time,
         read_frames,
+        readings_reconstruction,
         reconstruct_readings,
     )
     from probeopt.model import save_estimator
@@ -96,7 +97,9 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         design = probe.export.design
         sun = _probe_sun(args, time)
         estimator, prior, train, prior_line = (
-            _estimator_plan(args, design, reconstruction, time, args.output / "lighting.json")
+            _estimator_plan(
+                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
+            )
             if lit
             else (None, None, None, None)
         )
@@ -110,7 +113,15 @@ def _cmd_capture(args: argparse.Namespace) -> int:
             calibrated=not args.no_calibration,
         )
         lighting, extra = None, {}
-        if lit and (_sun_known(args) or args.reconstruction is not None):
+        if lit and args.reconstruction is None and not result.seen.all():
+            # Patches no frame saw: the prior's estimate fills them (flagged as estimated).
+            reconstruction = readings_reconstruction(_sun_known(args), all_seen=False)
+            estimator, prior, train, prior_line = _estimator_plan(
+                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
+            )
+        if lit and (
+            _sun_known(args) or args.reconstruction is not None or reconstruction.prior is not None
+        ):
             # After the frames were read (their errors are one line of their own), before
             # any training.
             say(

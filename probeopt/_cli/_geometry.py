@@ -89,6 +89,11 @@ def _prior_sun_path(design):
 def _export_summary(result) -> dict:
     response = result.response
     summary = {"files": sorted(result.files), "seconds": result.seconds}
+    observability = result.export.tables["observability"]
+    summary["observability"] = {
+        "camera_elevation_deg": observability["camera_elevation_deg"],
+        "unobservable": observability["unobservable"],
+    }
     if response is not None:
         summary["response"] = response["summary"]
     return summary
@@ -110,5 +115,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(summary)
     else:
+        from probeopt.design import observability_summary
+
         sys.stdout.write(f"wrote {design.name} probe to {args.output}/: {', '.join(files)}\n")
+        sys.stdout.write(observability_summary(result.export.tables["observability"]) + "\n")
     return 0

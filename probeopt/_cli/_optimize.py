@@ -17,6 +17,7 @@ from ._common import (
 )
 from ._geometry import _prior_sun_path
 from ._options import (
+    _camera_options,
     _design_sizes,
     _loss,
     _parameters,
@@ -70,9 +71,18 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
     from probeopt.optimize import DesignError, design
 
     _check_k(args)
+    camera = _camera_options(args)
     reconstruction, phrase = _reconstruction(args, prior)
     say = _progress(args) or (lambda message: None)
-    say(f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}")
+    from probeopt.design import CAMERA_ELEVATION_DEG
+
+    lo, hi = camera.get("camera_elevation_deg", CAMERA_ELEVATION_DEG)
+    cameras = f"cameras {lo:g}° to {hi:g}° above the board" + (
+        ", every patch observable" if camera["observable"] else ""
+    )
+    say(
+        f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}; {cameras}"
+    )
     try:
         solution = design(
             prior,
@@ -82,6 +92,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
             **({} if n_test is None else {"n_test": n_test}),
             progress=not (args.quiet or args.json),
             **_design_sizes(args),
+            **camera,
         )
     except DesignError as e:
         # A failed run (e.g. no start met the fabrication constraints): one line, exit code 2.
@@ -90,7 +101,12 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
     # The library records the sizes it used (steps, n_train, n_val); the file adds the flags.
     provenance = {**made.provenance.to_json(), "seed": args.seed, "loss_name": args.loss}
     result = ProbeDesign(
-        made.directions, made.normals, name=made.name, prior=made.prior, provenance=provenance
+        made.directions,
+        made.normals,
+        name=made.name,
+        prior=made.prior,
+        provenance=provenance,
+        camera_elevation_deg=made.camera_elevation_deg,
     )
     return solution, result
 
@@ -202,7 +218,7 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> tuple[dict, l
 
 def _cmd_design(args: argparse.Namespace) -> int:
     from probeopt._atomic import atomic_folder, write_text
-    from probeopt.design import save_design
+    from probeopt.design import observability_summary, save_design
     from probeopt.optimize import N_HELD_OUT, compare_designs, table_markdown
     from probeopt.plot import partition_figure, plot_loss_history, save_figure
 
@@ -258,7 +274,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
             estimator_info=info,
         )
         exported = sorted(result.files)
-        report = [table_markdown(rows), "", *notes, _printed_note(result.response)]
+        seen = observability_summary(result.export.tables["observability"])
+        report = [table_markdown(rows), "", *notes, _printed_note(result.response), "", seen]
         write_text(staging / "evaluation.md", "\n".join(report) + "\n")
     files = [
         "design.json",
@@ -272,6 +289,6 @@ def _cmd_design(args: argparse.Namespace) -> int:
         _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
                      "files": files})  # fmt: skip
     else:
-        sys.stdout.write("\n".join([table_markdown(rows), *notes]) + "\n")
+        sys.stdout.write("\n".join([table_markdown(rows), *notes, seen]) + "\n")
         sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
     return 0

@@ -84,6 +84,18 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
     _reconstruction_option(g)
     g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
+    g.add_argument(
+        "--camera-elevation",
+        metavar="LO[,HI]",
+        help="camera elevations in degrees above the board the probe will be photographed "
+        "from, recorded in the design (default: the library's, 15 to 90; a lower LO needs a "
+        "stand that raises the probe)",
+    )
+    g.add_argument(
+        "--observable",
+        action="store_true",
+        help="require every patch to be observable from --camera-elevation (costs some error)",
+    )
     # Unset sizes are the library's (`probeopt.optimize.design`), never copied here.
     g.add_argument("--steps", type=int, help="optimizer steps per start (default: the library's)")
     g.add_argument(
@@ -97,6 +109,34 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
         type=int,
         help="validation environments, which choose the winner (default: the library's)",
     )
+
+
+def _camera_options(args: argparse.Namespace) -> dict:
+    """design()'s `camera_elevation_deg` and `observable` from --camera-elevation and
+    --observable (checked); unset, the library's defaults."""
+    out: dict = {"observable": bool(getattr(args, "observable", False))}
+    text = getattr(args, "camera_elevation", None)
+    if text is None:
+        return out
+    from probeopt.design import check_camera_elevation
+
+    parts = text.split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) == 1:
+        values.append(90.0)
+    try:
+        if len(values) != 2:
+            raise ValueError
+        out["camera_elevation_deg"] = check_camera_elevation(values)
+    except ValueError:
+        raise UsageError(
+            f"--camera-elevation must be LO or LO,HI in degrees with -90 <= LO < HI <= 90, "
+            f"got {text!r}"
+        ) from None
+    return out
 
 
 def _design_sizes(args: argparse.Namespace) -> dict[str, int]:

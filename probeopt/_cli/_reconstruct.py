@@ -34,7 +34,8 @@ def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None
     g.add_argument(
         "--reconstruction",
         help="piecewise, sun, prior or sun+prior (default: probeopt.capture."
-        "readings_reconstruction: sun when the sun is known, else piecewise)",
+        "readings_reconstruction: sun when the sun is known, else piecewise; with the prior's "
+        "estimate when some patch is unread)",
     )
     g.add_argument(
         "--estimator",
@@ -167,10 +168,11 @@ def _estimator_prior(args: argparse.Namespace, design, time):
     return IndoorPrior(), "no site or recorded prior: the indoor prior"
 
 
-def _estimator_plan(args, design, reconstruction, time, out: pathlib.Path):
+def _estimator_plan(args, probe: pathlib.Path, design, reconstruction, time, out: pathlib.Path):
     """For a reconstruction with a prior: (the estimator of --estimator, checked against the
     design and the reconstruction, or None; else the prior to train one for; the file to
-    save a trained one to; a line for the "understood" echo). All None without a prior."""
+    save a trained one to; a line for the "understood" echo). All None without a prior.
+    `probe`: the design file or export folder (an export's estimator.json is used)."""
     from probeopt.model import load_estimator
     from probeopt.optimize import ESTIMATOR_GRID_SIZE, ESTIMATOR_TRAIN
 
@@ -179,8 +181,8 @@ def _estimator_plan(args, design, reconstruction, time, out: pathlib.Path):
     if reconstruction.prior is None:
         return None, None, None, None
     given = args.estimator
-    folder = args.probe / "estimator.json"
-    if given is None and args.probe.is_dir() and folder.is_file():
+    folder = probe / "estimator.json"
+    if given is None and probe.is_dir() and folder.is_file():
         # An export folder carries the estimate fitted with the design: use it when it is for
         # this reconstruction.
         fitted = (load_estimator(folder, design)[1].get("reconstruction") or {}).get("name")
@@ -256,10 +258,14 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         )
     design, response = load_probe_design(args.probe)
     readings = load_readings(args.readings, k=design.k)
+    if args.reconstruction is None and not readings.seen.all():
+        from probeopt.capture import readings_reconstruction
+
+        reconstruction = readings_reconstruction(_sun_known(args), all_seen=False)
     time = None if args.time is None else parse_time(args.time)
     sun = _probe_sun(args, time)
     estimator, prior, save_to, prior_line = _estimator_plan(
-        args, design, reconstruction, time, args.output
+        args, args.probe, design, reconstruction, time, args.output
     )
     probe = "printed probe (its simulated response)" if response is not None else "ideal probe"
     say(

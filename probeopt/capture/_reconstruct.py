@@ -34,18 +34,24 @@ def load_probe_design(path: str | os.PathLike) -> tuple[ProbeDesign, Response | 
     return load_design(p), None
 
 
-def readings_reconstruction(sun_known: bool) -> AbstractReconstruction:
+def readings_reconstruction(sun_known: bool, all_seen: bool = True) -> AbstractReconstruction:
     """The reconstruction of a probe's readings when none is asked for (`probeopt reconstruct`
-    and `probeopt capture`): `SunAware()` when the sun's direction at the capture is known (the
-    sun as a light, its cell's sky from its seen neighbours), else `PiecewiseConstant()`.
+    and `probeopt capture`).
 
-    `SunAware(PriorLinear())` scores better on held-out skies (Zürich 21 June, 14d: 0.78 % against
-    1.80 % shading error; experiments/reconstructions.py) but needs a prior estimate trained for
-    the site and date first; `SunAware()` needs nothing beyond the readings and the sun, so it
-    is what a bare request gets. Ask for "sun+prior" to train or load the estimate."""
-    from ..model import PiecewiseConstant, SunAware
+    - Every patch read: `SunAware()` when the sun's direction at the capture is known (the
+      sun as a light, its cell's sky from its seen neighbours), else `PiecewiseConstant()`.
+      `SunAware(PriorLinear())` scores better on held-out skies (Zürich 21 June, 14d: 0.78 %
+      against 1.80 % shading error; experiments/reconstructions.py) but first trains a prior
+      estimate for the site and date, so a bare request does without it.
+    - Some patch unread (facing below the cameras, saturated, rejected): the same with the
+      prior's estimate, `SunAware(PriorLinear())` or `PriorLinear()`, which fills the unread
+      cells from the read ones and flags them as estimated (the others leave them unknown).
+    """
+    from ..model import PiecewiseConstant, PriorLinear, SunAware
 
-    return SunAware() if sun_known else PiecewiseConstant()
+    if all_seen:
+        return SunAware() if sun_known else PiecewiseConstant()
+    return SunAware(PriorLinear()) if sun_known else PriorLinear()
 
 
 def fit_probe_estimator(

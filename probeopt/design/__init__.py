@@ -8,6 +8,14 @@ from ._file import design_to_json as design_to_json
 from ._file import load_design as load_design
 from ._file import save_design as save_design
 from ._metadata import Metadata as Metadata
+from ._observability import CAMERA_ELEVATION_DEG as CAMERA_ELEVATION_DEG
+from ._observability import MAX_VIEW_DEG as MAX_VIEW_DEG
+from ._observability import OBSERVABLE_MIN_SR as OBSERVABLE_MIN_SR
+from ._observability import check_camera_elevation as check_camera_elevation
+from ._observability import observability_report as observability_report
+from ._observability import observability_summary as observability_summary
+from ._observability import observable_solid_angles as observable_solid_angles
+from ._observability import view_mask as view_mask
 from ._outdoor import outdoor_preset as outdoor_preset
 from ._presets import PRESET_NAMES as PRESET_NAMES
 from ._presets import PresetName as PresetName

@@ -1,6 +1,6 @@
 """The probe design: partition directions, patch normals, a name and metadata."""
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import equinox as eqx
@@ -10,6 +10,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._metadata import Metadata
+from ._observability import CAMERA_ELEVATION_DEG, check_camera_elevation
 
 
 class ProbeDesign(eqx.Module):
@@ -27,6 +28,9 @@ class ProbeDesign(eqx.Module):
     - `name`: a short name, e.g. ``"14d-indoor"``.
     - `prior`: the lighting prior the design was made for, as JSON (optional).
     - `provenance`: how it was made (tool versions, seed, metrics), as JSON.
+    - `camera_elevation_deg`: (lo, hi), the camera elevations in degrees above the board
+      plane the probe will be photographed from (default `CAMERA_ELEVATION_DEG`, 15° to 90°);
+      which patches they see is `observable_solid_angles` (docs/capture.md).
 
     Shapes and finiteness are checked here; the geometric checks a design file must pass (unit
     length, distinct directions, not in one hemisphere, cells within 90° of their normals) are
@@ -38,6 +42,7 @@ class ProbeDesign(eqx.Module):
     name: str = eqx.field(static=True)
     prior: Metadata | None = eqx.field(static=True)
     provenance: Metadata = eqx.field(static=True)
+    camera_elevation_deg: tuple[float, float] = eqx.field(static=True)
 
     def __init__(
         self,
@@ -47,6 +52,7 @@ class ProbeDesign(eqx.Module):
         name: str = "custom",
         prior: Mapping[str, Any] | None = None,
         provenance: Mapping[str, Any] | None = None,
+        camera_elevation_deg: Sequence[float] = CAMERA_ELEVATION_DEG,
     ):
         directions = jnp.asarray(directions)
         if directions.ndim != 2 or directions.shape[-1] != 3 or directions.shape[0] < 4:
@@ -77,6 +83,7 @@ class ProbeDesign(eqx.Module):
         self.name = name
         self.prior = None if prior is None else Metadata(prior)
         self.provenance = Metadata(provenance)
+        self.camera_elevation_deg = check_camera_elevation(camera_elevation_deg)
 
     @property
     def k(self) -> int:

@@ -6,11 +6,13 @@
      "name": "14d",
      "directions": [[x, y, z], ...],
      "normals": [[x, y, z], ...],
+     "camera_elevation_deg": [15, 90],
      "prior": {...},
      "provenance": {...}}
 
 Only ``schema`` and ``directions`` are required, so a user can write a design by hand. Vectors are
-unit, in the ENU frame (x East, y North, z Up). ``normals`` default to the cells' mean directions.
+unit, in the ENU frame (x East, y North, z Up). ``normals`` default to the cells' mean directions;
+``camera_elevation_deg``, the camera elevations the probe is photographed from, to 15°–90°.
 """
 
 import json
@@ -22,10 +24,11 @@ import numpy as np
 
 from .._atomic import write_text
 from ._design import ProbeDesign
+from ._observability import CAMERA_ELEVATION_DEG
 from ._validate import check_vectors, validate_design
 
 SCHEMA = "probeopt.design/1"
-_KEYS = {"schema", "name", "directions", "normals", "prior", "provenance"}
+_KEYS = {"schema", "name", "directions", "normals", "camera_elevation_deg", "prior", "provenance"}
 
 
 class DesignFileError(ValueError):
@@ -75,8 +78,21 @@ def design_from_json(obj: Any, *, default_name: str = "custom") -> ProbeDesign:
             raise ValueError(f"`{key}` must be a JSON object, got {type(obj[key]).__name__}")
     # The partition (and so the default normals) is only defined for valid directions.
     check_vectors("directions", directions)
+    camera = obj.get("camera_elevation_deg", CAMERA_ELEVATION_DEG)
+    if isinstance(camera, bool) or not (
+        isinstance(camera, list | tuple)
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in camera)
+    ):
+        raise ValueError(
+            f"`camera_elevation_deg` must be a list [lo, hi] of degrees, got {camera!r}"
+        )
     design = ProbeDesign(
-        directions, normals, name=name, prior=obj.get("prior"), provenance=obj.get("provenance")
+        directions,
+        normals,
+        name=name,
+        prior=obj.get("prior"),
+        provenance=obj.get("provenance"),
+        camera_elevation_deg=tuple(camera),
     )
     return validate_design(design)
 
@@ -88,6 +104,7 @@ def design_to_json(design: ProbeDesign) -> dict[str, Any]:
         "name": design.name,
         "directions": np.asarray(design.directions, dtype=np.float64).tolist(),
         "normals": np.asarray(design.normals, dtype=np.float64).tolist(),
+        "camera_elevation_deg": list(design.camera_elevation_deg),
     }
     if design.prior is not None:
         obj["prior"] = design.prior.to_json()

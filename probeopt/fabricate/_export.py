@@ -55,6 +55,7 @@ def build_export(
     **Raises:** `FabricationError` for a design or parameters that cannot be built.
     """
     from ._marker import corner_count, detect_board, marker_board, marker_image
+    from ._observability import printed_observability
     from ._preview import render_preview
     from ._response import simulate_response
 
@@ -64,6 +65,11 @@ def build_export(
     start = time.perf_counter()
     probe = build_probe(design, parameters)
     seconds["geometry"] = time.perf_counter() - start
+
+    say("finding the patches a camera can see")
+    start = time.perf_counter()
+    observability = printed_observability(probe, design.camera_elevation_deg)
+    seconds["observability"] = time.perf_counter() - start
 
     simulated = None
     start = time.perf_counter()
@@ -91,7 +97,7 @@ def build_export(
         probe.parameters.shell_radius_mm,
     )
     export = ProbeExport(
-        tables=_tables_json(probe, board, found),
+        tables=_tables_json(probe, board, found, observability),
         meshes={name: meshes[name] for name in MESH_PARTS},
         marker=page,
         preview=preview,
@@ -136,7 +142,7 @@ def _vec(x) -> list:
     return [float(v) for v in np.asarray(x)]
 
 
-def _tables_json(probe: Probe, board, detected: int) -> dict:
+def _tables_json(probe: Probe, board, detected: int, observability: dict) -> dict:
     p, cells, solids = probe.parameters, probe.cells, probe.solids
     return {
         "schema": TABLES_SCHEMA,
@@ -174,5 +180,6 @@ def _tables_json(probe: Probe, board, detected: int) -> dict:
         },
         "marker": {**board.as_dict(), "corners_detected": detected},
         "probe_to_marker": board.probe_to_board.tolist(),
+        "observability": observability,
         "checks": probe.checks,
     }

@@ -101,7 +101,10 @@ class ProbeExport:
         directions = np.array([c["direction"] for c in cells], np.float64)
         normals = np.array([c.get("patch_normal", c["normal"]) for c in cells], np.float64)
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        return ProbeDesign(directions, normals, name=self.name)
+        camera = self.tables.get("observability", {}).get("camera_elevation_deg")
+        if camera is None:
+            return ProbeDesign(directions, normals, name=self.name)
+        return ProbeDesign(directions, normals, name=self.name, camera_elevation_deg=tuple(camera))
 
     @property
     def names(self) -> tuple[str, ...]:

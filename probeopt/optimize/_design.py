@@ -9,7 +9,7 @@ import dataclasses
 import importlib.metadata
 import math
 import operator
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import equinox as eqx
@@ -19,7 +19,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
-from ..design import Metadata, ProbeDesign
+from ..design import CAMERA_ELEVATION_DEG, Metadata, ProbeDesign, check_camera_elevation
 from ..lighting import AbstractPrior, EnvironmentBatch
 from ..lighting.priors import split_key
 from ..model import (
@@ -130,6 +130,8 @@ class _Run(NamedTuple):
     steps: int
     temperature: float
     constraints: Constraints
+    camera_elevation_deg: tuple[float, float]
+    observable: bool
 
 
 class _Splits(NamedTuple):
@@ -157,6 +159,7 @@ class _Solved(NamedTuple):
 def _checked(
     prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
     min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+    camera_elevation_deg, observable,
 ) -> _Run:  # fmt: skip
     if not isinstance(prior, AbstractPrior):
         raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
@@ -196,14 +199,20 @@ def _checked(
         raise ValueError(
             f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
         )
+    camera_elevation_deg = check_camera_elevation(camera_elevation_deg)
+    if not isinstance(observable, bool):
+        raise ValueError(f"`observable` must be True or False, got {observable!r}")
     spacing = math.sqrt(4 * math.pi / grid.size)
     constraints = Constraints(
-        float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
+        float(min_solid_angle_sr),
+        math.radians(max_angle_to_normal_deg),
+        spacing,
+        camera_elevation_deg if observable else None,
     )
     return _Run(
         k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
         float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
-        default_temperature(grid.size), constraints,
+        default_temperature(grid.size), constraints, camera_elevation_deg, observable,
     )  # fmt: skip
 
 
@@ -382,6 +391,7 @@ def _assemble(
         "starts": [dict(s) for s in summaries],
         "presets_val_loss": {c.name: c.val_loss for c in kept},
         "optimize_normals": run.optimize_normals,
+        "observable": run.observable,
         "min_solid_angle_sr": run.min_solid_angle_sr,
         "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
         "outcome": status,
@@ -395,6 +405,7 @@ def _assemble(
         name=name,
         prior=prior.describe(),
         provenance=provenance,
+        camera_elevation_deg=run.camera_elevation_deg,
     )
     return Solution(
         result_design,
@@ -423,6 +434,8 @@ def design(
     min_solid_angle_sr: float | None = None,
     max_angle_to_normal_deg: float = 80.0,
     optimize_normals: bool = False,
+    camera_elevation_deg: Sequence[float] = CAMERA_ELEVATION_DEG,
+    observable: bool = False,
     steps: int = DEFAULT_STEPS,
     progress: bool | Callable[[dict], None] = True,
     throw: bool = True,
@@ -467,6 +480,11 @@ def design(
     - `max_angle_to_normal_deg`: the largest allowed angle between a cell and its patch normal,
       degrees, in (0, 90].
     - `optimize_normals`: optimise the patch normals as well.
+    - `camera_elevation_deg`: (lo, hi), the camera elevations in degrees the probe will be
+      photographed from, recorded in the design (`probeopt.design.CAMERA_ELEVATION_DEG`).
+    - `observable`: require every patch to be observable from that range
+      (`probeopt.design.observable_solid_angles`): a penalty during the solve and an exact
+      check after it, so presets with patches facing below the range are not kept.
     - `steps`: the step budget per start.
     - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
       dict per step (see `Reporter`).
@@ -477,6 +495,7 @@ def design(
     run = _checked(
         prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
         min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+        camera_elevation_deg, observable,
     )  # fmt: skip
     start_list = _start_list(key, run)
     reporter = Reporter(progress, run.steps)  # validates `progress` before any work

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int, PyTree
 
+from ..design import MAX_VIEW_DEG, check_camera_elevation
 from ..model import AbstractPrepared, DiscreteCells, cell_basis
 from ..sphere import SphereGrid, safe_normalize
 
@@ -25,6 +26,11 @@ from ..sphere import SphereGrid, safe_normalize
 PENALTY_WEIGHT = 30.0
 # cos 88°: the covering limit that keeps the generators out of any single hemisphere.
 _COVER_COS = math.cos(math.radians(88.0))
+#: How far above the lowest camera elevation each cell's top must reach, and by how much its
+#: normal must beat `MAX_VIEW_DEG` there, degrees (beyond the grid margin).
+_REACH_DEG = 3.0
+#: β of the softmax over a cell's node heights that defines its top (1/β = 2.3° of height).
+_TOP_SHARPNESS = 25.0
 
 
 class Constraints(eqx.Module):
@@ -33,17 +39,58 @@ class Constraints(eqx.Module):
     weighted by depth, Ω̄ = 4π/k and θ' = θ_max − margin (the margin absorbs the grid's
     resolution, so that the exact check after the solve passes); plus the same depth term for
     directions farther than 88° from every generator, which keeps the generators out of any
-    one hemisphere (else the cells are not a valid partition: `voronoi_topology`)."""
+    one hemisphere (else the cells are not a valid partition: `voronoi_topology`).
+
+    With `camera_elevation_deg` (lo, hi), every patch must also be observable from that range
+    (`probeopt.design.observable_solid_angles`): each cell's top, t_i = the softmax-weighted
+    (β = `_TOP_SHARPNESS`) mean of the heights z_j of its nodes, must rise `_REACH_DEG` above
+    sin lo, and its normal must face the top's mean direction u_i within `MAX_VIEW_DEG` −
+    `_REACH_DEG`: Σ_i [relu(sin(lo + reach) − t_i) + relu(cos θ_v' − n_i·u_i)]² / (reach)².
+    The top gets gradient from its boundary nodes, which the straight-through weights move,
+    so even a cell wholly below the range is pulled up."""
 
     min_solid_angle_sr: float = eqx.field(static=True)
     max_angle_rad: float = eqx.field(static=True)
     margin_rad: float = eqx.field(static=True)
+    camera_elevation_deg: tuple[float, float] | None = eqx.field(static=True)
 
-    def __init__(self, min_solid_angle_sr: float, max_angle_rad: float, margin_rad: float):
+    def __init__(
+        self,
+        min_solid_angle_sr: float,
+        max_angle_rad: float,
+        margin_rad: float,
+        camera_elevation_deg: tuple[float, float] | None = None,
+    ):
         # Python floats: static fields must hash, and numpy scalars would warn as arrays.
         self.min_solid_angle_sr = float(min_solid_angle_sr)
         self.max_angle_rad = float(max_angle_rad)
         self.margin_rad = float(margin_rad)
+        self.camera_elevation_deg = (
+            None if camera_elevation_deg is None else check_camera_elevation(camera_elevation_deg)
+        )
+
+    def unobserved(self, basis: DiscreteCells, grid: SphereGrid) -> Float[Array, ""]:
+        """The observability term of the module docstring (0 when no range is required)."""
+        if self.camera_elevation_deg is None:
+            return jnp.zeros(())
+        lo = math.radians(self.camera_elevation_deg[0])
+        reach = math.radians(_REACH_DEG) + self.margin_rad
+        cells, k = basis.cells, basis.directions.shape[0]
+        z = grid.directions[:, 2]
+        # exp(β (z − 1)) <= 1: no overflow, and >= e^{-2β} (no underflow at β = 25).
+        heat = cells.weight * jnp.exp(_TOP_SHARPNESS * (z - 1.0))[:, None]  # (p, c)
+        index = cells.index.reshape(-1)
+
+        def per_cell(values):  # Σ over every node's candidate slots that name cell i
+            return jax.ops.segment_sum(values.reshape(index.shape[0], -1), index, k)
+
+        total = per_cell(heat)[:, 0]
+        top = per_cell(heat * z[:, None])[:, 0] / total
+        mean = safe_normalize(per_cell(heat[..., None] * grid.directions[:, None, :]))
+        low = jnp.maximum(math.sin(min(lo + reach, 0.5 * math.pi)) - top, 0.0)
+        facing = jnp.sum(basis.normals * mean, axis=-1)
+        away = jnp.maximum(math.cos(math.radians(MAX_VIEW_DEG) - reach) - facing, 0.0)
+        return jnp.sum((low + away) ** 2) / reach**2
 
     def penalty(self, basis: DiscreteCells, grid: SphereGrid) -> Float[Array, ""]:
         k = basis.directions.shape[0]
@@ -58,7 +105,8 @@ class Constraints(eqx.Module):
         # A valid partition needs generators on every side (not all in one hemisphere): every
         # direction within 88° of its nearest generator.
         uncovered = grid.weights @ jnp.maximum(_COVER_COS - cells.nearest_dot, 0.0)
-        return PENALTY_WEIGHT * (small + 10.0 * (wide + uncovered) / (4 * math.pi / k))
+        cover = 10.0 * (wide + uncovered) / (4 * math.pi / k)
+        return PENALTY_WEIGHT * (small + cover + self.unobserved(basis, grid))
 
 
 # Host-side recorders of the running solves, by token: the jitted objective reports each step

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..design import ProbeDesign
+from ..design import OBSERVABLE_MIN_SR, ProbeDesign, observable_solid_angles
 from ..model import AbstractPrepared, score_design
 from ..sphere import SphereGrid
 from ._objective import Constraints
@@ -21,7 +21,8 @@ _SOLID_ANGLE_TOLERANCE = 0.02
 def check_design(
     d: np.ndarray, n_opt: np.ndarray | None, constraints: Constraints
 ) -> tuple[str, np.ndarray | None]:
-    """The exact (closed-form) design of an iterate: (status, normals)."""
+    """The exact (closed-form) design of an iterate: (status, normals). With a required camera
+    range, every patch must also be observable from it (`observable_solid_angles`)."""
     from ..partition import (
         cell_solid_angles,
         max_angle_to_normal,
@@ -43,6 +44,9 @@ def check_design(
     feasible = np.all(
         omega >= constraints.min_solid_angle_sr * (1 - _SOLID_ANGLE_TOLERANCE)
     ) and np.all(angle <= math.degrees(constraints.max_angle_rad) + _ANGLE_TOLERANCE_DEG)
+    if feasible and constraints.camera_elevation_deg is not None:
+        views = observable_solid_angles(d, n, constraints.camera_elevation_deg)
+        feasible = bool(np.all(views >= OBSERVABLE_MIN_SR))
     return ("successful" if feasible else "constraint_violated"), n
 
 
