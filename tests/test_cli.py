@@ -622,6 +622,151 @@ def test_keep_orientation_turns_the_random_yaw_off(tmp_path):
         )
 
 
+#: Every command that reads environment maps, with the arguments it needs besides the maps.
+MAP_COMMANDS = {
+    "design": ["design", "-o", "out"],
+    "optimize": ["optimize", "--k", "6", "-o", "d.json"],
+    "evaluate": ["evaluate", "d.json"],
+    "prior preview": ["prior", "preview", "-o", "g.png"],
+    "render": ["render", "d.json", "-o", "out"],
+}
+
+
+def _sun_map(height=32):
+    """A dim map with one bright pixel at (azimuth 30°, elevation 40°), in probeopt's layout,
+    and that pixel centre's direction (closed form)."""
+    import numpy as np
+
+    from probeopt.lighting import EnvMap
+
+    image = np.full((height, 2 * height, 3), 0.05, np.float32)
+    r, c = int((90.0 - 40.0) / 180.0 * height), int((30.0 + 180.0) / 360.0 * 2 * height)
+    image[r, c] = 5e4
+    az = np.radians(360.0 * (c + 0.5) / (2 * height) - 180.0)
+    el = np.radians(90.0 - 180.0 * (r + 0.5) / height)
+    return EnvMap(image), np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+
+
+@pytest.mark.parametrize("command", list(MAP_COMMANDS))
+def test_every_map_command_takes_the_libraries_conventions(tmp_path, capsys, command):
+    from probeopt._cli import _build_parser
+    from probeopt.lighting.images import CONVENTIONS
+
+    argv = [*MAP_COMMANDS[command], "--prior", "hdri", "--hdri", str(tmp_path)]
+    for convention in CONVENTIONS:
+        args = _build_parser().parse_args([*argv, "--convention", convention])
+        assert args.convention == convention
+    code, _, err = run(capsys, *argv, "--convention", "maya")
+    assert code == 2 and "--convention" in _one_line_error(err) and "blender" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_convention_blender_reads_the_sun_where_probeopt_has_it(tmp_path, capsys):
+    import numpy as np
+
+    from probeopt._cli import _build_parser
+    from probeopt._cli._options import _prior_from_args
+    from probeopt.lighting import save_envmap
+
+    env, direction = _sun_map()
+    (tmp_path / "p").mkdir()
+    (tmp_path / "b").mkdir()
+    save_envmap(tmp_path / "p" / "site.exr", env)
+    save_envmap(tmp_path / "b" / "site.exr", env, convention="blender")
+    parse = _build_parser().parse_args
+    base = ["prior", "preview", "--prior", "hdri", "--keep-orientation", "-o", "g.png"]
+    suns = {}
+    for name, folder, extra in (
+        ("probeopt", "p", []),
+        ("blender", "b", ["--convention", "blender"]),
+        ("misread", "b", []),
+    ):
+        prior = _prior_from_args(parse([*base, "--hdri", str(tmp_path / folder), *extra]))
+        suns[name] = np.asarray(prior.describe()["suns"][0]["direction"])
+    np.testing.assert_array_equal(suns["blender"], suns["probeopt"])
+    # A one-pixel sun: its centroid is the pixel centre, to float32 rounding.
+    np.testing.assert_allclose(suns["blender"], direction, atol=1e-6)
+    # Without --convention the Blender file is read a quarter-turn off (90° of azimuth).
+    azimuth = lambda d: np.degrees(np.arctan2(d[0], d[1]))
+    assert azimuth(suns["blender"]) - azimuth(suns["misread"]) == pytest.approx(90.0, abs=1e-4)
+    assert prior.describe()["convention"] == "probeopt"
+    with pytest.raises(Exception, match=r"--convention only applies to --prior hdri"):
+        _prior_from_args(parse(["prior", "preview", "--prior", "indoor", "--convention",
+                                "blender", "-o", "g.png"]))  # fmt: skip
+
+
+def test_render_env_is_read_in_the_given_convention(tmp_path, capsys, monkeypatch):
+    import probeopt.lighting
+
+    class Stop(Exception):
+        pass
+
+    seen = {}
+
+    def fake_load(path, **kwargs):
+        seen.update(path=path, **kwargs)
+        raise Stop
+
+    monkeypatch.setattr(probeopt.lighting, "load_envmap", fake_load)
+    design = tmp_path / "d.json"
+    run(capsys, "preset", "6d", "-o", design)
+    argv = ["render", design, "--env", tmp_path / "m.exr", "-o", tmp_path / "out", "--quiet"]
+    with pytest.raises(Stop):
+        main(list(map(str, [*argv, "--convention", "threejs"])))
+    assert seen == {"path": tmp_path / "m.exr", "convention": "threejs"}
+    code, _, err = run(capsys, *argv, "--hdri-units", "absolute")
+    assert code == 2 and "--hdri-units only applies to --prior hdri" in _one_line_error(err)
+
+
+def test_lossy_maps_warn_once_and_say_relative(tmp_path, capsys):
+    import numpy as np
+
+    from probeopt.lighting.images import NEGATIVE_TOLERANCE
+
+    env, _ = _sun_map(16)
+    image = np.array(env.radiance)
+    image[12, 3, 0] = -0.5 * NEGATIVE_TOLERANCE * float(image.max())  # ringing: clamped
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    np.save(maps / "lossy.npy", image)  # .npy is read when named, not from a folder
+    np.save(maps / "signed.npy", -image)
+    gallery = tmp_path / "g.png"
+    argv = ["prior", "preview", "--prior", "hdri", "-n", "1", "--height", "8", "-o", gallery]
+    code, _, err = run(capsys, *argv, "--hdri", maps / "lossy.npy")
+    assert code == 0 and gallery.is_file()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("probeopt: warning: "), err
+    assert "lossy.npy" in lines[0] and "clamped 1 small negative values" in lines[0]
+    # Real negatives are refused, the file named.
+    code, _, err = run(capsys, *argv, "--hdri", maps / "signed.npy")
+    assert code == 2 and "signed.npy" in _one_line_error(err) and "negative" in err
+
+
+def test_design_file_and_echo_say_relative_units(tmp_path, capsys):
+    from probeopt._cli._optimize import _prior_line
+    from probeopt.lighting import HDRIPrior, save_envmap
+
+    env, _ = _sun_map(16)
+    save_envmap(tmp_path / "site.exr", env)
+    prior = HDRIPrior(tmp_path / "site.exr", resolution=8)
+    assert prior.describe()["units"] == "relative"
+    assert "relative units" in _prior_line(prior)
+    calibrated = HDRIPrior(tmp_path / "site.exr", resolution=8, units="absolute")
+    assert "absolute units" in _prior_line(calibrated)
+    # The flag sets the library's option; the design file records `describe()` whole
+    # (probeopt.optimize.design: prior=prior.describe()).
+    from probeopt._cli import _build_parser
+    from probeopt._cli._options import _prior_from_args
+
+    base = ["optimize", "--k", "6", "-o", "d.json", "--prior", "hdri", "--hdri", str(tmp_path)]
+    parse = _build_parser().parse_args
+    assert _prior_from_args(parse(base)).describe()["units"] == "relative"
+    assert _prior_from_args(parse([*base, "--hdri-units", "absolute"])).units == "absolute"
+    code, _, err = run(capsys, "optimize", "--k", "6", "-o", tmp_path / "d.json", "--prior",
+                       "indoor", "--hdri-units", "absolute")  # fmt: skip
+    assert code == 2 and "--hdri-units only applies" in _one_line_error(err)
+
+
 def test_render_without_openexr_fails_up_front(tmp_path, capsys, monkeypatch):
     # A plain install without the [hdr] extra: render refuses before any work, names the
     # package and the install command, and leaves nothing behind.

@@ -390,6 +390,32 @@ def test_quarter_turn_layouts_are_exact_rolls(getkey, convention):
     np.testing.assert_array_equal(from_probeopt(converted, convention), image)
 
 
+@pytest.mark.parametrize(
+    "azimuth_deg, elevation_deg", [(30.0, 40.0), (-120.0, 10.0), (95.0, -55.0), (179.0, 80.0)]
+)
+def test_blender_layout_matches_blenders_shader_formula(azimuth_deg, elevation_deg):
+    # Blender's own statement of its equirect world texture, the GPU node
+    # node_tex_environment_equirectangular (gpu_shader_material_tex_environment.glsl), a second
+    # source beside Cycles' kernel above: for a world direction (x, y, z),
+    #   u = −atan2(y, x)/2π + ½,  v = atan2(z, hypot(x, y))/π + ½,
+    # v = 1 the top row of the file (Blender stores images bottom-up). The image centre looks
+    # along +X. (Written as atan2(y, −x)/2π + ½ the u is a half-turn off: centre at −X.)
+    height, width = 16, 32
+    env, (r, c) = _spot_map(height, azimuth_deg, elevation_deg)
+    # The closed-form direction of probeopt's pixel centre (r, c), in ENU = Blender's world.
+    az = np.radians(360.0 * (c + 0.5) / width - 180.0)
+    el = np.radians(90.0 - 180.0 * (r + 0.5) / height)
+    x, y, z = np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)
+    u = np.mod(-np.arctan2(y, x) / (2 * np.pi) + 0.5, 1.0)
+    v = np.arctan2(z, np.hypot(x, y)) / np.pi + 0.5
+    blender = from_probeopt(np.asarray(env.radiance), "blender")
+    rb, cb = _argmax_pixel(blender)
+    # An exact roll (even H): the spot lands on the pixel whose centre is (u, v), to rounding.
+    assert (cb + 0.5) / width == pytest.approx(u, abs=TOL["rounding"])
+    assert 1.0 - (rb + 0.5) / height == pytest.approx(v, abs=TOL["rounding"])
+    np.testing.assert_array_equal(to_probeopt(blender, "blender"), np.asarray(env.radiance))
+
+
 def test_identity_and_odd_heights(getkey):
     image = np.asarray(jax.random.uniform(getkey(), (5, 10, 3)), np.float32)
     np.testing.assert_array_equal(to_probeopt(image, "probeopt"), image)

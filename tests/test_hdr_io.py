@@ -8,7 +8,13 @@ import OpenEXR
 import pytest
 
 from probeopt.lighting import EnvMap, load_envmap, save_envmap
-from probeopt.lighting.images import HDRFileError, read_hdr_image, write_hdr_image
+from probeopt.lighting.images import (
+    NEGATIVE_TOLERANCE,
+    ClampedNegativesWarning,
+    HDRFileError,
+    read_hdr_image,
+    write_hdr_image,
+)
 
 TOL = {
     # Radiance RGBE keeps an 8-bit mantissa per channel with a shared exponent e chosen from the
@@ -242,16 +248,78 @@ def test_nan_pixel(tmp_path, suffix):
     _assert_error(path, "2 non-finite", "row 2, col 5", "channel G")
 
 
-@pytest.mark.parametrize("suffix", [".exr", ".npy"])
-def test_negative_pixel(tmp_path, suffix):
-    image = _image()
-    image[3, 7, 2] = -0.5
-    path = tmp_path / f"negative{suffix}"
-    if suffix == ".exr":
+def _write_raw(path, image):
+    """Write `image` as it is (negatives included), past `write_hdr_image`'s checks."""
+    if path.suffix == ".exr":
         OpenEXR.File({}, {"RGB": image}).write(str(path))
     else:
         np.save(path, image)
-    _assert_error(path, "1 negative", "row 3, col 7", "channel B", "-0.5")
+
+
+@pytest.mark.parametrize("suffix", [".exr", ".npy"])
+def test_negative_pixel(tmp_path, suffix):
+    image = _image()
+    peak = float(image.max())
+    # Twice the tolerance below zero: a real negative, refused.
+    image[3, 7, 2] = -2.0 * NEGATIVE_TOLERANCE * peak
+    path = tmp_path / f"negative{suffix}"
+    _write_raw(path, image)
+    message = _assert_error(path, "1 negative", "row 3, col 7", "channel B")
+    assert f"{float(image[3, 7, 2]):.6g}" in message and f"{NEGATIVE_TOLERANCE:g} · max" in message
+
+
+@pytest.mark.parametrize("suffix", [".exr", ".npy"])
+def test_small_negatives_are_clamped_with_one_warning(tmp_path, suffix):
+    # The ringing lossy codecs leave near bright pixels: three values in [−ε · max, 0), the
+    # most negative exactly on the bound (which is allowed).
+    image = _image()
+    peak = float(image.max())
+    small = {(0, 1, 0): -1e-6 * peak, (2, 3, 1): -0.1 * peak, (5, 9, 2): -NEGATIVE_TOLERANCE * peak}
+    for index, value in small.items():
+        image[index] = value
+    path = tmp_path / f"ringing{suffix}"
+    _write_raw(path, image)
+    with pytest.warns(ClampedNegativesWarning) as record:
+        read = read_hdr_image(path)
+    assert len(record) == 1
+    warning = record[0].message
+    assert warning.path == str(path) and warning.count == 3
+    assert warning.minimum == float(image[5, 9, 2]) and warning.maximum == peak
+    assert warning.to_json() == {"count": 3, "min": warning.minimum, "max": peak}
+    assert str(path) in str(warning) and "clamped 3 small negative values" in str(warning)
+    # Clamped values become 0; every other value is kept exactly.
+    expected = image.copy()
+    for index in small:
+        expected[index] = 0.0
+    np.testing.assert_array_equal(read, expected)
+    assert read.min() == 0.0
+
+
+def test_tolerance_is_relative_to_the_images_maximum(tmp_path):
+    # The same negative value is ringing next to a bright sun and a real negative in a dim map.
+    dim = np.ones((8, 16, 3), np.float32)
+    dim[4, 4, 0] = -1.0
+    bright = dim.copy()
+    bright[1, 1] = 1.0 / NEGATIVE_TOLERANCE
+    _write_raw(tmp_path / "dim.npy", dim)
+    _write_raw(tmp_path / "bright.npy", bright)
+    _assert_error(tmp_path / "dim.npy", "1 negative")
+    with pytest.warns(ClampedNegativesWarning):
+        assert read_hdr_image(tmp_path / "bright.npy")[4, 4, 0] == 0.0
+
+
+def test_all_negative_image_is_refused(tmp_path):
+    # No positive value: max <= 0 leaves no tolerance at all.
+    _write_raw(tmp_path / "signed.npy", -np.ones((8, 16, 3), np.float32))
+    _assert_error(tmp_path / "signed.npy", "384 negative")
+
+
+def test_writing_tolerates_no_negative(tmp_path):
+    image = _image()
+    image[0, 0, 0] = -1e-6 * float(image.max())
+    with pytest.raises(HDRFileError, match="1 negative"):
+        write_hdr_image(tmp_path / "w.exr", image)
+    assert not (tmp_path / "w.exr").exists()
 
 
 def test_wrong_channel_count(tmp_path):

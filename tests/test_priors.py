@@ -8,12 +8,19 @@ import json
 
 import jax
 import jax.numpy as jnp
+import jaxtyping
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 from probeopt.lighting import EnvMap, HDRIPrior, IndoorPrior, SunPathPrior
-from probeopt.lighting.images import HDRFileError, write_hdr_image
+from probeopt.lighting.images import (
+    NEGATIVE_TOLERANCE,
+    ClampedNegativesWarning,
+    HDRFileError,
+    save_envmap,
+    write_hdr_image,
+)
 from probeopt.lighting.outdoor import AnalyticSun, sky_envmap, sun_disk_radiance
 from probeopt.lighting.priors import extract_sun, prior_from_json, regrid_equirect, sample_envmap
 from probeopt.plot import prior_gallery, save_figure
@@ -405,6 +412,54 @@ def test_hdri_errors(tmp_path):
         HDRIPrior(wrong, test_fraction=1.0)
 
 
+def test_hdri_blender_layout_gives_the_same_sun(tmp_path):
+    # A map written in Blender's layout and read with convention="blender" has its sun where
+    # the probeopt-layout map has it, at the painted (closed-form) direction; read as probeopt
+    # it is a quarter-turn off (Blender's image centre looks East, probeopt's North).
+    env = EnvMap(_sunny_map())
+    save_envmap(tmp_path / "probeopt.exr", env)
+    save_envmap(tmp_path / "blender.exr", env, convention="blender")
+    suns = {
+        name: np.asarray(HDRIPrior(path, random_yaw=False, resolution=32, **kw).sun_directions[0])
+        for name, path, kw in (
+            ("probeopt", tmp_path / "probeopt.exr", {}),
+            ("blender", tmp_path / "blender.exr", {"convention": "blender"}),
+            ("misread", tmp_path / "blender.exr", {}),
+        )
+    }
+    # Blender's layout is an exact roll of probeopt's (even H): the same pixels, the same sun.
+    np.testing.assert_array_equal(suns["blender"], suns["probeopt"])
+    assert _angle_deg(suns["blender"], _azel(SUN_AZ, SUN_EL)) < TOL_PRIORS["sun_direction_deg"]
+    assert (
+        _angle_deg(suns["misread"], _azel(SUN_AZ - 90.0, SUN_EL)) < TOL_PRIORS["sun_direction_deg"]
+    )
+
+
+def test_hdri_units_and_clamped_negatives_in_the_description(tmp_path):
+    image = _gradient_map(32, 1.0)
+    image[3, 5, 1] = -0.1 * NEGATIVE_TOLERANCE * float(image.max())
+    path = tmp_path / "lossy.npy"
+    np.save(path, image)
+    with pytest.warns(ClampedNegativesWarning, match="lossy.npy"):
+        prior = HDRIPrior(path, resolution=8)
+    info = prior.describe()
+    assert info["units"] == "relative"
+    assert info["clamped"] == [
+        {"file": str(path), "count": 1, "min": float(image[3, 5, 1]), "max": float(image.max())}
+    ]
+    # The description rebuilds the prior (reading the file again warns again).
+    with pytest.warns(ClampedNegativesWarning):
+        again = prior_from_json(json.loads(json.dumps(info)))
+    assert again.describe() == info
+    write_hdr_image(tmp_path / "clean.exr", _gradient_map(32, 1.0))
+    calibrated = HDRIPrior(tmp_path / "clean.exr", resolution=8, units="absolute")
+    assert calibrated.describe()["units"] == "absolute" and calibrated.describe()["clamped"] == []
+    assert prior_from_json(calibrated.describe()).units == "absolute"
+    # The Literal annotation rejects it first when runtime type checks are on (as here).
+    with pytest.raises((ValueError, jaxtyping.TypeCheckError), match="units"):
+        HDRIPrior(tmp_path / "clean.exr", resolution=8, units="W/m2")
+
+
 @pytest.mark.parametrize("height", [16, 24, 64])
 def test_regrid_equirect_keeps_integrals(height):
     rng = np.random.default_rng(0)
@@ -483,7 +538,15 @@ def test_gallery(hdri_folder, tmp_path):
     assert isinstance(fig, Figure)
     assert len([ax for ax in fig.axes if ax.images]) == 6
     assert "HDRI prior" in fig._suptitle.get_text()
-    assert "sun 40°" in fig.axes[0].get_title()
+    # The maps' units are relative: the suns' irradiance has no unit.
+    title = fig.axes[0].get_title()
+    assert "sun 40°" in title and "(relative)" in title and "W/m²" not in title
+    assert "relative units" in fig._suptitle.get_text()
+    absolute = HDRIPrior(
+        hdri_folder / "d_sun.exr", random_yaw=False, resolution=32, units="absolute"
+    )
+    title = prior_gallery(absolute, KEY, n=1, height=16).axes[0].get_title()
+    assert "sun 40°" in title and "W/m²" in title and "relative" not in title
     path = tmp_path / "gallery.png"
     save_figure(fig, path, dpi=50)
     assert path.stat().st_size > 1000

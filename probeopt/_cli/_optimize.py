@@ -38,7 +38,11 @@ def _prior_line(prior) -> str:
         )
     if d["kind"] == "hdri":
         yaw = "random yaw" if d["random_yaw"] else "orientation kept"
-        return f"HDRI prior over {len(d['paths'])} maps ({yaw}, {d['convention']} layout)"
+        clamped = f", small negatives clamped in {len(d['clamped'])}" if d["clamped"] else ""
+        return (
+            f"HDRI prior over {len(d['paths'])} maps ({yaw}, {d['convention']} layout, "
+            f"{d['units']} units{clamped})"
+        )
     return f"{d['kind']} prior"
 
 

@@ -8,6 +8,9 @@ from ._common import UsageError, _finite, _hours, _latitude, _longitude, _path, 
 def _add_prior_options(
     p: argparse.ArgumentParser, *, default: str | None = None, required: bool = True
 ) -> None:
+    from probeopt.lighting.images import CONVENTIONS
+    from probeopt.lighting.priors import HDRI_UNITS
+
     g = p.add_argument_group("lighting prior")
     g.add_argument(
         "--prior",
@@ -32,6 +35,18 @@ def _add_prior_options(
         help="hdri: keep each map's own orientation (North-aligned maps of the site) instead of "
         "turning every sample by a random yaw",
     )
+    g.add_argument(
+        "--convention",
+        choices=CONVENTIONS,
+        help="hdri (and render's --env): the maps' lat-long layout, the engine they were made "
+        "for (default probeopt: centre column North, ENU; docs/lighting.md)",
+    )
+    g.add_argument(
+        "--hdri-units",
+        choices=HDRI_UNITS,
+        help="hdri: what the maps' values are: relative (the default; any scale) or absolute "
+        "(calibrated radiance, W/(m²·sr))",
+    )
 
 
 def _prior_from_args(args: argparse.Namespace):
@@ -47,15 +62,28 @@ def _prior_from_args(args: argparse.Namespace):
     given_sun = [flag for flag, value in sun_options.items() if value is not None]
     if args.prior != "sunpath" and given_sun:
         raise UsageError(f"{given_sun[0]} only applies to --prior sunpath")
-    if args.prior != "hdri" and (args.hdri or args.keep_orientation):
-        flag = "--hdri" if args.hdri else "--keep-orientation"
-        raise UsageError(f"{flag} only applies to --prior hdri")
+    hdri_options = {
+        "--hdri": args.hdri,
+        "--keep-orientation": args.keep_orientation or None,
+        "--convention": args.convention,
+        "--hdri-units": args.hdri_units,
+    }
+    given_hdri = [flag for flag, value in hdri_options.items() if value is not None]
+    if args.prior != "hdri" and given_hdri:
+        also = " (or render's --env)" if given_hdri[0] == "--convention" else ""
+        raise UsageError(f"{given_hdri[0]} only applies to --prior hdri{also}")
     if args.prior == "indoor":
         return IndoorPrior()
     if args.prior == "hdri":
         if not args.hdri:
             raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
-        return HDRIPrior([str(p) for p in args.hdri], random_yaw=not args.keep_orientation)
+        # Unset options stay the library's (`HDRIPrior`'s defaults), never copied here.
+        given = {"convention": args.convention, "units": args.hdri_units}
+        return HDRIPrior(
+            [str(p) for p in args.hdri],
+            random_yaw=not args.keep_orientation,
+            **{k: v for k, v in given.items() if v is not None},
+        )
     missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
     if missing:
         raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")

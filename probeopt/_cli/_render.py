@@ -124,6 +124,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise UsageError("give --env FILE or --prior ..., not both")
     if args.env is None and args.prior is None:
         raise UsageError("give --env FILE (an .exr/.hdr map) or --prior ... --sample N")
+    if args.env is not None:
+        # Of the map options, only the layout applies to --env.
+        given = {"--hdri": args.hdri, "--keep-orientation": args.keep_orientation or None,
+                 "--hdri-units": args.hdri_units}  # fmt: skip
+        stray = [flag for flag, value in given.items() if value is not None]
+        if stray:
+            raise UsageError(f"{stray[0]} only applies to --prior hdri, not to --env")
     from probeopt.lighting.images import check_format_available
 
     # The renders are written as linear EXR: refuse now, not after minutes of rendering.
@@ -141,7 +148,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     key = _key(args.seed)
     grid, prior = None, None
     if args.env is not None:
-        environment = load_envmap(args.env)
+        given = {} if args.convention is None else {"convention": args.convention}
+        environment = load_envmap(args.env, **given)
     else:
         from probeopt.sphere import fibonacci_grid
 

@@ -26,8 +26,16 @@ def _title(info: dict) -> str:
             f"({days}{hours} {info['tz']})"
         )
     if kind == "hdri":
-        return f"HDRI prior ({len(info['paths'])} files)"
+        return f"HDRI prior ({len(info['paths'])} files, {info.get('units', 'relative')} units)"
     return f"{kind} prior"
+
+
+def _sun_label(elevation_deg: float, irradiance: float, info: dict) -> str:
+    """A panel's sun: "sun 34°, 912 W/m²", or "sun 34°, 1.23e+03 (relative)" for a prior whose
+    description says its `units` are "relative" (an HDRI prior of uncalibrated maps)."""
+    if info.get("units") == "relative":
+        return f"sun {elevation_deg:.0f}°, {irradiance:.3g} (relative)"
+    return f"sun {elevation_deg:.0f}°, {irradiance:.0f} W/m²"
 
 
 def prior_gallery(
@@ -47,7 +55,8 @@ def prior_gallery(
     painted by `probeopt.lighting.priors.sample_envmap` and each picture tone-mapped by
     `EnvMap.preview_srgb` (ACES curve; the log-average luminance to middle grey unless
     `exposure`, in stops, is given). A panel with a sun is labelled with its elevation and
-    normal irradiance (luminance-weighted, W/m² in physical units).
+    normal irradiance (luminance-weighted; W/m², or "(relative)" when the prior's description
+    says its `units` are "relative", as for an HDRI prior of uncalibrated maps).
 
     **Arguments:**
 
@@ -64,6 +73,7 @@ def prior_gallery(
     columns = min(4, n) if columns is None else columns
     if isinstance(columns, bool) or not isinstance(columns, int) or columns < 1:
         raise ValueError(f"`columns` must be a positive integer, got {columns!r}")
+    info = prior.describe()
     batch = prior.sample(key, n, equirect_grid(height), split=split)
     sun_e = np.asarray(batch.sun_irradiance) @ _LUMA
     sun_el = np.degrees(np.arcsin(np.clip(np.asarray(batch.sun_direction)[:, 2], -1.0, 1.0)))
@@ -78,7 +88,7 @@ def prior_gallery(
         ax.imshow(env.preview_srgb(exposure=exposure), interpolation="nearest")
         label = f"#{j}"
         if sun_e[j] > 0:
-            label += f"  sun {sun_el[j]:.0f}°, {sun_e[j]:.0f} W/m²"
+            label += "  " + _sun_label(float(sun_el[j]), float(sun_e[j]), info)
         ax.set_title(label, fontsize=8)
-    fig.suptitle(f"{_title(prior.describe())}: {n} {split} samples", fontsize=10)
+    fig.suptitle(f"{_title(info)}: {n} {split} samples", fontsize=10)
     return fig

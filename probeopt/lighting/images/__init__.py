@@ -3,7 +3,8 @@
 `EnvMap` holds distant lighting L(ω) as an equirect image of linear Rec.709 radiance in the
 project layout (ENU frame, row 0 at the zenith, centre column North; docs/conventions.md), with
 exact pixel solid angles, so that ∫ f(ω) L(ω) dω is Σ_p ΔΩ_p f(ω_p) L_p. Around it: HDR file
-I/O (Radiance `.hdr`, OpenEXR `.exr`, `.npy`; `HDRFileError` for every bad file), the
+I/O (Radiance `.hdr`, OpenEXR `.exr`, `.npy`; `HDRFileError` for every bad file, small
+negative values of lossy files clamped with a `ClampedNegativesWarning`), the
 converters between probeopt's layout and other engines' lat-long layouts (OpenEXR, Mitsuba,
 three.js, Blender), and the tone maps that turn radiance into display values.
 
@@ -11,6 +12,8 @@ It imports nothing from the other lighting layers.
 """
 
 from ._envmap import EnvMap as EnvMap
+from ._io import NEGATIVE_TOLERANCE as NEGATIVE_TOLERANCE
+from ._io import ClampedNegativesWarning as ClampedNegativesWarning
 from ._io import HDRFileError as HDRFileError
 from ._io import check_format_available as check_format_available
 from ._io import load_envmap as load_envmap
@@ -18,6 +21,7 @@ from ._io import read_hdr_image as read_hdr_image
 from ._io import save_envmap as save_envmap
 from ._io import write_hdr_image as write_hdr_image
 from ._io import write_png as write_png
+from ._orientation import CONVENTIONS as CONVENTIONS
 from ._orientation import Convention as Convention
 from ._orientation import check_convention as check_convention
 from ._orientation import engine_to_enu as engine_to_enu

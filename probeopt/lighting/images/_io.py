@@ -6,14 +6,17 @@ through NumPy. Both are imported lazily, so `import probeopt.lighting` stays lig
 
 Every problem with a file (missing, corrupt, truncated, wrong shape, bad pixels, unsupported
 suffix) raises `HDRFileError`, a `ValueError` that names the file; errors raised inside the
-libraries never escape as anything else. Writes are atomic: the bytes go to a temporary file in
-the target's folder, which then replaces the target with `os.replace`.
+libraries never escape as anything else. Small negative values, the ringing that lossy codecs
+(OpenEXR's DWAA/DWAB, B44) leave around bright pixels, are read as 0 with a
+`ClampedNegativesWarning` (`NEGATIVE_TOLERANCE`). Writes are atomic: the bytes go to a
+temporary file in the target's folder, which then replaces the target with `os.replace`.
 """
 
 import contextlib
 import importlib.util
 import io
 import os
+import warnings
 from pathlib import Path
 from typing import Literal
 
@@ -26,6 +29,15 @@ from ._orientation import Convention, from_probeopt, to_probeopt
 _SUFFIXES = {".hdr": "Radiance RGBE", ".exr": "OpenEXR", ".npy": "NumPy"}
 _HALF_MAX = 65504.0
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
+
+#: ε of the tolerance for negative values on reading: values in [−ε · max, 0), max the image's
+#: largest value, are set to 0 with a `ClampedNegativesWarning`; values below −ε · max are
+#: refused (`HDRFileError`), as are NaN and ±inf. Lossy codecs ring around bright pixels: on the
+#: 18 DWAB-compressed Poly Haven maps of @pmndrs/assets 1.7.0 (256 × 512, half) the ringing
+#: next to the sun reaches −0.159 · max (sky.exr: −3394 against 22670), so ε = 0.25 reads them
+#: all, while signed data (a difference of maps, a sign error; min ≈ −max) is still refused.
+#: Writing tolerates no negative value.
+NEGATIVE_TOLERANCE = 0.25
 
 
 class HDRFileError(ValueError):
@@ -70,8 +82,30 @@ def _first_index(mask: np.ndarray) -> str:
     return f"pixel (row {row}, col {col}), channel {'RGB'[channel]}"
 
 
-def _check_pixels(path: Path, image: np.ndarray, *, what: str) -> None:
-    """Shape (h, w, 3) and finite, non-negative values; HDRFileError otherwise."""
+class ClampedNegativesWarning(UserWarning):
+    """Negative values within `NEGATIVE_TOLERANCE` of a file were read as 0.
+
+    **Attributes:** `path` (the file, a string), `count` (how many values were clamped),
+    `minimum` (the most negative of them) and `maximum` (the image's largest value), as read.
+    """
+
+    def __init__(self, path: str | os.PathLike, count: int, minimum: float, maximum: float):
+        self.path = os.fspath(path)
+        self.count = count
+        self.minimum = minimum
+        self.maximum = maximum
+        super().__init__(
+            f"{self.path!r}: clamped {count} small negative values (min {minimum:.4g}, max "
+            f"{maximum:.4g}) to 0: lossy-compression ringing, within {NEGATIVE_TOLERANCE:g} · max"
+        )
+
+    def to_json(self) -> dict:
+        """`{"count", "min", "max"}`, as a prior's description records them."""
+        return {"count": self.count, "min": self.minimum, "max": self.maximum}
+
+
+def _check_pixels(path: Path, image: np.ndarray, *, what: str, tolerance: float = 0.0) -> None:
+    """Shape (h, w, 3) and finite values >= −tolerance · max; HDRFileError otherwise."""
     if image.ndim != 3 or image.shape[-1] != 3:
         if image.ndim == 3:
             found = f"{image.shape[-1]} channels"
@@ -89,12 +123,20 @@ def _check_pixels(path: Path, image: np.ndarray, *, what: str) -> None:
             f"{what} has {int(bad.sum())} non-finite values (NaN or ±inf) in float32; "
             f"the first is at {_first_index(bad)}",
         )
-    negative = image < 0
+    peak = max(float(image.max()), 0.0)
+    negative = image < -tolerance * peak
     if negative.any():
+        allowed = (
+            f"; only lossy-compression ringing down to {tolerance:g} · max "
+            f"= {-tolerance * peak:.6g} is read as 0"
+            if tolerance
+            else ""
+        )
         raise HDRFileError(
             path,
-            f"{what} has {int(negative.sum())} negative values (min {float(image.min()):.6g}); "
-            f"radiance must be >= 0; the first is at {_first_index(negative)}",
+            f"{what} has {int(negative.sum())} negative values (min {float(image.min()):.6g}, "
+            f"max {float(image.max()):.6g}); radiance must be >= 0{allowed}; the first is at "
+            f"{_first_index(negative)}",
         )
 
 
@@ -217,10 +259,12 @@ def read_hdr_image(path: str | os.PathLike) -> np.ndarray:
 
     - `path`: the file; its suffix chooses the format (case-insensitive).
 
-    **Returns:** a float32 NumPy array of shape `(h, w, 3)`, finite and non-negative.
+    **Returns:** a float32 NumPy array of shape `(h, w, 3)`, finite and non-negative: values
+    in [−ε · max, 0) (ε = `NEGATIVE_TOLERANCE`, max the largest value) are set to 0 with one
+    `ClampedNegativesWarning` that gives their count and minimum.
 
     **Raises:** `HDRFileError` naming the file when it is missing, unsupported, corrupt or
-    truncated, not 3-channel, or has non-finite or negative pixels.
+    truncated, not 3-channel, or has non-finite values or values below −ε · max.
     """
     path = Path(path)
     suffix = _suffix(path)
@@ -238,7 +282,16 @@ def read_hdr_image(path: str | os.PathLike) -> np.ndarray:
     except OSError as error:
         raise HDRFileError(path, f"could not be read: {error}") from error
     image = _as_float32(path, image, what="the image")
-    _check_pixels(path, image, what="the image")
+    _check_pixels(path, image, what="the image", tolerance=NEGATIVE_TOLERANCE)
+    clamped = image < 0
+    if clamped.any():
+        warnings.warn(
+            ClampedNegativesWarning(
+                path, int(clamped.sum()), float(image.min()), float(image.max())
+            ),
+            stacklevel=2,
+        )
+        image = np.maximum(image, np.float32(0.0))
     return image
 
 

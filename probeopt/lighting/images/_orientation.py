@@ -34,13 +34,15 @@ their conversion interpolates bilinearly (at most half a pixel of shift, a sligh
 """
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 from jaxtyping import Float, Shaped
 
 Convention = Literal["probeopt", "openexr", "mitsuba", "threejs", "blender"]
-_CONVENTIONS = ("probeopt", "openexr", "mitsuba", "threejs", "blender")
+#: Every layout `to_probeopt` / `from_probeopt` convert, probeopt's own first (the command
+#: line's `--convention` choices).
+CONVENTIONS: tuple[str, ...] = get_args(Convention)
 
 # Columns are the engine's x, y, z axes written in ENU.
 _IDENTITY = np.eye(3)
@@ -137,8 +139,8 @@ _MAPS: dict[str, tuple[_PixelToDir, _DirToPixel, bool, bool]] = {
 
 def check_convention(convention: str) -> str:
     """``convention`` if it is one of the layouts of `Convention`, else a ValueError naming it."""
-    if convention not in _CONVENTIONS:
-        raise ValueError(f"`convention` must be one of {_CONVENTIONS}, got {convention!r}")
+    if convention not in CONVENTIONS:
+        raise ValueError(f"`convention` must be one of {CONVENTIONS}, got {convention!r}")
     return convention
 
 

@@ -13,7 +13,9 @@ splitting each one's sun into an analytic one). `prior_from_json` rebuilds a pri
 It may import every lower lighting layer; no other layer imports it.
 """
 
+from ._hdri import HDRI_UNITS as HDRI_UNITS
 from ._hdri import HDRIPrior as HDRIPrior
+from ._hdri import HDRIUnits as HDRIUnits
 from ._hdri import extract_sun as extract_sun
 from ._hdri import find_hdr_files as find_hdr_files
 from ._hdri import regrid_equirect as regrid_equirect

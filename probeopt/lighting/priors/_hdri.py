@@ -2,8 +2,10 @@
 
 import hashlib
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal, get_args
 
 import equinox as eqx
 import jax
@@ -13,13 +15,38 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ...sphere import SphereGrid, equirect_directions, equirect_solid_angles
 from .._checks import Number, check_bool, check_int, check_number
-from ..images import Convention, EnvMap, check_convention, load_envmap
+from ..images import (
+    ClampedNegativesWarning,
+    Convention,
+    EnvMap,
+    check_convention,
+    load_envmap,
+)
 from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 _SCANNED = (".hdr", ".exr")
 _SUN_PIXELS = 16
+
+#: What a map's pixel values are: "relative" (any scale: photographs and most downloaded maps)
+#: or "absolute" (calibrated radiance in W/(m²·sr), so suns are in W/m²).
+HDRIUnits = Literal["relative", "absolute"]
+HDRI_UNITS: tuple[str, ...] = get_args(HDRIUnits)
+
+
+def _read_map(path: str, convention: str) -> tuple[np.ndarray, tuple[int, float, float] | None]:
+    """The map's radiance in probeopt's layout (`load_envmap`) and, when reading clamped small
+    negatives, their (count, min, max); the reader's warnings are passed on."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        image = np.asarray(load_envmap(path, convention=convention).radiance)
+    clamped = None
+    for w in caught:
+        if isinstance(w.message, ClampedNegativesWarning):
+            clamped = (w.message.count, w.message.minimum, w.message.maximum)
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return image, clamped
 
 
 def find_hdr_files(paths: str | os.PathLike | Sequence[str | os.PathLike]) -> tuple[str, ...]:
@@ -164,7 +191,10 @@ class HDRIPrior(AbstractPrior):
     (`extract_sun`, on the full-resolution map), then box-filtered to `resolution` rows
     (`regrid_equirect`). Grids much finer than the working maps (more than about
     resolution² / 4 nodes) leave nodes without pixels, which then take a bilinear lookup.
-    Radiance is in the files' units (relative, unless the files are calibrated).
+    Radiance is in the files' units: `units` "relative" (the default: any scale) unless they
+    are declared "absolute" (W/(m²·sr)). Small negatives that lossy files carry are read as 0
+    (`probeopt.lighting.images.NEGATIVE_TOLERANCE`), with a warning, and `describe()` lists
+    them under "clamped".
     """
 
     paths: tuple[str, ...] = eqx.field(static=True)
@@ -178,6 +208,8 @@ class HDRIPrior(AbstractPrior):
     sun_max_solid_angle_sr: float = eqx.field(static=True)
     sun_min_contrast: float = eqx.field(static=True)
     resolution: int = eqx.field(static=True)
+    units: str = eqx.field(static=True)
+    clamped: tuple[tuple[int, int, float, float], ...] = eqx.field(static=True)
     maps: Float[Array, "f h w 3"]
     sun_directions: Float[Array, "f 3"]
     sun_irradiances: Float[Array, "f 3"]
@@ -194,6 +226,7 @@ class HDRIPrior(AbstractPrior):
         sun_max_solid_angle_sr: Number = 1e-3,
         sun_min_contrast: Number = 100.0,
         resolution: int = 128,
+        units: HDRIUnits = "relative",
     ):
         """**Arguments:**
 
@@ -204,6 +237,8 @@ class HDRIPrior(AbstractPrior):
         - `extract_sun`: split a compact bright sun off each map as an analytic sun.
         - `sun_threshold`, `sun_max_solid_angle_sr`, `sun_min_contrast`: see `extract_sun`.
         - `resolution`: rows of the working maps (even, >= 8).
+        - `units`: "relative" (the maps' scale is arbitrary) or "absolute" (calibrated
+          radiance, W/(m²·sr)); recorded in `describe()` and shown by the sample pictures.
 
         **Raises:** `ValueError` naming a missing path or an empty folder, and
         `HDRFileError` (a `ValueError`) naming a file that cannot be read.
@@ -224,9 +259,14 @@ class HDRIPrior(AbstractPrior):
         self.resolution = check_int("resolution", resolution, 8)
         if self.resolution % 2:
             raise ValueError(f"`resolution` must be even, got {resolution!r}")
-        maps, suns = [], []
-        for path in self.paths:
-            image = np.asarray(load_envmap(path, convention=self.convention).radiance)
+        if units not in HDRI_UNITS:
+            raise ValueError(f"`units` must be one of {HDRI_UNITS}, got {units!r}")
+        self.units = units
+        maps, suns, clamped = [], [], []
+        for i, path in enumerate(self.paths):
+            image, clamp = _read_map(path, self.convention)
+            if clamp is not None:
+                clamped.append((i, *clamp))
             found = None
             if self.extract_sun:
                 found = _extract_sun(
@@ -241,6 +281,7 @@ class HDRIPrior(AbstractPrior):
                 image, direction, irradiance = found
                 suns.append((direction, irradiance))
             maps.append(np.maximum(regrid_equirect(image, self.resolution), 0.0))
+        self.clamped = tuple(clamped)
         self.maps = jnp.asarray(np.stack(maps), dtype=jnp.float32)
         self.sun_directions = jnp.asarray(np.stack([s[0] for s in suns]))
         self.sun_irradiances = jnp.asarray(np.stack([s[1] for s in suns]))
@@ -271,7 +312,9 @@ class HDRIPrior(AbstractPrior):
         )
 
     def describe(self) -> dict:
-        """The prior as JSON: `kind` "hdri", the resolved files, options and the split."""
+        """The prior as JSON: `kind` "hdri", the resolved files, options (with `units`) and the
+        split, the extracted suns, and `clamped`: per file whose small negatives were read as 0,
+        their `count`, `min` and the map's `max` (in the file's layout and units)."""
         shared = len(self.paths) == 1
         suns = [
             {"file": self.paths[i], "direction": d.tolist(), "irradiance": e.tolist()}
@@ -291,9 +334,14 @@ class HDRIPrior(AbstractPrior):
             "sun_max_solid_angle_sr": self.sun_max_solid_angle_sr,
             "sun_min_contrast": self.sun_min_contrast,
             "resolution": self.resolution,
+            "units": self.units,
             "train_files": list(self.files("train")),
             "test_files": list(self.files("test")),
             "suns": suns,
+            "clamped": [
+                {"file": self.paths[i], "count": n, "min": lo, "max": hi}
+                for i, n, lo, hi in self.clamped
+            ],
             "note": (
                 "a single file: the train and test splits share it"
                 if shared
@@ -313,8 +361,10 @@ class HDRIPrior(AbstractPrior):
             "sun_max_solid_angle_sr",
             "sun_min_contrast",
             "resolution",
+            "units",
         }
-        check_keys("hdri", obj, args | {"paths", "train_files", "test_files", "suns", "note"})
+        derived = {"paths", "train_files", "test_files", "suns", "clamped", "note"}
+        check_keys("hdri", obj, args | derived)
         if "paths" not in obj:
             raise ValueError("an 'hdri' prior needs 'paths'")
         return cls(obj["paths"], **{k: obj[k] for k in args if k in obj})
