@@ -285,7 +285,6 @@ def test_small_negatives_are_clamped_with_one_warning(tmp_path, suffix):
     warning = record[0].message
     assert warning.path == str(path) and warning.count == 3
     assert warning.minimum == float(image[5, 9, 2]) and warning.maximum == peak
-    assert warning.to_json() == {"count": 3, "min": warning.minimum, "max": peak}
     assert str(path) in str(warning) and "clamped 3 small negative values" in str(warning)
     # Clamped values become 0; every other value is kept exactly.
     expected = image.copy()

@@ -34,7 +34,7 @@ _EXR_MAGIC = b"\x76\x2f\x31\x01"
 #: largest value, are set to 0 with a `ClampedNegativesWarning`; values below −ε · max are
 #: refused (`HDRFileError`), as are NaN and ±inf. Lossy codecs ring around bright pixels: on the
 #: 18 DWAB-compressed Poly Haven maps of @pmndrs/assets 1.7.0 (256 × 512, half) the ringing
-#: next to the sun reaches −0.159 · max (sky.exr: −3394 against 22670), so ε = 0.25 reads them
+#: next to the sun reaches −0.159 · max (park.exr: −1876 against 11800), so ε = 0.25 reads them
 #: all, while signed data (a difference of maps, a sign error; min ≈ −max) is still refused.
 #: Writing tolerates no negative value.
 NEGATIVE_TOLERANCE = 0.25
@@ -98,10 +98,6 @@ class ClampedNegativesWarning(UserWarning):
             f"{self.path!r}: clamped {count} small negative values (min {minimum:.4g}, max "
             f"{maximum:.4g}) to 0: lossy-compression ringing, within {NEGATIVE_TOLERANCE:g} · max"
         )
-
-    def to_json(self) -> dict:
-        """`{"count", "min", "max"}`, as a prior's description records them."""
-        return {"count": self.count, "min": self.minimum, "max": self.maximum}
 
 
 def _check_pixels(path: Path, image: np.ndarray, *, what: str, tolerance: float = 0.0) -> None:
