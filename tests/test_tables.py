@@ -279,7 +279,17 @@ def test_write_merges_fabricate_tables(tmp_path, design, tables):
     hlsl = (tmp_path / "prt_shading.hlsl").read_text(encoding="utf-8")
     for i in range(4 * ((design.k + 3) // 4)):
         assert f"u_probeCoefficients[{i}]" in glsl and f"probeCoefficients[{i}].rgb" in hlsl
-    assert "a_probeT3" in glsl and "PROBE_T3" in hlsl and "a_probeT4" not in glsl
+    assert "_probe_t3" in glsl and "PROBE_T3" in hlsl and "_probe_t4" not in glsl
+    # three.js's GLTFLoader lowercases the glTF names: the GLSL declares exactly those.
+    names = doc["shaders"]["attributes"]
+    assert names["glsl"] == names["threejs"] == [n.lower() for n in names["gltf"]]
+    assert all(f"in vec4 {n};" in glsl for n in names["glsl"])
+    # The engines' matrices are in tables.json too, equal to tables.npz's.
+    with np.load(tmp_path / "tables.npz") as f:
+        for name in prt.ENGINES:
+            np.testing.assert_array_equal(
+                np.array(doc["engines"]["matrices"][name]), f[f"engine_{name}"]
+            )
     # A second write replaces our keys and still keeps fabricate's.
     prt.write_tables(tables, tmp_path)
     assert (

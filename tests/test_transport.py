@@ -342,6 +342,25 @@ def test_gltf_and_npz_round_trip(tmp_path, probe, getkey):
     assert np.array_equal(np.asarray(back.bounces), np.asarray(tr.bounces))
 
 
+def test_gltf_y_up(tmp_path, probe, getkey):
+    # up="y" writes glTF's own axes (x East, y Up, z South) and records them; T is unchanged.
+    box = trimesh.creation.box((1.0, 2.0, 3.0))
+    tr = prt.precompute_transport(box, probe, n_directions=8, shadowed=False, key=getkey())
+    z_doc, z_acc = _read_glb(prt.save_transport_gltf(box, tr, tmp_path / "z.glb"))
+    y_doc, y_acc = _read_glb(prt.save_transport_gltf(box, tr, tmp_path / "y.glb", up="y"))
+    z_prim, y_prim = (d["meshes"][0]["primitives"][0]["attributes"] for d in (z_doc, y_doc))
+    p = np.asarray(box.vertices)
+    np.testing.assert_allclose(y_acc(y_prim["POSITION"]), p[:, [0, 2, 1]] * [1, 1, -1], atol=1e-6)
+    n = np.asarray(tr.normals)
+    np.testing.assert_allclose(y_acc(y_prim["NORMAL"]), n[:, [0, 2, 1]] * [1, 1, -1], atol=1e-6)
+    assert np.array_equal(y_acc(y_prim["_PROBE_T0"]), z_acc(z_prim["_PROBE_T0"]))
+    assert y_doc["meshes"][0]["extras"]["probeopt"]["up"] == "y"
+    assert "y Up" in y_doc["meshes"][0]["extras"]["probeopt"]["frame"]
+    assert z_doc["meshes"][0]["extras"]["probeopt"]["up"] == "z"
+    # The box's height (3, along z) is along glTF's y.
+    assert y_doc["accessors"][y_prim["POSITION"]]["max"][1] == pytest.approx(1.5)
+
+
 def test_texel_transport(tmp_path, probe, getkey):
     quad = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]],
                            process=False)  # fmt: skip

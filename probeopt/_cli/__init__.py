@@ -37,6 +37,7 @@ from ._options import (
 from ._reconstruct import _add_reconstruct_options, _cmd_reconstruct
 from ._render import _add_camera_options, _cmd_render, _reconstruction_names
 from ._transport import _add_transport_options, _cmd_transport
+from ._view import _add_view_options, _cmd_view
 
 
 class _Parser(argparse.ArgumentParser):
@@ -225,6 +226,14 @@ def _build_parser() -> _Parser:
         "Precompute PRT transport of a mesh for a design (and SH): NPZ, glTF, texel maps.",
     )
     _add_transport_options(p)
+
+    p = command(
+        "view",
+        _cmd_view,
+        "Write a web page (three.js) that shows the probe lighting a mesh through PRT, beside "
+        "three.js's SH-9 and the reference renderer; --serve serves it on localhost.",
+    )
+    _add_view_options(p)
     return parser
 
 

@@ -35,6 +35,9 @@ def _add_transport_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sh", type=_sh_list, default=[], help="also SH transport, e.g. 25 or 9,25")
     p.add_argument("--texels", type=_count("--texels", 1, 8192),
                    help="also per-texel transport at RES x RES (the mesh needs UVs)")  # fmt: skip
+    p.add_argument("--up", choices=("z", "y"), default="z",
+                   help="the glTF's axes: z keeps the mesh's ENU (default), y writes glTF's "
+                   "y-up (x East, y Up, z South) for y-up engines such as three.js")  # fmt: skip
     p.add_argument("--unshadowed", action="store_true", help="no visibility rays (closed form)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rays")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
@@ -88,7 +91,7 @@ def _cmd_transport(args: argparse.Namespace) -> int:
             transport = precompute_transport(mesh, basis, bounces=args.bounces, key=k, **options)
             save_transport_npz(transport, staging / f"{stem}.npz", basis=basis)
             save_transport_gltf(mesh, transport, staging / f"{stem}.glb",
-                                scene_albedo=args.scene_albedo, basis=basis)  # fmt: skip
+                                scene_albedo=args.scene_albedo, basis=basis, up=args.up)  # fmt: skip
             files += [f"{stem}.npz", f"{stem}.glb"]
             if args.texels:
                 texel = texel_transport(mesh, basis, args.texels, key=k, **options)

@@ -4,14 +4,22 @@ import json
 import os
 import struct
 from pathlib import Path
+from typing import Literal
 
 import jax.numpy as jnp
 import numpy as np
 
 from .._atomic import write_bytes
+from ._lookup import enu_to_gl
 from ._transport import Transport
 
 TRANSPORT_SCHEMA = "probeopt.transport/1"
+#: The axes of a glTF file's POSITION and NORMAL (`save_transport_gltf`'s `up`), as recorded in
+#: ``extras.probeopt.frame``.
+GLTF_FRAMES = {
+    "z": "ENU z-up: x East, y North, z Up (the mesh's own axes)",
+    "y": "glTF y-up: x East, y Up, z South (probeopt.prt.enu_to_gl, heading 0)",
+}
 
 
 def atomic_write_bytes(path: "str | os.PathLike[str]", data: bytes) -> Path:
@@ -75,6 +83,7 @@ def save_transport_gltf(
     *,
     scene_albedo: float = 0.0,
     basis=None,
+    up: Literal["z", "y"] = "z",
 ) -> Path:
     """Write ``mesh`` as a binary glTF 2.0 file (.glb) with the transport as custom vertex
     attributes, so a viewer shades it with captured coefficients c (m,):
@@ -82,13 +91,25 @@ def save_transport_gltf(
         L_o(x) = ρ Σ_m T_m(x) c_m,   T_m = Σ_j ρ_s^j t_{j,m}  (ρ_s = ``scene_albedo``).
 
     Packing: ``_PROBE_T0`` … ``_PROBE_T{q−1}``, q = ⌈m/4⌉, are VEC4 FLOAT accessors; component
-    c of ``_PROBE_Tq`` is T_{4q+c} (zero past m). POSITION (the mesh's units, ENU axes as
-    stored: glTF's Y-up is *not* applied, see docs/formats.md), NORMAL and uint32 indices
-    complete the primitive; ``meshes[0].extras.probeopt`` records m, q, ρ_s and the basis.
+    c of ``_PROBE_Tq`` is T_{4q+c} (zero past m); three.js's GLTFLoader names them
+    ``_probe_t{q}``, as the GLSL snippet declares them. POSITION (the mesh's units), NORMAL and
+    uint32 indices complete the primitive; ``meshes[0].extras.probeopt`` records m, q, ρ_s, the
+    basis and the ``frame`` of POSITION and NORMAL (`GLTF_FRAMES`):
 
-    **Raises:** `ValueError` when the transport is not per vertex of ``mesh``.
+    - ``up="z"``: the mesh's ENU axes as stored (glTF's y-up is *not* applied: a y-up engine
+      shows the mesh on its side);
+    - ``up="y"``: glTF's own y-up axes, x East, y Up, z South (p' = R p with R =
+      `probeopt.prt.enu_to_gl` at heading 0, the frame of the engines' SH in tables.json and
+      the lighting file), so a y-up engine (three.js) shows it standing. The transport values
+      do not change with the axes.
+
+    **Raises:** `ValueError` when the transport is not per vertex of ``mesh``, or for another
+    ``up``.
     """
-    vertices = np.asarray(mesh.vertices, dtype=np.float32)
+    if up not in GLTF_FRAMES:
+        raise ValueError(f"`up` must be one of {tuple(GLTF_FRAMES)}, got {up!r}")
+    rotation = np.eye(3) if up == "z" else enu_to_gl(0.0)
+    vertices = (np.asarray(mesh.vertices, dtype=np.float64) @ rotation.T).astype(np.float32)
     v = vertices.shape[0]
     if transport.points.shape[0] != v:
         raise ValueError(
@@ -96,7 +117,7 @@ def save_transport_gltf(
             "glTF attributes are per vertex"
         )
     packed = packed_transport(transport, scene_albedo)
-    normals = np.asarray(transport.normals, dtype=np.float32)
+    normals = (np.asarray(transport.normals, dtype=np.float64) @ rotation.T).astype(np.float32)
     indices = np.asarray(mesh.faces, dtype=np.uint32).ravel()
     blobs, views, accessors = [], [], []
     offset = 0
@@ -143,6 +164,8 @@ def save_transport_gltf(
                         "m": transport.size,
                         "attributes": q,
                         "scene_albedo": float(scene_albedo),
+                        "frame": GLTF_FRAMES[up],
+                        "up": up,
                         "packing": "component c of _PROBE_Tq is T_(4q+c); L_o = albedo * sum T c",
                         "basis": None if basis is None else basis.describe(),
                     }

@@ -27,7 +27,7 @@ from ..model import ESTIMATOR_SCHEMA, LinearEstimator
 from ._engines import ENGINES
 from ._lookup import FACE_FILES, FACES, lookup_dtype
 from ._reconstructions import reconstructions_doc
-from ._shaders import MAX_ATTRIBUTES, glsl_snippet, hlsl_snippet
+from ._shaders import MAX_ATTRIBUTES, attribute_names, glsl_snippet, hlsl_snippet
 from ._storage import _npz_bytes, atomic_write_bytes
 from ._tables import Tables, basis_tables
 
@@ -107,7 +107,12 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
     if (tables.k + 3) // 4 <= MAX_ATTRIBUTES:
         files["prt_shading.glsl"] = glsl_snippet(tables.k).encode()
         files["prt_shading.hlsl"] = hlsl_snippet(tables.k).encode()
-        shaders = {"glsl": "prt_shading.glsl", "hlsl": "prt_shading.hlsl", "m": tables.k}
+        shaders = {
+            "glsl": "prt_shading.glsl",
+            "hlsl": "prt_shading.hlsl",
+            "m": tables.k,
+            "attributes": attribute_names(tables.k),
+        }
 
     offsets = np.cumsum([0] + [len(p) for p in tables.polygons])
     arrays = {
@@ -178,6 +183,8 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
     doc["engines"] = {
         "heading_deg": tables.heading_deg,
         "arrays": [f"engine_{name}" for name in ENGINES],
+        # The same (9, k) matrices as tables.npz, for apps (three.js) that read JSON only.
+        "matrices": {name: np.asarray(tables.engines[name]).tolist() for name in ENGINES},
         "definition": (
             "engine_<name> (9, k): per colour channel the engine's nine SH values = A L; "
             "threejs: LightProbe.sh.coefficients[j] (radiance); arcore: 27 floats interleaved "

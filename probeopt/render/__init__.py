@@ -13,6 +13,10 @@ analytic sun), shaded three ways:
   (`reconstructions=`): the sky's cell coefficients ĉ through the same transport, plus a
   sun-aware reconstruction's directional sun Ê with one shadow ray per pixel (hard shadows).
 
+`render_vertex_prt` shades a view as an engine does with per-vertex transport (the glTF
+export's attributes interpolated over each triangle), the reference for checking an engine's
+shader and tables (`probeopt view`'s page).
+
 `render_comparison` does all three for a list of designs and returns the images, the
 environment as each method sees it, and the errors (relative RMSE, shadow error, shadow-edge
 sharpness; see `probeopt.render._metrics` for the definitions); its `write(out_dir)` saves
@@ -28,6 +32,8 @@ from ._comparison import render_comparison as render_comparison
 from ._environment import Lighting as Lighting
 from ._environment import as_lighting as as_lighting
 from ._gbuffer import GBuffer as GBuffer
+from ._images import exposure_scale as exposure_scale
+from ._images import tonemap as tonemap
 from ._gbuffer import sun_facing_and_visible as sun_facing_and_visible
 from ._metrics import edge_sharpness as edge_sharpness
 from ._metrics import relative_rmse as relative_rmse
@@ -44,6 +50,7 @@ from ._scene import poles_scene as poles_scene
 from ._scene import scene_from_mesh as scene_from_mesh
 from ._transport import PixelTransport as PixelTransport
 from ._transport import pixel_transport as pixel_transport
+from ._vertex import render_vertex_prt as render_vertex_prt
 from ._view import View as View
 from ._view import as_scene as as_scene
 from ._view import make_view as make_view
