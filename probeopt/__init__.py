@@ -6,7 +6,7 @@ above it; `tests/test_architecture.py` checks every import against this map):
     sphere ─► partition ─► design ─► model ─► optimize
       │          │                     ▲         │
       └► solar ──┴──────► lighting ────┘         ▼
-                                        fabricate ─► prt ─► render ─► capture
+                                        fabricate ─► prt ─► render ─► capture ─► view
 
 - `sphere`: unit directions in the ENU frame, quadrature grids, equirect images, real SH, and
   the NaN-safe vector helpers (`safe_normalize`, `angle_between`) everyone shares.
@@ -24,6 +24,8 @@ above it; `tests/test_architecture.py` checks every import against this map):
 - `prt`: transport of the bases on meshes, and the tables an app needs (added to the export).
 - `render`: the reference renderer (Monte Carlo ground truth against PRT).
 - `capture`: photos of the printed probe → readings → lighting coefficients.
+- `view`: a static web page (three.js, vendored) that shows the probe lighting a mesh through
+  PRT beside three.js's SH-9 and the reference renderer.
 - `plot` draws what the layers make (the only home of matplotlib); `_cli` is the thin command
   line over all of it.
 

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -33,6 +34,13 @@ FLAGS = (
 )
 
 
+_TRAMPOLINE = (
+    "import fcntl, os, sys; "
+    "a, b = (fcntl.fcntl(int(x), fcntl.F_DUPFD, 10) for x in sys.argv[1:3]); "
+    "os.dup2(a, 3); os.dup2(b, 4); os.execv(sys.argv[3], sys.argv[3:])"
+)
+
+
 def chromium_path() -> str | None:
     """The Chromium executable on PATH, or None."""
     for name in CHROMIUM_NAMES:
@@ -48,33 +56,23 @@ class Chromium:
     def __init__(self, width: int, height: int, *, timeout: float = 60.0):
         self.timeout = timeout
         self._profile = tempfile.mkdtemp(prefix="probeopt-chromium-")
-        # Chromium reads commands from fd 3 and writes replies to fd 4: move our pipe ends
-        # above 4 first, so that the dup2 in the child cannot clobber one with the other.
-        import fcntl
-
+        # Chromium reads commands from fd 3 and writes replies to fd 4. A small Python
+        # trampoline moves our pipe ends there (not preexec_fn: Python would run its at-fork
+        # hooks, and JAX's warns; not sh: dash takes single-digit fds only).
         to_browser, self._write = os.pipe()
         self._read, from_browser = os.pipe()
-        child_in = fcntl.fcntl(to_browser, fcntl.F_DUPFD, 10)
-        child_out = fcntl.fcntl(from_browser, fcntl.F_DUPFD, 10)
-        os.close(to_browser)
-        os.close(from_browser)
-
-        def fds():
-            os.dup2(child_in, 3)
-            os.dup2(child_out, 4)
-
         self._log = open(os.path.join(self._profile, "chromium.log"), "wb")  # noqa: SIM115
+        command = [chromium_path(), *FLAGS, f"--user-data-dir={self._profile}",
+                   f"--window-size={width},{height}", "about:blank"]  # fmt: skip
         self.process = subprocess.Popen(
-            [chromium_path(), *FLAGS, f"--user-data-dir={self._profile}",
-             f"--window-size={width},{height}", "about:blank"],
-            preexec_fn=fds,
-            pass_fds=(3, 4),
+            [sys.executable, "-c", _TRAMPOLINE, str(to_browser), str(from_browser), *command],
+            pass_fds=(to_browser, from_browser),
             stdin=subprocess.DEVNULL,
             stdout=self._log,
             stderr=self._log,
-        )  # fmt: skip
-        os.close(child_in)
-        os.close(child_out)
+        )
+        os.close(to_browser)
+        os.close(from_browser)
         self._buffer = b""
         self._id = 0
         self.events: list[dict] = []

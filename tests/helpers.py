@@ -2,6 +2,8 @@
 finite-difference checks, trace counting."""
 
 import contextlib
+import json
+import struct
 
 import equinox as eqx
 import jax
@@ -112,3 +114,26 @@ def sh9_polynomial(f, n):
 ARCORE_FACTORS = np.array(
     [0.282095, -0.325735, 0.325735, -0.325735, 0.273137, -0.273137, 0.078848, -0.273137, 0.136569]
 )
+
+
+def read_glb(path):
+    """(the JSON document, accessor(i) → NumPy array) of a binary glTF file, checked."""
+    data = path.read_bytes()
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    assert (magic, version, length) == (b"glTF", 2, len(data))
+    jlen, jtype = struct.unpack_from("<I4s", data, 12)
+    assert jtype == b"JSON"
+    doc = json.loads(data[20 : 20 + jlen])
+    blen, btype = struct.unpack_from("<I4s", data, 20 + jlen)
+    assert btype == b"BIN\0"
+    binary = data[28 + jlen : 28 + jlen + blen]
+
+    def accessor(i):
+        acc = doc["accessors"][i]
+        view = doc["bufferViews"][acc["bufferView"]]
+        width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc["type"]]
+        dtype = {5126: np.float32, 5125: np.uint32}[acc["componentType"]]
+        raw = binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
+        return np.frombuffer(raw, dtype=dtype).reshape(acc["count"], width)
+
+    return doc, accessor

@@ -11,7 +11,8 @@ import probeopt
 ROOT = pathlib.Path(probeopt.__file__).resolve().parent
 
 #: What each subpackage may import from the others: the data flow of the package docstring,
-#: sphere → partition → design → model → optimize → fabricate / prt → render → capture, with
+#: sphere → partition → design → model → optimize → fabricate / prt → render → capture → view,
+#: with
 #: solar and lighting feeding the model and plot drawing what the layers below it produce.
 _MODEL = {"sphere", "solar", "partition", "design", "lighting"}
 _EXPORT = {"_atomic", "_progress", *_MODEL, "model", "fabricate", "prt"}
@@ -30,6 +31,7 @@ ALLOWED = {
     "plot": {"_atomic", *_MODEL, "model"},
     "render": _EXPORT | {"plot", "optimize"},
     "capture": _EXPORT | {"render", "optimize"},
+    "view": _EXPORT | {"render", "capture"},
 }
 
 #: Heavy engines, and the only subpackages that may import them.

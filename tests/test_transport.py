@@ -1,12 +1,13 @@
 """probeopt.prt transport: bases, visibility, interreflections, storage, meshes."""
 
 import json
-import struct
 
 import jax
 import numpy as np
 import pytest
 import trimesh
+
+from helpers import read_glb
 
 from probeopt import model, prt
 from probeopt.design import preset
@@ -296,34 +297,12 @@ def test_deterministic_from_key(probe):
     assert not np.array_equal(np.asarray(a.bounces), np.asarray(c.bounces))
 
 
-def _read_glb(path):
-    data = path.read_bytes()
-    magic, version, length = struct.unpack_from("<4sII", data, 0)
-    assert (magic, version, length) == (b"glTF", 2, len(data))
-    jlen, jtype = struct.unpack_from("<I4s", data, 12)
-    assert jtype == b"JSON"
-    doc = json.loads(data[20 : 20 + jlen])
-    blen, btype = struct.unpack_from("<I4s", data, 20 + jlen)
-    assert btype == b"BIN\0"
-    binary = data[28 + jlen : 28 + jlen + blen]
-
-    def accessor(i):
-        acc = doc["accessors"][i]
-        view = doc["bufferViews"][acc["bufferView"]]
-        width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc["type"]]
-        dtype = {5126: np.float32, 5125: np.uint32}[acc["componentType"]]
-        raw = binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
-        return np.frombuffer(raw, dtype=dtype).reshape(acc["count"], width)
-
-    return doc, accessor
-
-
 def test_gltf_and_npz_round_trip(tmp_path, probe, getkey):
     sphere = trimesh.creation.icosphere(2)
     tr = prt.precompute_transport(sphere, probe, ground=-1.0, n_directions=32, bounces=1,
                                   key=getkey())  # fmt: skip
     path = prt.save_transport_gltf(sphere, tr, tmp_path / "t.glb", scene_albedo=0.5, basis=probe)
-    doc, accessor = _read_glb(path)
+    doc, accessor = read_glb(path)
     prim = doc["meshes"][0]["primitives"][0]
     q = (probe.size + 3) // 4
     assert sorted(k for k in prim["attributes"] if k.startswith("_PROBE_T")) == sorted(
@@ -346,8 +325,8 @@ def test_gltf_y_up(tmp_path, probe, getkey):
     # up="y" writes glTF's own axes (x East, y Up, z South) and records them; T is unchanged.
     box = trimesh.creation.box((1.0, 2.0, 3.0))
     tr = prt.precompute_transport(box, probe, n_directions=8, shadowed=False, key=getkey())
-    z_doc, z_acc = _read_glb(prt.save_transport_gltf(box, tr, tmp_path / "z.glb"))
-    y_doc, y_acc = _read_glb(prt.save_transport_gltf(box, tr, tmp_path / "y.glb", up="y"))
+    z_doc, z_acc = read_glb(prt.save_transport_gltf(box, tr, tmp_path / "z.glb"))
+    y_doc, y_acc = read_glb(prt.save_transport_gltf(box, tr, tmp_path / "y.glb", up="y"))
     z_prim, y_prim = (d["meshes"][0]["primitives"][0]["attributes"] for d in (z_doc, y_doc))
     p = np.asarray(box.vertices)
     np.testing.assert_allclose(y_acc(y_prim["POSITION"]), p[:, [0, 2, 1]] * [1, 1, -1], atol=1e-6)
@@ -520,7 +499,7 @@ def test_transport_cli(tmp_path, capsys):
                                    n_directions=32, key=key)  # fmt: skip
     back = prt.load_transport_npz(out / "transport.npz")
     np.testing.assert_array_equal(np.asarray(back.bounces), np.asarray(ref.bounces))
-    doc, _ = _read_glb(out / "transport.glb")
+    doc, _ = read_glb(out / "transport.glb")
     assert doc["meshes"][0]["extras"]["probeopt"]["m"] == 6
     # Bad input: exit 2, one line on stderr, and nothing written.
     (tmp_path / "bad.obj").write_text("not a mesh\n")

@@ -253,8 +253,12 @@ async function main() {
     };
     slider.addEventListener('input', move);
     document.getElementById('time').hidden = false;
+    // Until the slider moves, the sun is the lighting's own (the path's nearest step marked).
+    const sun = lighting.sun;
+    label.textContent = `the lighting's sun: azimuth ${sun.azimuth_deg.toFixed(1)}°, ` +
+      `elevation ${sun.elevation_deg.toFixed(1)}° (nearest step ${path[start].time} UTC)`;
+    partition.marker.position.copy(s0.clone().multiplyScalar(1.05));
     partition.marker.visible = true;
-    move();
   } else if (lighting.sun && lighting.sun.detected) {
     partition.marker.position.copy(gl(lighting.sun.direction).multiplyScalar(1.05));
     partition.marker.visible = true;
