@@ -61,7 +61,7 @@ class Chromium:
         # hooks, and JAX's warns; not sh: dash takes single-digit fds only).
         to_browser, self._write = os.pipe()
         self._read, from_browser = os.pipe()
-        self._log = open(os.path.join(self._profile, "chromium.log"), "wb")  # noqa: SIM115
+        self._log = open(os.path.join(self._profile, "chromium.log"), "wb")
         command = [chromium_path(), *FLAGS, f"--user-data-dir={self._profile}",
                    f"--window-size={width},{height}", "about:blank"]  # fmt: skip
         self.process = subprocess.Popen(
@@ -134,8 +134,9 @@ class Chromium:
 
     def screenshot(self, clip: dict) -> bytes:
         """A PNG of the page region `clip` {x, y, width, height} (CSS pixels = device pixels)."""
-        data = self.call("Page.captureScreenshot", session=True, format="png",
-                         clip={**clip, "scale": 1}, captureBeyondViewport=False)["data"]  # fmt: skip
+        reply = self.call("Page.captureScreenshot", session=True, format="png",
+                          clip={**clip, "scale": 1}, captureBeyondViewport=False)  # fmt: skip
+        data = reply["data"]
         return base64.b64decode(data)
 
     def console_errors(self) -> list[str]:

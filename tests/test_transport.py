@@ -6,7 +6,6 @@ import jax
 import numpy as np
 import pytest
 import trimesh
-
 from helpers import read_glb
 
 from probeopt import model, prt

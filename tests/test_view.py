@@ -37,10 +37,10 @@ EDGE_PIXELS = 2
 SIZE = (160, 120)
 ALBEDO = 0.7
 
-pytestmark = pytest.mark.skipif(
+needs_chromium = pytest.mark.skipif(
     chromium_path() is None,
-    reason="no chromium on PATH: the browser test needs Debian's chromium "
-    "(apt-get install chromium; .ci/run installs it)",
+    reason="no chromium on PATH: the browser tests need Debian's chromium "
+    "(apt-get install chromium; .ci/run installs it through .ci/install-browser)",
 )
 
 
@@ -173,6 +173,7 @@ def _browse(page, canvases=("prt",), *, slider=None) -> tuple[dict, list[str], d
     return report, errors, shots
 
 
+@needs_chromium
 def test_page_matches_the_reference_renderer(sky_page):
     report, console, shots = _browse(sky_page, ("prt", "sh"))
     assert report == {"ready": True, "errors": []}
@@ -190,6 +191,7 @@ def test_page_matches_the_reference_renderer(sky_page):
     assert mean_relative_error(shots["sh"], reference, mask) > TOLERANCE
 
 
+@needs_chromium
 def test_page_with_a_captured_sun_and_its_shadow(sun_page):
     config = json.loads((sun_page / "viewer.json").read_text(encoding="utf-8"))
     steps = config["sun_path"]
@@ -207,6 +209,7 @@ def test_page_with_a_captured_sun_and_its_shadow(sun_page):
     assert (sun_page / "lighting.json").read_bytes() == (sun_page.parent / "sun.json").read_bytes()
 
 
+@needs_chromium
 def test_page_reports_shader_errors(sky_page, tmp_path):
     broken = tmp_path / "broken"
     shutil.copytree(sky_page, broken)
@@ -214,3 +217,24 @@ def test_page_reports_shader_errors(sky_page, tmp_path):
     glsl.write_text(glsl.read_text(encoding="utf-8") + "\nthis is not GLSL;\n", encoding="utf-8")
     report, _, _ = _browse(broken, ())
     assert report["ready"] and any("shader" in e for e in report["errors"])
+
+
+@pytest.mark.parametrize(
+    ("extra", "expect"),
+    [
+        ([], "give one lighting"),
+        (["--env", "sky.npy", "--prior", "indoor"], "got --env and --prior"),
+        (["--lighting", "missing.json"], "--lighting 'missing.json' does not exist"),
+        (["--lighting", "14d.json"], "is not a probeopt.lighting/1 file"),
+        (["--env", "sky.npy", "--mesh", "nowhere.ply"], "--mesh 'nowhere.ply' is neither"),
+        (["--env", "sky.npy", "--albedo", "1.5"], "--albedo must lie in (0, 1)"),
+        (["--lighting", "14d.json", "--reconstruction", "sun"], "--reconstruction applies"),
+    ],
+)
+def test_view_errors_are_one_line(files, capsys, monkeypatch, extra, expect):
+    monkeypatch.chdir(files)
+    code = main(["view", "14d.json", *extra, "-o", "out"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and err.startswith("probeopt:"), err
+    assert expect in err
+    assert not (files / "out").exists()

@@ -91,7 +91,8 @@ def _cmd_transport(args: argparse.Namespace) -> int:
             transport = precompute_transport(mesh, basis, bounces=args.bounces, key=k, **options)
             save_transport_npz(transport, staging / f"{stem}.npz", basis=basis)
             save_transport_gltf(mesh, transport, staging / f"{stem}.glb",
-                                scene_albedo=args.scene_albedo, basis=basis, up=args.up)  # fmt: skip
+                                scene_albedo=args.scene_albedo, basis=basis,
+                                up=args.up)  # fmt: skip
             files += [f"{stem}.npz", f"{stem}.glb"]
             if args.texels:
                 texel = texel_transport(mesh, basis, args.texels, key=k, **options)

@@ -21,13 +21,17 @@ def _add_view_options(p: argparse.ArgumentParser) -> None:
                    help="--env/--prior: how the readings become lighting (default: sun when the "
                    "environment has a sun, else piecewise)")  # fmt: skip
     p.add_argument("--mesh", default="blob",
-                   help="poles, blob (default) or a mesh file (ENU z-up, scaled to size 2)")  # fmt: skip
+                   help="poles, blob (default) or a mesh file (ENU z-up, scaled to "
+                   "size 2)")  # fmt: skip
     p.add_argument("--albedo", type=_finite, default=0.7,
                    help="the albedo of the mesh and its ground (default 0.7)")  # fmt: skip
     p.add_argument("--size", type=_size, default=(512, 384), help="view size WxH (default 512x384)")
-    p.add_argument("--rays", type=int, help="visibility rays per vertex (default the library's, 256)")
+    p.add_argument(
+        "--rays", type=int, help="visibility rays per vertex (default the library's, 256)"
+    )
     p.add_argument("--spp", type=int, default=16,
-                   help="--env/--prior: Monte Carlo samples per pixel of the ground truth")  # fmt: skip
+                   help="--env/--prior: Monte Carlo samples per pixel of the ground "
+                   "truth")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="PRNG seed")
     _add_camera_options(p)
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")

@@ -26,9 +26,9 @@ from ._lookup import enu_to_gl as enu_to_gl
 from ._mesh import check_manifold as check_manifold
 from ._mesh import load_mesh as load_mesh
 from ._projection import sh_projection_matrix as sh_projection_matrix
+from ._shaders import attribute_names as attribute_names
 from ._shaders import glsl_snippet as glsl_snippet
 from ._shaders import hlsl_snippet as hlsl_snippet
-from ._shaders import attribute_names as attribute_names
 from ._storage import GLTF_FRAMES as GLTF_FRAMES
 from ._storage import load_transport_npz as load_transport_npz
 from ._storage import packed_transport as packed_transport

@@ -32,9 +32,9 @@ from ._comparison import render_comparison as render_comparison
 from ._environment import Lighting as Lighting
 from ._environment import as_lighting as as_lighting
 from ._gbuffer import GBuffer as GBuffer
+from ._gbuffer import sun_facing_and_visible as sun_facing_and_visible
 from ._images import exposure_scale as exposure_scale
 from ._images import tonemap as tonemap
-from ._gbuffer import sun_facing_and_visible as sun_facing_and_visible
 from ._metrics import edge_sharpness as edge_sharpness
 from ._metrics import relative_rmse as relative_rmse
 from ._metrics import shadow_boundary as shadow_boundary

@@ -26,8 +26,8 @@ from jaxtyping import PRNGKeyArray
 
 from .._atomic import atomic_folder
 from ..design import ProbeDesign
-from ..model import CellBasis
 from ..lighting.images import write_png
+from ..model import CellBasis
 from ..prt import (
     basis_tables,
     enu_to_gl,
@@ -224,7 +224,10 @@ def write_viewer(
                 "width": camera.width,
                 "height": camera.height,
             },
-            "bounds": {"centre": _gl(0.5 * (lo + hi)), "radius": float(0.5 * np.linalg.norm(hi - lo))},
+            "bounds": {
+                "centre": _gl(0.5 * (lo + hi)),
+                "radius": float(0.5 * np.linalg.norm(hi - lo)),
+            },
             "reference_prt": "reference_prt.png",
             "ground_truth": ground_truth,
             "sun_path": sun_path_steps(design),
