@@ -27,7 +27,7 @@ from probeopt.sphere import equirect_directions
 #: luminance over lit pixels. Sky only, the two differ by 8-bit rounding and float32
 #: interpolation (measured 0.1 %); with the sun, by the shadow map's edges against one shadow
 #: ray per pixel (measured below 1 %). 3 % leaves room for another GPU's rounding and still
-#: fails for an exposure off by 10 % or SH-9 in place of the transport (asserted below).
+#: fails for display values 10 % brighter or SH-9 in place of the transport (asserted below).
 TOLERANCE = 0.03
 #: Lit pixels: display luminance above this (8-bit sRGB ≈ 13); dark ones have no scale.
 LIT = 0.004
@@ -184,7 +184,7 @@ def test_page_matches_the_reference_renderer(sky_page):
     # The reference PNG the page shows is the same image.
     png = cv2.imread(str(sky_page / "reference_prt.png"))[..., ::-1]
     assert np.array_equal(png, reference)
-    # The comparison can fail: for an exposure 10 % off, and for the SH-9 canvas (three.js's
+    # The comparison can fail: for display values 10 % brighter, and for the SH-9 canvas (three.js's
     # LightProbe: no visibility, no shadows) in place of the transport.
     brighter = np.clip(np.round(reference * 1.1), 0, 255).astype(np.uint8)
     assert mean_relative_error(brighter, reference, mask) > TOLERANCE
@@ -238,3 +238,14 @@ def test_view_errors_are_one_line(files, capsys, monkeypatch, extra, expect):
     assert code == 2 and len(err.splitlines()) == 1 and err.startswith("probeopt:"), err
     assert expect in err
     assert not (files / "out").exists()
+
+
+def test_three_is_vendored_as_pinned():
+    # The committed three.js matches VENDOR.json and the pin, with its licence.
+    from probeopt.view import vendor
+
+    assert vendor.check() == []
+    licence = (vendor.three_folder() / "LICENSE").read_text(encoding="utf-8")
+    assert "MIT" in licence and "three.js authors" in licence
+    source = (vendor.three_folder() / "build" / "three.module.min.js").read_text(encoding="utf-8")
+    assert f'"{view.THREE_VERSION.split(".")[1]}"' in source[:400]  # its REVISION, "170"
