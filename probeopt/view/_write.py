@@ -24,11 +24,12 @@ import jax
 import numpy as np
 from jaxtyping import PRNGKeyArray
 
-from .._atomic import atomic_folder
+from .._atomic import atomic_folder, check_output_folder
 from ..design import ProbeDesign
 from ..lighting.images import write_png
 from ..model import CellBasis
 from ..prt import (
+    attribute_names,
     basis_tables,
     enu_to_gl,
     packed_transport,
@@ -165,9 +166,16 @@ def write_viewer(
     scene's pixels) is the page's too, so the page and the PNGs tone-map alike:
     sRGB(ACES(k L)).
 
-    **Raises:** `ValueError` for a scene of several albedos, or an export folder without its
-    tables; `FileExistsError` for a non-empty `out_dir` unless `force`.
+    **Raises:** `ValueError` for a scene of several albedos, a design of k > 56 (more
+    transport attributes than GL guarantees), or an export folder without its tables;
+    `FileExistsError` for a non-empty `out_dir` unless `force`.
     """
+    check_output_folder(out_dir, force=force)  # before minutes of transport, not after
+    try:
+        attribute_names(design.k)
+    except ValueError as error:
+        raise ValueError(f"the page shades with the exported GLSL, which k = {design.k} "
+                         f"exceeds: {error}") from None  # fmt: skip
     albedo = _uniform_albedo(scene)
     camera = scene.camera if camera is None else camera
     export = None if export is None else Path(export)
