@@ -130,7 +130,10 @@ class Chromium:
             if value:
                 return value
             time.sleep(poll)
-        raise TimeoutError(f"the page did not make {expression!r} true in {self.timeout} s")
+        raise TimeoutError(
+            f"the page did not make {expression!r} true in {self.timeout} s; its console's "
+            f"errors: {self.console_errors()}"
+        )
 
     def screenshot(self, clip: dict) -> bytes:
         """A PNG of the page region `clip` {x, y, width, height} (CSS pixels = device pixels)."""

@@ -24,7 +24,9 @@ from probeopt.render import (
     relative_rmse,
     render_comparison,
     render_ground_truth,
+    render_vertex_prt,
     scene_from_mesh,
+    sun_facing_and_visible,
 )
 from probeopt.render._environment import bilinear_lookup
 from probeopt.render._gbuffer import background_image
@@ -53,6 +55,9 @@ TOL_RENDER = {
     # off the sun by a fraction of the 110d cell radius (~11°).
     "shadow_azimuth_mc": 0.5,
     "shadow_azimuth_prt": 4.0,
+    # Barycentric interpolation of a function linear in position is exact on planar triangles:
+    # float64 rounding of the barycentrics of hits on 1e0-sized triangles.
+    "vertex_linear": 1e-9,
     # Integrated ring darkness vs the shadow's angular width (relative): the faceted pole,
     # 0.5° ring steps and the cell's spread of elevations (its shadow lengths) at ~5 %.
     "shadow_mass": 0.1,
@@ -254,6 +259,30 @@ def test_prt_unoccluded_ground_is_the_closed_form(ground_only, getkey):
         )
     )
     np.testing.assert_allclose(closed, quad, rtol=TOL_RENDER["unoccluded_quadrature"])
+
+
+def test_vertex_prt_interpolates_and_shades_the_sun(poles_view, sunny):
+    # Per-vertex values linear in position, T(v) = A p(v) + b, interpolate to A x + b at each hit
+    # x (what a GPU's interpolation gives); the sun term is ρ/π Ê (n·s)⁺ V, V by shadow rays.
+    view = poles_view
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(3, 4)), rng.normal(size=4)
+    t = np.asarray(view.scene.mesh.vertices) @ a + b
+    c = rng.normal(size=(4, 3))
+    g = view.gbuffer
+    got = render_vertex_prt(view, t, c).reshape(-1, 3)[g.hit]
+    expect = g.albedo[g.hit][:, None] * ((g.points[g.hit] @ a + b) @ c)
+    np.testing.assert_allclose(got, expect, rtol=0, atol=TOL_RENDER["vertex_linear"])
+    assert np.all(render_vertex_prt(view, t, c).reshape(-1, 3)[~g.hit] == 0)
+    e = np.asarray(sunny.sun.irradiance, dtype=np.float64)
+    s = np.asarray(sunny.sun.direction, dtype=np.float64)
+    with_sun = render_vertex_prt(view, t, c, sun_direction=s, sun_irradiance=e)
+    cos, visible = sun_facing_and_visible(g, sunny, view.tracer)
+    sun = (g.albedo[g.hit] / np.pi * cos * visible)[:, None] * e
+    np.testing.assert_allclose(with_sun.reshape(-1, 3)[g.hit] - got, sun, rtol=1e-12, atol=1e-12)
+    assert 0 < visible.sum() < len(visible)  # both lit and shadowed pixels are checked
+    with pytest.raises(ValueError, match="one row per vertex"):
+        render_vertex_prt(view, t[:-1], c)
 
 
 def test_simulated_ideal_response_matches_ideal_coefficients(sunny):

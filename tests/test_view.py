@@ -135,7 +135,9 @@ def mean_relative_error(shot: np.ndarray, reference: np.ndarray, mask: np.ndarra
     return float(np.mean(np.abs(ys - yr)[lit] / yr[lit]))
 
 
-def _browse(page, canvases=("prt",), *, slider=None) -> tuple[dict, list[str], dict]:
+def _browse(
+    page, canvases=("prt",), *, slider=None, path="index.html?test"
+) -> tuple[dict, list[str], dict]:
     """Load `page` in headless Chromium (served on localhost, ?test: the canvases at their
     pixel size, no antialiasing); returns the page's report, the console's errors and a
     screenshot of each canvas (RGB uint8), and with `slider` = i also of the PRT canvas once
@@ -144,7 +146,7 @@ def _browse(page, canvases=("prt",), *, slider=None) -> tuple[dict, list[str], d
     view.serve_in_thread(server)
     try:
         with Chromium(1200, 900) as browser:
-            browser.open(f"http://{view.HOST}:{server.server_address[1]}/index.html?test")
+            browser.open(f"http://{view.HOST}:{server.server_address[1]}/{path}")
             browser.wait_for("window.probeoptViewer && window.probeoptViewer.ready")
             report = browser.evaluate("window.probeoptViewer")
             shots = {}
@@ -154,7 +156,7 @@ def _browse(page, canvases=("prt",), *, slider=None) -> tuple[dict, list[str], d
                     ".getBoundingClientRect(); return {x: r.x, y: r.y, width: r.width, "
                     "height: r.height}; })()"
                 )
-                assert (rect["width"], rect["height"]) == SIZE
+                assert (rect["width"], rect["height"]) == SIZE or path != "index.html?test"
                 png = np.frombuffer(browser.screenshot(rect), np.uint8)
                 shots[name] = cv2.imdecode(png, cv2.IMREAD_COLOR)[..., ::-1]
             if slider is not None:
@@ -249,3 +251,57 @@ def test_three_is_vendored_as_pinned():
     assert "MIT" in licence and "three.js authors" in licence
     source = (vendor.three_folder() / "build" / "three.module.min.js").read_text(encoding="utf-8")
     assert f'"{view.THREE_VERSION.split(".")[1]}"' in source[:400]  # its REVISION, "170"
+
+
+#: The docs' three.js example, run as a page of its own in a viewer folder: it reports like the
+#: viewer (window.probeoptViewer) and draws one frame with the folder's camera.
+SNIPPET_PAGE = """<!doctype html><html><head><meta charset="utf-8"><link rel="icon" href="data:,">
+<script type="importmap">{"imports": {"three": "./three/build/three.module.min.js",
+"three/addons/": "./three/examples/jsm/"}}</script></head>
+<body style="margin:0"><canvas id="snippet"></canvas><script type="module">
+const report = { ready: false, errors: [] };
+window.probeoptViewer = report;
+const consoleError = console.error.bind(console);
+console.error = (...a) => { report.errors.push(a.join(" ")); consoleError(...a); };
+try {
+  const scene = new THREE.Scene();
+  SNIPPET
+  const renderer = new THREE.WebGLRenderer({ canvas: document.getElementById("snippet") });
+  renderer.setPixelRatio(1);
+  renderer.setSize(WIDTH, HEIGHT);
+  renderer.shadowMap.enabled = true;
+  renderer.toneMapping = THREE.ACESFilmicToneMapping;
+  const config = await get("viewer.json");
+  renderer.toneMappingExposure = config.exposure;
+  const view = config.camera;
+  const camera = new THREE.PerspectiveCamera(view.fov_deg, WIDTH / HEIGHT, 0.1, 100);
+  camera.position.fromArray(view.position);
+  camera.lookAt(new THREE.Vector3().fromArray(view.target));
+  renderer.render(scene, camera);
+  const error = renderer.getContext().getError();
+  if (error) report.errors.push(`WebGL error ${error}`);
+} catch (error) { report.errors.push(String(error.stack || error)); }
+report.ready = true;
+</script></body></html>"""
+
+
+@needs_chromium
+def test_the_docs_threejs_example_runs(sky_page, tmp_path):
+    import re
+    from pathlib import Path
+
+    docs = Path(__file__).parent.parent / "docs" / "viewer.md"
+    snippet = re.search(r"```js\n(.*?)```", docs.read_text(encoding="utf-8"), re.S).group(1)
+    assert len(snippet.strip().splitlines()) <= 30  # a short example
+    imports, body = snippet.split("const get", 1)
+    page = SNIPPET_PAGE.replace('<script type="module">', '<script type="module">\n' + imports)
+    page = page.replace("SNIPPET", "const get" + body)
+    page = page.replace("WIDTH", str(SIZE[0])).replace("HEIGHT", str(SIZE[1]))
+    folder = tmp_path / "snippet"
+    shutil.copytree(sky_page, folder)
+    (folder / "snippet.html").write_text(page, encoding="utf-8")
+    report, console, shots = _browse(folder, ("snippet",), path="snippet.html")
+    assert report == {"ready": True, "errors": []}
+    assert console == []
+    _, mask = _reference(sky_page)
+    assert _luminance(shots["snippet"])[mask].mean() > LIT  # it drew the lit mesh
