@@ -221,6 +221,25 @@ def test_page_reports_shader_errors(sky_page, tmp_path):
     assert report["ready"] and any("shader" in e for e in report["errors"])
 
 
+def test_server_is_loopback_only_and_types_modules(tmp_path):
+    # ES modules load only with a JavaScript MIME type; the server binds 127.0.0.1 alone.
+    import urllib.request
+
+    (tmp_path / "a.js").write_text("export const a = 1;\n", encoding="utf-8")
+    server = view.viewer_server(tmp_path, port=0)
+    view.serve_in_thread(server)
+    try:
+        host, port = server.server_address[:2]
+        assert host == "127.0.0.1" == view.HOST
+        with urllib.request.urlopen(f"http://{host}:{port}/a.js", timeout=10) as reply:
+            assert reply.headers["Content-Type"].startswith("text/javascript")
+            assert reply.headers["Cache-Control"] == "no-store"
+            assert reply.read() == b"export const a = 1;\n"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
 @pytest.mark.parametrize(
     ("extra", "expect"),
     [
