@@ -76,14 +76,24 @@ class Chromium:
         self._buffer = b""
         self._id = 0
         self.events: list[dict] = []
-        target = self.call("Target.createTarget", url="about:blank")["targetId"]
-        self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)[
-            "sessionId"
-        ]
-        for domain in ("Page", "Runtime", "Log"):
-            self.call(f"{domain}.enable", session=True)
-        self.call("Emulation.setDeviceMetricsOverride", session=True, width=width, height=height,
-                  deviceScaleFactor=1, mobile=False)  # fmt: skip
+        try:
+            target = self.call("Target.createTarget", url="about:blank")["targetId"]
+            reply = self.call("Target.attachToTarget", targetId=target, flatten=True)
+            self.session = reply["sessionId"]
+            for domain in ("Page", "Runtime", "Log"):
+                self.call(f"{domain}.enable", session=True)
+            self.call("Emulation.setDeviceMetricsOverride", session=True, width=width,
+                      height=height, deviceScaleFactor=1, mobile=False)  # fmt: skip
+        except (RuntimeError, OSError) as error:
+            log = self.log_tail()
+            self.close()
+            raise RuntimeError(f"chromium did not start: {error}; its log ends: {log}") from None
+
+    def log_tail(self, size: int = 2000) -> str:
+        """The end of Chromium's own log (stdout and stderr)."""
+        self._log.flush()
+        with open(self._log.name, "rb") as f:
+            return f.read()[-size:].decode(errors="replace")
 
     def _message(self) -> dict:
         while b"\0" not in self._buffer:
