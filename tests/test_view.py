@@ -62,17 +62,18 @@ def files(tmp_path_factory):
     return folder
 
 
-def _view(files, out, lighting_args, design="14d.json"):
+def _view(files, out, lighting_args, design="14d.json", quiet=True):
     args = ["view", files / design, *lighting_args, "--mesh", files / "ball.ply",
             "--size", f"{SIZE[0]}x{SIZE[1]}", "--rays", "32", "--spp", "1",
-            "-o", out, "--quiet"]  # fmt: skip
+            "-o", out, *(["--quiet"] if quiet else [])]  # fmt: skip
     assert main([str(a) for a in args]) == 0
     return out
 
 
 @pytest.fixture(scope="module")
 def sky_page(files):
-    return _view(files, files / "sky", ["--env", files / "sky.npy"])
+    # With progress on (bars only on a terminal): the ground truth's passes report through it.
+    return _view(files, files / "sky", ["--env", files / "sky.npy"], quiet=False)
 
 
 #: A sun-path prior's record (Zürich, midsummer), for a design with a time slider.

@@ -25,6 +25,7 @@ import numpy as np
 from jaxtyping import PRNGKeyArray
 
 from .._atomic import atomic_folder, check_output_folder
+from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..lighting.images import write_png
 from ..model import CellBasis
@@ -207,7 +208,10 @@ def write_viewer(
         files.append("reference_prt.png")
         ground_truth = None
         if truth is not None:
-            gt = render_ground_truth(view, truth, spp=spp, key=k_truth, progress=progress)
+            with progress_bar(progress, spp, "ground truth") as advance:
+                gt = render_ground_truth(
+                    view, truth, spp=spp, key=k_truth, progress=lambda done, total: advance(1)
+                )
             write_png(staging / "ground_truth.png", tonemap(gt, exposure))
             ground_truth = "ground_truth.png"
             files.append(ground_truth)
