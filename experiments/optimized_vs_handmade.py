@@ -12,11 +12,16 @@ presets with k directions (6: 6d; 14: 14d, 14d-indoor, and 14d-outdoor for a sun
 for its site and date; 110: 110d), the minimal-energy code at k = 30 (no preset), and SH-9 and
 SH-25, all through `probeopt.optimize.compare_designs` on the same held-out environments and
 transport functions. Every design is made and scored with the paper's piecewise-constant
-reconstruction (`PiecewiseConstant()`): this experiment compares partitions;
-experiments/design_tables.py and experiments/reconstructions.py compare the reconstructions.
+reconstruction (`PiecewiseConstant()`) by default: this experiment compares partitions. With
+``--reconstruction default`` each prior's designs are made and scored for the reconstruction
+the library uses for it (`probeopt.optimize.default_reconstruction`: the sun as a light and the
+prior's estimate of the sky, `sun+prior`, for a sun path; piecewise for the others), the
+prior's estimate fitted on the training environments; experiments/design_tables.py and
+experiments/reconstructions.py compare the reconstructions on fixed designs.
 Writes ``results.md``, ``results.json`` and ``error_vs_k.png``.
 
     python experiments/optimized_vs_handmade.py -o out/optimized [--quick] [--hdri DIR]
+        [--reconstruction piecewise|default] [--priors NAME ...] [--ks K ...]
 """
 
 import argparse
@@ -130,6 +135,13 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--ks", type=int, nargs="+", default=None, help="run only these k")
     parser.add_argument(
+        "--reconstruction",
+        choices=("piecewise", "default"),
+        default="piecewise",
+        help="make and score every design for the paper's piecewise reconstruction, or for "
+        "each prior's default (probeopt.optimize.default_reconstruction)",
+    )
+    parser.add_argument(
         "--replot",
         action="store_true",
         help="only redraw error_vs_k.png and the summary of results.md from the output "
@@ -152,7 +164,13 @@ def main(argv=None) -> int:
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
     from probeopt.model import PiecewiseConstant, ShadingLoss
-    from probeopt.optimize import compare_designs, default_n_train, design, table_markdown
+    from probeopt.optimize import (
+        compare_designs,
+        default_n_train,
+        default_reconstruction,
+        design,
+        table_markdown,
+    )
     from probeopt.sphere import fibonacci_grid
 
     if args.quick:
@@ -186,6 +204,10 @@ def main(argv=None) -> int:
     # so the indoor designs train on the library's default count (`default_n_train`), as
     # `probeopt optimize --prior indoor` and experiments/design_tables.py do.
     piecewise = PiecewiseConstant()
+
+    def reconstruction_for(prior):
+        return piecewise if args.reconstruction == "piecewise" else default_reconstruction(prior)
+
     indoor_train, indoor_loss = default_n_train(IndoorPrior()), ShadingLoss()
     train_options = {"indoor": {}}
     if not args.quick:
@@ -211,6 +233,7 @@ def main(argv=None) -> int:
             "n_test": n_test,
             "steps": steps,
             "grid_size": grid.size,
+            "reconstruction": args.reconstruction,
             "hdri": str(hdri_dir),
             "hdri_generated": files,
             "seconds": time.perf_counter() - started,
@@ -239,7 +262,7 @@ def main(argv=None) -> int:
                 steps=steps,
                 grid=grid,
                 progress=False,
-                loss=ShadingLoss(reconstruction=piecewise),
+                loss=ShadingLoss(reconstruction=reconstruction_for(prior)),
                 **train_options.get(name, dict(n_train=n_train)),
             )
             seconds = time.perf_counter() - t0
@@ -251,7 +274,8 @@ def main(argv=None) -> int:
                 n=n_test,
                 grid=grid,
                 sh_lmax=(2, 4) if i == 0 else (),
-                reconstruction=piecewise,
+                reconstruction=reconstruction_for(prior),
+                **({} if name == "indoor" else {"n_train": n_train}),
             )
             for r in part:
                 r["design_seconds"] = seconds if r["method"] == "optimized" else None
@@ -269,8 +293,10 @@ def main(argv=None) -> int:
                 }
             )
         rows.sort(key=lambda r: (r["k"], r["method"] != "optimized", r["method"]))
-        results[name] = {"title": title, "rows": rows, "gains": gains}
-        report += [f"## {title}", "", table_markdown(rows), ""]
+        made_for = reconstruction_for(prior).name
+        results[name] = {"title": title, "rows": rows, "gains": gains, "reconstruction": made_for}
+        report += [f"## {title}", "", f"Made and scored for `{made_for}`.", "",
+                   table_markdown(rows), ""]  # fmt: skip
         report += [
             f"- k = {g['k']}: optimized {100 * g['gain']:+.1f} % lower shading error than the "
             f"best hand-made design ({g['best_handmade']})."

@@ -43,12 +43,13 @@ import numpy as np
 PRESETS = ("6d", "14d", "14d-indoor", "110d")
 ZURICH = (47.3769, 8.5417)
 DATE = "2026-06-21"
-LUMA = np.array([0.2126, 0.7152, 0.0722])
 METHODS = ("ideal", "printed", "printed + calibrated")
 
 
 def luminance(rgb) -> np.ndarray:
-    return np.asarray(rgb, dtype=np.float64) @ LUMA
+    from probeopt.lighting import LUMA
+
+    return np.asarray(rgb, dtype=np.float64) @ np.asarray(LUMA)
 
 
 class Shading:

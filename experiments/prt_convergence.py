@@ -172,10 +172,12 @@ def figure(results: dict, images: list, surface: np.ndarray):
         ax.set_xlabel("probe cells k")
         ax.set_title(title)
         ax.legend(fontsize=8)
+    from probeopt.lighting import LUMA
+
     for row, i in enumerate(picks, start=1):
         frame = images[i]
         truth = frame["ground truth"]
-        luma = truth @ np.array([0.2126, 0.7152, 0.0722])
+        luma = truth @ np.asarray(LUMA)
         scale = 0.18 / float(np.exp(np.mean(np.log(np.maximum(luma[surface], 1e-6)))))
         for col, name in enumerate(("ground truth", *names)):
             ax = fig.add_subplot(grid[row, col])

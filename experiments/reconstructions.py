@@ -125,8 +125,8 @@ def sun_irradiance_errors(
     a prior."""
     import jax.numpy as jnp
 
+    from probeopt.lighting import LUMA  # the losses' luminance weights
     from probeopt.model import probe_coefficients, reconstruct_lighting
-    from probeopt.model._rows import LUMA  # the losses' luminance weights
 
     c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact"))
     eps = np.asarray(jax.random.normal(key, c.shape, jnp.float64))

@@ -13,11 +13,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..lighting import EnvironmentBatch
+from ..lighting.images import LUMA
 
 Channels = Literal["luminance", "rgb"]
 CHANNELS = ("luminance", "rgb")
-#: Rec.709 relative luminance (docs/conventions.md).
-LUMA = (0.2126, 0.7152, 0.0722)
 
 
 class Rows(eqx.Module):

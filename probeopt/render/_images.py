@@ -5,15 +5,13 @@ import os
 import jax.numpy as jnp
 import numpy as np
 
-from ..lighting.images import aces_fitted, srgb_oetf, write_hdr_image
-
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
+from ..lighting.images import LUMA, aces_fitted, srgb_oetf, write_hdr_image
 
 
 def exposure_scale(image: np.ndarray, mask: np.ndarray | None = None) -> float:
     """k = 0.18 / exp(mean log(10⁻⁶ + Y)) over `mask` (all pixels by default): Reinhard's key,
     the log-average luminance mapped to middle grey (as `EnvMap.preview_srgb`)."""
-    y = image.reshape(-1, 3) @ _LUMA
+    y = image.reshape(-1, 3) @ LUMA
     if mask is not None and mask.any():
         y = y[mask.reshape(-1)]
     return float(0.18 / np.exp(np.mean(np.log(1e-6 + np.maximum(y, 0.0)))))

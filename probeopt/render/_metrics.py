@@ -17,11 +17,10 @@ Definitions (all over surface pixels only; the background is the environment and
 
 import numpy as np
 
+from ..lighting.images import LUMA
 from ..sphere import equirect_grid, sh_basis, sh_project
 from ._environment import Lighting
 from ._gbuffer import GBuffer
-
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 def relative_rmse(image: np.ndarray, reference: np.ndarray, mask: np.ndarray) -> float:
@@ -61,8 +60,8 @@ def shadow_mask(
         values = (sun_cos > 0) & ~sun_visible
     else:
         hit = gbuffer.hit
-        e = ground_truth.reshape(-1, 3)[hit] @ _LUMA * np.pi / np.maximum(gbuffer.albedo[hit], 1e-6)
-        e0 = unshadowed_irradiance(lighting, gbuffer.normals[hit]) @ _LUMA
+        e = ground_truth.reshape(-1, 3)[hit] @ LUMA * np.pi / np.maximum(gbuffer.albedo[hit], 1e-6)
+        e0 = unshadowed_irradiance(lighting, gbuffer.normals[hit]) @ LUMA
         values = e0 > threshold * np.maximum(e, 1e-12)
     return gbuffer.image(values.astype(float)) > 0.5
 
@@ -79,7 +78,7 @@ def edge_sharpness(image: np.ndarray, reference: np.ndarray, band: np.ndarray) -
     """Mean |∇Y| of `image` over `band` divided by that of `reference` (NaN if either is 0)."""
     if not band.any():
         return float("nan")
-    grad = lambda img: np.hypot(*np.gradient(img @ _LUMA))
+    grad = lambda img: np.hypot(*np.gradient(img @ LUMA))
     ref = float(np.mean(grad(reference)[band]))
     return float(np.mean(grad(image)[band]) / ref) if ref > 0 else float("nan")
 

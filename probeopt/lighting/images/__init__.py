@@ -21,6 +21,7 @@ from ._io import read_hdr_image as read_hdr_image
 from ._io import save_envmap as save_envmap
 from ._io import write_hdr_image as write_hdr_image
 from ._io import write_png as write_png
+from ._luminance import LUMA as LUMA
 from ._orientation import CONVENTIONS as CONVENTIONS
 from ._orientation import Convention as Convention
 from ._orientation import check_convention as check_convention

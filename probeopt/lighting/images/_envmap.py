@@ -19,10 +19,8 @@ from ...sphere import (
     safe_normalize,
     wider_float,
 )
+from ._luminance import LUMA
 from ._tonemap import Tonemap, tonemap_srgb
-
-# Rec.709 / sRGB relative luminance weights (docs/conventions.md).
-_LUMA = (0.2126, 0.7152, 0.0722)
 
 
 def _first_pixel(mask: np.ndarray) -> str:
@@ -152,7 +150,7 @@ class EnvMap(eqx.Module):
 
     def luminance(self) -> Float[Array, "h w"]:
         """Rec.709 relative luminance Y = 0.2126 R + 0.7152 G + 0.0722 B per pixel, `(H, W)`."""
-        return jnp.tensordot(self.radiance, jnp.asarray(_LUMA, self.radiance.dtype), axes=1)
+        return jnp.tensordot(self.radiance, jnp.asarray(LUMA, self.radiance.dtype), axes=1)
 
     @eqx.filter_jit
     def integral(self) -> Float[Array, "3"]:

@@ -8,13 +8,11 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from ...sphere import check_directions, equirect_directions, equirect_solid_angles
-from ..images import EnvMap
+from ..images import LUMA, EnvMap
 from ._clouds import CloudLayer, cloud_zenith_radiance, overcast_radiance, random_clouds
 from ._ground import ground_radiance, horizontal_irradiance, upper_hemisphere_grid
 from ._sky import check_turbidity, preetham_sky, sun_unit_vector
 from ._sun import AnalyticSun, analytic_sun, sun_disk_radiance
-
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 class OutdoorEnvironment(eqx.Module):
@@ -145,7 +143,7 @@ def outdoor_environment(
     clear_sun = analytic_sun(s, t)
     clear_sky = preetham_sky(grid.directions, s, t)
     clear_global = (horizontal_irradiance(clear_sky, grid) + clear_sun.horizontal_irradiance()) @ (
-        jnp.asarray(_LUMA)
+        jnp.asarray(LUMA)
     )
     clouds = None if clear else random_clouds(key, cover)
     cloud_radiance = cloud_zenith_radiance(cover, clear_global)

@@ -11,6 +11,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ...sphere import angle_between, check_directions, safe_norm, safe_normalize
+from ..images import LUMA
 
 #: Divisor (lm/W) that turns Preetham's luminance (cd/m²) into the broadband radiance stored by
 #: probeopt (W·sr⁻¹·m⁻²). Measured clear-sky diffuse efficacies are 115–135 lm/W (Littlefair 1985,
@@ -69,7 +70,7 @@ _ZENITH_Y = np.array(
 _REC709_TO_XYZ = np.array(
     [
         [0.4124564, 0.3575761, 0.1804375],
-        [0.2126, 0.7152, 0.0722],
+        LUMA,
         [0.0193339, 0.1191920, 0.9503041],
     ]
 )

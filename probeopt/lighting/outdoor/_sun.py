@@ -12,6 +12,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ...sphere import angle_between, check_directions
+from ..images import LUMA
 from ._sky import check_turbidity, sun_unit_vector
 
 #: Total solar irradiance at 1 AU, W/m² (Kopp & Lean 2011). The ±3.4 % annual variation with the
@@ -20,7 +21,6 @@ SOLAR_CONSTANT = 1361.0
 
 #: Effective wavelengths (µm) of the linear Rec.709 R, G, B channels for the spectral tint.
 _CHANNEL_WAVELENGTHS_UM = np.array([0.612, 0.549, 0.464])
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 class AnalyticSun(eqx.Module):
@@ -138,7 +138,7 @@ def sun_spectral_tint(
     beta = jnp.maximum(0.04608 * turbidity - 0.04586, 0.0)
     depth = 0.008735 * lam**-4.08 + beta * lam**-1.3
     tau = jnp.exp(-m * depth)
-    return tau / (tau @ jnp.asarray(_LUMA))
+    return tau / (tau @ jnp.asarray(LUMA))
 
 
 def analytic_sun(

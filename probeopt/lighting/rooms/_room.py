@@ -8,7 +8,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, PRNGKeyArray
 
 from ...sphere import check_directions
-from ..images import EnvMap
+from ..images import LUMA, EnvMap
 from ..outdoor import (
     AnalyticSun,
     OutdoorEnvironment,
@@ -277,12 +277,11 @@ def box_room(
 # Tints of white light, linear Rec.709 at luminance 1: warm (≈ 2700 K) and cool (≈ 6500 K).
 _WARM = np.array([1.28, 0.93, 0.62])
 _COOL = np.array([0.97, 1.0, 1.06])
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 def _white(u: Array) -> Array:
     tint = (1.0 - u) * jnp.asarray(_WARM) + u * jnp.asarray(_COOL)
-    return tint / (tint @ jnp.asarray(_LUMA))
+    return tint / (tint @ jnp.asarray(LUMA))
 
 
 @eqx.filter_jit
