@@ -798,3 +798,66 @@ def test_reconstruction_flag_refuses_unknown_names_before_work(tmp_path, capsys,
     line = _one_line_error(err)
     assert line.startswith("probeopt") and "--reconstruction" in line and "sun+prior" in line
     assert not (tmp_path / "job").exists() and not (tmp_path / "d.json").exists()
+
+
+@pytest.fixture(scope="module")
+def cli_maps(tmp_path_factory):
+    from probeopt.lighting.images import write_hdr_image
+    from probeopt.sphere import equirect_directions
+
+    folder = tmp_path_factory.mktemp("cli_maps")
+    d = np.asarray(equirect_directions(16))
+    for i in range(4):
+        image = (1.2 + d[..., :1] * np.cos(i) + d[..., 1:2] * np.sin(i)) * [1.0, 0.9, 0.8]
+        write_hdr_image(folder / f"m{i}.exr", image.astype(np.float32))
+    return folder
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--test-fraction", "1.5"], "probeopt: --test-fraction must lie in [0, 1), got 1.5"),
+        (["--test-fraction", "-0.5"], "probeopt: --test-fraction must lie in [0, 1), got -0.5"),
+        (["--test-files", "moon.exr"], "probeopt: --test-files: no file named 'moon.exr'"),
+        (["--test-files", "4"], "probeopt: --test-files must be a count in [0, 3]"),
+        (["--test-files", "1", "--test-fraction", "0"], "probeopt: give --test-files or"),
+    ],
+)
+def test_hdri_split_flags_errors(cli_maps, tmp_path, capsys, flags, message):
+    argv = ["--prior", "hdri", "--hdri", cli_maps, *flags, "--k", "6"]
+    code, _, err = run(capsys, "optimize", *argv, "-o", tmp_path / "d.json")
+    assert code == 2 and _one_line_error(err).startswith(message)
+    assert not (tmp_path / "d.json").exists()
+    code, _, err = run(
+        capsys, "optimize", "--prior", "indoor", "--k", "6", *flags, "-o", tmp_path / "d.json"
+    )
+    assert code == 2 and "only applies to --prior hdri" in _one_line_error(err)
+
+
+@pytest.mark.parametrize("held_out", ["0", "m3.exr"])
+def test_optimize_hdri_reports_train_and_held_out_files(cli_maps, tmp_path, capsys, monkeypatch,
+                                                        held_out):  # fmt: skip
+    import probeopt.optimize
+    from probeopt.sphere import fibonacci_grid
+
+    real = probeopt.optimize.design
+    # The library's run at test sizes: a coarse grid and few held-out samples.
+    monkeypatch.setattr(
+        probeopt.optimize,
+        "design",
+        lambda *a, **kw: real(*a, **{**kw, "grid": fibonacci_grid(512), "n_test": 8}),
+    )
+    small = ["--k", "6", "--steps", "3", "--n-train", "8", "--n-val", "8"]
+    argv = ["--prior", "hdri", "--hdri", cli_maps, "--test-files", held_out, *small]
+    code, out, err = run(capsys, "optimize", *argv, "-o", tmp_path / "d.json")
+    assert code == 0, err
+    assert "training-file errors: shading" in out
+    if held_out == "0":
+        assert "no held-out file (every map trains), so no held-out error" in out
+        assert "all 4 files train" in err
+    else:
+        assert "held-out-file errors: shading" in out and "3-fold validation" in out
+        assert "cross-validated loss" in out
+    code, out, _ = run(capsys, "optimize", *argv, "--json", "-o", tmp_path / "e.json")
+    summary = json.loads(out)
+    assert (summary["test"] is None) == (held_out == "0") and summary["validation"]

@@ -384,3 +384,65 @@ def test_library_defaults_are_the_documented_ones(monkeypatch):
         design(Rooms(), 14, key=jax.random.key(0), grid=fibonacci_grid(64), progress=False)
     assert seen == [(1024, "train"), (128, "train"), (256, "test"), 128]
     assert default_n_train(Rooms()) == 1024 and default_n_train(SmoothPrior()) == 256
+
+
+# -- validation by file for an HDRI prior (issue 16) ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def map_folder(tmp_path_factory):
+    from probeopt.lighting.images import write_hdr_image
+    from probeopt.sphere import equirect_directions
+
+    folder = tmp_path_factory.mktemp("maps")
+    d = np.asarray(equirect_directions(16))
+    for i in range(5):
+        tilt = np.array([np.sin(i), np.cos(i), 1.5 + 0.3 * i])
+        image = (1.0 + 0.8 * d @ (tilt / np.linalg.norm(tilt)))[..., None] * [1.0, 0.9, 0.8]
+        write_hdr_image(folder / f"map{i}.exr", image.astype(np.float32))
+    return folder
+
+
+def test_design_validates_on_files_it_did_not_train_on(map_folder, grid, monkeypatch):
+    from probeopt.lighting import HDRIPrior
+    from probeopt.lighting.priors import HDRIFold
+
+    prior = HDRIPrior(map_folder, test_files=["map4.exr"], resolution=16)
+    draws = []
+    original = HDRIFold.sample
+
+    def spy(self, key, n, grid, *, split="train"):
+        draws.append((self.train_files, self.validation_files, split))
+        return original(self, key, n, grid, split=split)
+
+    monkeypatch.setattr(HDRIFold, "sample", spy)
+    sol = design(prior, 6, key=jax.random.key(0), grid=grid, folds=2, n_val=8, **SMALL)
+    # Two folds, each trained on its own files and validated on the others' only.
+    assert {split for _, _, split in draws} == {"train", "test"}
+    validated = {v for t, v, split in draws if split == "test"}
+    assert len(validated) == 2
+    for train, val, _ in draws:
+        assert not set(train) & set(val)
+        assert prior.test_files[0] not in set(train) | set(val)
+    assert sorted(i for v in validated for i in v) == list(prior.train_files)
+    cv = sol.design.provenance["cross_validation"]
+    assert len(cv["folds"]) == 2 and set(cv["start_means"]) >= {"6d", "random-0"}
+    assert sol.cv_loss is not None and "2-fold validation" in sol.validation
+    # The cross-validated losses drive the choice: the winner has the lowest (presets guard).
+    best = min([*cv["start_means"].values(), *cv["preset_means"].values()])
+    assert sol.cv_loss == pytest.approx(best, rel=1e-12)
+    assert set(sol.test_metrics) == {"radiance", "shading", "shadow"}
+
+
+def test_design_without_held_out_files(map_folder, grid):
+    from probeopt.lighting import HDRIPrior
+
+    prior = HDRIPrior(map_folder, test_fraction=0, resolution=16)
+    sol = design(prior, 6, key=jax.random.key(0), grid=grid, folds=0, n_val=8, **SMALL)
+    assert sol.test_metrics is None and sol.cv_loss is None
+    assert "no held-out file" in sol.validation and "new draws" in sol.validation
+    assert sol.design.provenance["test_metrics"] is None
+    with pytest.raises(ValueError, match="`folds` must be 0 or an integer in \\[2, 5\\]"):
+        design(prior, 6, key=jax.random.key(0), grid=grid, folds=6, **SMALL)
+    with pytest.raises(ValueError, match="`folds` needs an HDRIPrior"):
+        design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, folds=2, **SMALL)

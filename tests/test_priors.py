@@ -15,7 +15,17 @@ from matplotlib.figure import Figure
 from probeopt.lighting import EnvMap, HDRIPrior, IndoorPrior, SunPathPrior
 from probeopt.lighting.images import HDRFileError, write_hdr_image
 from probeopt.lighting.outdoor import AnalyticSun, sky_envmap, sun_disk_radiance
-from probeopt.lighting.priors import extract_sun, prior_from_json, regrid_equirect, sample_envmap
+from probeopt.lighting.priors import (
+    Augmentation,
+    HDRIFold,
+    extract_sun,
+    file_folds,
+    prior_from_json,
+    regrid_equirect,
+    sample_envmap,
+    split_files,
+    tilt_matrix,
+)
 from probeopt.plot import prior_gallery, save_figure
 from probeopt.solar import sun_position
 from probeopt.sphere import (
@@ -36,6 +46,11 @@ TOL_PRIORS = {
     "sun_direction_deg": 0.3,
     # Sun path and sampled direction come from the same SPA values: only rounding.
     "same_spa": 1e-12,
+    # Mean of 4000 log-normal exposure scales with σ = 0.3: standard error
+    # sqrt(e^{σ²} − 1) / sqrt(4000) ≈ 0.0049; 4 standard errors.
+    "exposure_mean": 0.02,
+    # A tilt bound in degrees after float64 trigonometry.
+    "tilt_deg": 1e-9,
 }
 
 KEY = jax.random.key(7)
@@ -291,7 +306,7 @@ def hdri_folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def hdri(hdri_folder):
-    return HDRIPrior(hdri_folder, resolution=32)
+    return HDRIPrior(hdri_folder, augmentation=None, resolution=32)
 
 
 def test_hdri_reads_folder_and_splits_by_file(hdri, hdri_folder, grid):
@@ -315,7 +330,7 @@ def test_hdri_reads_folder_and_splits_by_file(hdri, hdri_folder, grid):
             match = [p for p, t in totals.items() if abs(g - t) < TOL_PRIORS["float32_map"] * t]
             assert match and match[0] in files
     # A second construction gives the same split and the same samples.
-    again = HDRIPrior(hdri_folder, resolution=32)
+    again = HDRIPrior(hdri_folder, augmentation=None, resolution=32)
     assert again.files("test") == test
     assert np.array_equal(
         np.asarray(again.sample(KEY, 6, grid).radiance),
@@ -329,8 +344,8 @@ def test_hdri_reads_folder_and_splits_by_file(hdri, hdri_folder, grid):
 
 def test_hdri_random_yaw(hdri_folder, grid):
     path = hdri_folder / "d_sun.exr"
-    fixed = HDRIPrior(path, random_yaw=False, resolution=32)
-    turned = HDRIPrior(path, resolution=32)
+    fixed = HDRIPrior(path, random_yaw=False, augmentation=None, resolution=32)
+    turned = HDRIPrior(path, augmentation=None, resolution=32)
     a, b = fixed.sample(KEY, 6, grid), turned.sample(KEY, 6, grid)
     # Without yaw every sample is the map itself, resampled.
     reference = EnvMap(fixed.maps[0]).resample(grid)
@@ -372,10 +387,16 @@ def test_extract_sun_synthetic():
 
 
 def test_hdri_sun_through_the_prior(hdri_folder, grid):
-    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
+    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, augmentation=None, resolution=32)
     b = prior.sample(KEY, 6, grid)
     assert np.allclose(np.asarray(b.sun_irradiance), SUN_E, rtol=2e-3)
-    off = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, extract_sun=False, resolution=32)
+    off = HDRIPrior(
+        hdri_folder / "d_sun.exr",
+        random_yaw=False,
+        augmentation=None,
+        extract_sun=False,
+        resolution=32,
+    )
     c = off.sample(KEY, 6, grid)
     assert np.all(np.asarray(c.sun_irradiance) == 0)
     # Energy moves from the grid to the analytic sun, none is lost.
@@ -447,7 +468,7 @@ def test_json_round_trip(indoor, indoor_batch, zurich, zurich_batch, hdri, grid)
 
 
 def test_sample_envmap_paints_the_sun(hdri_folder, grid):
-    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
+    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, augmentation=None, resolution=32)
     height = 16
     batch = prior.sample(KEY, 6, equirect_grid(height))
     env = sample_envmap(batch, 0, height=height)
@@ -478,7 +499,7 @@ def test_sky_envmap():
 
 
 def test_gallery(hdri_folder, tmp_path):
-    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, resolution=32)
+    prior = HDRIPrior(hdri_folder / "d_sun.exr", random_yaw=False, augmentation=None, resolution=32)
     fig = prior_gallery(prior, KEY, n=6, height=16)
     assert isinstance(fig, Figure)
     assert len([ax for ax in fig.axes if ax.images]) == 6
@@ -487,3 +508,133 @@ def test_gallery(hdri_folder, tmp_path):
     path = tmp_path / "gallery.png"
     save_figure(fig, path, dpi=50)
     assert path.stat().st_size > 1000
+
+
+# -- the split by file, folds and augmentation (issue 16) ----------------------------------------
+
+FILES = tuple(f"/maps/{n}.exr" for n in ("apartment", "bridge", "city", "dawn", "forest", "hall"))
+
+
+def test_split_files_choices():
+    train, test = split_files(FILES, 0.25)
+    assert len(test) == 2 and sorted(train + test) == list(range(6))
+    # 0 trains on everything; a count ranks as the fraction does; names pick those files.
+    assert split_files(FILES, 0.0) == (tuple(range(6)), ())
+    assert split_files(FILES, test_files=2) == (train, test)
+    assert split_files(FILES, test_files=0) == (tuple(range(6)), ())
+    assert split_files(FILES, test_files=["city.exr", "/maps/hall.exr"]) == ((0, 1, 3, 4), (2, 5))
+    assert split_files(FILES[:1], 0.25) == ((0,), (0,))  # one file serves both splits
+    for bad, match in (
+        (dict(test_fraction=1.0), "test_fraction"),
+        (dict(test_fraction=-0.1), "test_fraction"),
+        (dict(test_files=6), r"test_files.*\[0, 5\]"),
+        (dict(test_files=["moon.exr"]), "no file named 'moon.exr'"),
+        (dict(test_files=[n.rsplit("/", 1)[1] for n in FILES]), "at least one must remain"),
+        (dict(test_files="city.exr"), "count or a list"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            split_files(FILES, **bad)
+
+
+def test_file_folds_partition_the_training_files():
+    train = (0, 1, 2, 3, 5)
+    folds = file_folds(FILES, train, 2)
+    assert sorted(i for f in folds for i in f) == list(train)
+    assert {len(f) for f in folds} == {2, 3}
+    with pytest.raises(ValueError, match="folds"):
+        file_folds(FILES, train, 6)
+    with pytest.raises(ValueError, match="folds"):
+        file_folds(FILES, train, 1)
+
+
+def _file_of(prior, batch, grid):
+    """The file each sample of `batch` came from, by its energy (radiance on the grid + sun);
+    exposure and white balance are off, so the energy identifies the file."""
+    omega = np.asarray(equirect_solid_angles(prior.resolution))[..., None]
+    totals = [
+        float(np.sum(np.asarray(m) * omega) + np.sum(e))
+        for m, e in zip(prior.maps, prior.sun_irradiances, strict=True)
+    ]
+    got = np.asarray(grid.integrate(jnp.moveaxis(batch.radiance, 0, 1))).sum(-1)
+    got = got + np.asarray(batch.sun_irradiance).sum(-1)
+    out = set()
+    for g in got:
+        (i,) = [i for i, t in enumerate(totals) if abs(g - t) < TOL_PRIORS["float32_map"] * t]
+        out.add(i)
+    return out
+
+
+def test_hdri_split_folds_and_no_test(hdri_folder, grid):
+    prior = HDRIPrior(hdri_folder, test_files=["d_sun.exr"], augmentation=None, resolution=32)
+    assert [p.rsplit("/", 1)[1] for p in prior.files("test")] == ["d_sun.exr"]
+    # Each fold trains on the other folds' files and validates on its own, never on test.
+    folds = prior.folds(3)
+    assert all(isinstance(f, HDRIFold) for f in folds)
+    assert sorted(i for f in folds for i in f.validation_files) == list(prior.train_files)
+    for f in folds:
+        val = _file_of(prior, f.sample(KEY, 12, grid, split="test"), grid)
+        train = _file_of(prior, f.sample(KEY, 12, grid, split="train"), grid)
+        assert val <= set(f.validation_files) and train <= set(f.train_files)
+        assert not (val | train) & set(prior.test_files)
+    assert folds[0].describe()["fold_validation_files"] == [
+        prior.paths[i] for i in folds[0].validation_files
+    ]
+    # test_fraction=0: every file trains, and there is no test split to draw.
+    everything = HDRIPrior(hdri_folder, test_fraction=0, resolution=32)
+    assert not everything.has_test_files and everything.files("test") == ()
+    assert "no file is held out" in everything.describe()["note"]
+    with pytest.raises(ValueError, match="no 'test' split"):
+        everything.sample(KEY, 2, grid, split="test")
+    # The recorded split comes back from JSON, named files included.
+    for p in (prior, everything):
+        back = prior_from_json(json.loads(json.dumps(p.describe())))
+        assert back.train_files == p.train_files and back.test_files == p.test_files
+        assert back.augmentation == p.augmentation
+
+
+def test_tilt_matrix_is_rodrigues():
+    from scipy.spatial.transform import Rotation
+
+    azimuth, angle = 0.7, np.radians(4.0)
+    axis = np.array([np.sin(azimuth), np.cos(azimuth), 0.0])
+    got = np.asarray(tilt_matrix(jnp.asarray(azimuth), jnp.asarray(angle)))
+    assert np.allclose(got, Rotation.from_rotvec(angle * axis).as_matrix(), rtol=0, atol=1e-14)
+
+
+def test_augmentation_statistics():
+    aug = Augmentation(tilt_deg=3.0, exposure_sigma=0.3, white_balance_sigma=0.05)
+    keys = jax.random.split(KEY, 4000)
+    rotation, gain = jax.vmap(aug.draw)(keys)
+    rotation, gain = np.asarray(rotation), np.asarray(gain)
+    up = rotation[:, :, 2]  # R · Up
+    tilt = np.degrees(np.arccos(np.clip(up[:, 2], -1, 1)))
+    assert tilt.max() <= 3.0 + TOL_PRIORS["tilt_deg"] and tilt.max() > 2.9  # uniform in [0, 3°]
+    assert np.allclose(np.einsum("nij,nkj->nik", rotation, rotation), np.eye(3), atol=1e-12)
+    luma = np.array([0.2126, 0.7152, 0.0722])
+    exposure = gain @ luma  # white balance keeps luminance: Σ Y_c g_c = 1
+    assert abs(exposure.mean() - 1.0) < TOL_PRIORS["exposure_mean"]
+    assert np.std(np.log(exposure)) == pytest.approx(0.3, rel=0.05)  # 4000 draws: ~1 % error
+    white = gain / exposure[:, None]
+    assert np.std(np.log(white[:, 0] / white[:, 2])) == pytest.approx(0.05 * np.sqrt(2), rel=0.1)
+    none = Augmentation.none()
+    r, g = none.draw(KEY)
+    assert np.array_equal(np.asarray(r), np.eye(3)) and np.array_equal(np.asarray(g), np.ones(3))
+    with pytest.raises(ValueError, match="tilt_deg"):
+        Augmentation(tilt_deg=90.0)
+
+
+def test_hdri_augments_training_samples_only(hdri_folder, grid):
+    path = hdri_folder / "d_sun.exr"
+    plain = HDRIPrior(path, random_yaw=False, augmentation=None, resolution=32)
+    tilted = HDRIPrior(path, random_yaw=False, resolution=32)
+    a, b = plain.sample(KEY, 64, grid), tilted.sample(KEY, 64, grid)
+    # The sun moves by at most the tilt bound, and its irradiance follows the gains.
+    moved = _angle_deg(np.asarray(b.sun_direction), np.asarray(a.sun_direction))
+    assert moved.max() <= 3.0 + TOL_PRIORS["tilt_deg"] and moved.max() > 0.5
+    ratio = np.asarray(b.sun_irradiance) / np.asarray(a.sun_irradiance)
+    assert 0.5 < ratio.min() and ratio.max() < 2.5 and np.ptp(ratio) > 0.1
+    # The test split (here the same file) is the map as it is.
+    for prior in (plain, tilted):
+        c = prior.sample(KEY, 4, grid, split="test")
+        reference = EnvMap(prior.maps[0]).resample(grid)
+        assert np.allclose(np.asarray(c.radiance), np.asarray(reference)[None], rtol=1e-12)

@@ -38,7 +38,9 @@ def _prior_line(prior) -> str:
         )
     if d["kind"] == "hdri":
         yaw = "random yaw" if d["random_yaw"] else "orientation kept"
-        return f"HDRI prior over {len(d['paths'])} maps ({yaw}, {d['convention']} layout)"
+        return (
+            f"HDRI prior over {len(d['paths'])} maps ({yaw}, {d['convention']} layout; {d['note']})"
+        )
     return f"{d['kind']} prior"
 
 
@@ -106,19 +108,34 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         "output": str(args.output),
         "k": made.k,
         "outcome": solution.message,
+        "validation": solution.validation,
+        "cv_loss": solution.cv_loss,
         "train": solution.train_metrics,
         "test": solution.test_metrics,
     }
     if args.json:
         _print_json(summary)
     else:
-        t = solution.test_metrics
-        sys.stdout.write(
-            f"wrote {args.output}: k = {made.k}; held-out errors: shading "
-            f"{100 * t['shading']:.2f} %, shadow {100 * t['shadow']:.2f} %, radiance "
-            f"{100 * t['radiance']:.2f} %\n"
-        )
+        sys.stdout.write(f"wrote {args.output}: k = {made.k}; {_errors_line(prior, solution)}\n")
     return 0
+
+
+def _errors_line(prior, solution) -> str:
+    """Train against held-out error, by file for an HDRI prior, and how the winner was chosen."""
+    from probeopt.lighting import HDRIPrior
+
+    by_file = isinstance(prior, HDRIPrior)
+    fmt = lambda m: (
+        f"shading {100 * m['shading']:.2f} %, shadow {100 * m['shadow']:.2f} %, radiance "
+        f"{100 * m['radiance']:.2f} %"
+    )
+    train = f"{'training-file' if by_file else 'training'} errors: {fmt(solution.train_metrics)}"
+    if solution.test_metrics is None:
+        held = "no held-out file (every map trains), so no held-out error"
+    else:
+        held = f"{'held-out-file' if by_file else 'held-out'} errors: {fmt(solution.test_metrics)}"
+    cv = "" if solution.cv_loss is None else f"; cross-validated loss {solution.cv_loss:.4f}"
+    return f"{train}; {held}{cv} ({solution.validation})"
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -214,6 +231,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
     _output_folder(args.output, force=args.force)
     _check_k(args)
     reconstruction, _ = _reconstruction(args, prior)
+    from probeopt.lighting import HDRIPrior
+
+    if isinstance(prior, HDRIPrior) and not prior.has_test_files:
+        raise UsageError(
+            "--test-fraction 0 / --test-files 0 leave no held-out map for the evaluation table "
+            "of probeopt design; hold out maps, or use probeopt optimize"
+        )
     n_test = N_HELD_OUT if args.n_test is None else args.n_test
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")

@@ -30,12 +30,23 @@ def _add_prior_options(
         "--keep-orientation",
         action="store_true",
         help="hdri: keep each map's own orientation (North-aligned maps of the site) instead of "
-        "turning every sample by a random yaw",
+        "turning every sample by a random yaw and tilt",
+    )
+    g.add_argument(
+        "--test-files",
+        help="hdri: the maps held out for the held-out errors: a count N (ranked by a hash of "
+        "the name) or names a.exr,b.hdr (default: --test-fraction)",
+    )
+    g.add_argument(
+        "--test-fraction",
+        type=float,
+        help="hdri: share of the maps held out, in [0, 1); 0 trains on every map and reports "
+        "no held-out error (default: the library's, 0.25)",
     )
 
 
 def _prior_from_args(args: argparse.Namespace):
-    from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
+    from probeopt.lighting import IndoorPrior, SunPathPrior
 
     sun_options = {
         "--lat": args.lat,
@@ -47,15 +58,21 @@ def _prior_from_args(args: argparse.Namespace):
     given_sun = [flag for flag, value in sun_options.items() if value is not None]
     if args.prior != "sunpath" and given_sun:
         raise UsageError(f"{given_sun[0]} only applies to --prior sunpath")
-    if args.prior != "hdri" and (args.hdri or args.keep_orientation):
-        flag = "--hdri" if args.hdri else "--keep-orientation"
-        raise UsageError(f"{flag} only applies to --prior hdri")
+    hdri_options = {
+        "--hdri": args.hdri,
+        "--keep-orientation": args.keep_orientation or None,
+        "--test-files": args.test_files,
+        "--test-fraction": args.test_fraction,
+    }
+    given_hdri = [flag for flag, value in hdri_options.items() if value is not None]
+    if args.prior != "hdri" and given_hdri:
+        raise UsageError(f"{given_hdri[0]} only applies to --prior hdri")
     if args.prior == "indoor":
         return IndoorPrior()
     if args.prior == "hdri":
         if not args.hdri:
             raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
-        return HDRIPrior([str(p) for p in args.hdri], random_yaw=not args.keep_orientation)
+        return _hdri_prior(args)
     missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
     if missing:
         raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")
@@ -73,6 +90,38 @@ def _prior_from_args(args: argparse.Namespace):
     return SunPathPrior(
         args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=_zone(args)
     )
+
+
+def _hdri_prior(args: argparse.Namespace):
+    """The HDRI prior of --hdri, --keep-orientation, --test-files and --test-fraction; a bad
+    split is one line naming its flag."""
+    from probeopt.lighting import HDRIPrior
+    from probeopt.lighting.priors import Augmentation
+
+    split = {}
+    if args.test_files is not None and args.test_fraction is not None:
+        raise UsageError("give --test-files or --test-fraction, not both")
+    if args.test_fraction is not None:
+        if not 0.0 <= args.test_fraction < 1.0:
+            raise UsageError(f"--test-fraction must lie in [0, 1), got {args.test_fraction:g}")
+        split["test_fraction"] = args.test_fraction
+    if args.test_files is not None:
+        text = args.test_files.strip()
+        split["test_files"] = (
+            int(text) if text.isdigit() else [n.strip() for n in text.split(",") if n.strip()]
+        )
+    options = {"random_yaw": not args.keep_orientation}
+    if args.keep_orientation:
+        # Maps aligned to the site keep their horizon too: no tilt (exposure and white balance
+        # still vary).
+        options["augmentation"] = Augmentation(tilt_deg=0.0)
+    try:
+        return HDRIPrior([str(p) for p in args.hdri], **options, **split)
+    except ValueError as e:
+        message = _with_flags(" ".join(str(e).split()))
+        if "--test-files" in message or "--test-fraction" in message:
+            raise UsageError(message) from None
+        raise
 
 
 def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> None:
@@ -145,7 +194,10 @@ _ARGUMENT_FLAGS = {
     "force=True": "--force",
 }
 #: Library argument names that are flags of the same name (`time` is --time).
-_SAME_FLAGS = ("time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure")
+_SAME_FLAGS = (
+    "time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure",
+    "test_files", "test_fraction",
+)  # fmt: skip
 
 
 def _with_flags(message: str) -> str:

@@ -7,6 +7,7 @@ from ._compare import SH_BASELINES as SH_BASELINES
 from ._compare import compare_designs as compare_designs
 from ._compare import paired_difference as paired_difference
 from ._compare import table_markdown as table_markdown
+from ._defaults import DEFAULT_FOLDS as DEFAULT_FOLDS
 from ._defaults import DEFAULT_GRID_SIZE as DEFAULT_GRID_SIZE
 from ._defaults import DEFAULT_STEPS as DEFAULT_STEPS
 from ._defaults import DEFAULT_TEST as DEFAULT_TEST
@@ -15,6 +16,7 @@ from ._defaults import DEFAULT_VAL as DEFAULT_VAL
 from ._defaults import ESTIMATOR_GRID_SIZE as ESTIMATOR_GRID_SIZE
 from ._defaults import ESTIMATOR_TRAIN as ESTIMATOR_TRAIN
 from ._defaults import INDOOR_TRAIN as INDOOR_TRAIN
+from ._defaults import default_folds as default_folds
 from ._defaults import default_n_train as default_n_train
 from ._defaults import default_reconstruction as default_reconstruction
 from ._defaults import default_solver as default_solver

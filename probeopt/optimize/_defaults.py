@@ -6,7 +6,7 @@ import math
 import optax
 import optimistix as optx
 
-from ..lighting import AbstractPrior, IndoorPrior, SunPathPrior
+from ..lighting import AbstractPrior, HDRIPrior, IndoorPrior, SunPathPrior
 from ..model import AbstractReconstruction, PiecewiseConstant, PriorLinear, SunAware
 
 #: The default training grid: 2^14 Fibonacci nodes (1.6° spacing).
@@ -31,6 +31,22 @@ def default_n_train(prior: AbstractPrior) -> int:
     # A policy of the optimiser's, not a property of the lighting: it is tuned on how well
     # designs generalise, so it lives here rather than as a field every prior must carry.
     return INDOOR_TRAIN if isinstance(prior, IndoorPrior) else DEFAULT_TRAIN
+
+
+#: Folds of an HDRI prior's training files that choose the winner and guard the presets: each
+#: start is solved once per fold (on the other folds' files) and once on every training file,
+#: so a run costs (folds + 1) solves. Three folds keep the cost at 4 solves while every fold
+#: still holds out a third of the files.
+DEFAULT_FOLDS = 3
+
+
+def default_folds(prior: AbstractPrior) -> int:
+    """The file folds `design` validates on unless told: for an `HDRIPrior` with at least two
+    training files, min(`DEFAULT_FOLDS`, its training files); else 0 (validation on new draws
+    of the training stream: the other priors have no files to hold out)."""
+    if isinstance(prior, HDRIPrior) and len(prior.train_files) >= 2:
+        return min(DEFAULT_FOLDS, len(prior.train_files))
+    return 0
 
 
 def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:

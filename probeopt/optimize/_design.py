@@ -2,8 +2,8 @@
 
 A run has five stages, each a function below: check the arguments (`_checked`), draw the
 environments and transport keys of each split (`_sample`), solve every start at once
-(`_solve_starts`), choose the winner on validation (`_choose`) and report its metrics and
-provenance in a `Solution` (`_assemble`)."""
+(`_solve_starts`), choose the winner on validation (`_choose`, or by file folds:
+`_cross_validate`) and report its metrics and provenance in a `Solution` (`_assemble`)."""
 
 import dataclasses
 import importlib.metadata
@@ -20,7 +20,7 @@ import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
 from ..design import Metadata, ProbeDesign
-from ..lighting import AbstractPrior, EnvironmentBatch
+from ..lighting import AbstractPrior, EnvironmentBatch, HDRIPrior
 from ..lighting.priors import split_key
 from ..model import (
     AbstractLoss,
@@ -37,6 +37,7 @@ from ._defaults import (
     DEFAULT_STEPS,
     DEFAULT_TEST,
     DEFAULT_VAL,
+    default_folds,
     default_n_train,
     default_reconstruction,
     default_solver,
@@ -130,6 +131,8 @@ class _Run(NamedTuple):
     steps: int
     temperature: float
     constraints: Constraints
+    folds: int
+    has_test: bool
 
 
 class _Splits(NamedTuple):
@@ -137,7 +140,7 @@ class _Splits(NamedTuple):
 
     train: EnvironmentBatch
     val: EnvironmentBatch
-    test: EnvironmentBatch
+    test: EnvironmentBatch | None
     train_transport: PRNGKeyArray
     val_transport: PRNGKeyArray
     test_transport: PRNGKeyArray
@@ -156,7 +159,7 @@ class _Solved(NamedTuple):
 
 def _checked(
     prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
-    min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+    min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
 ) -> _Run:  # fmt: skip
     if not isinstance(prior, AbstractPrior):
         raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
@@ -196,6 +199,18 @@ def _checked(
         raise ValueError(
             f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
         )
+    if folds is None:
+        folds = default_folds(prior)
+    elif not isinstance(prior, HDRIPrior) and folds != 0:
+        raise ValueError(f"`folds` needs an HDRIPrior (folds of its files), got folds={folds!r}")
+    elif folds != 0:
+        n_files = len(prior.train_files)
+        if isinstance(folds, bool) or not isinstance(folds, int) or not 2 <= folds <= n_files:
+            raise ValueError(
+                f"`folds` must be 0 or an integer in [2, {n_files}] (the prior's training "
+                f"files), got {folds!r}"
+            )
+    has_test = not isinstance(prior, HDRIPrior) or prior.has_test_files
     spacing = math.sqrt(4 * math.pi / grid.size)
     constraints = Constraints(
         float(min_solid_angle_sr), math.radians(max_angle_to_normal_deg), spacing
@@ -203,7 +218,7 @@ def _checked(
     return _Run(
         k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
         float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
-        default_temperature(grid.size), constraints,
+        default_temperature(grid.size), constraints, folds, has_test,
     )  # fmt: skip
 
 
@@ -219,14 +234,21 @@ def _start_list(key: PRNGKeyArray, run: _Run) -> list[tuple[str, np.ndarray, boo
     return out
 
 
-def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run) -> _Splits:
+def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run, *, fold: bool = False) -> _Splits:
+    """The splits of a run; for a `fold` (an `HDRIFold`) the validation environments are its
+    held-out files (its "test" split) and there is no test split."""
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
-    return _Splits(
-        prior.sample(env_key, run.n_train, run.grid, split="train"),
+    if fold:
+        val = prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="test")
+    else:
         # Validation: the training stream of the prior (a held-out test split stays untouched)
         # under its own key, so the samples are independent of the training ones.
-        prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="train"),
-        prior.sample(env_key, run.n_test, run.grid, split="test"),
+        val = prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="train")
+    has_test = run.has_test and not fold
+    return _Splits(
+        prior.sample(env_key, run.n_train, run.grid, split="train"),
+        val,
+        prior.sample(env_key, run.n_test, run.grid, split="test") if has_test else None,
         split_key(transport_key, "train"),
         jax.random.fold_in(transport_key, 2),
         split_key(transport_key, "test"),
@@ -285,11 +307,11 @@ def held_out(loss: AbstractLoss, train: EnvironmentBatch) -> AbstractLoss:
     return loss  # a wrapped loss (RotationJitter) fits on the environments it scores
 
 
-def _choose(
+def _validate(
     run: _Run, splits: _Splits, start_list: list, solved: _Solved
-) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
-    """Check every start exactly and pick the winner on validation: (outcome, start index,
-    directions, normals, candidates, kept presets)."""
+) -> tuple[list[Candidate], list[Candidate]]:
+    """Every start's final design checked exactly and scored on the validation environments,
+    and the unchanged presets scored there too: (candidates, presets)."""
     # Validation estimates the shading error with many transport functions, a prior estimate
     # fitted on the training environments.
     scoring = held_out(run.loss, splits.train)
@@ -308,6 +330,51 @@ def _choose(
         run.constraints,
     )
     kept = evaluate_presets(start_list, validation, run.grid, run.temperature, run.constraints)
+    return candidates, kept
+
+
+def _cross_validate(
+    prior: HDRIPrior, key: PRNGKeyArray, run: _Run, start_list: list, progress
+) -> dict[str, Any]:
+    """Validation by file: for each fold of the prior's training files, solve every start on
+    the other folds' files and score its design, and each unchanged preset, on the fold's own
+    files. Returns each start's and preset's loss per fold and their means (a start's mean is
+    inf when its design failed on any fold)."""
+    folds = prior.folds(run.folds)
+    starts: dict[str, list[float]] = {name: [] for name, _, _ in start_list}
+    presets: dict[str, list[float]] = {}
+    for j, fold in enumerate(folds):
+        splits = _sample(fold, jax.random.fold_in(key, 100 + j), run, fold=True)
+        solved = _solve_starts(run, splits, start_list, Reporter(progress, run.steps))
+        candidates, kept = _validate(run, splits, start_list, solved)
+        for c in candidates:
+            starts[c.name].append(c.val_loss if c.status in USABLE else math.inf)
+        for c in kept:
+            presets.setdefault(c.name, []).append(c.val_loss)
+    mean = lambda v: float(np.mean(v)) if np.all(np.isfinite(v)) else math.inf
+    return {
+        "folds": [[prior.paths[i] for i in f.validation_files] for f in folds],
+        "starts": starts,
+        "presets": {name: v for name, v in presets.items() if len(v) == len(folds)},
+        "start_means": {name: mean(v) for name, v in starts.items()},
+        "preset_means": {name: mean(v) for name, v in presets.items() if len(v) == len(folds)},
+    }
+
+
+def _choose(
+    run: _Run, splits: _Splits, start_list: list, solved: _Solved, cv: dict | None
+) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
+    """Check every start exactly and pick the winner on validation: (outcome, start index,
+    directions, normals, candidates, kept presets). With `cv` (validation by file) a start's
+    and a preset's validation loss is their mean loss on the files each fold held out."""
+    candidates, kept = _validate(run, splits, start_list, solved)
+    if cv is not None:
+        candidates = [c._replace(val_loss=cv["start_means"][c.name]) for c in candidates]
+        kept = [
+            c._replace(val_loss=cv["preset_means"][c.name])
+            for c in kept
+            if c.name in cv["preset_means"]
+        ]
     chosen = select(candidates, kept)
     if chosen is not None:
         return chosen.status, chosen.index, chosen.directions, chosen.normals, candidates, kept
@@ -326,6 +393,26 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _validation_note(prior: AbstractPrior, run: _Run) -> str:
+    """How the winner was chosen and what the test metrics measure, in a sentence."""
+    if isinstance(prior, HDRIPrior):
+        n_train, n_test = len(prior.train_files), len(prior.test_files)
+        held = (
+            f"test metrics on {n_test} held-out files"
+            if prior.has_test_files and prior.train_files != prior.test_files
+            else "no held-out file (test metrics: none)"
+            if not prior.has_test_files
+            else "the single file serves as its own test (no held-out file)"
+        )
+        if run.folds:
+            return (
+                f"chosen by {run.folds}-fold validation over {n_train} training files (each "
+                f"start and preset scored on files its optimisation did not see); {held}"
+            )
+        return f"chosen on new draws of the {n_train} training files; {held}"
+    return "chosen on new draws of the prior's training stream; test metrics on its test stream"
+
+
 def _assemble(
     prior: AbstractPrior,
     key: PRNGKeyArray,
@@ -334,6 +421,7 @@ def _assemble(
     start_list: list,
     solved: _Solved,
     chosen: tuple,
+    cv: dict | None,
 ) -> Solution:
     """The winner's metrics on every split, its provenance and the `Solution`."""
     status, i, d, n, candidates, kept = chosen
@@ -354,7 +442,11 @@ def _assemble(
 
     train_metrics = metrics(splits.train, splits.train_transport)
     val_metrics = metrics(splits.val, splits.val_transport)
-    test_metrics = metrics(splits.test, splits.test_transport)
+    test_metrics = None if splits.test is None else metrics(splits.test, splits.test_transport)
+    # A preset start and the design optimised from it share the start's name.
+    means = None if cv is None else cv["preset_means" if status == "preset_kept" else "start_means"]
+    cv_loss = None if means is None else _finite(means[start_list[i][0]])
+    validation = _validation_note(prior, run)
     summaries = tuple(
         Metadata(
             {
@@ -381,6 +473,9 @@ def _assemble(
         "start": start_list[i][0],
         "starts": [dict(s) for s in summaries],
         "presets_val_loss": {c.name: c.val_loss for c in kept},
+        "validation": validation,
+        "folds": run.folds,
+        "cross_validation": cv,
         "optimize_normals": run.optimize_normals,
         "min_solid_angle_sr": run.min_solid_angle_sr,
         "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
@@ -404,6 +499,8 @@ def _assemble(
         val_metrics,
         test_metrics,
         summaries,
+        validation,
+        cv_loss,
     )
 
 
@@ -424,6 +521,7 @@ def design(
     max_angle_to_normal_deg: float = 80.0,
     optimize_normals: bool = False,
     steps: int = DEFAULT_STEPS,
+    folds: int | None = None,
     progress: bool | Callable[[dict], None] = True,
     throw: bool = True,
 ) -> Solution:
@@ -447,6 +545,17 @@ def design(
     best preset it started from. The winner's metrics on the training, validation and
     `n_test` held-out environments (split "test", fresh transport functions) are reported.
 
+    New draws of the same files cannot show that a design fits those files, so an
+    `HDRIPrior` is validated by file (`folds`, default `default_folds(prior)`: 3): its
+    training files are cut into folds (`HDRIPrior.folds`); for each fold every start is
+    solved on the other folds' files and its design, and every preset, is scored on the
+    fold's own files (random yaw, no augmentation). A start's validation loss is its mean
+    over the folds, a preset's too, and the winner and the preset guard use these. The
+    design returned is the chosen start solved on all training files (checked exactly
+    again): the folds choose the procedure, and all the files train it. A run costs
+    (folds + 1) solves. The held-out files (`test_files` / `test_fraction` of the prior) are
+    never seen; with none (`test_fraction=0`) `test_metrics` is None.
+
     **Arguments:**
 
     - `prior`: an `AbstractPrior`. `k`: the number of patches, >= 4.
@@ -467,6 +576,8 @@ def design(
     - `max_angle_to_normal_deg`: the largest allowed angle between a cell and its patch normal,
       degrees, in (0, 90].
     - `optimize_normals`: optimise the patch normals as well.
+    - `folds`: file folds for an `HDRIPrior` (0: validate on new draws of the training files;
+      2 … training files); None takes `default_folds(prior)`. Other priors take 0 only.
     - `steps`: the step budget per start.
     - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
       dict per step (see `Reporter`).
@@ -476,14 +587,15 @@ def design(
     """
     run = _checked(
         prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
-        min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps,
+        min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
     )  # fmt: skip
     start_list = _start_list(key, run)
     reporter = Reporter(progress, run.steps)  # validates `progress` before any work
+    cv = _cross_validate(prior, key, run, start_list, progress) if run.folds else None
     splits = _sample(prior, key, run)
     solved = _solve_starts(run, splits, start_list, reporter)
-    chosen = _choose(run, splits, start_list, solved)
-    solution = _assemble(prior, key, run, splits, start_list, solved, chosen)
+    chosen = _choose(run, splits, start_list, solved, cv)
+    solution = _assemble(prior, key, run, splits, start_list, solved, chosen, cv)
     if throw and chosen[0] not in USABLE:
         raise DesignError(f"design failed: {Outcome[solution.outcome]}")
     return solution

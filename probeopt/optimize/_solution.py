@@ -22,7 +22,13 @@ class Solution(eqx.Module):
     - `train_metrics`, `val_metrics`, `test_metrics`: {"radiance", "shading", "shadow"} errors
       (see `probeopt.model.design_metrics`) on the training, the validation and the held-out
       environments. The validation environments chose the winner, so only `test_metrics` is an
-      unbiased estimate.
+      unbiased estimate. For an `HDRIPrior` the training environments are the training files
+      (augmented) and the held-out ones are the held-out files: train against held-out-file
+      error. `test_metrics` is None when the prior holds out no file (`test_fraction=0`).
+    - `validation`: how the winner was chosen and what the test metrics measure, a sentence.
+    - `cv_loss`: with validation by file (`folds`), the returned design's cross-validated loss
+      (its start's mean validation loss on the files each fold held out, or the kept
+      preset's); None otherwise.
     - `starts`: one summary dict per start: name, final train loss, validation loss (None
       where the start's design failed the checks), outcome name.
     """
@@ -32,8 +38,10 @@ class Solution(eqx.Module):
     history: Float[np.ndarray, " steps"]
     train_metrics: dict[str, float]
     val_metrics: dict[str, float]
-    test_metrics: dict[str, float]
+    test_metrics: dict[str, float] | None
     starts: tuple[Metadata, ...] = eqx.field(static=True)
+    validation: str = eqx.field(static=True, default="")
+    cv_loss: float | None = eqx.field(static=True, default=None)
 
     @property
     def message(self) -> str:

@@ -13,10 +13,18 @@ splitting each one's sun into an analytic one). `prior_from_json` rebuilds a pri
 It may import every lower lighting layer; no other layer imports it.
 """
 
+from ._augment import DEFAULT_EXPOSURE_SIGMA as DEFAULT_EXPOSURE_SIGMA
+from ._augment import DEFAULT_TILT_DEG as DEFAULT_TILT_DEG
+from ._augment import DEFAULT_WHITE_BALANCE_SIGMA as DEFAULT_WHITE_BALANCE_SIGMA
+from ._augment import Augmentation as Augmentation
+from ._augment import tilt_matrix as tilt_matrix
+from ._hdri import HDRIFold as HDRIFold
 from ._hdri import HDRIPrior as HDRIPrior
 from ._hdri import extract_sun as extract_sun
+from ._hdri import file_folds as file_folds
 from ._hdri import find_hdr_files as find_hdr_files
 from ._hdri import regrid_equirect as regrid_equirect
+from ._hdri import split_files as split_files
 from ._indoor import IndoorPrior as IndoorPrior
 from ._json import prior_from_json as prior_from_json
 from ._prior import AbstractPrior as AbstractPrior

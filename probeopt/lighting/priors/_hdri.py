@@ -14,6 +14,7 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 from ...sphere import SphereGrid, equirect_directions, equirect_solid_angles
 from .._checks import Number, check_bool, check_int, check_number
 from ..images import Convention, EnvMap, check_convention, load_envmap
+from ._augment import DEFAULT_AUGMENTATION, Augmentation
 from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
@@ -46,20 +47,79 @@ def find_hdr_files(paths: str | os.PathLike | Sequence[str | os.PathLike]) -> tu
     return tuple(sorted(found))
 
 
-def split_files(files: Sequence[str], test_fraction: Number) -> tuple[tuple[int, ...], ...]:
-    """(train, test) indices into `files`: files ranked by the SHA-256 of their name (then the
-    path), the first round(test_fraction · F) (at least 1, at most F − 1) are the test split.
-    The rank depends on each file's name only, so adding files seldom moves old ones. A single
-    file serves both splits."""
-    if len(files) == 1:
-        return (0,), (0,)
-    n_test = min(len(files) - 1, max(1, round(test_fraction * len(files))))
-    rank = sorted(
-        range(len(files)),
-        key=lambda i: (hashlib.sha256(Path(files[i]).name.encode()).hexdigest(), files[i]),
+def _ranked(files: Sequence[str], among: Sequence[int]) -> list[int]:
+    """`among` ordered by the SHA-256 of each file's name (then its path): a rank that depends
+    on the name only, so adding files seldom moves old ones."""
+    return sorted(
+        among, key=lambda i: (hashlib.sha256(Path(files[i]).name.encode()).hexdigest(), files[i])
     )
-    test = tuple(sorted(rank[:n_test]))
-    return tuple(i for i in range(len(files)) if i not in test), test
+
+
+def split_files(
+    files: Sequence[str],
+    test_fraction: Number = 0.25,
+    *,
+    test_files: int | Sequence[str] | None = None,
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(train, test) indices into `files`.
+
+    With `test_files` None, the files ranked first by the SHA-256 of their name (then the
+    path) are the test split: round(test_fraction · F) of them, at least 1 and at most F − 1
+    when `test_fraction` > 0, none when it is 0 (train on every file). An int `test_files`
+    holds out that many files of the same ranking (0 … F − 1); a list of names holds out
+    those files (each a file's name, e.g. "park.exr", or its path). A single file with
+    `test_fraction` > 0 and no `test_files` serves both splits.
+
+    **Raises:** `ValueError` quoting `test_fraction` or `test_files` when they are out of
+    range, name no file, or leave no training file.
+    """
+    n = len(files)
+    everything = range(n)
+    if test_files is None:
+        fraction = check_number("test_fraction", test_fraction, 0.0, 1.0)
+        if not 0.0 <= fraction < 1.0:
+            raise ValueError(f"`test_fraction` must lie in [0, 1), got {test_fraction!r}")
+        if fraction == 0.0:
+            return tuple(everything), ()
+        if n == 1:
+            return (0,), (0,)
+        count = min(n - 1, max(1, round(fraction * n)))
+        test = set(_ranked(files, everything)[:count])
+    elif isinstance(test_files, int) and not isinstance(test_files, bool):
+        if not 0 <= test_files < n:
+            raise ValueError(
+                f"`test_files` must be a count in [0, {n - 1}] (at least one training file of "
+                f"{n}), got {test_files!r}"
+            )
+        test = set(_ranked(files, everything)[:test_files])
+    elif isinstance(test_files, Sequence) and not isinstance(test_files, str):
+        test = set()
+        for name in test_files:
+            hits = [i for i, f in enumerate(files) if name in (f, Path(f).name)]
+            if not isinstance(name, str) or not hits:
+                known = ", ".join(Path(f).name for f in files)
+                raise ValueError(f"`test_files`: no file named {name!r} among {known}")
+            test.update(hits)
+        if len(test) == n:
+            raise ValueError(
+                f"`test_files` holds out all {n} files; at least one must remain for training"
+            )
+    else:
+        raise ValueError(
+            f"`test_files` must be a count or a list of file names, got {test_files!r}"
+        )
+    return tuple(i for i in everything if i not in test), tuple(sorted(test))
+
+
+def file_folds(files: Sequence[str], train: Sequence[int], n: int) -> tuple[tuple[int, ...], ...]:
+    """`train` cut into `n` folds of files (2 <= n <= len(train)): ranked as in
+    `split_files`, fold j takes ranks j, j + n, j + 2n, …, so fold sizes differ by one."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= len(train):
+        raise ValueError(
+            f"`folds` must be an integer in [2, {len(train)}] (the training files), got {n!r}"
+        )
+    ranked = _ranked(files, train)
+    return tuple(tuple(sorted(ranked[j::n])) for j in range(n))
 
 
 def regrid_equirect(image: np.ndarray, height: int) -> np.ndarray:
@@ -159,6 +219,15 @@ class HDRIPrior(AbstractPrior):
     over the map's columns (δ = 360° k / W, k uniform in 0…W − 1 at `resolution`: an exact
     column roll, so no interpolation blur); the map turned by δ (azimuth + δ) is resampled onto
     the grid by `EnvMap.resample` (each pixel to its nearest node, integral kept exactly).
+    Training samples (split "train") are also augmented by `augmentation` (a small tilt, an
+    exposure and a white balance; `Augmentation`), so that a design does not fit the files'
+    exact horizons and colours; test samples are the files as they are, turned by the yaw only.
+
+    The split is by file (`split_files`): `test_files` (a count, or names) or `test_fraction`
+    of them are held out, ranked by the SHA-256 of their names; `test_fraction=0` trains on
+    every file, and then there is no held-out file (`has_test_files` is False and sampling the
+    "test" split raises). `folds(n)` cuts the training files into n folds for validation by
+    file (`HDRIFold`), which `probeopt.optimize.design` uses to choose its winner.
 
     Maps are read once here (`load_envmap` with `convention`), optionally stripped of a sun
     (`extract_sun`, on the full-resolution map), then box-filtered to `resolution` rows
@@ -171,6 +240,7 @@ class HDRIPrior(AbstractPrior):
     train_files: tuple[int, ...] = eqx.field(static=True)
     test_files: tuple[int, ...] = eqx.field(static=True)
     random_yaw: bool = eqx.field(static=True)
+    augmentation: Augmentation
     convention: str = eqx.field(static=True)
     test_fraction: float = eqx.field(static=True)
     extract_sun: bool = eqx.field(static=True)
@@ -187,8 +257,10 @@ class HDRIPrior(AbstractPrior):
         paths: str | os.PathLike | Sequence[str | os.PathLike],
         *,
         random_yaw: bool = True,
+        augmentation: Augmentation | None = DEFAULT_AUGMENTATION,
         convention: Convention = "probeopt",
         test_fraction: Number = 0.25,
+        test_files: int | Sequence[str] | None = None,
         extract_sun: bool = True,
         sun_threshold: Number = 0.1,
         sun_max_solid_angle_sr: Number = 1e-3,
@@ -199,21 +271,33 @@ class HDRIPrior(AbstractPrior):
 
         - `paths`: a file or folder, or a list of them (folders: their .hdr/.exr files).
         - `random_yaw`: turn each sample about Up by a random multiple of 360°/(2·resolution).
+        - `augmentation`: how training samples are varied (`Augmentation()`: tilts up to 3°,
+          exposure σ 0.3, white balance σ 0.05); None for none.
         - `convention`: the maps' lat-long layout (see `probeopt.lighting.images.to_probeopt`).
-        - `test_fraction`: share of the files held out for the test split, in (0, 1).
+        - `test_fraction`: share of the files held out for the test split, in [0, 1); 0
+          trains on every file.
+        - `test_files`: instead of `test_fraction`, the number of files held out (0 … F − 1)
+          or the held-out files' names (see `split_files`).
         - `extract_sun`: split a compact bright sun off each map as an analytic sun.
         - `sun_threshold`, `sun_max_solid_angle_sr`, `sun_min_contrast`: see `extract_sun`.
         - `resolution`: rows of the working maps (even, >= 8).
 
-        **Raises:** `ValueError` naming a missing path or an empty folder, and
+        **Raises:** `ValueError` naming a missing path, an empty folder or a bad split, and
         `HDRFileError` (a `ValueError`) naming a file that cannot be read.
         """
         self.paths = find_hdr_files(paths)
         self.test_fraction = check_number("test_fraction", test_fraction, 0.0, 1.0)
-        if not 0.0 < self.test_fraction < 1.0:
-            raise ValueError(f"`test_fraction` must lie in (0, 1), got {test_fraction!r}")
-        self.train_files, self.test_files = split_files(self.paths, self.test_fraction)
+        self.train_files, self.test_files = split_files(
+            self.paths, test_fraction, test_files=test_files
+        )
         self.random_yaw = check_bool("random_yaw", random_yaw)
+        if augmentation is None:
+            augmentation = Augmentation.none()
+        if not isinstance(augmentation, Augmentation):
+            raise ValueError(
+                f"`augmentation` must be an Augmentation or None, got {augmentation!r}"
+            )
+        self.augmentation = augmentation
         self.convention = check_convention(convention)
         self.extract_sun = check_bool("extract_sun", extract_sun)
         self.sun_threshold = check_number("sun_threshold", sun_threshold, 1e-6, 1.0)
@@ -245,6 +329,11 @@ class HDRIPrior(AbstractPrior):
         self.sun_directions = jnp.asarray(np.stack([s[0] for s in suns]))
         self.sun_irradiances = jnp.asarray(np.stack([s[1] for s in suns]))
 
+    @property
+    def has_test_files(self) -> bool:
+        """Whether any file is held out (False with `test_fraction=0` or `test_files=0`)."""
+        return bool(self.test_files)
+
     def files(self, split: Split = "train") -> tuple[str, ...]:
         """The files of `split`."""
         split_key(jax.random.key(0), split)  # validates `split`
@@ -252,27 +341,26 @@ class HDRIPrior(AbstractPrior):
             self.paths[i] for i in (self.train_files if split == "train" else self.test_files)
         )
 
+    def folds(self, n: int) -> tuple["HDRIFold", ...]:
+        """The training files cut into `n` folds (`file_folds`, 2 <= n <= training files):
+        fold j trains on the other folds' files and validates on its own."""
+        parts = file_folds(self.paths, self.train_files, n)
+        return tuple(
+            HDRIFold(self, tuple(i for i in self.train_files if i not in part), part, index=j)
+            for j, part in enumerate(parts)
+        )
+
     def sample(
         self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
     ) -> EnvironmentBatch:
         """Draw `n` environments of `split`'s files onto `grid` (radiance `(n, m, 3)` in the
-        files' units; the extracted sun, if any, as direction and normal irradiance)."""
-        key = split_key(key, split)
-        files = self.train_files if split == "train" else self.test_files
-        return _sample(
-            self.maps,
-            self.sun_directions,
-            self.sun_irradiances,
-            jnp.asarray(files),
-            self.random_yaw,
-            key,
-            check_count(n),
-            check_grid(grid),
-        )
+        files' units; the extracted sun, if any, as direction and normal irradiance); training
+        samples are augmented. Raises `ValueError` for the "test" split without test files."""
+        return _draw(self, self.train_files, self.test_files, key, n, grid, split)
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "hdri", the resolved files, options and the split."""
-        shared = len(self.paths) == 1
+        shared = self.train_files == self.test_files
         suns = [
             {"file": self.paths[i], "direction": d.tolist(), "irradiance": e.tolist()}
             for i, (d, e) in enumerate(
@@ -280,10 +368,17 @@ class HDRIPrior(AbstractPrior):
             )
             if e.any()
         ]
+        if shared:
+            note = "a single file: the train and test splits share it"
+        elif not self.test_files:
+            note = f"all {len(self.train_files)} files train; no file is held out"
+        else:
+            note = f"{len(self.train_files)} train and {len(self.test_files)} test files"
         return {
             "kind": "hdri",
             "paths": list(self.paths),
             "random_yaw": self.random_yaw,
+            "augmentation": self.augmentation.describe(),
             "convention": self.convention,
             "test_fraction": self.test_fraction,
             "extract_sun": self.extract_sun,
@@ -294,16 +389,13 @@ class HDRIPrior(AbstractPrior):
             "train_files": list(self.files("train")),
             "test_files": list(self.files("test")),
             "suns": suns,
-            "note": (
-                "a single file: the train and test splits share it"
-                if shared
-                else f"{len(self.train_files)} train and {len(self.test_files)} test files"
-            ),
+            "note": note,
         }
 
     @classmethod
     def from_json(cls, obj: dict) -> "HDRIPrior":
-        """Rebuild the prior from `describe()`'s output (the files are read again)."""
+        """Rebuild the prior from `describe()`'s output (the files are read again; the
+        recorded test files are held out again)."""
         args = {
             "random_yaw",
             "convention",
@@ -314,14 +406,89 @@ class HDRIPrior(AbstractPrior):
             "sun_min_contrast",
             "resolution",
         }
-        check_keys("hdri", obj, args | {"paths", "train_files", "test_files", "suns", "note"})
+        known = args | {"paths", "augmentation", "train_files", "test_files", "suns", "note"}
+        check_keys("hdri", obj, known)
         if "paths" not in obj:
             raise ValueError("an 'hdri' prior needs 'paths'")
-        return cls(obj["paths"], **{k: obj[k] for k in args if k in obj})
+        given = {k: obj[k] for k in args if k in obj}
+        if "augmentation" in obj:
+            given["augmentation"] = Augmentation(**obj["augmentation"])
+        test = obj.get("test_files")
+        if test is not None and set(test) != set(obj.get("train_files") or ()):
+            given["test_files"] = list(test)
+        return cls(obj["paths"], **given)
 
 
-# Only arrays and the yaw flag reach the compiled sampler: priors over the same number of
-# maps share one compilation whatever their files, splits and options.
+class HDRIFold(AbstractPrior):
+    """One fold of an `HDRIPrior`'s training files: split "train" draws (augmented) from
+    `train_files`, split "test" from the fold's own `validation_files`, as the prior does.
+    Made by `HDRIPrior.folds`; `describe()` is the prior's with the fold's files."""
+
+    prior: HDRIPrior
+    train_files: tuple[int, ...] = eqx.field(static=True)
+    validation_files: tuple[int, ...] = eqx.field(static=True)
+    index: int = eqx.field(static=True)
+
+    def __init__(
+        self,
+        prior: HDRIPrior,
+        train_files: tuple[int, ...],
+        validation_files: tuple[int, ...],
+        *,
+        index: int = 0,
+    ):
+        if not train_files or not validation_files or set(train_files) & set(validation_files):
+            raise ValueError(
+                "an HDRIFold needs disjoint, non-empty training and validation files, got "
+                f"{train_files} and {validation_files}"
+            )
+        self.prior = prior
+        self.train_files = tuple(train_files)
+        self.validation_files = tuple(validation_files)
+        self.index = int(index)
+
+    def sample(
+        self, key: PRNGKeyArray, n: int, grid: SphereGrid, *, split: Split = "train"
+    ) -> EnvironmentBatch:
+        """`n` environments of the fold's training files ("train", augmented) or of its
+        validation files ("test")."""
+        return _draw(self.prior, self.train_files, self.validation_files, key, n, grid, split)
+
+    def describe(self) -> dict:
+        """The prior's description with the fold's files."""
+        paths = self.prior.paths
+        return {
+            **self.prior.describe(),
+            "fold": self.index,
+            "fold_train_files": [paths[i] for i in self.train_files],
+            "fold_validation_files": [paths[i] for i in self.validation_files],
+        }
+
+
+def _draw(prior, train, test, key, n, grid, split) -> EnvironmentBatch:
+    key = split_key(key, split)
+    files = train if split == "train" else test
+    if not files:
+        raise ValueError(
+            "the HDRI prior holds out no file (test_fraction=0 or test_files=0): it has no "
+            "'test' split to sample"
+        )
+    augmentation = prior.augmentation if split == "train" else Augmentation.none()
+    return _sample(
+        prior.maps,
+        prior.sun_directions,
+        prior.sun_irradiances,
+        jnp.asarray(files),
+        prior.random_yaw,
+        augmentation,
+        key,
+        check_count(n),
+        check_grid(grid),
+    )
+
+
+# Only arrays, the yaw flag and the augmentation reach the compiled sampler: priors over the
+# same number of maps share one compilation whatever their files and splits.
 @eqx.filter_jit
 def _sample(
     maps: Float[Array, "f h w 3"],
@@ -329,6 +496,7 @@ def _sample(
     sun_irradiances: Float[Array, "f 3"],
     files: Int[Array, " s"],
     random_yaw: bool,
+    augmentation: Augmentation,
     key: PRNGKeyArray,
     n: int,
     grid: SphereGrid,
@@ -338,16 +506,27 @@ def _sample(
 
     def pick(k):
         i = files[jax.random.randint(jax.random.fold_in(k, 0), (), 0, files.shape[0])]
-        if not random_yaw:
-            return i, jnp.zeros((), int)
-        return i, jax.random.randint(jax.random.fold_in(k, 1), (), 0, width)
+        shift = jnp.zeros((), int)
+        if random_yaw:
+            shift = jax.random.randint(jax.random.fold_in(k, 1), (), 0, width)
+        rotation, gain = augmentation.draw(jax.random.fold_in(k, 2))
+        return i, shift, rotation, gain
 
-    index, shift = jax.vmap(pick)(keys)
-    # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly.
+    index, shift, rotation, gain = jax.vmap(pick)(keys)
+
+    def one(i, s, r):
+        # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly;
+        # a tilt resamples the pixels bilinearly, so it runs only when asked for.
+        env = EnvMap(jnp.roll(maps[i], s, axis=1))
+        return (env.rotate(r) if augmentation.tilts else env).resample(grid)
+
     # vmap keeps the pixel-to-node assignment of `resample` unbatched: computed once.
-    radiance = jax.vmap(lambda i, s: EnvMap(jnp.roll(maps[i], s, axis=1)).resample(grid))(
-        index, shift
-    )
+    radiance = jax.vmap(one)(index, shift, rotation)
+    radiance = radiance * gain[:, None, :].astype(radiance.dtype)
     delta = shift.astype(sun_directions.dtype) * (2.0 * jnp.pi / width)
-    direction = jax.vmap(lambda i, d: yaw_matrix(d) @ sun_directions[i])(index, delta)
-    return EnvironmentBatch(radiance, direction, sun_irradiances[index])
+    direction = jax.vmap(lambda i, d, r: r @ (yaw_matrix(d) @ sun_directions[i]))(
+        index, delta, rotation.astype(sun_directions.dtype)
+    )
+    return EnvironmentBatch(
+        radiance, direction, sun_irradiances[index] * gain.astype(sun_irradiances.dtype)
+    )
