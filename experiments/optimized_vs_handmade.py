@@ -16,7 +16,12 @@ reconstruction (`PiecewiseConstant()`): this experiment compares partitions;
 experiments/design_tables.py and experiments/reconstructions.py compare the reconstructions.
 Writes ``results.md``, ``results.json`` and ``error_vs_k.png``.
 
+``--hdri-real`` runs the real-map axis instead: 18 photographed Poly Haven maps, fetched from
+the npm registry into ``--cache``, a fixed set of 6 held out by file, at k = 14, 30 and 110,
+with a per-file table (experiments/hdri_real.py, which it runs into ``<output>``).
+
     python experiments/optimized_vs_handmade.py -o out/optimized [--quick] [--hdri DIR]
+    python experiments/optimized_vs_handmade.py -o out/hdri-real --hdri-real [--cache DIR]
 """
 
 import argparse
@@ -123,6 +128,18 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hdri", type=pathlib.Path, default=None, help="a folder of HDR maps")
     parser.add_argument(
+        "--hdri-real",
+        action="store_true",
+        help="only the real-map axis: photographed maps held out by file "
+        "(experiments/hdri_real.py)",
+    )
+    parser.add_argument(
+        "--cache",
+        type=pathlib.Path,
+        default=pathlib.Path("~/.cache/probeopt"),
+        help="--hdri-real: where the downloaded maps are kept",
+    )
+    parser.add_argument(
         "--priors",
         nargs="+",
         default=None,
@@ -148,6 +165,15 @@ def main(argv=None) -> int:
         return 0
     if args.ks is not None and any(k < 4 for k in args.ks):
         parser.error(f"--ks must be integers >= 4, got {args.ks}")
+    if args.hdri_real:
+        import importlib.util
+
+        spec = importlib.util.spec_from_file_location(
+            "hdri_real", pathlib.Path(__file__).with_name("hdri_real.py")
+        )
+        real = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(real)
+        return real.run(args.output, cache=args.cache, quick=args.quick, seed=args.seed, ks=args.ks)
     jax.config.update("jax_enable_x64", True)
 
     from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
