@@ -402,3 +402,43 @@ def test_reconstructions_quick(tmp_path):
     out = tmp_path / "reconstructions"
     assert _load("reconstructions").main(["--quick", "-o", str(out)]) == 0
     check_reconstructions(out)
+
+
+def test_hdri_real_decodes_the_package_offline(tmp_path, monkeypatch):
+    """`hdri_real.fetch_maps` on a local stand-in for the npm tarball (the real one is
+    downloaded by the experiment only, never in tests): the base64 EXRs are decoded, and a
+    tarball whose SHA-256 differs is refused."""
+    import base64
+    import hashlib
+    import io
+    import tarfile
+    import urllib.request
+
+    from probeopt.lighting.images import read_hdr_image, write_hdr_image
+
+    module = _load("hdri_real")
+    image = np.linspace(0.0, 5.0, 8 * 16 * 3, dtype=np.float32).reshape(8, 16, 3)
+    write_hdr_image(tmp_path / "src.exr", image)
+    text = "export default 'data:application/exr;base64,"
+    text += base64.b64encode((tmp_path / "src.exr").read_bytes()).decode() + "'\n"
+    buffer = io.BytesIO()
+    with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
+        for name, data in (("package/hdri/tiny.exr.js", text.encode()), ("package/x.js", b"")):
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "pmndrs-assets-1.7.0.tgz").write_bytes(buffer.getvalue())
+
+    def offline(*args, **kwargs):
+        raise AssertionError("no download expected")
+
+    monkeypatch.setattr(urllib.request, "urlopen", offline)
+    with pytest.raises(ValueError, match="SHA-256"):
+        module.fetch_maps(cache)
+    monkeypatch.setattr(module, "PACKAGE_SHA256", hashlib.sha256(buffer.getvalue()).hexdigest())
+    folder, stats = module.fetch_maps(cache)
+    assert [p.name for p in folder.glob("*.exr")] == ["tiny.exr"]
+    assert np.array_equal(read_hdr_image(folder / "tiny.exr"), image)
+    assert stats == {"tiny.exr": {"negative_pixels": 0, "negative_energy_share": 0.0}}
