@@ -49,6 +49,7 @@ from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
 from ._starts import preset_starts, random_starts
+from ._validation import finite, finite_tree, validation_note
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
@@ -389,30 +390,6 @@ def _choose(
     return status, 0, np.asarray(start_list[0][1]), None, candidates, kept
 
 
-def _finite(x: float) -> float | None:
-    return x if math.isfinite(x) else None
-
-
-def _validation_note(prior: AbstractPrior, run: _Run) -> str:
-    """How the winner was chosen and what the test metrics measure, in a sentence."""
-    if isinstance(prior, HDRIPrior):
-        n_train, n_test = len(prior.train_files), len(prior.test_files)
-        held = (
-            f"test metrics on {n_test} held-out files"
-            if prior.has_test_files and prior.train_files != prior.test_files
-            else "no held-out file (test metrics: none)"
-            if not prior.has_test_files
-            else "the single file serves as its own test (no held-out file)"
-        )
-        if run.folds:
-            return (
-                f"chosen by {run.folds}-fold validation over {n_train} training files (each "
-                f"start and preset scored on files its optimisation did not see); {held}"
-            )
-        return f"chosen on new draws of the {n_train} training files; {held}"
-    return "chosen on new draws of the prior's training stream; test metrics on its test stream"
-
-
 def _assemble(
     prior: AbstractPrior,
     key: PRNGKeyArray,
@@ -445,14 +422,14 @@ def _assemble(
     test_metrics = None if splits.test is None else metrics(splits.test, splits.test_transport)
     # A preset start and the design optimised from it share the start's name.
     means = None if cv is None else cv["preset_means" if status == "preset_kept" else "start_means"]
-    cv_loss = None if means is None else _finite(means[start_list[i][0]])
-    validation = _validation_note(prior, run)
+    cv_loss = None if means is None else finite(means[start_list[i][0]])
+    validation = validation_note(prior, run.folds)
     summaries = tuple(
         Metadata(
             {
                 "name": c.name,
-                "train_loss": _finite(c.train_loss),
-                "val_loss": _finite(c.val_loss),
+                "train_loss": finite(c.train_loss),
+                "val_loss": finite(c.val_loss),
                 "outcome": c.status,
             }
         )
@@ -475,7 +452,8 @@ def _assemble(
         "presets_val_loss": {c.name: c.val_loss for c in kept},
         "validation": validation,
         "folds": run.folds,
-        "cross_validation": cv,
+        # A start whose design failed a fold scores inf: JSON records it as null.
+        "cross_validation": finite_tree(cv),
         "optimize_normals": run.optimize_normals,
         "min_solid_angle_sr": run.min_solid_angle_sr,
         "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
