@@ -239,6 +239,7 @@ def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run, *, fold: bool = 
     """The splits of a run; for a `fold` (an `HDRIFold`) the validation environments are its
     held-out files (its "test" split) and there is no test split."""
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    train = prior.sample(env_key, run.n_train, run.grid, split="train")
     if fold:
         val = prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="test")
     else:
@@ -247,7 +248,7 @@ def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run, *, fold: bool = 
         val = prior.sample(jax.random.fold_in(key, 3), run.n_val, run.grid, split="train")
     has_test = run.has_test and not fold
     return _Splits(
-        prior.sample(env_key, run.n_train, run.grid, split="train"),
+        train,
         val,
         prior.sample(env_key, run.n_test, run.grid, split="test") if has_test else None,
         split_key(transport_key, "train"),
