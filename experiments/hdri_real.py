@@ -190,17 +190,30 @@ def run(out: pathlib.Path, *, cache, quick=False, seed=0, ks=None) -> int:
 
 def verdicts(results: list) -> list[str]:
     """One line per k: does the optimized design beat every hand-made design on the held-out
-    files (pooled shading error)?"""
+    files (pooled shading error)? "met" when it is lower than each and every paired 95 % CI of
+    the difference lies below zero; "met on the mean only" when it is lower but some CI
+    includes zero; else "NOT met"."""
     lines = []
     for r in results:
         held = {row["method"]: row["shading"] for row in r["held_out"]}
+        paired = next(row for row in r["held_out"] if row["method"] == "optimized")["paired"]
         others = {m: v for m, v in held.items() if m != "optimized"}
-        beaten = all(held["optimized"] < v for v in others.values())
+        lower = all(held["optimized"] < v for v in others.values())
+        unsure = [m for m in others if paired[m]["ci"][1] >= 0]
+        if not lower:
+            verdict = "NOT met"
+        elif unsure:
+            verdict = (
+                "met on the mean only (the paired 95 % CI includes zero against "
+                f"{', '.join(unsure)})"
+            )
+        else:
+            verdict = "met (every paired 95 % CI below zero)"
         kept = " (the preset guard kept a preset)" if r["outcome"] == "preset_kept" else ""
         against = ", ".join(f"{m} {100 * v:.2f} %" for m, v in others.items())
         lines.append(
             f"- k = {r['k']}: optimized {100 * held['optimized']:.2f} % against {against} on "
-            f"the held-out files: {'met' if beaten else 'NOT met'}{kept}."
+            f"the held-out files: {verdict}{kept}."
         )
     return lines
 

@@ -446,3 +446,29 @@ def test_design_without_held_out_files(map_folder, grid):
         design(prior, 6, key=jax.random.key(0), grid=grid, folds=6, **SMALL)
     with pytest.raises(ValueError, match="`folds` needs an HDRIPrior"):
         design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, folds=2, **SMALL)
+
+
+def test_a_start_that_fails_a_fold_is_not_chosen(map_folder, grid, monkeypatch):
+    import math
+
+    import probeopt.optimize._design as run_module
+    from probeopt.lighting import HDRIPrior
+
+    prior = HDRIPrior(map_folder, test_files=["map4.exr"], resolution=16)
+    real = run_module.evaluate_candidates
+    calls = []
+
+    def first_fold_fails_random_0(names, *args):
+        out = real(names, *args)
+        calls.append(len(calls))
+        if len(calls) == 1:  # the first fold: random-0's design counts as failed there
+            out = [c._replace(status="nonfinite", val_loss=math.inf) if c.name == "random-0"
+                   else c for c in out]  # fmt: skip
+        return out
+
+    monkeypatch.setattr(run_module, "evaluate_candidates", first_fold_fails_random_0)
+    sol = design(prior, 6, key=jax.random.key(0), grid=grid, folds=2, n_val=8, **SMALL)
+    cv = sol.design.provenance["cross_validation"]
+    # Recorded as null (JSON has no inf), and never chosen.
+    assert cv["start_means"]["random-0"] is None and cv["starts"]["random-0"][0] is None
+    assert sol.design.provenance["start"] != "random-0"
