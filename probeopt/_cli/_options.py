@@ -33,7 +33,18 @@ def _add_prior_options(
         "--keep-orientation",
         action="store_true",
         help="hdri: keep each map's own orientation (North-aligned maps of the site) instead of "
-        "turning every sample by a random yaw",
+        "turning every sample by a random yaw and tilt",
+    )
+    g.add_argument(
+        "--test-files",
+        help="hdri: the maps held out for the held-out errors: a count N (ranked by a hash of "
+        "the name) or names a.exr,b.hdr (default: --test-fraction)",
+    )
+    g.add_argument(
+        "--test-fraction",
+        type=float,
+        help="hdri: share of the maps held out, in [0, 1); 0 trains on every map and reports "
+        "no held-out error (default: the library's, 0.25)",
     )
     g.add_argument(
         "--convention",
@@ -50,7 +61,7 @@ def _add_prior_options(
 
 
 def _prior_from_args(args: argparse.Namespace):
-    from probeopt.lighting import HDRIPrior, IndoorPrior, SunPathPrior
+    from probeopt.lighting import IndoorPrior, SunPathPrior
 
     sun_options = {
         "--lat": args.lat,
@@ -67,6 +78,8 @@ def _prior_from_args(args: argparse.Namespace):
         "--keep-orientation": args.keep_orientation or None,
         "--convention": args.convention,
         "--hdri-units": args.hdri_units,
+        "--test-files": args.test_files,
+        "--test-fraction": args.test_fraction,
     }
     given_hdri = [flag for flag, value in hdri_options.items() if value is not None]
     if args.prior != "hdri" and given_hdri:
@@ -77,13 +90,7 @@ def _prior_from_args(args: argparse.Namespace):
     if args.prior == "hdri":
         if not args.hdri:
             raise UsageError("--prior hdri needs --hdri DIR (a folder of .hdr/.exr maps)")
-        # Unset options stay the library's (`HDRIPrior`'s defaults), never copied here.
-        given = {"convention": args.convention, "units": args.hdri_units}
-        return HDRIPrior(
-            [str(p) for p in args.hdri],
-            random_yaw=not args.keep_orientation,
-            **{k: v for k, v in given.items() if v is not None},
-        )
+        return _hdri_prior(args)
     missing = [flag for flag in ("--lat", "--lon") if sun_options[flag] is None]
     if missing:
         raise UsageError(f"--prior sunpath needs {' and '.join(missing)}")
@@ -101,6 +108,41 @@ def _prior_from_args(args: argparse.Namespace):
     return SunPathPrior(
         args.lat, args.lon, dates=args.date, date_range=date_range, hours=hours, tz=_zone(args)
     )
+
+
+def _hdri_prior(args: argparse.Namespace):
+    """The HDRI prior of --hdri, --keep-orientation, --test-files and --test-fraction; a bad
+    split is one line naming its flag."""
+    from probeopt.lighting import HDRIPrior
+    from probeopt.lighting.priors import Augmentation
+
+    split = {}
+    if args.test_files is not None and args.test_fraction is not None:
+        raise UsageError("give --test-files or --test-fraction, not both")
+    if args.test_fraction is not None:
+        if not 0.0 <= args.test_fraction < 1.0:
+            raise UsageError(f"--test-fraction must lie in [0, 1), got {args.test_fraction:g}")
+        split["test_fraction"] = args.test_fraction
+    if args.test_files is not None:
+        text = args.test_files.strip()
+        split["test_files"] = (
+            int(text) if text.isdigit() else [n.strip() for n in text.split(",") if n.strip()]
+        )
+    options = {"random_yaw": not args.keep_orientation}
+    # Unset options stay the library's (`HDRIPrior`'s defaults), never copied here.
+    given = {"convention": args.convention, "units": args.hdri_units}
+    options.update({k: v for k, v in given.items() if v is not None})
+    if args.keep_orientation:
+        # Maps aligned to the site keep their horizon too: no tilt (exposure and white balance
+        # still vary).
+        options["augmentation"] = Augmentation(tilt_deg=0.0)
+    try:
+        return HDRIPrior([str(p) for p in args.hdri], **options, **split)
+    except ValueError as e:
+        message = _with_flags(" ".join(str(e).split()))
+        if "--test-files" in message or "--test-fraction" in message:
+            raise UsageError(message) from None
+        raise
 
 
 def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> None:
@@ -220,7 +262,10 @@ _ARGUMENT_FLAGS = {
     "force=True": "--force",
 }
 #: Library argument names that are flags of the same name (`time` is --time).
-_SAME_FLAGS = ("time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure")
+_SAME_FLAGS = (
+    "time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure",
+    "test_files", "test_fraction",
+)  # fmt: skip
 
 
 def _with_flags(message: str) -> str:
