@@ -21,6 +21,11 @@ SQUARE_MM = 30.0
 MARKER_MM = 21.0
 DICTIONARY = "DICT_5X5_100"
 PX_PER_MM = 10
+# The printed scale bar under the board: its length and the height of its left end on the page
+# (mm from the top), and the note that tells the user how to print and check the page.
+SCALE_BAR_MM = 100.0
+SCALE_BAR_Y_MM = 276.0
+PRINT_NOTE = "Print at 100 % (actual size, no 'fit to page'); check the bar with a ruler"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +54,10 @@ class MarkerBoard:
                 "the page, z into the page"
             ),
             "probe_to_board": self.probe_to_board.tolist(),
+            "scale_bar_mm": dict(
+                zip(("left", "right", "top"), scale_bar_mm(self.page_mm[0]), strict=True),
+                length=SCALE_BAR_MM,
+            ),
         }
 
 
@@ -90,7 +99,45 @@ def marker_image(board: MarkerBoard, foot_radius_mm: float) -> np.ndarray:
     top = y0 - 4 * px
     cv2.arrowedLine(page, (cx, top), (cx, top - 10 * px), 0, 4, tipLength=0.3)
     cv2.putText(page, "N", (cx + 2 * px, top - 4 * px), cv2.FONT_HERSHEY_SIMPLEX, 2.0, 0, 4)
+    _scale_bar(page, board.page_mm[0])
     return page
+
+
+def scale_bar_mm(page_width_mm: float) -> tuple[float, float, float]:
+    """The scale bar's (left, right, top) edges in page mm (x right, y down): `SCALE_BAR_MM`
+    long, centred under the board."""
+    left = (page_width_mm - SCALE_BAR_MM) / 2
+    return left, left + SCALE_BAR_MM, SCALE_BAR_Y_MM
+
+
+def _scale_bar(page: np.ndarray, page_width_mm: float) -> None:
+    """Draw the scale bar (a 2 mm strip of alternating 10 mm black and white blocks in a black
+    frame, whose outer ends are exactly `SCALE_BAR_MM` apart), its tick labels in mm and the
+    printing note, in the margin below the board. Pixel edges fall on whole 0.1 mm, so the bar
+    is exact at 10 px/mm."""
+    import cv2
+
+    px = PX_PER_MM
+    left, right, top = (round(v * px) for v in scale_bar_mm(page_width_mm))
+    bottom = top + 2 * px
+    line = 3  # the frame, 0.3 mm
+    page[top:bottom, left:right] = 0
+    page[top + line : bottom - line, left + line : right - line] = 255
+    for block in range(0, int(SCALE_BAR_MM), 20):  # fill every other 10 mm block
+        page[top:bottom, left + block * px : left + (block + 10) * px] = 0
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for mm in range(0, int(SCALE_BAR_MM) + 1, 10):
+        x = left + mm * px - (line if mm == SCALE_BAR_MM else 0)
+        page[bottom : bottom + 2 * px, x : x + line] = 0
+        if mm % 50 == 0:
+            (w, _), _ = cv2.getTextSize(str(mm), font, 0.9, 2)  # the number centred on its tick
+            start = x - w // 2 if mm else x
+            text = f"{mm} mm" if mm == SCALE_BAR_MM else str(mm)
+            cv2.putText(page, text, (start, bottom + 6 * px), font, 0.9, 0, 2, cv2.LINE_AA)
+    (w, _), _ = cv2.getTextSize(PRINT_NOTE, font, 0.9, 2)
+    cv2.putText(
+        page, PRINT_NOTE, ((page.shape[1] - w) // 2, top - 2 * px), font, 0.9, 0, 2, cv2.LINE_AA
+    )
 
 
 def detect_board(image: np.ndarray) -> int:
