@@ -463,3 +463,29 @@ def test_reconstruction_tables_apply_like_the_library(design):
     got, _ = _apply_tables(arrays, design, readings, s, "prior")
     w = np.asarray(estimator.matrix(jnp.ones(14, bool)))
     np.testing.assert_allclose(got, w @ c, rtol=1e-9)
+
+
+def test_cells_preview_coloured_and_numbered(tmp_path, design, tables):
+    written = prt.write_tables(tables, tmp_path)
+    doc = json.loads((tmp_path / "tables.json").read_text(encoding="utf-8"))
+    assert doc["lookup"]["equirect"]["preview"] == "cells_preview.png"
+    preview = cv2.imread(str(written["cells_preview.png"]), cv2.IMREAD_COLOR)
+    h = tables.equirect.shape[0]
+    scale = preview.shape[0] // h
+    assert preview.shape == (scale * h, 2 * scale * h, 3) and scale * h >= 512
+    # The index PNG stays exact; the preview is coloured, one distinct colour per cell.
+    colours = prt.cell_colours(design.k)
+    assert len({tuple(c) for c in colours}) == design.k
+    big = np.repeat(np.repeat(tables.equirect, scale, axis=0), scale, axis=1)
+    painted = (preview == colours[big]).all(axis=-1)
+    # Most pixels are their cell's colour (the rest: boundaries and the numbers' labels).
+    assert painted.mean() > 0.8
+    for i in range(design.k):
+        assert painted[big == i].any(), i
+    # Each number sits on a dark disk at its cell's direction.
+    d = np.asarray(design.directions)
+    az = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+    el = np.degrees(np.arcsin(d[:, 2]))
+    x = ((az + 180) / 360 * preview.shape[1]).astype(int) % preview.shape[1]
+    y = np.minimum(((90 - el) / 180 * preview.shape[0]).astype(int), preview.shape[0] - 1)
+    assert not painted[y, x].any()

@@ -16,6 +16,8 @@ from ._camera import eotf as eotf
 from ._camera import exposure_from_reference as exposure_from_reference
 from ._camera import linearise as linearise
 from ._camera import patch_coefficients as patch_coefficients
+from ._cellpreview import cell_colours as cell_colours
+from ._cellpreview import cell_preview as cell_preview
 from ._engines import ENGINES as ENGINES
 from ._engines import engine_matrix as engine_matrix
 from ._engines import sh_rotation_matrix as sh_rotation_matrix

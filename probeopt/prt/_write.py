@@ -24,6 +24,7 @@ from ..fabricate import (
     save_tables,
 )
 from ..model import ESTIMATOR_SCHEMA, LinearEstimator
+from ._cellpreview import cell_preview
 from ._engines import ENGINES
 from ._lookup import FACE_FILES, FACES, lookup_dtype
 from ._reconstructions import reconstructions_doc
@@ -100,6 +101,7 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
     dtype = lookup_dtype(tables.k)
     files["cells_equirect.png"] = _png(tables.equirect.astype(dtype))
     files["cells_equirect.npy"] = _npy(tables.equirect.astype(np.int32))
+    files["cells_preview.png"] = _png(cell_preview(tables.equirect, tables.directions))
     for face, name in enumerate(FACE_FILES):
         files[f"cells_cube_{name}.png"] = _png(tables.cubemap[face].astype(dtype))
     files["cells_cube.npy"] = _npy(tables.cubemap.astype(np.int32))
@@ -156,6 +158,7 @@ def _table_files(tables: Tables, base: dict) -> tuple[dict, dict]:
         "equirect": {
             "png": "cells_equirect.png",
             "npy": "cells_equirect.npy",
+            "preview": "cells_preview.png",
             "layout": "docs/conventions.md: row 0 zenith, centre column North, East at 3W/4",
         },
         "cubemap": {
@@ -229,6 +232,7 @@ def write_tables(tables: Tables, out_dir: "str | os.PathLike[str]") -> dict:
     - ``tables.npz``: the arrays (listed in tables.json ``arrays``);
     - ``cells_equirect.png``/``.npy`` (H, 2H) and ``cells_cube_{posx,negx,posy,negy,posz,negz}.png``
       + ``cells_cube.npy`` (6, R, R): cell indices, PNG uint8 when k < 256 else uint16;
+    - ``cells_preview.png``: the equirect map coloured, each cell numbered (for eyes only);
     - ``prt_shading.glsl`` and ``prt_shading.hlsl`` (when k <= 56).
 
     **Returns:** {file name: path}. **Raises:** `ValueError` when an existing tables.json has
