@@ -240,7 +240,9 @@ def _parameters(args: argparse.Namespace):
         field: getattr(args, flag.removeprefix("--").replace("-", "_"))
         for field, flag in _PARAMETER_FLAGS.items()
     }
-    return ProbeParameters(**{k: v for k, v in given.items() if v is not None})
+    # Without --radius-mm, a design too big for the default shell gets the smallest R that fits.
+    chosen = {k: v for k, v in given.items() if v is not None}
+    return ProbeParameters(**chosen, auto_shell_radius="shell_radius_mm" not in chosen)
 
 
 def _reconstruction_option(p) -> None:

@@ -36,6 +36,9 @@ class ProbeParameters(eqx.Module):
       readings). Recorded in tables.json `conversion.albedo`; capture divides by it.
     - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
     - `sphere_segments`: segments around the shell's geodesic sphere.
+    - `auto_shell_radius`: when the design does not fit in `shell_radius_mm` with automatic r
+      and a, use the smallest whole-mm R that fits (up to `MAX_SUGGESTED_RADIUS_MM`) instead of
+      refusing; the export says so. The command line sets it when `--radius-mm` is not given.
 
     **Raises:** `FabricationError` for a non-positive size, negative clearance, R ≤ r, or too
     few segments.
@@ -52,6 +55,7 @@ class ProbeParameters(eqx.Module):
     kernel_albedo: float = KERNEL_ALBEDO
     circle_segments: int = 24
     sphere_segments: int = 128
+    auto_shell_radius: bool = False
 
     def __check_init__(self):
         positive = {
@@ -85,6 +89,10 @@ class ProbeParameters(eqx.Module):
         if not (isinstance(self.circle_segments, int) and self.circle_segments >= 8):
             raise FabricationError(
                 f"`circle_segments` must be an int >= 8, got {self.circle_segments!r}"
+            )
+        if not isinstance(self.auto_shell_radius, bool):
+            raise FabricationError(
+                f"`auto_shell_radius` must be a bool, got {self.auto_shell_radius!r}"
             )
         if not (isinstance(self.sphere_segments, int) and self.sphere_segments >= 16):
             raise FabricationError(

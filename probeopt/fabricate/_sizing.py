@@ -30,6 +30,8 @@ from ._parameters import ProbeParameters
 # Smallest patch worth printing (a camera must resolve it), mm.
 PATCH_FLOOR_MM = 0.3
 _FIT = 0.95
+# The largest shell radius a failed sizing searches for one that fits, mm (a 200 mm probe).
+MAX_SUGGESTED_RADIUS_MM = 100
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +113,12 @@ def _a_max(lim: Limits, r: float, *, margin: bool) -> float:
 
 
 def size_parameters(lim: Limits) -> ProbeParameters:
-    """Fill in r and a (when None) and check everything; raise `FabricationError` otherwise."""
+    """Fill in r and a (when None) and check everything; raise `FabricationError` otherwise.
+    With `auto_shell_radius`, a design that does not fit in R gets the smallest R that does."""
+    if lim.parameters.auto_shell_radius and not _kernel_fits(lim):
+        grown = _smallest_radius(lim)
+        if grown is not None:
+            lim = _with(lim, shell_radius_mm=grown)
     p = lim.parameters
     R, t = p.shell_radius_mm, p.min_wall_mm
     r_max = (lim.inner_shell_radius - t) / lim.kernel.circumradius - p.clearance_mm
@@ -130,8 +137,8 @@ def size_parameters(lim: Limits) -> ProbeParameters:
             raise FabricationError(
                 f"no kernel radius fits a patch of {need:.3g} mm for this design in a shell of "
                 f"R={R} mm (best: a={_a_max(lim, best, margin=a is None):.3g} mm at "
-                f"r={best:.3g} mm); raise `shell_radius_mm` or `target_margin_deg`, or lower "
-                "`min_wall_mm`"
+                f"r={best:.3g} mm); {_what_fits(lim)}",
+                nearest=_nearest_fit(lim),
             )
         r = float(min(ok, key=lambda c: abs(c - 0.3 * R)))
     elif r > r_max:
@@ -170,6 +177,66 @@ def size_parameters(lim: Limits) -> ProbeParameters:
                 nearest=_replace(p, kernel_radius_mm=r, patch_radius_mm=round(0.99 * wall, 3)),
             )
     return _replace(p, kernel_radius_mm=float(r), patch_radius_mm=float(a))
+
+
+def _kernel_fits(lim: Limits) -> bool:
+    """Whether automatic sizing of r finds a kernel radius for ``lim``'s parameters."""
+    p = lim.parameters
+    R = p.shell_radius_mm
+    r_max = (lim.inner_shell_radius - p.min_wall_mm) / lim.kernel.circumradius - p.clearance_mm
+    if r_max <= 0.1 * R:
+        return False
+    need = PATCH_FLOOR_MM if p.patch_radius_mm is None else p.patch_radius_mm
+    margin = p.patch_radius_mm is None
+    return any(
+        _a_max(lim, c, margin=margin) >= need
+        for c in np.linspace(0.1 * R, min(0.45 * R, r_max), 71)
+    )
+
+
+def _with(lim: Limits, **changes) -> Limits:
+    return dataclasses.replace(lim, parameters=_replace(lim.parameters, **changes))
+
+
+def _smallest_radius(lim: Limits) -> float | None:
+    """The smallest whole-mm shell radius R (up to `MAX_SUGGESTED_RADIUS_MM`) that fits."""
+    start = math.floor(lim.parameters.shell_radius_mm) + 1
+    for R in range(start, MAX_SUGGESTED_RADIUS_MM + 1):
+        if _kernel_fits(_with(lim, shell_radius_mm=float(R))):
+            return float(R)
+    return None
+
+
+def _smallest_margin(lim: Limits) -> float | None:
+    """The smallest target margin (in 0.5° steps, below 45°) that fits at the given R."""
+    if lim.parameters.patch_radius_mm is not None:
+        return None  # the margin only steers the automatic patch size
+    start = math.floor(2 * lim.parameters.target_margin_deg) / 2 + 0.5
+    for margin in np.arange(start, 45.0, 0.5):
+        if _kernel_fits(_with(lim, target_margin_deg=float(margin))):
+            return float(margin)
+    return None
+
+
+def _what_fits(lim: Limits) -> str:
+    """The advice of a probe that does not fit: the parameter values that do, by name."""
+    R, margin = _smallest_radius(lim), _smallest_margin(lim)
+    options = []
+    if R is not None:
+        options.append(f"`shell_radius_mm` {R:g} (a {2 * R:g} mm probe)")
+    if margin is not None:
+        options.append(
+            f"`target_margin_deg` {margin:g} at R={lim.parameters.shell_radius_mm:g} mm "
+            "(patches that see further outside their cells)"
+        )
+    if not options:
+        return "raise `shell_radius_mm` or `target_margin_deg`, or lower `min_wall_mm`"
+    return "it fits with " + " or with ".join(options)
+
+
+def _nearest_fit(lim: Limits) -> ProbeParameters | None:
+    R = _smallest_radius(lim)
+    return None if R is None else _replace(lim.parameters, shell_radius_mm=R)
 
 
 def _replace(p: ProbeParameters, **changes) -> ProbeParameters:
