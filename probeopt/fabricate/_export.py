@@ -14,6 +14,7 @@ from ..design import ProbeDesign
 from ._folder import MESH_PARTS, TABLES_SCHEMA, ProbeExport, response_json
 from ._parameters import ProbeParameters
 from ._probe import Probe, build_probe
+from ._stem import stem_geometry, stem_note
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -56,7 +57,7 @@ def build_export(
     """
     from ._marker import corner_count, detect_board, marker_board, marker_image
     from ._observability import printed_observability
-    from ._preview import render_preview
+    from ._preview import render_preview, stem_side_view
     from ._response import simulate_response
 
     say = progress if progress is not None else (lambda message: None)
@@ -65,6 +66,16 @@ def build_export(
     start = time.perf_counter()
     probe = build_probe(design, parameters)
     seconds["geometry"] = time.perf_counter() - start
+    asked = (parameters or ProbeParameters()).shell_radius_mm
+    grown = probe.parameters.shell_radius_mm
+    sizing_note = None
+    if grown != asked:
+        sizing_note = (
+            f"the design does not fit in a shell of R = {asked:g} mm: the shell radius was "
+            f"raised to {grown:g} mm (a {2 * grown:g} mm probe); set `shell_radius_mm` "
+            "(--radius-mm) to choose it"
+        )
+        say(sizing_note)
 
     say("finding the patches a camera can see")
     start = time.perf_counter()
@@ -88,7 +99,7 @@ def build_export(
         raise RuntimeError(
             f"OpenCV finds only {found} of {corner_count()} corners on the marker board"
         )
-    preview = render_preview(
+    exploded = render_preview(
         [
             ("shell", meshes["shell_top"]),
             ("kernel", meshes["kernel"]),
@@ -96,8 +107,19 @@ def build_export(
         ],
         probe.parameters.shell_radius_mm,
     )
+    side = stem_side_view(
+        probe.parameters.shell_radius_mm,
+        probe.solids.stem_direction,
+        probe.solids.foot,
+        probe.parameters.stem_radius_mm,
+        height=exploded.shape[0],
+    )
+    preview = np.concatenate([exploded, side], axis=1)
+    tables = _tables_json(probe, board, found, observability)
+    if sizing_note is not None:
+        tables["sizing_note"] = sizing_note
     export = ProbeExport(
-        tables=_tables_json(probe, board, found, observability),
+        tables=tables,
         meshes={name: meshes[name] for name in MESH_PARTS},
         marker=page,
         preview=preview,
@@ -177,6 +199,8 @@ def _tables_json(probe: Probe, board, detected: int, observability: dict) -> dic
             "stem_direction": _vec(solids.stem_direction),
             "foot_mm": _vec(solids.foot),
             "foot_plane_z_mm": float(solids.foot[2]),
+            **stem_geometry(solids.stem_direction, solids.foot),
+            "stem_note": stem_note(solids.stem_direction, solids.foot),
         },
         "marker": {**board.as_dict(), "corners_detected": detected},
         "probe_to_marker": board.probe_to_board.tolist(),
