@@ -70,20 +70,24 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     design = load_design(args.design)
-    save_figure(partition_figure(design, sun_path=_prior_sun_path(design)), args.output)
+    save_figure(partition_figure(design, **_prior_sun_path(design)), args.output)
     return 0
 
 
-def _prior_sun_path(design):
-    """The sun path of a design's sun-path prior (ENU directions), or None: the prior rebuilt
-    from its record, so every way of naming the days (`dates`, `date_range`) draws the same path
-    the design was optimized on."""
+def _prior_sun_path(design) -> dict:
+    """`partition_figure`'s sun-path arguments for a design's sun-path prior (ENU directions,
+    UTC times and the zone of its clock hours), or {}: the prior rebuilt from its record, so
+    every way of naming the days (`dates`, `date_range`) draws the path it was optimized on."""
     prior = design.prior
     if prior is None or prior.get("kind") != "sunpath":
-        return None
+        return {}
+    import numpy as np
+
     from probeopt.lighting.priors import prior_from_json
 
-    return prior_from_json(prior).directions
+    rebuilt = prior_from_json(prior)
+    times = np.asarray(rebuilt.times_ns).astype("datetime64[ns]")
+    return {"sun_path": rebuilt.directions, "sun_times": times, "tz": rebuilt.tz}
 
 
 def _export_summary(result) -> dict:
@@ -96,6 +100,8 @@ def _export_summary(result) -> dict:
     }
     if response is not None:
         summary["response"] = response["summary"]
+    if "sizing_note" in result.export.tables:  # the shell radius was raised to fit
+        summary["sizing_note"] = result.export.tables["sizing_note"]
     return summary
 
 

@@ -261,10 +261,14 @@ def _cmd_design(args: argparse.Namespace) -> int:
     with atomic_folder(args.output, force=args.force) as staging:
         save_design(design, staging / "design.json")
         _write_json(staging / "evaluation.json", {"prior": prior.describe(), "rows": rows})
-        save_figure(
-            partition_figure(design, sun_path=_prior_sun_path(design)), staging / "partition.png"
+        save_figure(partition_figure(design, **_prior_sun_path(design)), staging / "partition.png")
+        history = plot_loss_history(
+            solution.history,
+            name=design.name,
+            start=design.provenance.get("start"),
+            starts=solution.starts,
         )
-        save_figure(plot_loss_history(solution.history).figure, staging / "loss_history.png")
+        save_figure(history.figure, staging / "loss_history.png")
         say("exporting the printable probe")
         from probeopt.prt import export_with_tables
 

@@ -11,3 +11,5 @@ from ._partition import partition_figure as partition_figure
 from ._partition import plot_partition_3d as plot_partition_3d
 from ._partition import plot_partition_map as plot_partition_map
 from ._save import save_figure as save_figure
+from ._sunpath import hour_marks as hour_marks
+from ._sunpath import sun_path_label as sun_path_label

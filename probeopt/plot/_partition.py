@@ -7,6 +7,7 @@ from matplotlib.figure import Figure
 
 from ..design import ProbeDesign
 from ..partition import voronoi_topology, voronoi_vertices
+from ._sunpath import plot_sun_path_map
 
 
 def _azel_deg(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -53,7 +54,12 @@ def _plot_polyline_equirect(ax: Axes, points: np.ndarray, **kwargs) -> None:
 
 
 def plot_partition_map(
-    design: ProbeDesign, *, ax: Axes | None = None, sun_path: Float[ArrayLike, "n 3"] | None = None
+    design: ProbeDesign,
+    *,
+    ax: Axes | None = None,
+    sun_path: Float[ArrayLike, "n 3"] | None = None,
+    sun_times: np.ndarray | None = None,
+    tz: str | None = None,
 ) -> Axes:
     """Draw the partition on an equirect map in the project's convention.
 
@@ -61,14 +67,16 @@ def plot_partition_map(
     edge) through 0° (North, centre) to 180°; East is right of centre. The vertical axis is
     elevation, zenith at the top. Cell boundaries are great-circle arcs; dots are the directions
     d_i and crosses the patch normals n_i. ``sun_path``, optional ENU unit vectors (n, 3), is drawn
-    as a line.
+    as a line; with ``sun_times``, the UTC instants of its samples (datetime64, (n,)), and ``tz``,
+    their IANA zone (None: UTC), the legend says the days and clock hours of the path and the
+    whole hours of its first day are marked (`probeopt.plot.sun_path_label`).
     """
     if ax is None:
         ax = Figure(figsize=(9, 4.5)).add_subplot()
     for edge in cell_edges(design):
         _plot_polyline_equirect(ax, edge, color="0.25", linewidth=0.9)
     if sun_path is not None and len(sun_path):
-        _plot_polyline_equirect(ax, np.asarray(sun_path), color="tab:orange", linewidth=2.0)
+        plot_sun_path_map(ax, sun_path, times=sun_times, tz=tz, polyline=_plot_polyline_equirect)
     az, el = _azel_deg(np.asarray(design.directions))
     ax.scatter(az, el, s=18, color="tab:blue", zorder=3, label="directions $d_i$")
     for i, (a, e) in enumerate(zip(az, el, strict=True)):
@@ -89,7 +97,10 @@ def plot_partition_map(
 
 
 def plot_partition_3d(design: ProbeDesign, *, ax: Axes | None = None) -> Axes:
-    """Draw the partition on the unit sphere in 3D (x East, y North, z Up)."""
+    """Draw the partition on the unit sphere in 3D (x East, y North, z Up): cell boundaries,
+    directions d_i (dots, numbered) and normals n_i (red arrows from the centre), with the
+    East, North and zenith axes drawn as arrows (no box or ticks, which add nothing on a unit
+    sphere and are clipped in a tight figure)."""
     if ax is None:
         ax = Figure(figsize=(5, 5)).add_subplot(projection="3d")
     u, v = np.mgrid[0 : 2 * np.pi : 40j, 0 : np.pi : 20j]
@@ -106,22 +117,38 @@ def plot_partition_3d(design: ProbeDesign, *, ax: Axes | None = None) -> Axes:
     d = np.asarray(design.directions)
     n = np.asarray(design.normals)
     ax.scatter(*d.T, s=14, color="tab:blue", depthshade=False)
+    for i, point in enumerate(d):
+        ax.text(*(1.08 * point), str(i), fontsize=6, ha="center", va="center")
     ax.quiver(
         *(0.0 * n.T), *n.T, length=1.15, color="tab:red", linewidth=0.6, arrow_length_ratio=0.05
     )
-    ax.set_xlabel("x (East)")
-    ax.set_ylabel("y (North)")
-    ax.set_zlabel("z (Up)")
-    ax.set_box_aspect((1, 1, 1))
+    for axis, name in zip(np.eye(3), ("E", "N", "zenith"), strict=True):
+        ax.quiver(*(0.0 * axis), *axis, length=1.45, color="0.35", linewidth=0.8,
+                  arrow_length_ratio=0.08)  # fmt: skip
+        ax.text(*(1.58 * axis), name, fontsize=7, ha="center", va="center", color="0.2")
+    lim = 1.1
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_zlim(-lim, lim)
+    ax.set_box_aspect((1, 1, 1), zoom=1.15)
+    ax.set_axis_off()
+    ax.set_title("on the sphere (x East, y North, z Up)", fontsize=9)
     return ax
 
 
 def partition_figure(
-    design: ProbeDesign, *, sun_path: Float[ArrayLike, "n 3"] | None = None
+    design: ProbeDesign,
+    *,
+    sun_path: Float[ArrayLike, "n 3"] | None = None,
+    sun_times: np.ndarray | None = None,
+    tz: str | None = None,
 ) -> Figure:
-    """A figure with the equirect map and the 3D view of ``design``'s partition."""
-    fig = Figure(figsize=(13, 4.8), layout="constrained")
-    grid = fig.add_gridspec(1, 3)
-    plot_partition_map(design, ax=fig.add_subplot(grid[0, :2]), sun_path=sun_path)
-    plot_partition_3d(design, ax=fig.add_subplot(grid[0, 2], projection="3d"))
+    """A figure with the equirect map (with ``sun_path``, ``sun_times`` and ``tz`` as in
+    `plot_partition_map`) and the 3D view of ``design``'s partition."""
+    # Fixed boxes instead of a layout engine: constrained layout measures a 3D axes by its
+    # projected box and clipped both the map's title and the 3D view's labels.
+    fig = Figure(figsize=(13, 5.0))
+    map_ax = fig.add_axes((0.05, 0.11, 0.62, 0.8))
+    plot_partition_map(design, ax=map_ax, sun_path=sun_path, sun_times=sun_times, tz=tz)
+    plot_partition_3d(design, ax=fig.add_axes((0.68, 0.03, 0.3, 0.9), projection="3d"))
     return fig

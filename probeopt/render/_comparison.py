@@ -108,8 +108,15 @@ class ComparisonResult:
         insets = [tonemap(self.reconstructions[m], env_k) for m in self.methods]
         errors = [None] + [self.error_map(m) for m in self.methods[1:]]
         metrics = [None] + [self.metrics[m] for m in self.methods[1:]]
+        negatives = [self.reconstructions[m] @ _LUMA < 0 for m in self.methods]
         return comparison_figure(
-            list(self.methods), renders, insets, crop=self.crop, errors=errors, metrics=metrics
+            list(self.methods),
+            renders,
+            insets,
+            crop=self.crop,
+            errors=errors,
+            metrics=metrics,
+            negatives=negatives,
         )
 
     def write(self, out_dir: str | os.PathLike) -> dict[str, Path]:
@@ -146,16 +153,36 @@ class ComparisonResult:
             f"{self.info.get('spp')} spp, {self.info.get('bounces')} bounce(s); shadow pixels: "
             f"{int(self.shadow.sum())}.",
             "",
-            "| method | relative RMSE | shadow RMSE | edge sharpness | render s |",
+            "| method | relative RMSE | shadow-region RMSE | edge sharpness | shading time |",
             "|---|---|---|---|---|",
         ]
         for m in self.methods[1:]:
             v = self.metrics[m]
             lines.append(
                 f"| {m} | {v['relative_rmse']:.4f} | {v['shadow_rmse']:.4f} | "
-                f"{v['edge_sharpness']:.3f} | {v['render_seconds']:.3f} |"
+                f"{v['edge_sharpness']:.3f} | {format_seconds(v['render_seconds'])} |"
             )
+        lines += [
+            "",
+            "Relative RMSE: ‖I − G‖ / ‖G‖ over the object's pixels (RGB), G the ground truth. "
+            "Shadow-region RMSE: the same over the cast-shadow pixels only (facing the sun, their "
+            "ray to it blocked); G is dark there, so it can exceed 1. Edge sharpness: the mean "
+            "luminance gradient on the shadow boundary relative to the ground truth's (1: as "
+            "sharp). Shading time: applying the method's coefficients to the precomputed "
+            "transport, once per frame (the transport itself is precomputed once).",
+        ]
         return "\n".join(lines) + "\n"
+
+
+def format_seconds(seconds: float) -> str:
+    """A duration for people: "<1 ms", "12.3 ms", "1.23 s" (3 significant digits)."""
+    if not np.isfinite(seconds):
+        return "n/a"
+    if seconds < 1e-3:
+        return "<1 ms"
+    if seconds < 1.0:
+        return f"{1e3 * seconds:.3g} ms"
+    return f"{seconds:.3g} s"
 
 
 def _methods(designs, include_sh: bool):
