@@ -963,3 +963,26 @@ def test_reconstruction_flag_refuses_unknown_names_before_work(tmp_path, capsys,
     line = _one_line_error(err)
     assert line.startswith("probeopt") and "--reconstruction" in line and "sun+prior" in line
     assert not (tmp_path / "job").exists() and not (tmp_path / "d.json").exists()
+
+
+def test_export_too_big_for_the_given_radius_names_the_flag(tmp_path, capsys):
+    # Issue 20: 14d-outdoor for a Berlin summer afternoon does not fit at R = 30 mm. With
+    # --radius-mm given, the one-line error names the flag and the value that fits; without it,
+    # the export raises the radius (tests/test_fabricate.py checks the sizing itself).
+    design = tmp_path / "d.json"
+    argv = ["--lat", "52.52", "--lon", "13.405", "--date", "2026-06-21", "--hours", "14-18"]
+    code, _, err = run(
+        capsys, "preset", "14d-outdoor", *argv, "--tz", "Europe/Berlin", "-o", design
+    )
+    assert code == 0, err
+    code, _, err = run(capsys, "export", design, "-o", tmp_path / "out", "--radius-mm", "30")
+    line = _one_line_error(err)
+    assert code == 2 and "it fits with --radius-mm 36 (a 72 mm probe)" in line
+    assert not (tmp_path / "out").exists()
+    from probeopt._cli import _build_parser as _parser
+    from probeopt._cli._options import _parameters
+
+    given = _parser().parse_args(["export", str(design), "-o", "x", "--radius-mm", "31"])
+    assert not _parameters(given).auto_shell_radius
+    default = _parser().parse_args(["export", str(design), "-o", "x"])
+    assert _parameters(default).auto_shell_radius

@@ -257,6 +257,34 @@ def test_marker_detected_and_true_scale(exported):
     assert pdf[start:].startswith(b"xref")
     for match in re.finditer(rb"(\d{10}) 00000 n", pdf):
         assert re.match(rb"\d+ 0 obj", pdf[int(match[1]) :])
+    # The page image fills the MediaBox exactly (its `cm` matrix is the page in points), so a
+    # length of n pixels prints as n / 10 mm at 100 %.
+    cm = re.search(rb"q ([\d.]+) 0 0 ([\d.]+) 0 0 cm /Im0 Do Q", pdf)
+    assert abs(float(cm[1]) - 210 * 72 / 25.4) < TOL_FAB["pdf_points"]
+    assert abs(float(cm[2]) - 297 * 72 / 25.4) < TOL_FAB["pdf_points"]
+    assert re.search(rb"/Width 2100 /Height 2970 ", pdf)
+
+
+def test_marker_scale_bar_exact(exported):
+    from probeopt.fabricate._marker import PRINT_NOTE, SCALE_BAR_MM
+
+    image = cv2.imread(str(exported.out_dir / "marker.png"), cv2.IMREAD_GRAYSCALE)
+    bar = exported.export.tables["marker"]["scale_bar_mm"]
+    assert bar == {"left": 55.0, "right": 155.0, "top": 276.0, "length": SCALE_BAR_MM}
+    assert SCALE_BAR_MM == 100.0 and "100 %" in PRINT_NOTE and "ruler" in PRINT_NOTE
+    # The bar's 2 mm strip at 10 px/mm: its dark pixels span exactly 1000 columns = 100 mm.
+    top = int(bar["top"] * 10)
+    strip = image[top : top + 20]
+    dark = np.flatnonzero((strip < 128).all(axis=0))
+    assert dark[0] == 550 and dark[-1] == 1549
+    # ... and nothing dark touches the strip's rows just outside its ends.
+    assert (image[top : top + 20, 540:550] == 255).all()
+    assert (image[top : top + 20, 1550:1560] == 255).all()
+    # The 10 blocks alternate black and white along the middle row of the strip.
+    middle = strip[10, 550:1550].reshape(10, 100)[:, 10:90]
+    assert [bool((b < 128).all()) for b in middle] == [True, False] * 5
+    # The bar lies in the margin below the board (the board ends at 28.5 + 240 mm).
+    assert bar["top"] > 268.5 + 3
 
 
 def test_existing_folder_refused_then_forced(tmp_path):
@@ -313,3 +341,63 @@ def test_probe_export_refuses_bad_content(exported, tmp_path):
         dataclasses.replace(export, files={"tables.json": b"{}"})
     with pytest.raises(ValueError, match=r"no tables\.json"):
         ProbeExport.load(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def berlin_afternoon():
+    # The 14d-outdoor design of issue 20: Berlin, 21 June, 14–18 h. Its cells along the sun path
+    # are too small for the default 60 mm probe.
+    from probeopt.design import outdoor_preset
+
+    return outdoor_preset(52.52, 13.405, "2026-06-21", hours=(14.0, 18.0), tz="Europe/Berlin")
+
+
+def _sized(design, parameters):
+    from probeopt.fabricate._cells import design_cells
+    from probeopt.fabricate._kernel import unit_kernel
+    from probeopt.fabricate._sizing import limits, size_parameters
+
+    cells = design_cells(design)
+    return size_parameters(limits(cells, unit_kernel(cells.normals), parameters))
+
+
+def test_too_big_for_the_shell_names_the_radius_that_fits(berlin_afternoon):
+    with pytest.raises(FabricationError, match=r"it fits with `shell_radius_mm` 36 ") as caught:
+        _sized(berlin_afternoon, ProbeParameters())
+    assert caught.value.nearest.shell_radius_mm == 36.0
+    # 36 mm is the smallest whole millimetre that fits.
+    assert _sized(berlin_afternoon, ProbeParameters(shell_radius_mm=36.0)).patch_radius_mm >= 0.3
+    with pytest.raises(FabricationError):
+        _sized(berlin_afternoon, ProbeParameters(shell_radius_mm=35.0))
+    # With automatic sizing of the shell (the CLI without --radius-mm) it takes that radius.
+    grown = _sized(berlin_afternoon, ProbeParameters(auto_shell_radius=True))
+    assert grown.shell_radius_mm == 36.0 and grown.auto_shell_radius
+    # A design that fits keeps the radius it was given.
+    assert _sized(preset("14d"), ProbeParameters(auto_shell_radius=True)).shell_radius_mm == 30.0
+
+
+def test_stem_geometry_and_note():
+    from probeopt.fabricate._stem import stem_geometry, stem_note
+
+    tilt = math.radians(40.0)
+    v = np.array([math.sin(tilt), 0.0, -math.cos(tilt)])  # leaning East
+    g = stem_geometry(v, 50.0 * v)
+    assert g["stem_tilt_deg"] == pytest.approx(40.0)
+    assert g["stem_azimuth_deg"] == pytest.approx(90.0)
+    assert g["foot_offset_mm"] == pytest.approx(50.0 * math.sin(tilt))
+    note = stem_note(v, 50.0 * v)
+    assert note.startswith("The stem leans 40° from straight down towards E (azimuth 90°)")
+    assert "32 mm to the side" in note and "Voronoi vertex" in note
+
+
+def test_export_explains_the_stem(exported):
+    assembly = exported.export.tables["assembly"]
+    v = np.array(assembly["stem_direction"])
+    assert assembly["stem_tilt_deg"] == pytest.approx(math.degrees(math.acos(-v[2])))
+    foot = np.array(assembly["foot_mm"])
+    assert assembly["foot_offset_mm"] == pytest.approx(math.hypot(foot[0], foot[1]))
+    assert f"{assembly['stem_tilt_deg']:.0f}° from straight down" in assembly["stem_note"]
+    # preview.png: the exploded parts, then the side view of the stem beside them.
+    preview = exported.export.preview
+    assert preview.shape[1] > 640  # render_preview's width, plus the side view
+    assert "sizing_note" not in exported.export.tables  # 6d fits at the default radius
