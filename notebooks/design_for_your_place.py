@@ -161,7 +161,13 @@ print(solution.message)
 for start in solution.starts:
     print("  start", dict(start))
 print("held-out metrics:", {m: round(v, 4) for m, v in solution.test_metrics.items()})
-display(plot_loss_history(solution.history).figure)
+history = plot_loss_history(
+    solution.history,
+    name=solution.design.name,
+    start=solution.design.provenance["start"],
+    starts=solution.starts,
+)
+display(history.figure)
 
 # %% [markdown]
 # ## Compare with the presets (and SH-25)
@@ -190,11 +196,13 @@ print(f"optimized / 14d shading error: {shading['optimized'] / shading['14d']:.2
 # ## The partition
 #
 # The equirect map (North in the centre, East right of it, zenith at the top) with the sun path
-# in orange, and the same cells on the sphere. Dots are the cell directions d_i, crosses the
+# in orange (its day and clock hours in the legend, dots at whole hours), and the same cells on
+# the sphere. Dots are the cell directions d_i, crosses the
 # patch normals n_i.
 
 # %%
-figure = partition_figure(solution.design, sun_path=prior.sun_path().directions)
+path = prior.sun_path()
+figure = partition_figure(solution.design, sun_path=path.directions, sun_times=path.times, tz=TZ)
 save_figure(figure, OUT / "partition.png")
 display(figure)
 

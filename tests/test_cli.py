@@ -975,7 +975,8 @@ def test_export_too_big_for_the_given_radius_names_the_flag(tmp_path, capsys):
         capsys, "preset", "14d-outdoor", *argv, "--tz", "Europe/Berlin", "-o", design
     )
     assert code == 0, err
-    code, _, err = run(capsys, "export", design, "-o", tmp_path / "out", "--radius-mm", "30")
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "export", design, "-o", out, "--radius-mm", "30", "--quiet")
     line = _one_line_error(err)
     assert code == 2 and "it fits with --radius-mm 36 (a 72 mm probe)" in line
     assert not (tmp_path / "out").exists()

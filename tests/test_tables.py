@@ -465,6 +465,11 @@ def test_reconstruction_tables_apply_like_the_library(design):
     np.testing.assert_allclose(got, w @ c, rtol=1e-9)
 
 
+# Two neighbouring cells' BGR colours at least this far apart (of 441 for black to white):
+# clearly different to the eye.
+TOL_PREVIEW_COLOUR_GAP = 60.0
+
+
 def test_cells_preview_coloured_and_numbered(tmp_path, design, tables):
     written = prt.write_tables(tables, tmp_path)
     doc = json.loads((tmp_path / "tables.json").read_text(encoding="utf-8"))
@@ -474,8 +479,15 @@ def test_cells_preview_coloured_and_numbered(tmp_path, design, tables):
     scale = preview.shape[0] // h
     assert preview.shape == (scale * h, 2 * scale * h, 3) and scale * h >= 512
     # The index PNG stays exact; the preview is coloured, one distinct colour per cell.
-    colours = prt.cell_colours(design.k)
+    colours = prt.cell_colours(design.k, tables.equirect)
     assert len({tuple(c) for c in colours}) == design.k
+    # Neighbouring cells (sharing a pixel edge in the map) differ clearly in colour.
+    eq = tables.equirect
+    for a, b in ((eq[:, :-1], eq[:, 1:]), (eq[:-1], eq[1:])):
+        pairs = {(i, j) for i, j in zip(a[a != b], b[a != b], strict=True)}
+        for i, j in pairs:
+            gap = np.linalg.norm(colours[i].astype(float) - colours[j].astype(float))
+            assert gap > TOL_PREVIEW_COLOUR_GAP, (i, j)
     big = np.repeat(np.repeat(tables.equirect, scale, axis=0), scale, axis=1)
     painted = (preview == colours[big]).all(axis=-1)
     # Most pixels are their cell's colour (the rest: boundaries and the numbers' labels).

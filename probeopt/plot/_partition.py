@@ -91,7 +91,7 @@ def plot_partition_map(
     ax.set_ylabel("elevation (°)")
     ax.set_aspect("equal")
     ax.grid(True, linewidth=0.3)
-    ax.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="best", fontsize=7)  # the least overlap with the cells and the path
     ax.set_title(f"{design.name}: k = {design.k}")
     return ax
 
