@@ -7,10 +7,9 @@ from jaxtyping import PRNGKeyArray
 from matplotlib.figure import Figure
 
 from ..lighting import AbstractPrior
+from ..lighting.images import LUMA
 from ..lighting.priors import Split, sample_envmap
 from ..sphere import equirect_grid
-
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 def _title(info: dict) -> str:
@@ -75,7 +74,7 @@ def prior_gallery(
         raise ValueError(f"`columns` must be a positive integer, got {columns!r}")
     info = prior.describe()
     batch = prior.sample(key, n, equirect_grid(height), split=split)
-    sun_e = np.asarray(batch.sun_irradiance) @ _LUMA
+    sun_e = np.asarray(batch.sun_irradiance) @ np.asarray(LUMA)
     sun_el = np.degrees(np.arcsin(np.clip(np.asarray(batch.sun_direction)[:, 2], -1.0, 1.0)))
     rows = math.ceil(n / columns)
     fig = Figure(figsize=(3.0 * columns, 1.7 * rows + 0.5), layout="constrained")

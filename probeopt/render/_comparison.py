@@ -17,6 +17,7 @@ from .._progress import progress_bar
 from ..design import ProbeDesign
 from ..fabricate import ProbeExport, Response, load_response
 from ..lighting import AbstractPrior
+from ..lighting.images import LUMA
 from ..model import (
     AbstractReconstruction,
     CellBasis,
@@ -54,7 +55,6 @@ from ._transport import pixel_transport
 from ._view import View, make_view, render_ground_truth
 
 GROUND_TRUTH = "ground truth"
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 def _slug(name: str) -> str:
@@ -90,9 +90,9 @@ class ComparisonResult:
 
     def error_map(self, name: str) -> np.ndarray:
         """(H, W) |Y(I) − Y(G)| / mean_surface Y(G), zero on the background."""
-        g = self.images[self.methods[0]] @ _LUMA
+        g = self.images[self.methods[0]] @ np.asarray(LUMA)
         mean = float(np.mean(g[self.surface])) if self.surface.any() else 1.0
-        return np.where(self.surface, np.abs(self.images[name] @ _LUMA - g), 0.0) / mean
+        return np.where(self.surface, np.abs(self.images[name] @ np.asarray(LUMA) - g), 0.0) / mean
 
     def exposure(self) -> float:
         """The common exposure: the ground truth's log-average surface luminance to 0.18."""
@@ -108,7 +108,7 @@ class ComparisonResult:
         insets = [tonemap(self.reconstructions[m], env_k) for m in self.methods]
         errors = [None] + [self.error_map(m) for m in self.methods[1:]]
         metrics = [None] + [self.metrics[m] for m in self.methods[1:]]
-        negatives = [self.reconstructions[m] @ _LUMA < 0 for m in self.methods]
+        negatives = [self.reconstructions[m] @ np.asarray(LUMA) < 0 for m in self.methods]
         return comparison_figure(
             list(self.methods),
             renders,

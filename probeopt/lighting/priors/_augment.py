@@ -8,6 +8,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from .._checks import Number, check_number
+from ..images import LUMA
 
 #: Largest tilt of a training map about a horizontal axis, degrees: a tripod or a photographer's
 #: horizon is seldom off by more.
@@ -17,8 +18,6 @@ DEFAULT_EXPOSURE_SIGMA = 0.3
 #: Standard deviation of each channel's log white-balance gain (about ±5 %: a camera's
 #: white-balance error under daylight and warm light).
 DEFAULT_WHITE_BALANCE_SIGMA = 0.05
-
-_LUMA = (0.2126, 0.7152, 0.0722)
 
 
 def tilt_matrix(axis_azimuth_rad: Float[Array, ""], angle_rad: Float[Array, ""]) -> Array:
@@ -82,7 +81,7 @@ class Augmentation(eqx.Module):
         sigma = self.exposure_sigma
         scale = jnp.exp(sigma * jax.random.normal(k_exposure, ()) - 0.5 * sigma**2)
         gains = jnp.exp(self.white_balance_sigma * jax.random.normal(k_white, (3,)))
-        gains = gains / (jnp.asarray(_LUMA) @ gains)
+        gains = gains / (jnp.asarray(LUMA) @ gains)
         return rotation, scale * gains
 
     def describe(self) -> dict:

@@ -16,6 +16,7 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 from ...sphere import SphereGrid, equirect_directions, equirect_solid_angles
 from .._checks import Number, check_bool, check_int, check_number
 from ..images import (
+    LUMA,
     ClampedNegativesWarning,
     Convention,
     EnvMap,
@@ -26,7 +27,6 @@ from ._augment import DEFAULT_AUGMENTATION, Augmentation
 from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 _SCANNED = (".hdr", ".exr")
 _SUN_PIXELS = 16
 
@@ -207,7 +207,7 @@ def extract_sun(
     h = img.shape[0]
     omega = np.asarray(equirect_solid_angles(h))
     dirs = np.asarray(equirect_directions(h))
-    lum = img @ _LUMA
+    lum = img @ np.asarray(LUMA)
     peak_at = np.unravel_index(int(np.argmax(lum)), lum.shape)
     peak = lum[peak_at]
     mean = float(np.sum(omega * lum) / (4.0 * np.pi))
@@ -230,7 +230,7 @@ def extract_sun(
     background = np.sum(omega[ring][:, None] * img[ring], axis=0) / omega[ring].sum()
     excess = np.where(region[..., None], np.maximum(img - background, 0.0), 0.0)
     irradiance = np.tensordot(omega, excess, axes=2)
-    weight = omega * (excess @ _LUMA)
+    weight = omega * (excess @ np.asarray(LUMA))
     direction = np.sum(weight[..., None] * dirs, axis=(0, 1))
     return img - excess, direction / np.linalg.norm(direction), irradiance
 
