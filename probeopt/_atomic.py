@@ -10,6 +10,20 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 
+#: The temporary files and staging folders being written now: what `remove_staging` removes
+#: when a program must stop at once (the command line on Ctrl-C during a long computation).
+_STAGING: set[pathlib.Path] = set()
+
+
+def remove_staging() -> None:
+    """Remove every temporary file and staging folder still being written (targets untouched)."""
+    for path in list(_STAGING):
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+        _STAGING.discard(path)
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterator[pathlib.Path]:
@@ -26,6 +40,7 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterat
     )
     os.close(fd)
     tmp_path = pathlib.Path(tmp)
+    _STAGING.add(tmp_path)
     try:
         yield tmp_path
         # mkstemp makes the file private (0600); give it the permissions of a normal new file.
@@ -33,6 +48,7 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterat
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+        _STAGING.discard(tmp_path)
 
 
 def _umask() -> int:
@@ -73,6 +89,7 @@ def atomic_folder(path: str | os.PathLike, *, force: bool = False) -> Iterator[p
     check_output_folder(path, force=force)
     path.parent.mkdir(parents=True, exist_ok=True)
     staging = pathlib.Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    _STAGING.add(staging)
     try:
         os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes it private
         yield staging
@@ -85,3 +102,4 @@ def atomic_folder(path: str | os.PathLike, *, force: bool = False) -> Iterator[p
             os.replace(staging, path)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+        _STAGING.discard(staging)

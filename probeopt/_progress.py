@@ -2,6 +2,7 @@
 
 import contextlib
 from collections.abc import Callable, Iterator
+from typing import Any
 
 
 @contextlib.contextmanager
@@ -21,7 +22,7 @@ def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[i
         if not console.is_terminal:
             yield lambda n: None
             return
-        with Progress(transient=True, console=console) as bar:
+        with Progress(*progress_columns(), transient=True, console=console) as bar:
             task = bar.add_task(description, total=total)
             yield lambda n: bar.advance(task, n)
     elif isinstance(progress, Progress):
@@ -29,3 +30,74 @@ def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[i
         yield lambda n: progress.advance(task, n)
     else:
         raise ValueError(f"`progress` must be None, a bool or a rich Progress, got {progress!r}")
+
+
+def progress_columns() -> tuple:
+    """The columns of every probeopt display: a spinner, the description, a bar, a detail
+    field (e.g. the loss), the elapsed time and, once steps have been timed, an ETA."""
+    from rich.progress import BarColumn, ProgressColumn, SpinnerColumn, TextColumn
+    from rich.text import Text
+
+    class Detail(ProgressColumn):
+        def render(self, task) -> Text:
+            detail = task.fields.get("detail", "")
+            count = "" if task.total is None else f"{task.completed:.0f}/{task.total:.0f} "
+            return Text(f"{count}{detail}".strip())
+
+    class Times(ProgressColumn):
+        # Elapsed time always; the ETA only from measured steps (rich estimates the speed from
+        # the recent updates, so compilation before the first step does not count).
+        def render(self, task) -> Text:
+            elapsed = _clock(task.finished_time if task.finished else task.elapsed)
+            remaining = task.time_remaining
+            if task.total is None or task.finished or remaining is None:
+                return Text(elapsed)
+            return Text(f"{elapsed}, ETA {_clock(remaining)}")
+
+    return (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), Detail(), Times())
+
+
+def _clock(seconds: float | None) -> str:
+    if seconds is None:
+        return "0:00"
+    s = int(seconds)
+    return (
+        f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+    )
+
+
+class StepDisplay:
+    """Draws progress events on a `rich.progress.Progress`: a spinner with the elapsed time for
+    each stage (``{"stage": text}``) until the next event, and a bar for each start of the
+    optimizer (``{"start", "name", "step", "steps", "loss", "penalty"}``, `probeopt.optimize`'s
+    events) with its loss, elapsed time and an ETA from the measured step times."""
+
+    def __init__(self, progress):
+        self._progress = progress
+        self._stage = None
+        self._starts: dict[int, Any] = {}
+
+    def __call__(self, event: dict) -> None:
+        if "stage" in event:
+            self._end_stage()
+            for task in self._starts.values():  # the steps are over: the next stage replaces them
+                self._progress.remove_task(task)
+            self._starts.clear()
+            self._stage = self._progress.add_task(event["stage"], total=None)
+            return
+        self._end_stage()
+        task = self._starts.get(event["start"])
+        if task is None:
+            name = f"start {event['start']} ({event['name']})"
+            task = self._progress.add_task(name, total=event["steps"])
+            self._starts[event["start"]] = task
+        loss = event["loss"] + event["penalty"]
+        self._progress.update(task, completed=event["step"], detail=f"loss {loss:.4g}")
+
+    def close(self) -> None:
+        self._end_stage()
+
+    def _end_stage(self) -> None:
+        if self._stage is not None:
+            self._progress.remove_task(self._stage)
+            self._stage = None

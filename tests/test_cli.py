@@ -315,7 +315,7 @@ def test_prior_preview(tmp_path, capsys):
         (["--prior", "indoor", "--lat", "47"], "only applies"),
         (["--prior", "indoor", "--hdri", "x"], "only applies"),
         (["--prior", "hdri"], "--hdri"),
-        (["--prior", "moon"], "invalid choice"),
+        (["--prior", "moon"], "expected one of indoor, sunpath, hdri"),
     ],
 )
 def test_prior_options_errors(tmp_path, capsys, argv, message):
@@ -746,7 +746,7 @@ def test_lossy_maps_warn_once_and_say_relative(tmp_path, capsys):
     assert len(lines) == 1 and lines[0].startswith("probeopt: warning: "), err
     assert "lossy.npy" in lines[0] and "clamped 1 small negative values" in lines[0]
     # Real negatives are refused, the file named.
-    code, _, err = run(capsys, *argv, "--hdri", maps / "signed.npy")
+    code, _, err = run(capsys, *argv, "--force", "--hdri", maps / "signed.npy")
     assert code == 2 and "signed.npy" in _one_line_error(err) and "negative" in err
 
 
@@ -868,7 +868,7 @@ def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys, monkeypa
     import os
 
     monkeypatch.setattr(os, "access", lambda path, mode: False)
-    code, _, err = run(capsys, "design", "-o", tmp_path / "a" / "job", "--quiet")
+    code, _, err = run(capsys, "design", "-o", tmp_path / "job", "--quiet")
     line = _one_line_error(err)
     assert code == 2 and "cannot write in" in line and str(tmp_path) in line, line
     assert not list(tmp_path.iterdir())
@@ -896,14 +896,171 @@ def test_cli_contract_every_typed_option_refuses_a_malformed_value(tmp_path, cap
     for prefix, action in _option_actions(_build_parser()):
         if action.type is not None and getattr(action.type, "__name__", "") in {"_path", "str"}:
             continue
-        flag = action.option_strings[-1]
-        code, out, err = run(capsys, *prefix, flag, "not-a-value")
-        line = _one_line_error(err)
-        assert code == 2 and line.startswith("probeopt") and flag in line, (prefix, flag, line)
-        assert out == ""
-        checked += 1
-    assert checked >= 80  # every numeric and choice option of every command (80 today)
+        # Every count and bounded number declares its range in its type (`_integer`,
+        # `_number`), so that argparse refuses it before the command runs; raw int/float
+        # would let "-1" through to the work.
+        assert action.type not in (int, float), (prefix, action.option_strings)
+        values = ["not-a-value"]
+        if action.type is not None and getattr(action.type, "__name__", "") != "_sh_list":
+            values.append("nan")
+        values += [v for v in [getattr(action.type, "out_of_range", None)] if v is not None]
+        for value in values:
+            for flag in action.option_strings:
+                code, out, err = run(capsys, *prefix, f"{flag}={value}")
+                line = _one_line_error(err)
+                assert code == 2 and line.startswith("probeopt: ") and flag in line, (
+                    prefix,
+                    flag,
+                    value,
+                    line,
+                )
+                assert "usage:" not in err and out == ""
+                checked += 1
+    assert checked >= 250  # every typed option, as typed, of every command (260 today)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["design", "--k", "x"], ["--k", "whole number", "'x'"]),
+        (["design", "--prior", "attic"], ["--prior", "indoor, sunpath, hdri", "'attic'"]),
+        (["preset", "14d"], ["-o/--output"]),
+        (["design", "--no-such-flag"], ["--no-such-flag"]),
+        (["optimize", "--k"], ["--k", "value"]),
+        (["bogus"], ["command", "'bogus'"]),
+    ],
+)
+def test_argparse_errors_are_one_project_line(capsys, argv, words):
+    code, out, err = run(capsys, *argv)
+    line = _one_line_error(err)
+    assert code == 2 and out == "" and line.startswith("probeopt: "), line
+    assert "usage:" not in err and "error:" not in line, line
+    for word in words:
+        assert word in line, (word, line)
+
+
+def test_help_still_works(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["design", "--help"])
+    assert exit_.value.code == 0 and "--n-train" in capsys.readouterr().out
+
+
+def _single_file_commands(tmp_path):
+    design = tmp_path / "d.json"
+    assert main(["preset", "6d", "-o", str(design)]) == 0
+    return design, {
+        "preset": lambda out: ["preset", "6d", "-o", out],
+        "plot": lambda out: ["plot", design, "-o", out],
+    }
+
+
+def test_an_existing_output_file_needs_force(tmp_path, capsys):
+    # One rule for every command: an existing output file (or non-empty folder) is refused
+    # unless --force, before any work; with --force it is replaced.
+    design, commands = _single_file_commands(tmp_path)
+    for name, argv in commands.items():
+        out = tmp_path / f"{name}.{'png' if name == 'plot' else 'json'}"
+        out.write_bytes(b"mine")
+        code, _, err = run(capsys, *argv(out))
+        line = _one_line_error(err)
+        assert code == 2 and "--force" in line and str(out) in line, line
+        assert out.read_bytes() == b"mine"
+        code, _, err = run(capsys, *argv(out), "--force")
+        assert code == 0, err
+        assert out.read_bytes() != b"mine"
+    folder = tmp_path / "export"
+    folder.mkdir()
+    (folder / "mine.txt").write_text("x")
+    code, _, err = run(capsys, "export", design, "-o", folder, "--quiet")
+    assert code == 2 and "--force" in _one_line_error(err)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["preset", "6d", "-o", "{missing}/d.json"],
+        ["plot", "{design}", "-o", "{missing}/p.png"],
+        ["export", "{design}", "-o", "{missing}/probe", "--quiet"],
+        ["design", "-o", "{missing}/job", "--quiet"],
+        ["optimize", "--prior", "indoor", "--k", "6", "-o", "{missing}/d.json"],
+        ["sky", "--lat", "1", "--lon", "1", "--time", "2026-06-21T12:00Z", "-o", "{missing}/s.hdr"],
+        ["prior", "preview", "--prior", "indoor", "-o", "{missing}/g.png"],
+    ],
+)
+def test_a_missing_output_folder_is_refused_for_every_command(tmp_path, capsys, argv):
+    # The other half of the rule: the folder that holds an output must exist (never created).
+    design = tmp_path / "d.json"
+    assert main(["preset", "6d", "-o", str(design)]) == 0
+    missing = tmp_path / "no" / "such"
+    argv = [a.format(missing=missing, design=design) for a in argv]
+    code, out, err = run(capsys, *argv)
+    line = _one_line_error(err)
+    assert code == 2 and "does not exist" in line and str(missing) in line and out == "", line
+    assert not (tmp_path / "no").exists()
+
+
+def test_ctrl_c_ends_cleanly_with_130(tmp_path):
+    # SIGINT in the middle of the optimizer (XLA running, its progress callbacks live): exit
+    # 130, the one line, no traceback or crash, and no output or staging file left behind.
+    import signal
+
+    out = tmp_path / "d.json"
+    argv = ["optimize", *SUNPATH, "--k", "6", "--steps", "100000", "--n-train", "4"]
+    # A background job may start with SIGINT ignored; a user's terminal never does: the
+    # child puts Python's own handler back before it runs the command line as its script.
+    script = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "sys.argv[0] = 'probeopt'; runpy.run_module('probeopt._cli', run_name='__main__')"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, *argv, "--n-val", "4", "-o", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+    )
+    try:
+        first = proc.stderr.readline()  # the "understood:" line: parsing is done, work begins
+        assert first.startswith("probeopt: understood:"), first
+        import time
+
+        time.sleep(3.0)  # into sampling, compiling or the steps; any of them must stop cleanly
+        proc.send_signal(signal.SIGINT)
+        stdout, rest = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, (proc.returncode, rest)
+    assert rest.strip().splitlines() == ["probeopt: interrupted"], rest
+    assert stdout == "" and list(tmp_path.iterdir()) == []
+
+
+def test_progress_events_reach_a_callable_and_the_display():
+    # The optimizer's stages reach a caller's callable as {"stage": ...}; the display draws
+    # stages and steps (here on a console that is not a terminal: nothing is written).
+    import io
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from probeopt._progress import StepDisplay, progress_columns
+    from probeopt.optimize._progress import Reporter
+
+    events = []
+    reporter = Reporter(events.append, steps=2)
+    reporter.stage("sampling")
+    reporter.start(0, "random-0", [])(0.5, 0.0)
+    assert events == [
+        {"stage": "sampling"},
+        {"start": 0, "name": "random-0", "step": 1, "steps": 2, "loss": 0.5, "penalty": 0.0},
+    ]
+    progress = Progress(*progress_columns(), console=Console(file=io.StringIO(), width=100))
+    display = StepDisplay(progress)
+    for event in events:
+        display(event)
+    assert [t.description for t in progress.tasks] == ["start 0 (random-0)"]
+    assert progress.tasks[0].completed == 1
+    display.close()
 
 
 _SUN = ["--prior", "sunpath", "--lat", "47.4", "--lon", "8.5"]

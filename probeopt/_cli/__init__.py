@@ -7,7 +7,9 @@ output file is left behind (every file is written atomically, after all checks p
 
 import argparse
 import pathlib
+import re
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from typing import NoReturn
@@ -17,14 +19,17 @@ from ._common import (
     EXIT_USAGE,
     UsageError,
     _finite,
+    _integer,
     _latitude,
     _longitude,
+    _number,
     _one_line,
     _path,
     _sh_list,
     _size,
 )
 from ._geometry import _cmd_export, _cmd_info, _cmd_plot, _cmd_preset
+from ._interrupt import EXIT_INTERRUPTED, interrupted, watch_interrupts
 from ._lighting import _cmd_prior_preview, _cmd_sky, _cmd_sun
 from ._optimize import _cmd_design, _cmd_evaluate, _cmd_optimize
 from ._options import (
@@ -42,7 +47,38 @@ from ._view import _add_view_options, _cmd_view
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
-        raise UsageError(f"{self.prog}: {message} (see --help)")
+        # argparse's own errors, in the project's one style: one line "probeopt: ..." that names
+        # the flag and what it expects (no usage block); `--help` is untouched.
+        raise UsageError(_usage_line(self.prog, message))
+
+
+def _usage_line(prog: str, message: str) -> str:
+    """argparse's `message` (from the parser `prog`) as one line in the project's style."""
+    command = prog.removeprefix("probeopt").strip()
+    where = f" (see probeopt {command} --help)" if command else " (see probeopt --help)"
+    m = re.fullmatch(r"argument (\S+): (.*)", message, flags=re.S)
+    if m is None:
+        m2 = re.fullmatch(r"the following arguments are required: (.*)", message, flags=re.S)
+        if m2 is not None:
+            return f"probeopt: {command or 'probeopt'} needs {m2.group(1)}{where}"
+        m2 = re.fullmatch(r"unrecognized arguments: (.*)", message, flags=re.S)
+        if m2 is not None:
+            return f"probeopt: unknown argument {m2.group(1)}{where}"
+        return f"probeopt: {command + ': ' if command else ''}{_one_line(message)}{where}"
+    name, detail = m.groups()
+    if name in {"command", "prior_command"}:
+        name = "command"
+    invalid = re.fullmatch(r"invalid (\w+) value: (.*)", detail, flags=re.S)
+    choice = re.fullmatch(r"invalid choice: (.*) \(choose from (.*)\)", detail, flags=re.S)
+    if invalid is not None:
+        kind = {"int": "a whole number", "float": "a number"}.get(invalid.group(1), "a value")
+        detail = f"expected {kind}, got {invalid.group(2)}"
+    elif choice is not None:
+        options = ", ".join(c.strip().strip("'") for c in choice.group(2).split(","))
+        detail = f"expected one of {options}, got {choice.group(1)}"
+    elif detail == "expected one argument":
+        detail = "expects a value"
+    return f"probeopt: {name}: {_one_line(detail)}{where}"
 
 
 def _build_parser() -> _Parser:
@@ -67,6 +103,7 @@ def _build_parser() -> _Parser:
     p = command("preset", _cmd_preset, "Write one of the paper's preset designs to a file.")
     p.add_argument("name", choices=PRESET_NAMES, help="the preset")
     p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--lat", type=_latitude, help="14d-outdoor: latitude, degrees north")
     p.add_argument("--lon", type=_longitude, help="14d-outdoor: longitude, degrees east")
     p.add_argument("--date", help="14d-outdoor: the day, YYYY-MM-DD")
@@ -79,7 +116,7 @@ def _build_parser() -> _Parser:
     p.add_argument("--lat", type=_latitude, required=True, help="latitude, degrees north")
     p.add_argument("--lon", type=_longitude, required=True, help="longitude, degrees east")
     p.add_argument("--elevation", type=_finite, default=0.0, help="site elevation, m")
-    p.add_argument("--pressure", type=_finite, default=1013.25, help="pressure, hPa")
+    p.add_argument("--pressure", type=_number(above=0), default=1013.25, help="pressure, hPa")
     p.add_argument("--temperature", type=_finite, default=12.0, help="temperature, °C")
     p.add_argument(
         "--delta-t", type=_finite, default=None, help="ΔT = TT − UT1, s (default: model)"
@@ -87,7 +124,9 @@ def _build_parser() -> _Parser:
     p.add_argument("--delta-ut1", type=_finite, default=0.0, help="ΔUT1 = UT1 − UTC, s")
     p.add_argument("--time", action="append", help="an instant, ISO-8601 with Z or offset")
     p.add_argument("--date", help="every --step minutes over this UTC day, YYYY-MM-DD")
-    p.add_argument("--step", type=_finite, default=None, help="minutes between --date samples")
+    p.add_argument(
+        "--step", type=_number(above=0), default=None, help="minutes between --date samples"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("info", _cmd_info, "Print the partition geometry of a design file.")
@@ -97,6 +136,7 @@ def _build_parser() -> _Parser:
     p = command("plot", _cmd_plot, "Plot a design's partition: an equirect map and a 3D view.")
     p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
     p.add_argument("-o", "--output", type=_path, required=True, help="image to write (.png)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
     p = command(
         "design",
@@ -113,7 +153,7 @@ def _build_parser() -> _Parser:
     _optimize_options(p, default_k=14)
     p.add_argument(
         "--n-test",
-        type=int,
+        type=_integer(2, " (a paired comparison)"),
         help="held-out samples for the table (default: the library's, 256)",
     )
     _fabrication_options(p)
@@ -122,6 +162,7 @@ def _build_parser() -> _Parser:
     _add_prior_options(p)
     _optimize_options(p, default_k=None)
     p.add_argument("-o", "--output", type=_path, required=True, help="design file to write")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -135,10 +176,10 @@ def _build_parser() -> _Parser:
     p.add_argument("--sh", type=_sh_list, help="SH baselines by count (default: the library's, 25)")
     p.add_argument(
         "-n",
-        type=int,
+        type=_integer(2),
         help="held-out samples (default: the library's, 256)",
     )
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the held-out samples")
+    p.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed of the held-out samples")
     _reconstruction_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -147,9 +188,17 @@ def _build_parser() -> _Parser:
     p.add_argument("--lon", type=_longitude, required=True, help="longitude, degrees east")
     p.add_argument("--time", required=True, help="the instant, ISO-8601 with Z or an offset")
     p.add_argument("--turbidity", type=_finite, default=3.0, help="Preetham turbidity (1.7-10)")
-    p.add_argument("--ground-albedo", type=_finite, default=0.2, help="ground albedo (0-1)")
-    p.add_argument("--height", type=int, default=256, help="map height in pixels (width 2x)")
+    p.add_argument(
+        "--ground-albedo",
+        type=_number(at_least=0, at_most=1),
+        default=0.2,
+        help="ground albedo (0-1)",
+    )
+    p.add_argument(
+        "--height", type=_integer(2), default=256, help="map height in pixels (width 2x)"
+    )
     p.add_argument("-o", "--output", type=_path, required=True, help="map to write (.exr/.hdr)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
     p = command("prior", None, "Lighting priors.")
     prior_sub = p.add_subparsers(dest="prior_command", required=True, parser_class=_Parser)
@@ -158,10 +207,11 @@ def _build_parser() -> _Parser:
     )
     q.set_defaults(handler=_cmd_prior_preview)
     _add_prior_options(q)
-    q.add_argument("-n", type=int, default=16, help="number of samples (default 16)")
-    q.add_argument("--seed", type=int, default=0, help="PRNG seed")
-    q.add_argument("--height", type=int, default=64, help="height of each sample image")
+    q.add_argument("-n", type=_integer(1), default=16, help="number of samples (default 16)")
+    q.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed")
+    q.add_argument("--height", type=_integer(2), default=64, help="height of each sample image")
     q.add_argument("-o", "--output", type=_path, required=True, help="gallery image (.png)")
+    q.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
     p = command(
         "render",
@@ -172,13 +222,13 @@ def _build_parser() -> _Parser:
     p.add_argument("--scene", default="poles", help="poles, blob, or a mesh file")
     p.add_argument("--env", type=_path, help="an environment map (.exr/.hdr/.npy)")
     _add_prior_options(p, required=False)
-    p.add_argument("--sample", type=int, default=0, help="which held-out prior sample")
-    p.add_argument("--spp", type=int, default=64, help="Monte Carlo samples per pixel")
+    p.add_argument("--sample", type=_integer(0), default=0, help="which held-out prior sample")
+    p.add_argument("--spp", type=_integer(1), default=64, help="Monte Carlo samples per pixel")
     p.add_argument(
-        "--rays", type=int, default=512, help="visibility rays per pixel for PRT transport"
+        "--rays", type=_integer(1), default=512, help="visibility rays per pixel for PRT transport"
     )
     p.add_argument("--size", type=_size, default=(256, 256), help="image size WxH")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    p.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable metrics")
@@ -238,26 +288,38 @@ def _build_parser() -> _Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``probeopt`` script. Returns the exit code."""
+    """Entry point of the ``probeopt`` script. Returns the exit code.
+
+    Run as the script (`argv` None), Ctrl-C ends the process with code 130 and one line, at
+    once even inside a long computation (`_interrupt`); called with `argv`, it returns 130.
+    """
+    script = argv is None
+    done = threading.Event()
+    if script:
+        watch_interrupts(done)
     try:
         args = _build_parser().parse_args(argv)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             code = args.handler(args)
         for w in caught:
-            sys.stderr.write(f"probeopt: warning: {w.message}\n")
+            sys.stderr.write(f"probeopt: warning: {_with_flags(_one_line(w.message))}\n")
         return code
     except UsageError as e:
-        # Every message is one line that starts with the program's name (argparse's own say
-        # "probeopt COMMAND: ..."; the handlers' name only the flag or file).
-        message = str(e)
+        # Every message is one line that starts with "probeopt:" (the parser's own errors are
+        # rewritten by `_Parser.error`; the handlers' name the flag or file).
+        message = _one_line(e)
         sys.stderr.write(
-            f"{message if message.startswith('probeopt') else 'probeopt: ' + message}\n"
+            f"{message if message.startswith('probeopt:') else 'probeopt: ' + message}\n"
         )
         return EXIT_USAGE
     except (ValueError, OSError) as e:
         sys.stderr.write(f"probeopt: error: {_with_flags(_one_line(e))}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
+        if script:
+            interrupted()  # does not return: no interpreter shutdown under running XLA threads
         sys.stderr.write("probeopt: interrupted\n")
-        return 130
+        return EXIT_INTERRUPTED
+    finally:
+        done.set()

@@ -7,7 +7,7 @@ from ._common import UsageError, _enable_float64, _output_folder, _print_json
 
 
 def _add_capture_options(p: argparse.ArgumentParser) -> None:
-    from ._common import _path
+    from ._common import _integer, _number, _path
 
     p.add_argument("design_dir", type=_path, help="the folder `probeopt export` wrote")
     p.add_argument("inputs", type=_path, nargs="+", help="photos and/or videos of the probe")
@@ -23,10 +23,17 @@ def _add_capture_options(p: argparse.ArgumentParser) -> None:
         help="camera transfer: srgb, a gamma such as 2.2, or a response-curve file "
         "(default: the tables' conversion, else srgb)",
     )
-    p.add_argument("--exposure", type=float, default=1.0, help="scale k to radiance (1: relative)")
-    p.add_argument("--albedo", type=float, default=None, help="patch albedo (default: tables')")
+    p.add_argument(
+        "--exposure", type=_number(above=0), default=1.0, help="scale k to radiance (1: relative)"
+    )
+    p.add_argument(
+        "--albedo",
+        type=_number(above=0, at_most=1),
+        default=None,
+        help="patch albedo (default: tables')",
+    )
     p.add_argument("--no-calibration", action="store_true", help="do not apply response Q")
-    p.add_argument("--every", type=int, default=1, help="use every N-th video frame")
+    p.add_argument("--every", type=_integer(1), default=1, help="use every N-th video frame")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="print coefficients.json")

@@ -14,7 +14,7 @@ class UsageError(Exception):
     """Bad input from the user: reported on one line, exit code 2."""
 
 
-def _one_line(e: BaseException) -> str:
+def _one_line(e: BaseException | str) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
@@ -34,17 +34,15 @@ def _print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, indent=1) + "\n")
 
 
-def _output_folder(path: pathlib.Path, *, force: bool) -> pathlib.Path:
+def _output_folder(path: pathlib.Path, *, force: bool, flag: str = "-o") -> pathlib.Path:
+    """The command line's one rule for a folder it writes, checked before any work: an existing
+    file or non-empty folder is refused unless --force, and the folder that holds it must exist
+    (it is never created). The folder is staged beside itself, so that parent must be writable."""
     if path.exists() and not path.is_dir():
-        raise UsageError(f"output {str(path)!r} exists and is not a folder")
+        raise UsageError(f"{flag} {str(path)!r} exists and is not a folder")
     if path.is_dir() and any(path.iterdir()) and not force:
         raise UsageError(f"output folder {str(path)!r} is not empty; pass --force to overwrite")
-    # The folder is staged beside itself: its nearest existing ancestor must take new entries.
-    ancestor = path.absolute().parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UsageError(f"output {str(path)!r}: cannot write in {str(ancestor)!r}")
+    _parent_exists(path, flag)
     return path
 
 
@@ -91,6 +89,70 @@ def _finite(value: str) -> float:
     return x
 
 
+def _integer(minimum: int, what: str = "", *, maximum: int | None = None):
+    """An argparse type: a whole number >= `minimum` (and <= `maximum`; `what` says why, e.g.
+    " (patches)"), so that a bad count is refused while the arguments are parsed, before any
+    work."""
+    expected = (
+        f"a whole number >= {minimum}"
+        if maximum is None
+        else f"a whole number {minimum}..{maximum}"
+    )
+
+    def parse(value: str) -> int:
+        try:
+            n = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}{what}, got {value!r}") from None
+        if n < minimum or (maximum is not None and n > maximum):
+            raise argparse.ArgumentTypeError(f"expected {expected}{what}, got {value}")
+        return n
+
+    parse.__name__ = "integer"
+    parse.out_of_range = str(minimum - 1)  # for the contract test: a value this type refuses
+    return parse
+
+
+def _number(
+    *,
+    above: int | float | None = None,
+    at_least: int | float | None = None,
+    below: int | float | None = None,
+    at_most: int | float | None = None,
+):
+    """An argparse type: a finite number in the given range (`above`/`below` open bounds,
+    `at_least`/`at_most` closed ones), refused while the arguments are parsed."""
+
+    def parse(value: str) -> float:
+        x = _finite(value)
+        if (
+            (above is not None and not x > above)
+            or (at_least is not None and not x >= at_least)
+            or (below is not None and not x < below)
+            or (at_most is not None and not x <= at_most)
+        ):
+            raise argparse.ArgumentTypeError(f"expected a number {_range_text()}, got {value}")
+        return x
+
+    def _range_text() -> str:
+        parts = []
+        if above is not None:
+            parts.append(f"> {above:g}")
+        if at_least is not None:
+            parts.append(f">= {at_least:g}")
+        if below is not None:
+            parts.append(f"< {below:g}")
+        if at_most is not None:
+            parts.append(f"<= {at_most:g}")
+        return " and ".join(parts)
+
+    parse.__name__ = "number"
+    low = above if above is not None else at_least
+    high = below if below is not None else at_most
+    parse.out_of_range = f"{low - 1:g}" if low is not None else f"{high + 1:g}"
+    return parse
+
+
 def _key(seed: int):
     import jax
 
@@ -113,6 +175,28 @@ def _path(value: str) -> pathlib.Path:
     return pathlib.Path(value)
 
 
+def _output_file(path: pathlib.Path, *, force: bool, flag: str = "-o") -> pathlib.Path:
+    """The command line's one rule for a file it writes, checked before any work: an existing
+    file is refused unless --force, and its folder must exist (it is never created)."""
+    if path.is_dir():
+        raise UsageError(f"{flag} {str(path)!r} is a folder; give a file name")
+    if path.exists() and not force:
+        raise UsageError(f"{flag} {str(path)!r} exists; pass --force to overwrite it")
+    _parent_exists(path, flag)
+    return path
+
+
+def _parent_exists(path: pathlib.Path, flag: str) -> None:
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise UsageError(
+            f"{flag} {str(path)!r}: the folder {str(path.parent)!r} does not exist (create it "
+            "first)"
+        )
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {str(path)!r}: cannot write in {str(path.parent)!r}")
+
+
 def _sh_list(text: str) -> list[int]:
     lmax = []
     for part in text.split(","):
@@ -128,9 +212,3 @@ def _sh_list(text: str) -> list[int]:
         if n:
             lmax.append(root - 1)
     return lmax
-
-
-def _progress(args: argparse.Namespace):
-    if getattr(args, "quiet", False) or args.json:
-        return None
-    return lambda message: sys.stderr.write(f"probeopt: {message}\n")

@@ -3,13 +3,14 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import (
     UsageError,
     _enable_float64,
     _hours,
+    _output_file,
     _output_folder,
     _print_json,
-    _progress,
     _zone,
 )
 from ._options import _parameters
@@ -19,6 +20,7 @@ def _cmd_preset(args: argparse.Namespace) -> int:
     from probeopt.design import outdoor_preset, preset, save_design
 
     _enable_float64()
+    _output_file(args.output, force=args.force)
     place = {"--lat": args.lat, "--lon": args.lon, "--date": args.date}
     if args.name == "14d-outdoor":
         missing = [flag for flag, value in place.items() if value is None]
@@ -69,6 +71,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     _enable_float64()
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
+    _output_file(args.output, force=args.force)
     design = load_design(args.design)
     save_figure(partition_figure(design, sun_path=_prior_sun_path(design)), args.output)
     return 0
@@ -107,9 +110,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
     parameters = _parameters(args)
     design = load_design(args.design)
     _output_folder(args.output, force=args.force)
-    result = export_with_tables(
-        design, args.output, parameters=parameters, force=args.force, progress=_progress(args)
-    )
+    with Activity(args) as activity:
+        result = export_with_tables(
+            design, args.output, parameters=parameters, force=args.force, progress=activity.say
+        )
     summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}
     files = summary["files"]
     if args.json:

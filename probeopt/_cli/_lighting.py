@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _key, _print_json
+from ._common import UsageError, _enable_float64, _key, _output_file, _print_json
 from ._options import _prior_from_args
 
 _SUN_FIELDS = (
@@ -77,6 +77,7 @@ def _cmd_sky(args: argparse.Namespace) -> int:
     _enable_float64()
     if args.output.suffix.lower() not in {".exr", ".hdr"}:
         raise UsageError(f"output {str(args.output)!r} must end in .exr or .hdr")
+    _output_file(args.output, force=args.force)
     from probeopt.lighting.images import check_format_available
 
     check_format_available(args.output)
@@ -107,6 +108,7 @@ def _cmd_prior_preview(args: argparse.Namespace) -> int:
         raise UsageError(f"-n must be >= 1, got {args.n}")
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
+    _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
     save_figure(prior_gallery(prior, _key(args.seed), args.n, height=args.height), args.output)
     return 0

@@ -3,18 +3,20 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import (
     UsageError,
     _enable_float64,
     _hours,
     _key,
     _one_line,
+    _output_file,
     _output_folder,
     _print_json,
-    _progress,
     _write_json,
     _zone,
 )
+from ._estimate import EXPORT_S, compare_seconds, duration, optimize_seconds
 from ._geometry import _prior_sun_path
 from ._options import (
     _camera_options,
@@ -47,15 +49,21 @@ def _prior_line(prior) -> str:
     return f"{d['kind']} prior"
 
 
-def _sizes_line(args: argparse.Namespace, prior, n_test: int | None) -> str:
-    """The sample counts the optimizer will use: the flags given, else the library's."""
+def _sizes(args: argparse.Namespace, prior, n_test: int | None) -> tuple[int, int, int, int]:
+    """(n_train, n_val, n_test, steps) the optimizer will use: the flags given, else the
+    library's."""
     from probeopt.optimize import DEFAULT_STEPS, DEFAULT_TEST, DEFAULT_VAL, default_n_train
 
     given = _design_sizes(args)
     n_train = given.get("n_train", default_n_train(prior))
     n_val = given.get("n_val", DEFAULT_VAL)
     steps = given.get("steps", DEFAULT_STEPS)
-    n_test = DEFAULT_TEST if n_test is None else n_test
+    return n_train, n_val, DEFAULT_TEST if n_test is None else n_test, steps
+
+
+def _sizes_line(args: argparse.Namespace, prior, n_test: int | None) -> str:
+    """The sample counts the optimizer will use: the flags given, else the library's."""
+    n_train, n_val, n_test, steps = _sizes(args, prior, n_test)
     return (
         f"k = {args.k}: {n_train} training, {n_val} validation and {n_test} held-out "
         f"environments, {steps} steps per start"
@@ -67,25 +75,35 @@ def _check_k(args: argparse.Namespace) -> None:
         raise UsageError(f"--k must be >= 4 (a probe needs at least 4 patches), got {args.k}")
 
 
-def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None):
+def _run_optimize(
+    args: argparse.Namespace,
+    prior,
+    activity: Activity,
+    *,
+    n_test: int | None = None,
+    after_s: float = 0.0,
+):
     """Run the optimizer and return (solution, design); the design's provenance gains the
     command-line seed and loss, so the file says how to make it again. `n_test` held-out
-    samples give the solution's test metrics (default: the library's)."""
+    samples give the solution's test metrics (default: the library's); `after_s` is the
+    estimated time of the command's work after the optimizer, for the estimate it says."""
     from probeopt.design import ProbeDesign
     from probeopt.optimize import DesignError, design
 
     _check_k(args)
     camera = _camera_options(args)
     reconstruction, phrase = _reconstruction(args, prior)
-    say = _progress(args) or (lambda message: None)
     from probeopt.design import CAMERA_ELEVATION_DEG
 
     lo, hi = camera.get("camera_elevation_deg", CAMERA_ELEVATION_DEG)
     cameras = f"cameras {lo:g}° to {hi:g}° above the board" + (
         ", every patch observable" if camera["observable"] else ""
     )
-    say(
-        f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}; {cameras}"
+    kind = prior.describe()["kind"]
+    seconds = optimize_seconds(kind, *_sizes(args, prior, n_test)) + after_s
+    activity.note(
+        f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}; "
+        f"{cameras}; estimated time {duration(seconds)}"
     )
     try:
         solution = design(
@@ -94,7 +112,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
             key=_key(args.seed),
             loss=_loss(args, reconstruction),
             **({} if n_test is None else {"n_test": n_test}),
-            progress=not (args.quiet or args.json),
+            progress=activity.steps,
             **_design_sizes(args),
             **camera,
         )
@@ -119,8 +137,10 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     from probeopt.design import save_design
 
     _enable_float64()
+    _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
-    solution, made = _run_optimize(args, prior)
+    with Activity(args) as activity:
+        solution, made = _run_optimize(args, prior, activity)
     save_design(made, args.output)
     summary = {
         "output": str(args.output),
@@ -161,20 +181,30 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         source = f"the prior recorded in {recorded[0][0]!r}"
         prior = prior_from_json(recorded[0][1].to_json())
     reconstruction, phrase = _reconstruction(args, prior)
-    say = _progress(args) or (lambda message: None)
-    say(f"understood: {_prior_line(prior)}, from {source}; {phrase}")
+    from probeopt.optimize import N_HELD_OUT, SH_BASELINES
+
+    n = N_HELD_OUT if args.n is None else args.n
+    methods = len(designs) + len(SH_BASELINES if args.sh is None else args.sh)
+    seconds = compare_seconds(prior.describe()["kind"], n, methods)
     given = {"n": args.n, "sh_lmax": args.sh}
     if args.reconstruction is not None:
         given["reconstruction"] = reconstruction
     # The first design is the one the others are compared with, environment by environment.
     paired = next(iter(designs)) if len(designs) > 1 else None
-    rows = compare_designs(
-        designs,
-        prior,
-        key=_key(args.seed),
-        paired=paired,
-        **{k: v for k, v in given.items() if v is not None},
-    )
+    with Activity(args) as activity:
+        activity.note(
+            f"understood: {_prior_line(prior)}, from {source}; {phrase}; {len(designs)} "
+            f"design(s) and {methods - len(designs)} SH baseline(s) on {n} held-out samples; "
+            f"estimated time {duration(seconds)}"
+        )
+        activity.say(f"sampling {n} held-out environments and scoring {methods} methods")
+        rows = compare_designs(
+            designs,
+            prior,
+            key=_key(args.seed),
+            paired=paired,
+            **{k: v for k, v in given.items() if v is not None},
+        )
     if args.json:
         _print_json({"prior": prior.describe(), "rows": rows})
     else:
@@ -221,15 +251,11 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> tuple[dict, l
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from probeopt._atomic import atomic_folder, write_text
-    from probeopt.design import observability_summary, save_design
-    from probeopt.optimize import N_HELD_OUT, compare_designs, table_markdown
-    from probeopt.plot import partition_figure, plot_loss_history, save_figure
+    from probeopt.optimize import N_HELD_OUT
 
     _enable_float64()
     parameters = _parameters(args)
     prior = _prior_from_args(args)
-    say = _progress(args) or (lambda message: None)
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.
     _output_folder(args.output, force=args.force)
     _check_k(args)
@@ -237,11 +263,36 @@ def _cmd_design(args: argparse.Namespace) -> int:
     n_test = N_HELD_OUT if args.n_test is None else args.n_test
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
+    presets, notes = _comparison_presets(args, args.k)
+    kind = prior.describe()["kind"]
+    after_s = compare_seconds(kind, n_test, len(presets) + 2) + EXPORT_S
+    with Activity(args) as activity:
+        solution, rows, seen, files = _design_job(
+            args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s
+        )
+    if args.json:
+        _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
+                     "files": files})  # fmt: skip
+    else:
+        from probeopt.optimize import table_markdown
+
+        sys.stdout.write("\n".join([table_markdown(rows), *notes, seen]) + "\n")
+        sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
+    return 0
+
+
+def _design_job(args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s):
+    """The main job's work, with its stages shown by `activity`."""
+    from probeopt._atomic import atomic_folder, write_text
+    from probeopt.design import observability_summary, save_design
+    from probeopt.optimize import compare_designs, table_markdown
+    from probeopt.plot import partition_figure, plot_loss_history, save_figure
+
+    say = activity.say
     say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
     # The table's own held-out draw is the evaluation: keep the optimizer's small.
-    solution, design = _run_optimize(args, prior, n_test=min(n_test, 32))
-    say("evaluating against the presets and SH-25 on held-out samples")
-    presets, notes = _comparison_presets(args, args.k)
+    solution, design = _run_optimize(args, prior, activity, n_test=min(n_test, 32), after_s=after_s)
+    say(f"evaluating against the presets and SH-25 on {n_test} held-out samples")
     methods = {"optimized": design, **presets}
     given = {} if args.reconstruction is None else {"reconstruction": reconstruction}
     rows = compare_designs(
@@ -289,10 +340,4 @@ def _cmd_design(args: argparse.Namespace) -> int:
         "loss_history.png",
         *(f"export/{f}" for f in exported),
     ]
-    if args.json:
-        _print_json({"output": str(args.output), "outcome": solution.message, "rows": rows,
-                     "files": files})  # fmt: skip
-    else:
-        sys.stdout.write("\n".join([table_markdown(rows), *notes, seen]) + "\n")
-        sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
-    return 0
+    return solution, rows, seen, files

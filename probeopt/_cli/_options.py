@@ -2,7 +2,16 @@
 
 import argparse
 
-from ._common import UsageError, _finite, _hours, _latitude, _longitude, _path, _zone
+from ._common import (
+    UsageError,
+    _hours,
+    _integer,
+    _latitude,
+    _longitude,
+    _number,
+    _path,
+    _zone,
+)
 
 
 def _add_prior_options(
@@ -103,15 +112,20 @@ def _prior_from_args(args: argparse.Namespace):
     )
 
 
+#: The argparse types of --k and of the printed probe's sizes (mm): refused while parsing.
+_K = _integer(4, " (a probe needs at least 4 patches)")
+_MM = _number(above=0)
+
+
 def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> None:
     g = p.add_argument_group("optimizer")
     if default_k is None:
-        g.add_argument("--k", type=int, required=True, help="number of patches (>= 4)")
+        g.add_argument("--k", type=_K, required=True, help="number of patches (>= 4)")
     else:
-        g.add_argument("--k", type=int, default=default_k, help=f"patches (default {default_k})")
+        g.add_argument("--k", type=_K, default=default_k, help=f"patches (default {default_k})")
     g.add_argument("--loss", choices=("shading", "radiance"), default="shading", help="objective")
     _reconstruction_option(g)
-    g.add_argument("--seed", type=int, default=0, help="PRNG seed (same seed, same design)")
+    g.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed (same seed, same design)")
     g.add_argument(
         "--camera-elevation",
         metavar="LO[,HI]",
@@ -125,16 +139,18 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
         help="require every patch to be observable from --camera-elevation (costs some error)",
     )
     # Unset sizes are the library's (`probeopt.optimize.design`), never copied here.
-    g.add_argument("--steps", type=int, help="optimizer steps per start (default: the library's)")
+    g.add_argument(
+        "--steps", type=_integer(1), help="optimizer steps per start (default: the library's)"
+    )
     g.add_argument(
         "--n-train",
-        type=int,
+        type=_integer(1),
         help="training environments (default: the library's for the prior, "
         "probeopt.optimize.default_n_train; more for the varied indoor rooms)",
     )
     g.add_argument(
         "--n-val",
-        type=int,
+        type=_integer(1),
         help="validation environments, which choose the winner (default: the library's)",
     )
 
@@ -178,20 +194,22 @@ def _design_sizes(args: argparse.Namespace) -> dict[str, int]:
 
 def _fabrication_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("printed probe (millimetres; unset sizes are chosen automatically)")
-    g.add_argument("--radius-mm", type=_finite, help="outer radius R of the shell (default 30)")
-    g.add_argument("--kernel-radius-mm", type=_finite, help="inradius r of the white kernel")
-    g.add_argument("--patch-radius-mm", type=_finite, help="radius a of each patch disk")
-    g.add_argument("--min-wall-mm", type=_finite, help="thinnest shell wall (default 1.2)")
-    g.add_argument("--clearance-mm", type=_finite, help="kernel-to-shell gap (default 0.2)")
+    g.add_argument("--radius-mm", type=_MM, help="outer radius R of the shell (default 30)")
+    g.add_argument("--kernel-radius-mm", type=_MM, help="inradius r of the white kernel")
+    g.add_argument("--patch-radius-mm", type=_MM, help="radius a of each patch disk")
+    g.add_argument("--min-wall-mm", type=_MM, help="thinnest shell wall (default 1.2)")
+    g.add_argument(
+        "--clearance-mm", type=_number(at_least=0), help="kernel-to-shell gap (default 0.2)"
+    )
     g.add_argument(
         "--kernel-albedo",
-        type=_finite,
+        type=_number(above=0, at_most=1),
         help="diffuse albedo of the white kernel's material, recorded in tables.json and used by "
         "capture (default 0.8, matte white PLA)",
     )
     g.add_argument(
         "--margin-deg",
-        type=_finite,
+        type=_number(above=0, below=45),
         help="how far outside its cell a patch may see when sizes are chosen (default 4.5)",
     )
 

@@ -5,7 +5,18 @@ import argparse
 import pathlib
 import sys
 
-from ._common import UsageError, _enable_float64, _finite, _key, _latitude, _longitude, _path
+from ._common import (
+    UsageError,
+    _enable_float64,
+    _finite,
+    _integer,
+    _key,
+    _latitude,
+    _longitude,
+    _number,
+    _output_file,
+    _path,
+)
 from ._options import _reconstruction_named
 
 
@@ -23,7 +34,9 @@ def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None
         "(instead of --time/--lat/--lon)",
     )
     g.add_argument(
-        "--sun-elevation", type=_finite, help="the sun's elevation in the probe frame, degrees"
+        "--sun-elevation",
+        type=_number(at_least=-90, at_most=90),
+        help="the sun's elevation in the probe frame, degrees",
     )
     g.add_argument(
         "--heading",
@@ -43,7 +56,9 @@ def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None
         help="prior and sun+prior: a probeopt.estimator/1 file; default: train one (saved as "
         "<output stem>.estimator.json)",
     )
-    g.add_argument("--seed", type=int, default=0, help="PRNG seed of the estimator's training")
+    g.add_argument(
+        "--seed", type=_integer(0), default=0, help="PRNG seed of the estimator's training"
+    )
 
 
 def _sun_known(args: argparse.Namespace) -> bool:
@@ -207,13 +222,14 @@ def _estimator_plan(args, probe: pathlib.Path, design, reconstruction, time, out
     return None, prior, out.with_name(out.stem + ".estimator.json"), line
 
 
-def _check_output(path: pathlib.Path) -> None:
+def _check_output(path: pathlib.Path, *, force: bool) -> None:
+    from probeopt.capture import sky_map_name
     from probeopt.lighting.images import check_format_available
 
     if path.suffix.lower() != ".json":
         raise UsageError(f"-o {str(path)!r} must end in .json")
-    if not path.parent.is_dir():
-        raise UsageError(f"-o {str(path)!r}: the folder {str(path.parent)!r} does not exist")
+    _output_file(path, force=force)
+    _output_file(path.with_name(sky_map_name(path)), force=force, flag="-o's sky map")
     check_format_available(path.with_suffix(".exr"))
 
 
@@ -225,6 +241,11 @@ def _add_reconstruct_options(p: argparse.ArgumentParser) -> None:
         "--readings", type=_path, required=True, help="a probeopt.readings/1 file (readings.json)"
     )
     p.add_argument("-o", "--output", type=_path, required=True, help="lighting file (.json)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite existing output files (the .json, its sky map)",
+    )
     p.add_argument("--json", action="store_true", help="print the lighting document")
     p.add_argument("--quiet", action="store_true", help="no messages on stderr")
     _add_sun_options(p)
@@ -252,7 +273,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     _enable_float64()
     say = _say(args)
     reconstruction = _check_sun_options(args)
-    _check_output(args.output)
+    _check_output(args.output, force=args.force)
     if not args.probe.exists():
         raise UsageError(
             f"probe {str(args.probe)!r} does not exist (a design file or an export folder)"
@@ -268,6 +289,8 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     estimator, prior, save_to, prior_line = _estimator_plan(
         args, args.probe, design, reconstruction, time, args.output
     )
+    if save_to is not None:
+        _output_file(save_to, force=args.force, flag="-o's estimator")
     probe = "printed probe (its simulated response)" if response is not None else "ideal probe"
     say(
         f"understood: {design.name} (k = {design.k}, {probe}), {int(readings.seen.sum())} of "

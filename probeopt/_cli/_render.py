@@ -4,7 +4,8 @@ import argparse
 import math
 import sys
 
-from ._common import UsageError, _enable_float64, _finite, _key, _print_json
+from ._activity import Activity
+from ._common import UsageError, _enable_float64, _finite, _key, _output_folder, _print_json
 from ._options import _prior_from_args
 
 
@@ -133,6 +134,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise UsageError(f"{stray[0]} only applies to --prior hdri, not to --env")
     from probeopt.lighting.images import check_format_available
 
+    _output_folder(args.output, force=args.force)
     # The renders are written as linear EXR: refuse now, not after minutes of rendering.
     check_format_available(args.output / "render.exr")
     if args.env is not None:
@@ -147,30 +149,36 @@ def _cmd_render(args: argparse.Namespace) -> int:
         designs[name] = design
     key = _key(args.seed)
     grid, prior = None, None
-    if args.env is not None:
-        given = {} if args.convention is None else {"convention": args.convention}
-        environment = load_envmap(args.env, **given)
-    else:
-        from probeopt.sphere import fibonacci_grid
+    with Activity(args) as activity:
+        if args.env is not None:
+            given = {} if args.convention is None else {"convention": args.convention}
+            environment = load_envmap(args.env, **given)
+        else:
+            from probeopt.sphere import fibonacci_grid
 
-        prior = _prior_from_args(args)
-        grid = fibonacci_grid(2**14)
-        batch = prior.sample(jax.random.fold_in(key, args.sample), 1, grid, split="test")
-        environment = batch
-    result = render_comparison(
-        designs,
-        scene,
-        environment,
-        spp=args.spp,
-        size=args.size,
-        key=key,
-        grid=grid,
-        n_directions=args.rays,
-        progress=None if args.quiet else True,
-        camera=camera,
-        reconstructions=reconstructions,
-        prior=prior,
-    )
+            prior = _prior_from_args(args)
+            activity.say(f"sampling held-out environment {args.sample} of the prior")
+            grid = fibonacci_grid(2**14)
+            batch = prior.sample(jax.random.fold_in(key, args.sample), 1, grid, split="test")
+            environment = batch
+        activity.say(
+            f"rendering {args.scene} at {args.size[0]}x{args.size[1]}: {args.spp} samples per "
+            f"pixel, {args.rays} visibility rays per pixel for PRT"
+        )
+        result = render_comparison(
+            designs,
+            scene,
+            environment,
+            spp=args.spp,
+            size=args.size,
+            key=key,
+            grid=grid,
+            n_directions=args.rays,
+            progress=activity.bars,
+            camera=camera,
+            reconstructions=reconstructions,
+            prior=prior,
+        )
     with atomic_folder(args.output, force=args.force) as staging:
         result.write(staging)
     if args.json:

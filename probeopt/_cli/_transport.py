@@ -3,43 +3,30 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _key, _print_json
-
-
-def _count(name: str, lo: int, hi: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{name} must be within {lo}..{hi}, got {value}")
-        return value
-
-    return parse
+from ._common import UsageError, _enable_float64, _key, _output_folder, _print_json
 
 
 def _add_transport_options(p: argparse.ArgumentParser) -> None:
     """The arguments of ``probeopt transport`` (registered in `probeopt._cli`)."""
-    from ._common import _finite, _path, _sh_list
+    from ._common import _finite, _integer, _number, _path, _sh_list
 
     p.add_argument("design", type=_path, help="a probeopt.design/1 JSON file")
     p.add_argument("mesh", type=_path, help="a mesh file (OBJ, PLY, GLB/glTF, STL, ...), ENU z-up")
     p.add_argument("--ground", type=_finite, help="a black ground plane at this height z")
-    p.add_argument("--bounces", type=_count("--bounces", 0, 16), default=0,
+    p.add_argument("--bounces", type=_integer(0, maximum=16), default=0,
                    help="interreflection bounces (needs a manifold mesh)")  # fmt: skip
-    p.add_argument("--scene-albedo", type=_finite, default=0.5,
+    p.add_argument("--scene-albedo", type=_number(at_least=0, below=1), default=0.5,
                    help="scene albedo ρ_s packed into the glTF (default 0.5)")  # fmt: skip
-    p.add_argument("--rays", type=_count("--rays", 1, 65536), default=256,
+    p.add_argument("--rays", type=_integer(1, maximum=65536), default=256,
                    help="visibility rays per point (default 256)")  # fmt: skip
     p.add_argument("--sh", type=_sh_list, default=[], help="also SH transport, e.g. 25 or 9,25")
-    p.add_argument("--texels", type=_count("--texels", 1, 8192),
+    p.add_argument("--texels", type=_integer(1, maximum=8192),
                    help="also per-texel transport at RES x RES (the mesh needs UVs)")  # fmt: skip
     p.add_argument("--up", choices=("z", "y"), default="z",
                    help="the glTF's axes: z keeps the mesh's ENU (default), y writes glTF's "
                    "y-up (x East, y Up, z South) for y-up engines such as three.js")  # fmt: skip
     p.add_argument("--unshadowed", action="store_true", help="no visibility rays (closed form)")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rays")
+    p.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed of the rays")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
@@ -67,6 +54,7 @@ def _cmd_transport(args: argparse.Namespace) -> int:
         raise UsageError(f"--scene-albedo must lie in [0, 1), got {args.scene_albedo}")
     if args.bounces and args.unshadowed:
         raise UsageError("--bounces needs visibility rays; drop --unshadowed")
+    _output_folder(args.output, force=args.force)
     design = load_design(args.design)
     mesh = load_mesh(args.mesh)
     if args.bounces:

@@ -3,7 +3,17 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _finite, _key, _path, _print_json, _size
+from ._common import (
+    UsageError,
+    _enable_float64,
+    _integer,
+    _key,
+    _number,
+    _output_folder,
+    _path,
+    _print_json,
+    _size,
+)
 from ._options import _add_prior_options, _prior_from_args, _reconstruction_named
 from ._render import _add_camera_options, _camera
 
@@ -16,29 +26,34 @@ def _add_view_options(p: argparse.ArgumentParser) -> None:
                    help="a probeopt.lighting/1 file (probeopt reconstruct / capture)")  # fmt: skip
     g.add_argument("--env", type=_path, help="an environment map (.exr/.hdr): the probe reads it")
     _add_prior_options(p, required=False)
-    p.add_argument("--sample", type=int, default=0, help="--prior: which held-out sample")
+    p.add_argument("--sample", type=_integer(0), default=0, help="--prior: which held-out sample")
     p.add_argument("--reconstruction",
                    help="--env/--prior: how the readings become lighting (default: sun when the "
                    "environment has a sun, else piecewise)")  # fmt: skip
     p.add_argument("--mesh", default="blob",
                    help="poles, blob (default) or a mesh file (ENU z-up, scaled to "
                    "size 2)")  # fmt: skip
-    p.add_argument("--albedo", type=_finite, default=0.7,
+    p.add_argument("--albedo", type=_number(above=0, below=1), default=0.7,
                    help="the albedo of the mesh and its ground (default 0.7)")  # fmt: skip
     p.add_argument("--size", type=_size, default=(512, 384), help="view size WxH (default 512x384)")
     p.add_argument(
-        "--rays", type=int, help="visibility rays per vertex (default the library's, 256)"
+        "--rays", type=_integer(1), help="visibility rays per vertex (default the library's, 256)"
     )
-    p.add_argument("--spp", type=int, default=16,
+    p.add_argument("--spp", type=_integer(1), default=16,
                    help="--env/--prior: Monte Carlo samples per pixel of the ground "
                    "truth")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    p.add_argument("--seed", type=_integer(0), default=0, help="PRNG seed")
     _add_camera_options(p)
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--serve", action="store_true",
                    help="then serve it on http://127.0.0.1:PORT/ until Ctrl-C")  # fmt: skip
-    p.add_argument("--port", type=int, default=8000, help="--serve: the port (default 8000)")
+    p.add_argument(
+        "--port",
+        type=_integer(1, maximum=65535),
+        default=8000,
+        help="--serve: the port (default 8000)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -118,6 +133,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
     _enable_float64()
     _check(args)
+    _output_folder(args.output, force=args.force)
     design, response = load_probe_design(args.probe)
     scene = _scene(args)
     camera = _camera(args, scene) or scene.camera

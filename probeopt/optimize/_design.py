@@ -272,7 +272,6 @@ def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Report
     finally:
         for token in tokens:
             unregister(token)
-        reporter.close()
     verdicts = [
         _verdict(bool(r), bool(c), run.default_solver)
         for r, c in zip(ran_out, converged, strict=True)
@@ -486,8 +485,8 @@ def design(
       (`probeopt.design.observable_solid_angles`): a penalty during the solve and an exact
       check after it, so presets with patches facing below the range are not kept.
     - `steps`: the step budget per start.
-    - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
-      dict per step (see `Reporter`).
+    - `progress`: True for a progress bar on stderr (on a terminal), False for none, or a
+      callable that gets a dict per step and one per stage without steps (see `Reporter`).
     - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
 
     Environment rows are split across all devices (`jax.devices()`) when there are several.
@@ -499,10 +498,20 @@ def design(
     )  # fmt: skip
     start_list = _start_list(key, run)
     reporter = Reporter(progress, run.steps)  # validates `progress` before any work
-    splits = _sample(prior, key, run)
-    solved = _solve_starts(run, splits, start_list, reporter)
-    chosen = _choose(run, splits, start_list, solved)
-    solution = _assemble(prior, key, run, splits, start_list, solved, chosen)
+    try:
+        reporter.stage(
+            f"sampling {run.n_train} training, {run.n_val} validation and {run.n_test} "
+            "held-out environments"
+        )
+        splits = _sample(prior, key, run)
+        reporter.stage(f"preparing the loss and compiling the optimizer ({run.steps} steps next)")
+        solved = _solve_starts(run, splits, start_list, reporter)
+        reporter.stage(f"choosing the winner on {run.n_val} validation environments")
+        chosen = _choose(run, splits, start_list, solved)
+        reporter.stage(f"scoring the winner on {run.n_test} held-out environments")
+        solution = _assemble(prior, key, run, splits, start_list, solved, chosen)
+    finally:
+        reporter.close()
     if throw and chosen[0] not in USABLE:
         raise DesignError(f"design failed: {Outcome[solution.outcome]}")
     return solution

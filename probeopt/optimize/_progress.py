@@ -5,11 +5,12 @@ from typing import Any
 
 
 class Reporter:
-    """Collects each start's loss history and forwards steps to the display.
+    """Collects each start's loss history and forwards progress events to the display.
 
-    `progress` is True (a rich progress bar on stderr, created here only), False (nothing is
-    displayed) or a callable that receives a dict {"start", "name", "step", "steps", "loss",
-    "penalty"} after every step.
+    `progress` is True (a rich display on stderr, created here only, and only on a terminal),
+    False (nothing is displayed) or a callable that receives a dict {"start", "name", "step",
+    "steps", "loss", "penalty"} after every step, and a dict {"stage": text} as each stage
+    without steps begins (sampling the environments, compiling the optimizer, validation).
     """
 
     def __init__(self, progress: bool | Callable[[dict[str, Any]], None], steps: int):
@@ -20,34 +21,31 @@ class Reporter:
         self._bar = None
         if progress is True:
             from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
+            from rich.progress import Progress
 
-            self._bar = Progress(
-                TextColumn("{task.description}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("loss {task.fields[loss]:.4g}"),
-                TimeElapsedColumn(),
-                console=Console(stderr=True),
-            )
-            self._bar.start()
+            from probeopt._progress import StepDisplay, progress_columns
+
+            console = Console(stderr=True)
+            if console.is_terminal:
+                self._bar = Progress(
+                    *progress_columns(),
+                    console=console,
+                    redirect_stdout=False,
+                    redirect_stderr=False,
+                )
+                self._bar.start()
+                self._user = StepDisplay(self._bar)
+
+    def stage(self, text: str) -> None:
+        """Announce a stage without steps (shown until the next event)."""
+        if self._user is not None:
+            self._user({"stage": text})
 
     def start(self, index: int, name: str, history: list[float]) -> Callable[[float, float], None]:
         """A recorder for start `index` that appends each step's loss to `history`."""
-        task = None
-        if self._bar is not None:
-            task = self._bar.add_task(f"start {index} ({name})", total=self._steps, loss=0.0)
 
         def record(loss: float, penalty: float) -> None:
             history.append(loss)
-            if self._bar is not None:
-                self._bar.update(task, advance=1, loss=loss + penalty)
             if self._user is not None:
                 self._user(
                     {
@@ -64,4 +62,6 @@ class Reporter:
 
     def close(self) -> None:
         if self._bar is not None:
+            self._user.close()
             self._bar.stop()
+            self._bar = None

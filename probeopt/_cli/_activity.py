@@ -1,0 +1,73 @@
+"""What a command shows on stderr while it works.
+
+Each stage is one line "probeopt: ..." (none under --quiet or --json); on a terminal the stage
+also keeps a spinner with its elapsed time until the next one, and the optimizer's starts get
+bars with an ETA from their measured step times. A pipe or a log file gets the lines only.
+"""
+
+import argparse
+import sys
+
+
+class Activity:
+    """The command's display; use as a context manager around the command's work."""
+
+    def __init__(self, args: argparse.Namespace):
+        self.quiet = bool(getattr(args, "quiet", False) or getattr(args, "json", False))
+        self._progress = None
+        self._display = None
+        if not self.quiet:
+            from rich.console import Console
+
+            console = Console(stderr=True)
+            if console.is_terminal:
+                from rich.progress import Progress
+
+                from probeopt._progress import StepDisplay, progress_columns
+
+                # stdout is left alone: it carries the results (a table, --json), maybe to a file.
+                self._progress = Progress(
+                    *progress_columns(),
+                    console=console,
+                    transient=True,
+                    redirect_stdout=False,
+                    redirect_stderr=False,
+                )
+                self._display = StepDisplay(self._progress)
+
+    def __enter__(self) -> "Activity":
+        if self._progress is not None:
+            self._progress.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._display.close()
+            self._progress.stop()
+
+    def note(self, message: str) -> None:
+        """One line, e.g. what the command understood."""
+        if self.quiet:
+            return
+        if self._progress is None:
+            sys.stderr.write(f"probeopt: {message}\n")
+        else:
+            self._progress.console.print(
+                f"probeopt: {message}", markup=False, highlight=False, soft_wrap=True
+            )
+
+    def say(self, message: str) -> None:
+        """A stage begins: its line, and on a terminal a spinner until the next stage."""
+        self.note(message)
+        if self._display is not None:
+            self._display({"stage": message})
+
+    @property
+    def steps(self):
+        """`progress` for `probeopt.optimize.design`: the display on a terminal, else False."""
+        return False if self._display is None else self._display
+
+    @property
+    def bars(self):
+        """`progress` for library functions that take a `rich.progress.Progress` (or None)."""
+        return self._progress
