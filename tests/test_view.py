@@ -248,7 +248,7 @@ def test_server_is_loopback_only_and_types_modules(tmp_path):
         (["--lighting", "missing.json"], "--lighting 'missing.json' does not exist"),
         (["--lighting", "14d.json"], "is not a probeopt.lighting/1 file"),
         (["--env", "sky.npy", "--mesh", "nowhere.ply"], "--mesh 'nowhere.ply' is neither"),
-        (["--env", "sky.npy", "--albedo", "1.5"], "--albedo must lie in (0, 1)"),
+        (["--env", "sky.npy", "--albedo", "1.5"], "--albedo: expected a number > 0 and < 1"),
         (["--lighting", "14d.json", "--reconstruction", "sun"], "--reconstruction applies"),
     ],
 )
