@@ -129,9 +129,19 @@ def test_progress_callable_and_disabled(grid, monkeypatch):
     seen = []
     kwargs = {**SMALL, "progress": seen.append}
     design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **kwargs)
-    assert len(seen) == 2 * 12  # two starts (6d and one random) × 12 steps
-    assert {s["name"] for s in seen} == {"6d", "random-0"}
-    assert all(np.isfinite(s["loss"]) for s in seen)
+    # Each stage without steps is announced before it starts, the steps in between.
+    stages = [i for i, s in enumerate(seen) if "stage" in s]
+    assert [seen[i]["stage"].split()[0] for i in stages] == [
+        "sampling",
+        "preparing",
+        "choosing",
+        "scoring",
+    ]
+    steps = [s for s in seen if "stage" not in s]
+    assert stages[:2] == [0, 1] and stages[2] == 2 + len(steps)
+    assert len(steps) == 2 * 12  # two starts (6d and one random) × 12 steps
+    assert {s["name"] for s in steps} == {"6d", "random-0"}
+    assert all(np.isfinite(s["loss"]) for s in steps)
     design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)  # progress=False
 
 
