@@ -26,7 +26,7 @@ COMPARE_S = 0.02
 COMPARE_SETUP_S = 60.0
 #: Seconds to export the printable probe with its tables (and fit a prior estimate).
 EXPORT_S = 45.0
-BASIS = "a rough guess from timings on a shared 2-core CPU; the bars' ETA is measured here"
+BASIS = "a rough guess from timings on a shared 2-core CPU, not measured on this machine"
 
 
 def optimize_seconds(kind: str, n_train: int, n_val: int, n_test: int, steps: int) -> float:

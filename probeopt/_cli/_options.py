@@ -236,9 +236,27 @@ _ARGUMENT_FLAGS = {
     "date_range": "--dates",
     "step_minutes": "--step",
     "force=True": "--force",
+    "n": "-n",
+    "n_train": "--n-train",
+    "n_val": "--n-val",
+    "n_test": "--n-test",
+    "k": "--k",
 }
 #: Library argument names that are flags of the same name (`time` is --time).
-_SAME_FLAGS = ("time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure")
+_SAME_FLAGS = (
+    "time",
+    "date",
+    "hours",
+    "tz",
+    "turbidity",
+    "ground_albedo",
+    "albedo",
+    "exposure",
+    "steps",
+    "bounces",
+    "pressure",
+    "temperature",
+)
 
 
 def _with_flags(message: str) -> str:
