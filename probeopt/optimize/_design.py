@@ -297,7 +297,6 @@ def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Report
     finally:
         for token in tokens:
             unregister(token)
-        reporter.close()
     verdicts = [
         _verdict(bool(r), bool(c), run.default_solver)
         for r, c in zip(ran_out, converged, strict=True)
@@ -346,7 +345,7 @@ def _validate(
 
 
 def _cross_validate(
-    prior: HDRIPrior, key: PRNGKeyArray, run: _Run, start_list: list, progress
+    prior: HDRIPrior, key: PRNGKeyArray, run: _Run, start_list: list, reporter: Reporter
 ) -> dict[str, Any]:
     """Validation by file: for each fold of the prior's training files, solve every start on
     the other folds' files and score its design, and each unchanged preset, on the fold's own
@@ -357,7 +356,10 @@ def _cross_validate(
     presets: dict[str, list[float]] = {}
     for j, fold in enumerate(folds):
         splits = _sample(fold, jax.random.fold_in(key, 100 + j), run, fold=True)
-        solved = _solve_starts(run, splits, start_list, Reporter(progress, run.steps))
+        reporter.stage(
+            f"fold {j + 1} of {len(folds)}: solving every start on the other folds' files"
+        )
+        solved = _solve_starts(run, splits, start_list, reporter)
         candidates, kept = _validate(run, splits, start_list, solved)
         for c in candidates:
             starts[c.name].append(c.val_loss if c.status in USABLE else math.inf)
@@ -577,8 +579,8 @@ def design(
     - `folds`: file folds for an `HDRIPrior` (0: validate on new draws of the training files;
       2 … training files); None takes `default_folds(prior)`. Other priors take 0 only.
     - `steps`: the step budget per start.
-    - `progress`: True for a progress bar on stderr, False for none, or a callable that gets a
-      dict per step (see `Reporter`).
+    - `progress`: True for a progress bar on stderr (on a terminal), False for none, or a
+      callable that gets a dict per step and one per stage without steps (see `Reporter`).
     - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
 
     Environment rows are split across all devices (`jax.devices()`) when there are several.
@@ -590,11 +592,24 @@ def design(
     )  # fmt: skip
     start_list = _start_list(key, run)
     reporter = Reporter(progress, run.steps)  # validates `progress` before any work
-    cv = _cross_validate(prior, key, run, start_list, progress) if run.folds else None
-    splits = _sample(prior, key, run)
-    solved = _solve_starts(run, splits, start_list, reporter)
-    chosen = _choose(run, splits, start_list, solved, cv)
-    solution = _assemble(prior, key, run, splits, start_list, solved, chosen, cv)
+    try:
+        cv = None
+        if run.folds:
+            reporter.stage(f"validating the starts by file ({run.folds} folds)")
+            cv = _cross_validate(prior, key, run, start_list, reporter)
+        reporter.stage(
+            f"sampling {run.n_train} training, {run.n_val} validation and {run.n_test} "
+            "held-out environments"
+        )
+        splits = _sample(prior, key, run)
+        reporter.stage(f"preparing the loss and compiling the optimizer ({run.steps} steps next)")
+        solved = _solve_starts(run, splits, start_list, reporter)
+        reporter.stage(f"choosing the winner on {run.n_val} validation environments")
+        chosen = _choose(run, splits, start_list, solved, cv)
+        reporter.stage(f"scoring the winner on {run.n_test} held-out environments")
+        solution = _assemble(prior, key, run, splits, start_list, solved, chosen, cv)
+    finally:
+        reporter.close()
     if throw and chosen[0] not in USABLE:
         raise DesignError(f"design failed: {Outcome[solution.outcome]}")
     return solution
