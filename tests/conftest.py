@@ -16,6 +16,9 @@ jax.config.update(
 # Every program, even a fast one: the two xdist workers and the subprocess tests compile many
 # of the same small programs, and a cache hit costs less than a recompile.
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+# The command line's own cache (probeopt._jax_cache) in subprocess tests: the same folder, not
+# the user's ~/.cache.
+os.environ.setdefault("PROBEOPT_JAX_CACHE", jax.config.jax_compilation_cache_dir)
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 

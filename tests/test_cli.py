@@ -805,3 +805,21 @@ def test_reconstruction_flag_refuses_unknown_names_before_work(tmp_path, capsys,
     line = _one_line_error(err)
     assert line.startswith("probeopt") and "--reconstruction" in line and "sun+prior" in line
     assert not (tmp_path / "job").exists() and not (tmp_path / "d.json").exists()
+
+
+def test_compilation_cache_folder(monkeypatch, tmp_path):
+    """The command line's persistent compilation cache: $PROBEOPT_JAX_CACHE (or off), else the
+    XDG cache folder, else ~/.cache."""
+    from probeopt._jax_cache import CACHE_ENV, compilation_cache_dir
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "c"))
+    assert compilation_cache_dir() == tmp_path / "c"
+    for off in ("0", "off", ""):
+        monkeypatch.setenv(CACHE_ENV, off)
+        assert compilation_cache_dir() is None
+    monkeypatch.delenv(CACHE_ENV)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert compilation_cache_dir() == tmp_path / "xdg" / "probeopt" / "jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert compilation_cache_dir() == tmp_path / "home" / ".cache" / "probeopt" / "jax"

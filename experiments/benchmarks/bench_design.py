@@ -8,20 +8,72 @@ error against the k-matching preset's, on the same environments and transport fu
 Targets (2-core machine): k = 14 within 60 s, k = 110 within 5 min. --quick runs 30 steps.
 The prior is the real sun-path prior of `probeopt optimize --prior sunpath` at Zürich on
 21 June (whole daylight); its sampling (SPA, sky model) is inside the timed region.
+
+Each line splits the wall time into compilation (the programs XLA compiled, and the seconds of
+tracing, lowering and compiling them, from `jax.monitoring`) and the rest ("run"). With
+`--cache DIR` the persistent compilation cache is on in DIR, as `probeopt optimize` has it
+(`probeopt._jax_cache`): a second invocation shows the warm start.
 """
 
 import argparse
+import collections
+import os
 import time
 
 import jax
+
+#: The `jax.monitoring` events of one compilation: trace, lower to MLIR, XLA compile.
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+
+
+class _Compiles:
+    """Counts compiled programs and sums compilation seconds while registered."""
+
+    def __init__(self):
+        self.seconds = collections.Counter()
+        self.count = collections.Counter()
+        jax.monitoring.register_event_duration_secs_listener(self._on_duration)
+        jax.monitoring.register_event_listener(self._on_event)
+
+    def _on_duration(self, event, duration, **kwargs):
+        self.seconds[event] += duration
+        self.count[event] += 1
+
+    def _on_event(self, event, **kwargs):
+        self.count[event] += 1
+
+    def snapshot(self):
+        return self.seconds.copy(), self.count.copy()
+
+    def since(self, snapshot):
+        seconds, count = snapshot
+        compile_s = sum(self.seconds[e] - seconds[e] for e in _COMPILE_EVENTS)
+        programs = self.count[_COMPILE_EVENTS[2]] - count[_COMPILE_EVENTS[2]]
+        hits = (
+            self.count["/jax/compilation_cache/cache_hits"]
+            - count["/jax/compilation_cache/cache_hits"]
+        )
+        xla_s = self.seconds[_COMPILE_EVENTS[2]] - seconds[_COMPILE_EVENTS[2]]
+        return programs, compile_s, xla_s, hits
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="30 steps, 64 environments")
     parser.add_argument("--k", type=int, nargs="*", default=[14, 110])
+    parser.add_argument("--cache", help="persistent compilation cache folder (default: off)")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
+    if args.cache:
+        from probeopt._jax_cache import MIN_COMPILE_SECONDS
+
+        jax.config.update("jax_compilation_cache_dir", args.cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    compiles = _Compiles()
 
     from probeopt.design import preset
     from probeopt.lighting import SunPathPrior
@@ -34,9 +86,11 @@ def main() -> None:
     for k in args.k:
         kwargs = dict(steps=30, n_train=64, n_val=32, n_test=64) if args.quick else {}
         key = jax.random.key(0)
+        before = compiles.snapshot()
         start = time.perf_counter()
         sol = design(prior, k, key=key, progress=False, **kwargs)
         seconds = time.perf_counter() - start
+        programs, compile_s, xla_s, hits = compiles.since(before)
         from probeopt.sphere import fibonacci_grid
 
         grid = fibonacci_grid(2**14)
@@ -51,9 +105,12 @@ def main() -> None:
             ratio = sol.test_metrics["shading"] / ref
             baseline = f"; {name} {ref:.4f}, ratio optimised/{name} {ratio:.2f}"
         print(
-            f"k = {k}: design() {seconds:.1f} s incl. compilation, {sol.history.size} steps x "
-            f"{len(sol.starts)} starts, outcome {sol.starts and sol.design.provenance['outcome']}; "
-            f"held-out shading {sol.test_metrics['shading']:.4f}{baseline}"
+            f"k = {k}: design() {seconds:.1f} s incl. compilation ({programs} programs compiled "
+            f"in {compile_s:.1f} s, of which XLA {xla_s:.1f} s; {hits} from the persistent "
+            f"cache; run "
+            f"{seconds - compile_s:.1f} s), {sol.history.size} steps x {len(sol.starts)} starts, "
+            f"outcome {sol.starts and sol.design.provenance['outcome']}; held-out shading "
+            f"{sol.test_metrics['shading']:.4f}{baseline}; load average {os.getloadavg()[0]:.1f}"
         )
 
 

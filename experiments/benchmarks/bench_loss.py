@@ -1,15 +1,20 @@
-"""Benchmark: `ShadingLoss` value + straight-through gradient for k = 14 and 110 on N = 2^14 grid
-directions and 256 environments, against (a) a plain NumPy/SciPy implementation of the same hard
-objective, VALUE ONLY (cKDTree cell assignment, bincount cell sums), and (b) the time to stream
-the environment rows the loss reads once from memory (a numpy sum over the same array: the
-bandwidth bound).
+"""Benchmark: `ShadingLoss` value + straight-through gradient for k = 14, 30, 110 and 440 on
+N = 2^14 grid directions and 256 environments, against (a) a plain NumPy/SciPy implementation of
+the same hard objective, VALUE ONLY (cKDTree cell assignment, bincount cell sums), and (b) the
+time to stream the environment rows the loss reads once from memory (a numpy sum over the same
+array: the bandwidth bound).
 
     python experiments/benchmarks/bench_loss.py [--quick]
 
-The training rows are luminance in float32, as `probeopt.optimize.design` uses them.
+The training rows are luminance in float32, as `probeopt.optimize.design` uses them. The loss's
+cell sums are segment sums over each node's nearest cell and its gradient a gather over the
+3 candidate cells (`probeopt.model._cell_sums`), so its time should barely grow with k (the
+nearest-cell search, O(N k), is the only part that does). Targets: within 5x the stream of the
+rows, and faster than the NumPy value alone. The load average is printed with the figures.
 """
 
 import argparse
+import os
 import time
 
 import jax
@@ -75,8 +80,11 @@ def main() -> None:
     prepared = loss.prepare(envs, grid, key=jax.random.key(2))
     tau = default_temperature(n)
     rows = np.asarray(prepared.rows.values)
-    print(f"N = {n} directions, {b} environments, {loss.n_transport} transport functions")
-    for k in (14, 110):
+    print(
+        f"N = {n} directions, {b} environments, {loss.n_transport} transport functions; "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
+    for k in (14, 30, 110, 440):
         p = jax.random.normal(jax.random.key(k), (k, 3))
 
         @jax.jit
@@ -95,7 +103,7 @@ def main() -> None:
                 rows,
                 prepared.rows.sun_direction,
                 prepared.rows.sun_irradiance,
-                prepared.transport,
+                prepared.transport.T,  # node-major in the prepared loss
                 prepared.truth,
                 prepared.scale,
             )
@@ -108,7 +116,7 @@ def main() -> None:
             f"k = {k}: loss+grad {ours * 1e3:.1f} ms; NumPy/SciPy value only {ref * 1e3:.1f} ms "
             f"(ratio ours/numpy {ours / ref:.2f}); streaming the {rows.nbytes / 1e6:.0f} MB of "
             f"rows once {stream * 1e3:.1f} ms (ratio ours/stream {ours / stream:.1f}); "
-            f"values {ours_v:.6f} vs {ref_v:.6f}"
+            f"values {ours_v:.6f} vs {ref_v:.6f}; load average {os.getloadavg()[0]:.1f}"
         )
 
 

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _output_folder, _print_json
+from ._common import UsageError, _configure_jax, _output_folder, _print_json
 
 
 def _add_capture_options(p: argparse.ArgumentParser) -> None:
@@ -79,7 +79,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         _sun_line,
     )
 
-    _enable_float64()
+    _configure_jax()
     if args.every < 1:
         raise UsageError(f"--every must be >= 1, got {args.every}")
     if not args.exposure > 0:

@@ -18,10 +18,18 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
-def _enable_float64() -> None:
+def _configure_jax() -> None:
+    """float64, and the persistent compilation cache in `compilation_cache_dir()` (unless
+    turned off), so that a second run starts with its programs compiled."""
     import jax
 
+    from probeopt._jax_cache import MIN_COMPILE_SECONDS, compilation_cache_dir
+
     jax.config.update("jax_enable_x64", True)
+    folder = compilation_cache_dir()
+    if folder is not None and jax.config.jax_compilation_cache_dir is None:
+        jax.config.update("jax_compilation_cache_dir", str(folder))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
 
 
 def _write_json(path: pathlib.Path, obj: Any) -> None:

@@ -5,7 +5,7 @@ import sys
 
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _hours,
     _output_folder,
     _print_json,
@@ -18,7 +18,7 @@ from ._options import _parameters
 def _cmd_preset(args: argparse.Namespace) -> int:
     from probeopt.design import outdoor_preset, preset, save_design
 
-    _enable_float64()
+    _configure_jax()
     place = {"--lat": args.lat, "--lon": args.lon, "--date": args.date}
     if args.name == "14d-outdoor":
         missing = [flag for flag, value in place.items() if value is None]
@@ -38,7 +38,7 @@ def _cmd_preset(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     from probeopt.design import cell_summary, load_design
 
-    _enable_float64()
+    _configure_jax()
     summary = cell_summary(load_design(args.design))
     if args.json:
         _print_json(summary)
@@ -66,7 +66,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
     from probeopt.plot import partition_figure, save_figure
 
-    _enable_float64()
+    _configure_jax()
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     design = load_design(args.design)
@@ -98,7 +98,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
     from probeopt.prt import export_with_tables
 
-    _enable_float64()
+    _configure_jax()
     parameters = _parameters(args)
     design = load_design(args.design)
     _output_folder(args.output, force=args.force)

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _key, _print_json
+from ._common import UsageError, _configure_jax, _key, _print_json
 from ._options import _prior_from_args
 
 _SUN_FIELDS = (
@@ -23,7 +23,7 @@ def _cmd_sun(args: argparse.Namespace) -> int:
 
     from probeopt.solar import day_times, parse_time, sun_position
 
-    _enable_float64()
+    _configure_jax()
     if args.time and args.date:
         raise UsageError("give either --time or --date, not both")
     if not args.time and not args.date:
@@ -74,7 +74,7 @@ def _cmd_sky(args: argparse.Namespace) -> int:
     from probeopt.lighting.outdoor import TURBIDITY_RANGE, sky_envmap
     from probeopt.solar import parse_time
 
-    _enable_float64()
+    _configure_jax()
     if args.output.suffix.lower() not in {".exr", ".hdr"}:
         raise UsageError(f"output {str(args.output)!r} must end in .exr or .hdr")
     from probeopt.lighting.images import check_format_available
@@ -102,7 +102,7 @@ def _cmd_sky(args: argparse.Namespace) -> int:
 def _cmd_prior_preview(args: argparse.Namespace) -> int:
     from probeopt.plot import prior_gallery, save_figure
 
-    _enable_float64()
+    _configure_jax()
     if args.n < 1:
         raise UsageError(f"-n must be >= 1, got {args.n}")
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:

@@ -5,7 +5,7 @@ import sys
 
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _hours,
     _key,
     _one_line,
@@ -98,7 +98,7 @@ def _run_optimize(args: argparse.Namespace, prior, *, n_test: int | None = None)
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from probeopt.design import save_design
 
-    _enable_float64()
+    _configure_jax()
     prior = _prior_from_args(args)
     solution, made = _run_optimize(args, prior)
     save_design(made, args.output)
@@ -126,7 +126,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from probeopt.lighting.priors import prior_from_json
     from probeopt.optimize import compare_designs, table_markdown
 
-    _enable_float64()
+    _configure_jax()
     designs = {}
     for path in args.designs:
         design = load_design(path)
@@ -206,7 +206,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from probeopt.optimize import N_HELD_OUT, compare_designs, table_markdown
     from probeopt.plot import partition_figure, plot_loss_history, save_figure
 
-    _enable_float64()
+    _configure_jax()
     parameters = _parameters(args)
     prior = _prior_from_args(args)
     say = _progress(args) or (lambda message: None)

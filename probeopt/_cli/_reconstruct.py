@@ -5,7 +5,7 @@ import argparse
 import pathlib
 import sys
 
-from ._common import UsageError, _enable_float64, _finite, _key, _latitude, _longitude, _path
+from ._common import UsageError, _configure_jax, _finite, _key, _latitude, _longitude, _path
 from ._options import _reconstruction_named
 
 
@@ -246,7 +246,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
     from ._common import _print_json
 
-    _enable_float64()
+    _configure_jax()
     say = _say(args)
     reconstruction = _check_sun_options(args)
     _check_output(args.output)

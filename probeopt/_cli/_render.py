@@ -4,7 +4,7 @@ import argparse
 import math
 import sys
 
-from ._common import UsageError, _enable_float64, _finite, _key, _print_json
+from ._common import UsageError, _configure_jax, _finite, _key, _print_json
 from ._options import _prior_from_args
 
 
@@ -119,7 +119,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from probeopt.lighting import load_envmap
     from probeopt.render import as_scene, render_comparison
 
-    _enable_float64()
+    _configure_jax()
     if args.env is not None and args.prior is not None:
         raise UsageError("give --env FILE or --prior ..., not both")
     if args.env is None and args.prior is None:

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from ._common import UsageError, _enable_float64, _key, _print_json
+from ._common import UsageError, _configure_jax, _key, _print_json
 
 
 def _count(name: str, lo: int, hi: int):
@@ -59,7 +59,7 @@ def _cmd_transport(args: argparse.Namespace) -> int:
         texel_transport,
     )
 
-    _enable_float64()
+    _configure_jax()
     if not 0.0 <= args.scene_albedo < 1.0:
         raise UsageError(f"--scene-albedo must lie in [0, 1), got {args.scene_albedo}")
     if args.bounces and args.unshadowed:

@@ -54,8 +54,8 @@ from ._readings import load_readings as load_readings
 from ._readings import save_readings as save_readings
 from ._reconstruct import fit_probe_estimator as fit_probe_estimator
 from ._reconstruct import load_probe_design as load_probe_design
-from ._reconstruct import reconstruct_readings as reconstruct_readings
 from ._reconstruct import readings_reconstruction as readings_reconstruction
+from ._reconstruct import reconstruct_readings as reconstruct_readings
 from ._result import COEFFICIENTS_SCHEMA as COEFFICIENTS_SCHEMA
 from ._result import CaptureResult as CaptureResult
 from ._sampling import robust_sample as robust_sample

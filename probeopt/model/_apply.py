@@ -159,8 +159,7 @@ def reconstruct_lighting(
 @eqx.filter_jit
 def _fit(prepared, directions, normals, grid, temperature):
     basis = cell_basis(directions, normals, grid, temperature)
-    ct = prepared.transport @ basis.weights.astype(prepared.transport.dtype)
-    return prepared.fit(basis, ct)
+    return prepared.fit(basis, prepared.cell_transport(basis))
 
 
 def train_estimator(
