@@ -6,11 +6,9 @@ array: the bandwidth bound).
 
     python experiments/benchmarks/bench_loss.py [--quick]
 
-The training rows are luminance in float32, as `probeopt.optimize.design` uses them. The loss's
-cell sums are segment sums over each node's nearest cell and its gradient a gather over the
-3 candidate cells (`probeopt.model._cell_sums`), so its time should barely grow with k (the
-nearest-cell search, O(N k), is the only part that does). Targets: within 5x the stream of the
-rows, and faster than the NumPy value alone. The load average is printed with the figures.
+The training rows are luminance in float32, as `probeopt.optimize.design` uses them. k = 30 and
+440 show how the cost grows with k. Targets (issue #18): within 5x the stream of the rows, and
+faster than the NumPy value alone. The load average is printed with the figures.
 """
 
 import argparse
@@ -103,7 +101,7 @@ def main() -> None:
                 rows,
                 prepared.rows.sun_direction,
                 prepared.rows.sun_irradiance,
-                prepared.transport.T,  # node-major in the prepared loss
+                prepared.transport,
                 prepared.truth,
                 prepared.scale,
             )

@@ -159,7 +159,8 @@ def reconstruct_lighting(
 @eqx.filter_jit
 def _fit(prepared, directions, normals, grid, temperature):
     basis = cell_basis(directions, normals, grid, temperature)
-    return prepared.fit(basis, prepared.cell_transport(basis))
+    ct = prepared.transport @ basis.weights.astype(prepared.transport.dtype)
+    return prepared.fit(basis, ct)
 
 
 def train_estimator(

@@ -1,8 +1,7 @@
 """A basis on a quadrature grid, with the coefficients its device infers: what the losses score.
 
-Both losses need only linear functionals of the basis B (`_basis.py`): projections onto the
-weighted basis on the grid, ∫ f B_i ≈ Σ_j f_j w_j B_i(ω_j) (`project`, for a table of node-major
-rows f), B_i at the sun (`evaluate`), the Gram
+Both losses need only linear functionals of the basis B (`_basis.py`): the weighted basis on the
+grid w_j B_i(ω_j) (so ∫ f B_i ≈ Σ_j f_j w_j B_i(ω_j)), B_i at the sun (`evaluate`), the Gram
 matrix ∫ B_i B_l (`quadratic`), and the coefficients c_i of each environment row
 (`coefficients`). The probe (`DiscreteCells`) infers c_i = L_i = S_i / (ρ/π C_i) from its patch
 readings; the SH baseline (`DiscreteSH`) projects, c_lm = σ_l ∫ L Y_lm (windowed).
@@ -12,14 +11,12 @@ import abc
 from collections.abc import Callable
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
 from ..sphere import SphereGrid, safe_normalize, wider_float
 from ._assign import CellAssignment, assign_cells
 from ._basis import AbstractBasis, CellBasis, SHBasis
-from ._cell_sums import cell_sums
 from ._estimator import LinearEstimator
 from ._reconstruction import MIN_SIGNATURE, AbstractReconstruction, SunSight
 from ._rows import Rows
@@ -40,15 +37,8 @@ class AbstractDiscrete(eqx.Module):
 
     #: The functions B_i.
     basis: eqx.AbstractVar[AbstractBasis]
-
-    @property
-    @abc.abstractmethod
-    def size(self) -> int:
-        """k, the number of functions B_i."""
-
-    @abc.abstractmethod
-    def project(self, table: Float[Array, "n r"]) -> Float[Array, "r k"]:
-        """Σ_j f_jr w_j B_i(ω_j) ≈ ∫ f_r B_i of each column r of a node-major `table` (n, r)."""
+    #: (n, k) w_j B_i(ω_j), in sr.
+    weights: eqx.AbstractVar[Float[Array, "n k"]]
 
     def evaluate(self, points: Float[Array, "p 3"]) -> Float[Array, "p k"]:
         """B_i at unit directions (p, 3)."""
@@ -105,45 +95,16 @@ class AbstractDiscrete(eqx.Module):
 class DiscreteCells(AbstractDiscrete):
     """The probe: the cell basis of the Voronoi partition of `directions`, patch `normals`.
 
-    Sparse: per node j and candidate cell c of the assignment `cells` (3 per node),
-
-    - `node_weight`: (n, c) w_j a_jc, the straight-through cell assignment times the grid weight;
-    - `node_cosine`: (n, c) w_j a_jc (n_c·ω_j)⁺.
-
-    Every cell integral is a segment sum over them (`cell_sums`), O(n) per row whatever k.
+    - `weights`: (n, k) w_j a_ji, the straight-through cell assignment times the grid weight.
+    - `cosine`: (n, k) w_j a_ji (n_i·ω_j)⁺.
+    - `cells`: the sparse assignment (each node's 3 candidate cells) behind both.
     """
 
     basis: CellBasis
     normals: Float[Array, "k 3"]
-    node_weight: Float[Array, "n c"]
-    node_cosine: Float[Array, "n c"]
+    weights: Float[Array, "n k"]
+    cosine: Float[Array, "n k"]
     cells: CellAssignment
-
-    @property
-    def size(self) -> int:
-        return self.cells.k
-
-    @property
-    def weights(self) -> Float[Array, "n k"]:
-        """(n, k) w_j a_ji, dense (for inspection; the losses use the sparse form)."""
-        return self.cells.densify(self.node_weight)
-
-    @property
-    def cosine(self) -> Float[Array, "n k"]:
-        """(n, k) w_j a_ji (n_i·ω_j)⁺, dense (for inspection)."""
-        return self.cells.densify(self.node_cosine)
-
-    def _sums(self, node: Float[Array, "n c"]) -> Float[Array, " k"]:
-        return jax.ops.segment_sum(node.ravel(), self.cells.index.ravel(), num_segments=self.size)
-
-    def _project(self, table: Float[Array, "n r"], node: Float[Array, "n c"]) -> Array:
-        # The big sums run in the table's dtype (float32 rows halve the memory traffic).
-        node = node.astype(table.dtype)
-        return cell_sums(table, self.cells.index, node, self.size).T
-
-    def project(self, table: Float[Array, "n r"]) -> Float[Array, "r k"]:
-        """Σ_j f_jr w_j [ω_j ∈ P_i] = ∫_{P_i} f_r (quadrature)."""
-        return self._project(table, self.node_weight)
 
     @property
     def directions(self) -> Float[Array, "k 3"]:
@@ -158,12 +119,12 @@ class DiscreteCells(AbstractDiscrete):
     @property
     def solid_angles(self) -> Float[Array, " k"]:
         """|P_i| = Σ_j w_j a_ji (quadrature), sr."""
-        return self._sums(self.node_weight)
+        return jnp.sum(self.weights, axis=0)
 
     @property
     def cosine_integrals(self) -> Float[Array, " k"]:
         """C_i = Σ_j w_j a_ji (n_i·ω_j)⁺ (quadrature), sr."""
-        return self._sums(self.node_cosine)
+        return jnp.sum(self.cosine, axis=0)
 
     def sun_response(self, directions: Float[Array, "r 3"]) -> tuple[Float[Array, "r k"], Array]:
         """(n_i·s)⁺ [s ∈ P_i] for unit sun directions s (r, 3) (straight-through), and the cell
@@ -196,7 +157,8 @@ class DiscreteCells(AbstractDiscrete):
 
     def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
-        s = self._project(rows.node_major(), self.node_cosine)
+        # The big product runs in the rows' dtype (float32 rows halve the memory traffic).
+        s = rows.values @ self.cosine.astype(rows.values.dtype)
         if not sun:
             return s
         sun_s = self.sun_measurement(rows)
@@ -231,14 +193,14 @@ def cell_basis(
     normalize(Σ_j w_j a_ji ω_j), differentiable through the assignment."""
     basis = CellBasis(directions, temperature=temperature)
     cells = assign_cells(basis.directions, grid.directions, basis.temperature)
-    # Per-candidate (n, 3) work only: a node has weight in at most 3 cells.
+    # Per-candidate (n, 3) work, densified once: a node has weight in at most 3 cells.
     w = grid.weights[:, None] * cells.weight
+    weights = cells.densify(w)
     if normals is None:
-        flat = (w[:, :, None] * grid.directions[:, None, :]).reshape(-1, 3)
-        mean = jax.ops.segment_sum(flat, cells.index.ravel(), num_segments=cells.k)
-        normals = safe_normalize(mean)
+        normals = safe_normalize(weights.T @ grid.directions)
     cos = jnp.einsum("ncx,nx->nc", cells.gather(normals), grid.directions)
-    return DiscreteCells(basis, normals, w, w * jnp.maximum(cos, 0.0), cells)
+    cosine = cells.densify(w * jnp.maximum(cos, 0.0))
+    return DiscreteCells(basis, normals, weights, cosine, cells)
 
 
 class DiscreteSH(AbstractDiscrete):
@@ -253,13 +215,6 @@ class DiscreteSH(AbstractDiscrete):
     weights: Float[Array, "n s"]
     values: Float[Array, "n s"]
     window: Float[Array, " s"]
-
-    @property
-    def size(self) -> int:
-        return self.weights.shape[1]
-
-    def project(self, table: Float[Array, "n r"]) -> Float[Array, "r s"]:
-        return table.T @ self.weights.astype(table.dtype)
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
         """c_lm = σ_l (Σ_j w_j L_j B_lm(ω_j) + E B_lm(s)): the sun projected as a delta."""

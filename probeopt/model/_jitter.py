@@ -64,11 +64,8 @@ class _Misregistered(AbstractDiscrete):
         return self.nominal.basis
 
     @property
-    def size(self) -> int:
-        return self.nominal.size
-
-    def project(self, table: Float[Array, "n r"]) -> Float[Array, "r k"]:
-        return self.nominal.project(table)
+    def weights(self) -> Float[Array, "n k"]:
+        return self.nominal.weights
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         return self.rotated_device.coefficients(rows, sun=sun)

@@ -24,7 +24,7 @@ from ._reconstruction import (
     PiecewiseConstant,
     check_reconstruction,
 )
-from ._rows import Channels, Rows, as_rows, check_channels, node_major_rows, row_mean
+from ._rows import Channels, Rows, as_rows, check_channels, row_mean
 from ._transport import AbstractTransport, RandomOccluders
 
 #: `ShadingLoss`'s default number of transport functions M: what `probeopt.optimize.design`
@@ -53,7 +53,7 @@ class AbstractPrepared(eqx.Module):
     hidden: eqx.AbstractVar[tuple[int, ...]]
 
     def seen(self, basis: AbstractDiscrete) -> Array:
-        k = basis.size
+        k = basis.weights.shape[1]
         return jnp.ones(k, bool).at[jnp.asarray(self.hidden, int)].set(False)
 
     def estimate(self, basis: AbstractDiscrete, *, sun: bool, fit) -> tuple[Array, Array]:
@@ -164,12 +164,12 @@ class RadianceLoss(AbstractLoss):
 
     def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedRadiance":
         del key
-        rows = node_major_rows(as_rows(envs, self.channels, pad_to=pad_to))
+        rows = as_rows(envs, self.channels, pad_to=pad_to)
         sun_direction = assumed_sun(self.reconstruction, rows)
         fit = None
         prior = self.reconstruction.prior
         if prior is not None and prior.samples is not None:
-            fit_rows = node_major_rows(as_rows(check_samples(prior.samples, grid), self.channels))
+            fit_rows = as_rows(check_samples(prior.samples, grid), self.channels)
             fit = (fit_rows, sky_norm2(fit_rows, grid))
         # The norms in the wider of the rows' and the grid's dtypes (float32 training rows).
         wide = wider_float(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
@@ -218,7 +218,7 @@ class PreparedRadiance(AbstractPrepared):
         rows, norm2 = (self.rows, self.norm2) if self.fit_data is None else self.fit_data
         c = basis.coefficients(rows, sun=False)
         omega = basis.solid_angles
-        y = safe_divide(basis.project(rows.node_major()), omega[None, :])
+        y = safe_divide(rows.values @ basis.weights.astype(rows.values.dtype), omega[None, :])
         w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
         prior = self.reconstruction.prior
         return fit_estimator(c, y.astype(c.dtype), w, metric=jnp.diag(omega), noise=prior.noise)
@@ -229,7 +229,7 @@ class PreparedRadiance(AbstractPrepared):
         # the sky's readings (the sun excluded by linearity) unless the sun is a disk.
         sun = self.with_sun or self.reconstruction.uses_sun
         c, _ = self.estimate(basis, sun=sun, fit=self.fit)
-        proj = basis.project(rows.node_major())
+        proj = rows.values @ basis.weights.astype(rows.values.dtype)
         if self.with_sun:
             sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
             proj = proj.astype(wider_float(proj.dtype, sun.dtype)) + sun
@@ -289,7 +289,7 @@ class ShadingLoss(AbstractLoss):
     def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedShading":
         if key is None:
             raise ValueError("ShadingLoss needs `key` to draw its transport functions")
-        rows = node_major_rows(as_rows(envs, self.channels, pad_to=pad_to))
+        rows = as_rows(envs, self.channels, pad_to=pad_to)
         batch = self.transport.sample(key, self.n_transport)
         # The table per_row multiplies runs in the rows' dtype (float32 rows in training); the
         # design-independent truth and scale are summed once, in the wider of the rows' and
@@ -301,13 +301,13 @@ class ShadingLoss(AbstractLoss):
         fit = None
         prior = self.reconstruction.prior
         if prior is not None and prior.samples is not None:
-            fit_rows = node_major_rows(as_rows(check_samples(prior.samples, grid), self.channels))
+            fit_rows = as_rows(check_samples(prior.samples, grid), self.channels)
             fit = shading_truth(fit_rows, batch, t_grid, grid)
         occluded = batch.occluded.astype(t_grid.dtype)
         metric = "shading" if self.subset == "all" else "shadow"
         return PreparedShading(
             rows,
-            t_grid.T,  # node-major, the layout of the cell sums
+            t_grid,
             truth,
             occluded,
             self.reconstruction,
@@ -360,8 +360,7 @@ def shading_truth(rows: Rows, batch, t_grid: Array, grid: SphereGrid) -> Shading
 
 class PreparedShading(AbstractPrepared):
     rows: Rows
-    #: (n, M) T_m(ω_j) on the grid, node-major, in the rows' dtype.
-    transport: Float[Array, "n m"]
+    transport: Float[Array, "m n"]
     truth_parts: ShadingTruth
     occluded: Float[Array, " m"]
     reconstruction: AbstractReconstruction
@@ -401,12 +400,9 @@ class PreparedShading(AbstractPrepared):
         prior = self.reconstruction.prior
         return fit_estimator(c.astype(wide), y, w, metric=gram, noise=prior.noise)
 
-    def cell_transport(self, basis: AbstractDiscrete) -> Float[Array, "m k"]:
-        """(M, k) ∫ T_m B_i, in the transport's dtype (that of the rows)."""
-        return basis.project(self.transport)
-
     def per_row(self, basis):
-        cell_transport = self.cell_transport(basis)
+        # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
+        cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
         c, e = self.estimate(basis, sun=True, fit=lambda b: self.fit(b, cell_transport))
         # The errors in the widest of the three (float64 truth against float32 training rows).
         wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)

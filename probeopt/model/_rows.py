@@ -27,29 +27,16 @@ class Rows(eqx.Module):
     - `sun_direction`: (r, 3) ENU unit vectors towards the sun.
     - `sun_irradiance`: (r,) the sun's normal irradiance E, W·m⁻² (0 for no sun).
     - `weight`: (r,) 1 for a real row, 0 for padding.
-    - `by_node`: (n, r) the same `values`, node-major, when cached (`node_major_rows`), or None.
     """
 
     values: Float[Array, "r n"]
     sun_direction: Float[Array, "r 3"]
     sun_irradiance: Float[Array, " r"]
     weight: Float[Array, " r"]
-    by_node: Float[Array, "n r"] | None = None
 
     @property
     def size(self) -> int:
         return self.values.shape[0]
-
-    def node_major(self) -> Float[Array, "n r"]:
-        """`values` transposed to (n, r), the layout of the cell sums: the cached copy when
-        there is one, else a transpose (one pass over the rows)."""
-        return self.values.T if self.by_node is None else self.by_node
-
-
-def node_major_rows(rows: Rows) -> Rows:
-    """`rows` with their node-major copy cached: what a prepared loss scores many designs on
-    (the copy is made once, not at every evaluation)."""
-    return Rows(rows.values, rows.sun_direction, rows.sun_irradiance, rows.weight, rows.values.T)
 
 
 def check_channels(channels: str) -> None:
