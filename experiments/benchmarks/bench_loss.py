@@ -1,15 +1,18 @@
-"""Benchmark: `ShadingLoss` value + straight-through gradient for k = 14 and 110 on N = 2^14 grid
-directions and 256 environments, against (a) a plain NumPy/SciPy implementation of the same hard
-objective, VALUE ONLY (cKDTree cell assignment, bincount cell sums), and (b) the time to stream
-the environment rows the loss reads once from memory (a numpy sum over the same array: the
-bandwidth bound).
+"""Benchmark: `ShadingLoss` value + straight-through gradient for k = 14, 30, 110 and 440 on
+N = 2^14 grid directions and 256 environments, against (a) a plain NumPy/SciPy implementation of
+the same hard objective, VALUE ONLY (cKDTree cell assignment, bincount cell sums), and (b) the
+time to stream the environment rows the loss reads once from memory (a numpy sum over the same
+array: the bandwidth bound).
 
     python experiments/benchmarks/bench_loss.py [--quick]
 
-The training rows are luminance in float32, as `probeopt.optimize.design` uses them.
+The training rows are luminance in float32, as `probeopt.optimize.design` uses them. k = 30 and
+440 show how the cost grows with k. Targets (issue #18): within 5x the stream of the rows, and
+faster than the NumPy value alone. The load average is printed with the figures.
 """
 
 import argparse
+import os
 import time
 
 import jax
@@ -75,8 +78,11 @@ def main() -> None:
     prepared = loss.prepare(envs, grid, key=jax.random.key(2))
     tau = default_temperature(n)
     rows = np.asarray(prepared.rows.values)
-    print(f"N = {n} directions, {b} environments, {loss.n_transport} transport functions")
-    for k in (14, 110):
+    print(
+        f"N = {n} directions, {b} environments, {loss.n_transport} transport functions; "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
+    for k in (14, 30, 110, 440):
         p = jax.random.normal(jax.random.key(k), (k, 3))
 
         @jax.jit
@@ -108,7 +114,7 @@ def main() -> None:
             f"k = {k}: loss+grad {ours * 1e3:.1f} ms; NumPy/SciPy value only {ref * 1e3:.1f} ms "
             f"(ratio ours/numpy {ours / ref:.2f}); streaming the {rows.nbytes / 1e6:.0f} MB of "
             f"rows once {stream * 1e3:.1f} ms (ratio ours/stream {ours / stream:.1f}); "
-            f"values {ours_v:.6f} vs {ref_v:.6f}"
+            f"values {ours_v:.6f} vs {ref_v:.6f}; load average {os.getloadavg()[0]:.1f}"
         )
 
 

@@ -6,7 +6,7 @@ import sys
 from ._activity import Activity
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _hours,
     _output_file,
     _output_folder,
@@ -19,7 +19,7 @@ from ._options import _parameters
 def _cmd_preset(args: argparse.Namespace) -> int:
     from probeopt.design import outdoor_preset, preset, save_design
 
-    _enable_float64()
+    _configure_jax()
     _output_file(args.output, force=args.force)
     place = {"--lat": args.lat, "--lon": args.lon, "--date": args.date}
     if args.name == "14d-outdoor":
@@ -40,7 +40,7 @@ def _cmd_preset(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     from probeopt.design import cell_summary, load_design
 
-    _enable_float64()
+    _configure_jax()
     summary = cell_summary(load_design(args.design))
     if args.json:
         _print_json(summary)
@@ -68,7 +68,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
     from probeopt.plot import partition_figure, save_figure
 
-    _enable_float64()
+    _configure_jax()
     if args.output.suffix.lower() not in {".png", ".pdf", ".svg"}:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     _output_file(args.output, force=args.force)
@@ -112,7 +112,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from probeopt.design import load_design
     from probeopt.prt import export_with_tables
 
-    _enable_float64()
+    _configure_jax()
     parameters = _parameters(args)
     design = load_design(args.design)
     _output_folder(args.output, force=args.force)

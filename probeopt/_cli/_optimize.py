@@ -6,7 +6,7 @@ import sys
 from ._activity import Activity
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _hours,
     _key,
     _one_line,
@@ -136,7 +136,7 @@ def _run_optimize(
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from probeopt.design import save_design
 
-    _enable_float64()
+    _configure_jax()
     _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
     with Activity(args) as activity:
@@ -181,7 +181,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from probeopt.lighting.priors import prior_from_json
     from probeopt.optimize import compare_designs, table_markdown
 
-    _enable_float64()
+    _configure_jax()
     designs = {}
     for path in args.designs:
         design = load_design(path)
@@ -268,7 +268,7 @@ def _comparison_presets(prior_args: argparse.Namespace, k: int) -> tuple[dict, l
 def _cmd_design(args: argparse.Namespace) -> int:
     from probeopt.optimize import N_HELD_OUT
 
-    _enable_float64()
+    _configure_jax()
     parameters = _parameters(args)
     prior = _prior_from_args(args)
     # Refuse a non-empty folder before minutes of work; atomic_folder checks again at the end.

@@ -7,7 +7,7 @@ import sys
 
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _finite,
     _integer,
     _key,
@@ -270,7 +270,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
     from ._common import _print_json
 
-    _enable_float64()
+    _configure_jax()
     say = _say(args)
     reconstruction = _check_sun_options(args)
     _check_output(args.output, force=args.force)

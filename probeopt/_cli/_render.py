@@ -5,7 +5,7 @@ import math
 import sys
 
 from ._activity import Activity
-from ._common import UsageError, _enable_float64, _finite, _key, _output_folder, _print_json
+from ._common import UsageError, _configure_jax, _finite, _key, _output_folder, _print_json
 from ._options import _prior_from_args
 
 
@@ -120,7 +120,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from probeopt.lighting import load_envmap
     from probeopt.render import as_scene, render_comparison
 
-    _enable_float64()
+    _configure_jax()
     if args.env is not None and args.prior is not None:
         raise UsageError("give --env FILE or --prior ..., not both")
     if args.env is None and args.prior is None:

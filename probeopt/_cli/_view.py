@@ -5,7 +5,7 @@ import sys
 
 from ._common import (
     UsageError,
-    _enable_float64,
+    _configure_jax,
     _integer,
     _key,
     _number,
@@ -131,7 +131,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         write_viewer,
     )
 
-    _enable_float64()
+    _configure_jax()
     _check(args)
     _output_folder(args.output, force=args.force)
     design, response = load_probe_design(args.probe)
