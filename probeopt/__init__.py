@@ -27,7 +27,8 @@ above it; `tests/test_architecture.py` checks every import against this map):
 - `view`: a static web page (three.js, vendored) that shows the probe lighting a mesh through
   PRT beside three.js's SH-9 and the reference renderer.
 - `plot` draws what the layers make (the only home of matplotlib); `_cli` is the thin command
-  line over all of it.
+  line over all of it. `_atomic` (atomic writes), `_progress` (progress bars) and `_jax_cache`
+  (where the command line keeps JAX's compilation cache) serve every layer.
 
 Subpackages are imported by the user (``import probeopt.partition``); importing ``probeopt``
 itself is cheap. See docs/architecture.md.

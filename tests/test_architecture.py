@@ -19,6 +19,7 @@ _EXPORT = {"_atomic", "_progress", *_MODEL, "model", "fabricate", "prt"}
 ALLOWED = {
     "_atomic": set(),
     "_progress": set(),
+    "_jax_cache": set(),
     "sphere": set(),
     "solar": {"sphere"},
     "partition": {"sphere"},
