@@ -47,7 +47,7 @@ METHODS = ("ideal", "printed", "printed + calibrated")
 
 
 def luminance(rgb) -> np.ndarray:
-    from probeopt.lighting import LUMA
+    from probeopt.lighting.images import LUMA
 
     return np.asarray(rgb, dtype=np.float64) @ np.asarray(LUMA)
 

@@ -172,7 +172,7 @@ def figure(results: dict, images: list, surface: np.ndarray):
         ax.set_xlabel("probe cells k")
         ax.set_title(title)
         ax.legend(fontsize=8)
-    from probeopt.lighting import LUMA
+    from probeopt.lighting.images import LUMA
 
     for row, i in enumerate(picks, start=1):
         frame = images[i]

@@ -125,7 +125,7 @@ def sun_irradiance_errors(
     a prior."""
     import jax.numpy as jnp
 
-    from probeopt.lighting import LUMA  # the losses' luminance weights
+    from probeopt.lighting.images import LUMA  # the losses' luminance weights
     from probeopt.model import probe_coefficients, reconstruct_lighting
 
     c = np.asarray(probe_coefficients(design, envs, grid, cosine_integrals="exact"))

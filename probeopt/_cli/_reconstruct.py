@@ -174,7 +174,7 @@ def _estimator_prior(args: argparse.Namespace, design, time):
         site = argparse.Namespace(
             prior="sunpath", lat=args.lat, lon=args.lon, date=[day], dates=None, hours=None,
             tz=None, hdri=None, keep_orientation=False, convention=None,
-            hdri_units=None,
+            hdri_units=None, test_files=None, test_fraction=None,
         )  # fmt: skip
         return _prior_from_args(site), "the site and day of the capture"
     if design.prior is not None:

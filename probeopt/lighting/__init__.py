@@ -19,7 +19,6 @@ outdoor_environment`. The few names most users need are also here: `EnvMap`, `lo
 `save_envmap`, the priors and the `EnvironmentBatch` they draw.
 """
 
-from .images import LUMA as LUMA
 from .images import EnvMap as EnvMap
 from .images import load_envmap as load_envmap
 from .images import save_envmap as save_envmap
