@@ -5,6 +5,25 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 
+def terminal_progress(*, transient: bool = True):
+    """A `rich.progress.Progress` with `progress_columns` on stderr when stderr is a terminal,
+    else None: stdout carries only results (a table, `--json`), and a log file or a pipe gets
+    no bar, not even its closing newline."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        return None
+    return Progress(
+        *progress_columns(),
+        console=console,
+        transient=transient,
+        redirect_stdout=False,
+        redirect_stderr=False,
+    )
+
+
 @contextlib.contextmanager
 def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[int], None]]:
     """A `rich.progress` bar (``progress=True``, or a caller's `rich.progress.Progress`), or
@@ -12,17 +31,14 @@ def progress_bar(progress, total: int, description: str) -> Iterator[Callable[[i
     if progress is None or progress is False:
         yield lambda n: None
         return
-    from rich.console import Console
     from rich.progress import Progress
 
     if progress is True:
-        # On stderr, so that stdout carries only results (`--json`), and only on a terminal
-        # (a log file or a pipe gets no bar, not even its closing newline).
-        console = Console(stderr=True)
-        if not console.is_terminal:
+        bar = terminal_progress()
+        if bar is None:
             yield lambda n: None
             return
-        with Progress(*progress_columns(), transient=True, console=console) as bar:
+        with bar:
             task = bar.add_task(description, total=total)
             yield lambda n: bar.advance(task, n)
     elif isinstance(progress, Progress):

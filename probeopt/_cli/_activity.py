@@ -17,22 +17,10 @@ class Activity:
         self._progress = None
         self._display = None
         if not self.quiet:
-            from rich.console import Console
+            from probeopt._progress import StepDisplay, terminal_progress
 
-            console = Console(stderr=True)
-            if console.is_terminal:
-                from rich.progress import Progress
-
-                from probeopt._progress import StepDisplay, progress_columns
-
-                # stdout is left alone: it carries the results (a table, --json), maybe to a file.
-                self._progress = Progress(
-                    *progress_columns(),
-                    console=console,
-                    transient=True,
-                    redirect_stdout=False,
-                    redirect_stderr=False,
-                )
+            self._progress = terminal_progress()
+            if self._progress is not None:
                 self._display = StepDisplay(self._progress)
 
     def __enter__(self) -> "Activity":

@@ -20,19 +20,10 @@ class Reporter:
         self._steps = steps
         self._bar = None
         if progress is True:
-            from rich.console import Console
-            from rich.progress import Progress
+            from .._progress import StepDisplay, terminal_progress
 
-            from probeopt._progress import StepDisplay, progress_columns
-
-            console = Console(stderr=True)
-            if console.is_terminal:
-                self._bar = Progress(
-                    *progress_columns(),
-                    console=console,
-                    redirect_stdout=False,
-                    redirect_stderr=False,
-                )
+            self._bar = terminal_progress(transient=False)
+            if self._bar is not None:
                 self._bar.start()
                 self._user = StepDisplay(self._bar)
 
