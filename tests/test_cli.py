@@ -1023,6 +1023,31 @@ def test_ctrl_c_ends_cleanly_with_130(tmp_path):
     assert stdout == "" and list(tmp_path.iterdir()) == []
 
 
+def test_ctrl_c_inside_a_finalizer_still_ends_with_the_one_line(tmp_path):
+    # Ctrl-C can land where Python cannot raise it (XLA's gc callback, a __del__): Python would
+    # print "Exception ignored in ..." and lose it. The script's unraisable hook ends the run
+    # with the one line and 130 instead, and removes staging files (CI caught the gc case).
+    script = (
+        "import sys, threading\n"
+        "from probeopt._cli._interrupt import watch_interrupts\n"
+        "from probeopt._atomic import atomic_path\n"
+        "watch_interrupts(threading.Event())\n"
+        "class Finalizer:\n"
+        "    def __del__(self):\n"
+        "        raise KeyboardInterrupt\n"
+        f"with atomic_path({str(tmp_path / 'out.txt')!r}) as staged:\n"
+        "    open(staged, 'w').write('half')\n"
+        "    Finalizer()\n"
+        "    print('not reached')\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, encoding="utf-8"
+    )
+    assert proc.returncode == 130, (proc.returncode, proc.stderr)
+    assert proc.stderr.strip().splitlines() == ["probeopt: interrupted"], proc.stderr
+    assert proc.stdout == "" and list(tmp_path.iterdir()) == []
+
+
 def test_progress_events_reach_a_callable_and_the_display():
     # The optimizer's stages reach a caller's callable as {"stage": ...}; the display draws
     # stages and steps (here on a console that is not a terminal: nothing is written).

@@ -5,6 +5,9 @@ long XLA computation would hold it back, and an interpreter that shuts down whil
 still call back into Python (the optimizer's progress) can crash. So the signal also wakes a
 watcher thread (through `signal.set_wakeup_fd`): it gives the main thread a moment to unwind
 (removing its staging files), and otherwise removes them itself and ends the process at once.
+A `KeyboardInterrupt` that lands where Python cannot raise it (a garbage-collection callback,
+a `__del__`) would be printed as "Exception ignored in ..." and lost; the watcher's
+`sys.unraisablehook` ends the process with the one line instead.
 """
 
 import os
@@ -53,3 +56,12 @@ def watch_interrupts(done: threading.Event) -> None:
             interrupted()
 
     threading.Thread(target=watch, name="probeopt-interrupt", daemon=True).start()
+    sys.unraisablehook = _unraisable
+
+
+def _unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
+    """Ctrl-C caught where it cannot propagate (XLA's gc callback, a finalizer) still ends the
+    run cleanly; anything else goes to Python's own hook."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        interrupted()
+    sys.__unraisablehook__(unraisable)
