@@ -22,8 +22,36 @@ os.environ.setdefault("PROBEOPT_JAX_CACHE", jax.config.jax_compilation_cache_dir
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 
-#: CI sets PROBEOPT_QUICK=1: tests marked ``slow`` run at their quick sizes.
-QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
+# Two tiers (README "Tests"): `pytest -n 2` runs the fast tier, every test not marked `slow`;
+# `pytest -n 2 --runslow` adds the slow tier (the experiments' --quick runs, the notebooks, the
+# sharded subprocess run), as CI does. Tests with a size run at their quick sizes unless `--full`.
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--runslow", action="store_true", help="also run the slow tier (tests marked slow)"
+    )
+    parser.addoption(
+        "--full", action="store_true", help="run sized tests at their full sizes, not quick ones"
+    )
+
+
+def pytest_configure(config):
+    global QUICK
+    QUICK = not config.getoption("--full")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--runslow"):
+        return
+    skip = pytest.mark.skip(reason="slow tier: run it with `pytest --runslow`")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+#: Sized tests run at their quick sizes unless pytest runs with --full.
+QUICK = True
 
 
 @pytest.fixture

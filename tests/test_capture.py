@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import QUICK
 
 from probeopt.capture import (
     CaptureError,
@@ -47,8 +48,6 @@ TOL_CAPTURE = {
     # corners are exact to ~0.05 px, so what is left is how well 8 views separate f and c.
     "intrinsics_rel": 0.01,
 }
-
-QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,6 @@ import pathlib
 
 import numpy as np
 import pytest
-from conftest import QUICK
 
 EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
 
@@ -222,10 +221,6 @@ def check_optimized_vs_handmade(out: pathlib.Path) -> None:
     assert priors["sunpath-47.3769N-06-21"]["gains"][0]["gain"] > 0.05
 
 
-@pytest.mark.skipif(
-    QUICK,
-    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
-)
 @pytest.mark.slow
 def test_optimized_vs_handmade_quick(tmp_path):
     out = tmp_path / "optimized"
@@ -306,10 +301,6 @@ def check_robustness(out: pathlib.Path) -> None:
     assert table[-1][1:] == [f"{100 * g:+.1f} %" for g in gains]
 
 
-@pytest.mark.skipif(
-    QUICK,
-    reason="CI time: the full local suite runs this script's --quick mode; CI runs reproduce_paper",
-)
 @pytest.mark.slow
 def test_robustness_quick(tmp_path):
     out = tmp_path / "robustness"
@@ -392,11 +383,6 @@ def check_reconstructions(out: pathlib.Path) -> None:
     assert [row[1] for row in tables[-1][2:]] == [words[t["met"]] for t in targets]
 
 
-@pytest.mark.skipif(
-    QUICK,
-    reason="CI time (68-175 s, mostly compiling the room sampler): the full local suite runs it; "
-    "CI covers the reconstructions through tests/test_reconstruction.py",
-)
 @pytest.mark.slow
 def test_reconstructions_quick(tmp_path):
     out = tmp_path / "reconstructions"

@@ -35,8 +35,6 @@ TOL_FAB = {
     "pdf_points": 1e-3,
 }
 
-QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
-
 
 def _check_parts(probe):
     for name in ("kernel", "shell_top", "shell_bottom"):
