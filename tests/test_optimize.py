@@ -48,8 +48,14 @@ def grid():
     return fibonacci_grid(1024)
 
 
-def test_design_returns_a_documented_solution(grid):
-    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
+@pytest.fixture(scope="module")
+def smooth(grid):
+    """`design(SmoothPrior(), 6, key=key(0), **SMALL)`, shared by the tests that read it."""
+    return design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
+
+
+def test_design_returns_a_documented_solution(smooth, grid):
+    sol = smooth
     assert isinstance(sol, Solution)
     assert sol.outcome == Outcome.successful
     assert "schedule" in sol.message
@@ -79,9 +85,9 @@ def test_design_returns_a_documented_solution(grid):
     assert p["n_val"] == 128 and set(sol.val_metrics) == set(sol.train_metrics)
 
 
-def test_same_key_gives_the_same_design_bit_for_bit(grid):
-    a = design(SmoothPrior(), 6, key=jax.random.key(7), grid=grid, **SMALL)
-    b = design(SmoothPrior(), 6, key=jax.random.key(7), grid=grid, **SMALL)
+def test_same_key_gives_the_same_design_bit_for_bit(smooth, grid):
+    a = smooth
+    b = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
     c = design(SmoothPrior(), 6, key=jax.random.key(8), grid=grid, **SMALL)
     np.testing.assert_array_equal(np.asarray(a.design.directions), np.asarray(b.design.directions))
     np.testing.assert_array_equal(a.history, b.history)
@@ -119,7 +125,7 @@ def test_infeasible_constraints_raise_or_report(grid):
     assert all(s["outcome"] == "constraint_violated" for s in sol.starts)
 
 
-def test_progress_callable_and_disabled(grid, monkeypatch):
+def test_progress_callable_and_disabled(smooth, grid, monkeypatch):
     import rich.progress
 
     def no_bar(*args, **kwargs):
@@ -142,7 +148,7 @@ def test_progress_callable_and_disabled(grid, monkeypatch):
     assert len(steps) == 2 * 12  # two starts (6d and one random) × 12 steps
     assert {s["name"] for s in steps} == {"6d", "random-0"}
     assert all(np.isfinite(s["loss"]) for s in steps)
-    design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)  # progress=False
+    design(SmoothPrior(), 6, key=jax.random.key(8), grid=grid, **SMALL)  # progress=False
 
 
 def test_custom_solver_loss_and_normals(grid):
