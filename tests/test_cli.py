@@ -400,11 +400,19 @@ def test_optimize_then_evaluate(tmp_path, capsys):
     assert [r["method"] for r in rows][-1] == "SH-25" and len(rows) == 3
     for r in rows:
         assert all(np.isfinite(r[m]) and r[m] >= 0 for m in ("radiance", "shading", "shadow"))
-    # The first design is paired with the others, and the table says which prior it used.
-    assert set(rows[0]["paired"]) == {"6d"}
+    # The first design is paired with the others and with SH (as in the main job's table),
+    # and the output says which prior it used: the one recorded in the first file.
+    assert set(rows[0]["paired"]) == {"6d", "SH-25"}
+    assert json.loads(stdout)["prior_source"] == f"recorded in {str(out)!r}"
     code, stdout, err = run(capsys, "evaluate", out, preset_path, "-n", "4")
     assert code == 0 and "understood: sun-path prior" in err and "recorded in" in err, err
-    assert "Paired differences" in stdout and "`6d`" in stdout, stdout
+    head = stdout.splitlines()[0]
+    assert "4 held-out samples of the sun-path prior" in head and str(out) in head, head
+    assert "Paired differences" in stdout and "`6d`" in stdout and "`SH-25`" in stdout, stdout
+    assert " pp [" in stdout
+    # One design alone is still paired, with SH.
+    code, stdout, err = run(capsys, "evaluate", out, "-n", "4")
+    assert code == 0 and "− `SH-25`:" in stdout, stdout
     code, _, err = run(capsys, "evaluate", preset_path, "-n", "4")
     assert code == 2 and "--prior" in _one_line_error(err)
     code, _, err = run(capsys, "optimize", *SUNPATH, "--k", "3", "-o", tmp_path / "x.json")
@@ -551,7 +559,8 @@ def test_evaluate_defaults_are_the_librarys(tmp_path, capsys, monkeypatch):
         main(["evaluate", str(design), "--prior", "indoor"])
     with pytest.raises(Stop):
         main(["evaluate", str(design), "--prior", "indoor", "-n", "8", "--sh", "9"])
-    assert set(calls[0]) == {"key", "paired"} and calls[0]["paired"] is None  # one design
+    assert set(calls[0]) == {"key", "paired", "pair_sh"}  # one design: paired with SH
+    assert calls[0]["paired"] == "6d" and calls[0]["pair_sh"] is True
     assert calls[1]["n"] == 8 and list(calls[1]["sh_lmax"]) == [2]
 
 
@@ -1240,3 +1249,88 @@ def test_compilation_cache_folder(monkeypatch, tmp_path):
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert compilation_cache_dir() == tmp_path / "home" / ".cache" / "probeopt" / "jax"
+
+
+def test_activity_turns_the_optimizers_stages_into_lines(capsys):
+    # A pipe or a log file gets every stage as one line, the optimizer's own stages too (they
+    # used to reach only a terminal's spinner); the steps draw nothing there; --quiet and
+    # --json silence it all.
+    import argparse
+
+    from probeopt._cli._activity import Activity
+
+    with Activity(argparse.Namespace(quiet=False)) as activity:
+        activity.steps({"stage": "sampling 4 environments"})
+        activity.steps({"start": 0, "name": "random-0", "step": 1, "steps": 2, "loss": 0.5,
+                        "penalty": 0.0})  # fmt: skip
+        with activity.counter("frames", 2) as advance:
+            advance(2)
+    assert capsys.readouterr() == ("", "probeopt: sampling 4 environments\n")
+    for quiet in (argparse.Namespace(quiet=True), argparse.Namespace(json=True)):
+        with Activity(quiet) as activity:
+            assert activity.steps is False
+            activity.say("a stage")
+        assert capsys.readouterr() == ("", "")
+
+
+def _long_commands(tmp_path):
+    """argv of the commands whose stages may take seconds (without -o), at tiny sizes."""
+    import trimesh
+
+    from probeopt.capture import Readings, save_readings
+    from probeopt.design import preset, save_design
+
+    save_design(preset("6d"), tmp_path / "d.json")
+    trimesh.creation.icosphere(0).export(tmp_path / "s.ply")
+    save_readings(tmp_path / "r.json", Readings(0.8, np.ones((6, 3))))
+    d = str(tmp_path / "d.json")
+    return {
+        "transport": (["transport", d, str(tmp_path / "s.ply"), "--rays", "4"], "", "transport"),
+        "reconstruct": (
+            ["reconstruct", d, "--readings", str(tmp_path / "r.json")],
+            ".json",
+            "reconstructing",
+        ),
+        "prior preview": (
+            ["prior", "preview", "--prior", "indoor", "-n", "1", "--height", "4"],
+            ".png",
+            "sampling 1",
+        ),
+    }
+
+
+@pytest.mark.parametrize("command", ["transport", "reconstruct", "prior preview"])
+def test_long_commands_show_their_stages_unless_quiet(tmp_path, capsys, command):
+    # Every command with a stage longer than a moment shows it through the one display
+    # (`probeopt._cli._activity.Activity`): a line per stage on a pipe, none under --quiet.
+    argv, suffix, words = _long_commands(tmp_path)[command]
+    code, _, err = run(capsys, *argv, "-o", tmp_path / f"loud{suffix}")
+    assert code == 0, err
+    lines = err.strip().splitlines()
+    assert lines and all(line.startswith("probeopt: ") for line in lines), err
+    assert any(words in line for line in lines), err
+    code, _, err = run(capsys, *argv, "-o", tmp_path / f"quiet{suffix}", "--quiet")
+    assert code == 0 and err == "", err
+
+
+def test_the_estimate_of_the_main_job_is_its_measured_time():
+    # The "estimated time" model reproduces the main job's measured wall time (the README's,
+    # `MAIN_JOB_S`) within 30 % (the model's stated accuracy), from the same sizes the
+    # command line passes: the library's defaults.
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from probeopt._cli import _build_parser
+    from probeopt._cli._estimate import MAIN_JOB_S, optimize_seconds
+    from probeopt._cli._optimize import _after_optimize_seconds, _comparison_presets, _sizes
+    from probeopt._cli._options import _prior_from_args, _reconstruction
+    from probeopt.optimize import N_HELD_OUT
+
+    args = _build_parser().parse_args(["design"])
+    prior = _prior_from_args(args)
+    reconstruction, _ = _reconstruction(args, prior)
+    presets, _ = _comparison_presets(args, args.k)
+    seconds = optimize_seconds("indoor", *_sizes(args, prior, 32)) + _after_optimize_seconds(
+        prior, reconstruction, N_HELD_OUT, len(presets) + 2
+    )
+    assert abs(seconds / MAIN_JOB_S - 1) < 0.3, seconds

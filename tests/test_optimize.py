@@ -363,6 +363,23 @@ def test_compare_designs_reports_paired_differences(grid):
         compare_designs(designs, SmoothPrior(), paired="14d", **kwargs)
 
 
+def test_compare_designs_pairs_with_sh(grid):
+    # pair_sh: the paired design against each SH baseline, on the same environments and
+    # transport functions, so the paired mean is the difference of the rows' means.
+    designs = {"6d": preset("6d")}
+    kwargs = dict(key=jax.random.key(5), n=12, grid=grid, sh_lmax=(1, 2))
+    rows = compare_designs(designs, SmoothPrior(), paired="6d", pair_sh=True, **kwargs)
+    by = {r["method"]: r for r in rows}
+    assert set(by["6d"]["paired"]) == {"SH-4", "SH-9"}
+    for sh in ("SH-4", "SH-9"):
+        d = by["6d"]["paired"][sh]
+        # float64 means of the same per-environment values: equal to rounding.
+        np.testing.assert_allclose(d["mean"], by["6d"]["shading"] - by[sh]["shading"], rtol=1e-9)
+    assert "− `SH-9`:" in table_markdown(rows)
+    alone = compare_designs(designs, SmoothPrior(), paired="6d", **kwargs)
+    assert next(r for r in alone if r["method"] == "6d")["paired"] == {}
+
+
 def test_solution_outcome_is_an_enumeration(grid):
     sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, **SMALL)
     assert bool(jnp.asarray(sol.outcome == Outcome.successful))

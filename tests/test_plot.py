@@ -18,6 +18,7 @@ from probeopt.plot import (
     plot_loss_history,
     sun_path_label,
 )
+from probeopt.plot._history import LABEL_GAP
 from probeopt.render._comparison import format_seconds
 
 TOL_PLOT = {
@@ -160,6 +161,12 @@ def test_loss_history_names_the_start_and_marks_validation():
     # The markers sit at the last step at the recorded validation losses (the proxy is empty).
     points = np.concatenate([c.get_offsets() for c in ax.collections if len(c.get_offsets())])
     np.testing.assert_array_equal(points, [[29, 0.012], [29, 0.0135]])
+    # Close validation losses get labels apart (they printed on top of each other).
+    close = [{"name": n, "val_loss": v} for n, v in [("a", 0.0120), ("b", 0.01201), ("c", 0.02)]]
+    ax = plot_loss_history(history, start="a", starts=close)
+    low, high = (np.log10(v) for v in ax.get_ylim())
+    heights = sorted(np.log10(t.xyann[1]) for t in ax.texts)
+    assert min(np.diff(heights)) >= LABEL_GAP * (high - low) * (1 - 1e-9), heights
     # Without starts it is the plain curve.
     plain = plot_loss_history(history)
     assert [t.get_text() for t in plain.get_legend().get_texts()] == ["training loss"]

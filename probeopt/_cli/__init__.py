@@ -212,6 +212,7 @@ def _build_parser() -> _Parser:
     q.add_argument("--height", type=_integer(2), default=64, help="height of each sample image")
     q.add_argument("-o", "--output", type=_path, required=True, help="gallery image (.png)")
     q.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    q.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     p = command(
         "render",

@@ -52,8 +52,22 @@ class Activity:
 
     @property
     def steps(self):
-        """`progress` for `probeopt.optimize.design`: the display on a terminal, else False."""
-        return False if self._display is None else self._display
+        """`progress` for `probeopt.optimize.design`: its stages become lines (and spinners),
+        its steps bars on a terminal; False under --quiet."""
+        return False if self.quiet else self._event
+
+    def _event(self, event: dict) -> None:
+        if "stage" in event:
+            self.say(event["stage"])
+        elif self._display is not None:
+            self._display(event)
+
+    def counter(self, description: str, total: int | None):
+        """A context manager yielding ``advance(n)``: a bar with an ETA for `total` items
+        (a spinner when None) on a terminal, nothing otherwise."""
+        from probeopt._progress import progress_bar
+
+        return progress_bar(self._progress, total, description)
 
     @property
     def bars(self):

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import UsageError, _configure_jax, _output_folder, _print_json
 
 
@@ -37,7 +38,7 @@ def _add_capture_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="print coefficients.json")
-    p.add_argument("--quiet", action="store_true", help="no messages")
+    p.add_argument("--quiet", action="store_true", help="no progress and no messages on stderr")
     from ._reconstruct import _add_sun_options
 
     _add_sun_options(
@@ -64,28 +65,9 @@ def _lighting_wanted(args: argparse.Namespace) -> bool:
 
 
 def _cmd_capture(args: argparse.Namespace) -> int:
-    from probeopt.capture import (
-        CaptureError,
-        capture,
-        fit_probe_estimator,
-        lighting_summary,
-        load_probe,
-        photos_time,
-        read_frames,
-        readings_reconstruction,
-        reconstruct_readings,
-    )
-    from probeopt.model import save_estimator
-    from probeopt.solar import parse_time
+    from probeopt.capture import lighting_summary
 
-    from ._common import _key
-    from ._reconstruct import (
-        _check_sun_options,
-        _estimator_plan,
-        _probe_sun,
-        _sun_known,
-        _sun_line,
-    )
+    from ._reconstruct import _check_sun_options
 
     _configure_jax()
     if args.every < 1:
@@ -95,68 +77,8 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     reconstruction = _check_sun_options(args, time_from_photos=True)
     _output_folder(args.output, force=args.force)
     lit = _lighting_wanted(args)
-    say = (lambda m: None) if args.quiet else (lambda m: sys.stderr.write(f"probeopt: {m}\n"))
-    try:
-        probe = load_probe(args.design_dir)
-        time, time_note = None if args.time is None else parse_time(args.time), None
-        if time is None and args.lat is not None:
-            time, time_note = photos_time(args.inputs)
-        design = probe.export.design
-        sun = _probe_sun(args, time)
-        estimator, prior, train, prior_line = (
-            _estimator_plan(
-                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
-            )
-            if lit
-            else (None, None, None, None)
-        )
-        result = capture(
-            probe,
-            read_frames(args.inputs, every=args.every),
-            intrinsics=args.intrinsics,
-            transfer=args.gamma,
-            exposure=args.exposure,
-            albedo=args.albedo,
-            calibrated=not args.no_calibration,
-        )
-        lighting, extra = None, {}
-        if lit and args.reconstruction is None and not result.seen.all():
-            # Patches no frame saw: the prior's estimate fills them (flagged as estimated).
-            reconstruction = readings_reconstruction(_sun_known(args), all_seen=False)
-            estimator, prior, train, prior_line = _estimator_plan(
-                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
-            )
-        if lit and (
-            _sun_known(args) or args.reconstruction is not None or reconstruction.prior is not None
-        ):
-            # After the frames were read (their errors are one line of their own), before
-            # any training.
-            say(
-                f"understood: --reconstruction {reconstruction.name}; {_sun_line(sun, time_note)}"
-                + (f"; {prior_line}" if prior_line else "")
-            )
-        if lit:
-            if prior is not None:
-                say("training the prior estimate")
-                estimator = fit_probe_estimator(design, prior, reconstruction, key=_key(args.seed))
-                extra[train.name] = lambda path: save_estimator(
-                    path,
-                    estimator,
-                    design,
-                    reconstruction=reconstruction.describe(),
-                    prior=prior.describe(),
-                )
-            lighting = reconstruct_readings(
-                design,
-                result.readings(),
-                reconstruction=reconstruction,
-                sun=sun,
-                response=probe.response if not args.no_calibration else None,
-                estimator=estimator,
-            )
-        files = result.write(args.output, force=args.force, lighting=lighting, sun=sun, extra=extra)
-    except CaptureError as e:
-        raise UsageError(f"probeopt capture: {' '.join(str(e).split())}") from None
+    with Activity(args) as activity:
+        result, lit, files = _capture_job(args, reconstruction, lit, activity)
     if not args.quiet:
         for message in result.messages:
             sys.stderr.write(f"probeopt: {message}\n")
@@ -180,3 +102,97 @@ def _cmd_capture(args: argparse.Namespace) -> int:
             f"wrote {', '.join(str(f) for f in files.values())}\n"
         )
     return 0
+
+
+def _capture_job(args: argparse.Namespace, reconstruction, lit: bool, activity: Activity):
+    """Read the frames, reconstruct the lighting and write the outputs: (result, lit, files)."""
+    from probeopt.capture import (
+        VIDEO_SUFFIXES,
+        CaptureError,
+        capture,
+        fit_probe_estimator,
+        load_probe,
+        photos_time,
+        read_frames,
+        readings_reconstruction,
+        reconstruct_readings,
+    )
+    from probeopt.model import save_estimator
+    from probeopt.solar import parse_time
+
+    from ._common import _key
+    from ._options import _with_flags
+    from ._reconstruct import _estimator_plan, _probe_sun, _sun_known, _sun_line
+
+    try:
+        probe = load_probe(args.design_dir)
+        time, time_note = None if args.time is None else parse_time(args.time), None
+        if time is None and args.lat is not None:
+            time, time_note = photos_time(args.inputs)
+        design = probe.export.design
+        sun = _probe_sun(args, time)
+        estimator, prior, train, prior_line = (
+            _estimator_plan(
+                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
+            )
+            if lit
+            else (None, None, None, None)
+        )
+        photos = [p for p in args.inputs if p.suffix.lower() not in VIDEO_SUFFIXES]
+        videos = len(args.inputs) - len(photos)
+        activity.say(
+            f"reading {len(photos)} photo(s)"
+            + (f" and {videos} video(s), 1 in {args.every} of their frames" if videos else "")
+            + ("" if args.intrinsics else ", calibrating the camera from them")
+        )
+        with activity.counter("frames", None if videos else len(photos)) as advance:
+            result = capture(
+                probe,
+                read_frames(args.inputs, every=args.every),
+                intrinsics=args.intrinsics,
+                transfer=args.gamma,
+                exposure=args.exposure,
+                albedo=args.albedo,
+                calibrated=not args.no_calibration,
+                progress=lambda index: advance(1),
+            )
+        lighting, extra = None, {}
+        if lit and args.reconstruction is None and not result.seen.all():
+            # Patches no frame saw: the prior's estimate fills them (flagged as estimated).
+            reconstruction = readings_reconstruction(_sun_known(args), all_seen=False)
+            estimator, prior, train, prior_line = _estimator_plan(
+                args, args.design_dir, design, reconstruction, time, args.output / "lighting.json"
+            )
+        if lit and (
+            _sun_known(args) or args.reconstruction is not None or reconstruction.prior is not None
+        ):
+            # After the frames were read (their errors are one line of their own), before
+            # any training.
+            activity.note(
+                f"understood: --reconstruction {reconstruction.name}; {_sun_line(sun, time_note)}"
+                + (f"; {prior_line}" if prior_line else "")
+            )
+        if lit:
+            if prior is not None:
+                activity.say(f"training the {reconstruction.name} estimate on the prior")
+                estimator = fit_probe_estimator(design, prior, reconstruction, key=_key(args.seed))
+                extra[train.name] = lambda path: save_estimator(
+                    path,
+                    estimator,
+                    design,
+                    reconstruction=reconstruction.describe(),
+                    prior=prior.describe(),
+                )
+            activity.say("reconstructing the lighting and writing the outputs")
+            lighting = reconstruct_readings(
+                design,
+                result.readings(),
+                reconstruction=reconstruction,
+                sun=sun,
+                response=probe.response if not args.no_calibration else None,
+                estimator=estimator,
+            )
+        files = result.write(args.output, force=args.force, lighting=lighting, sun=sun, extra=extra)
+    except CaptureError as e:
+        raise UsageError(f"probeopt: capture: {_with_flags(' '.join(str(e).split()))}") from None
+    return result, lit, files

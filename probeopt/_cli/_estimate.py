@@ -1,45 +1,77 @@
 """Rough time estimates for the "understood:" lines of design, optimize and evaluate.
 
-The costs are the command line's own timings on a 2-core CPU shared with other work
-(`probeopt design --k 6 --steps 50 --n-train 32`, indoor: 192 rooms sampled in about 120 s,
-compilation about 25 s, 50 steps of 3 starts in about 5 s, validation and scoring about 35 s,
-the table's 256 held-out rooms about 115 s, the export about 15 s; the same with `--prior
-sunpath --n-test 16`: 176 skies sampled in about 45 s, compilation about 40 s, validation
-about 25 s, scoring about 30 s, the table about 90 s, the estimate and export about 60 s).
-They are a guess for another machine, said as such; the progress bars' ETA comes from the step
-times measured on this one.
+The costs are the stage timings of the command line itself on the 2-core development machine
+shared with other work (load about 7-9, first runs with an empty compilation cache), measured
+2026-12-23 from the stage lines' times:
+
+- the main job, `probeopt design -o probe-design` (indoor, k = 14): 9 min 00 s in all
+  (`MAIN_JOB_S`); 1184 rooms sampled in 295 s, compiling and 3 x 200 steps 54 s, choosing the
+  winner 13 s, scoring it 31 s, the table (256 held-out rooms, 5 methods) 116 s, export 23 s;
+- `--k 6 --steps 50 --n-train 32` (indoor): 7 min 04 s; 192 rooms in 166 s (each split's
+  batch shape compiles the radiosity once, about 45 s), compiling and 3 x 50 steps 37 s;
+- `--prior sunpath ... --dates 2026-06-01..2026-08-31 --hours 14-18 --k 14 --steps 20
+  --n-train 32 --n-val 16 --n-test 16`: 4 min 07 s; 64 skies in 12 s, compiling and steps
+  45 s, validation 17 s, scoring 31 s, the table 62 s, the sun+prior estimate 19 s, export 21 s.
+
+On another machine, or under another load, they are a guess and say so; the progress bars'
+ETAs come from the step times measured during the run itself.
 """
 
-#: Seconds to sample one environment of each prior (an indoor room solves its radiosity).
-SAMPLE_S = {"indoor": 0.6, "sunpath": 0.25, "hdri": 0.25}
+#: The main job's measured wall time, s (the README states it; the model reproduces it).
+MAIN_JOB_S = 540.0
+#: Seconds per environment sampled from each prior (an indoor room solves its radiosity).
+SAMPLE_S = {"indoor": 0.13, "sunpath": 0.05, "hdri": 0.25}
+#: Seconds to compile a prior's sampler for one batch shape (each split has its own).
+SAMPLE_SETUP_S = {"indoor": 45.0, "sunpath": 3.0, "hdri": 5.0}
 #: Seconds to prepare the loss and compile the optimizer.
 COMPILE_S = 35.0
-#: Seconds of one optimizer step per training environment and start.
-STEP_S = 0.1 / (32 * 3)
-#: Seconds per validation environment to check and score every start.
-VALIDATION_S = 0.2
-#: Seconds to score the winner and to set up a comparison (compiling the metrics).
-SCORE_S = 30.0
-#: Seconds per held-out environment and compared method (beyond sampling it).
-COMPARE_S = 0.02
-#: Seconds to set up a comparison (sampling aside: its transport functions and metrics).
-COMPARE_SETUP_S = 60.0
-#: Seconds to export the printable probe with its tables (and fit a prior estimate).
-EXPORT_S = 45.0
+#: Seconds of one optimizer step of one start (the prepared loss makes it nearly independent
+#: of the number of training environments).
+STEP_S = 0.03
+#: Starts the optimizer runs by default (the presets of that k and random ones).
+STARTS = 3
+#: Seconds to compile the validation, and per validation environment.
+VALIDATION_SETUP_S, VALIDATION_S = 12.0, 0.02
+#: Seconds to score the winner on the held-out environments (mostly compiling the metrics).
+SCORE_S = 28.0
+#: Seconds per compared method (preparing and compiling its scores), and per method and
+#: held-out environment.
+METHOD_S, COMPARE_S = 7.0, 0.0023
+#: Seconds to fit a prior estimate once its training environments are sampled.
+FIT_S = 5.0
+#: Seconds to fit the exported design's prior estimate (`sun+prior`, `prior`).
+ESTIMATOR_S = 20.0
+#: Seconds to export the printable probe with its tables.
+EXPORT_S = 20.0
+#: Seconds to start: imports and JAX's set-up.
+STARTUP_S = 5.0
 BASIS = "a rough guess from timings on a shared 2-core CPU, not measured on this machine"
 
 
+def sample_seconds(kind: str, *sizes: int) -> float:
+    """Sampling batches of `sizes` environments, each batch shape compiled once."""
+    return sum(SAMPLE_SETUP_S.get(kind, 5.0) + SAMPLE_S.get(kind, 0.25) * n for n in sizes)
+
+
 def optimize_seconds(kind: str, n_train: int, n_val: int, n_test: int, steps: int) -> float:
-    """The optimizer's run (`probeopt.optimize.design`): sampling, compiling, steps (about three
-    starts), validation and the held-out scores."""
-    sample = SAMPLE_S.get(kind, 0.25) * (n_train + n_val + n_test)
-    steps_s = STEP_S * n_train * 3 * steps
-    return sample + COMPILE_S + steps_s + VALIDATION_S * n_val + SCORE_S
+    """The optimizer's run (`probeopt.optimize.design`): sampling, compiling, steps (about
+    three starts), validation and the held-out scores."""
+    return (
+        STARTUP_S
+        + sample_seconds(kind, n_train, n_val, n_test)
+        + COMPILE_S
+        + STEP_S * STARTS * steps
+        + VALIDATION_SETUP_S
+        + VALIDATION_S * n_val
+        + SCORE_S
+    )
 
 
-def compare_seconds(kind: str, n: int, methods: int) -> float:
-    """`probeopt.optimize.compare_designs` over `methods` rows on `n` held-out samples."""
-    return COMPARE_SETUP_S + n * (SAMPLE_S.get(kind, 0.25) + COMPARE_S * methods)
+def compare_seconds(kind: str, n: int, methods: int, *, fit_n: int = 0) -> float:
+    """`probeopt.optimize.compare_designs` over `methods` rows on `n` held-out samples; with
+    `fit_n` > 0 a prior estimate is first fitted on that many training samples."""
+    fit = sample_seconds(kind, fit_n) + FIT_S if fit_n else 0.0
+    return sample_seconds(kind, n) + methods * (METHOD_S + COMPARE_S * n) + fit
 
 
 def duration(seconds: float) -> str:

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import UsageError, _configure_jax, _key, _output_file, _print_json
 from ._options import _prior_from_args
 
@@ -110,5 +111,8 @@ def _cmd_prior_preview(args: argparse.Namespace) -> int:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
-    save_figure(prior_gallery(prior, _key(args.seed), args.n, height=args.height), args.output)
+    with Activity(args) as activity:
+        activity.say(f"sampling {args.n} environments of the {prior.describe()['kind']} prior")
+        figure = prior_gallery(prior, _key(args.seed), args.n, height=args.height)
+    save_figure(figure, args.output)
     return 0

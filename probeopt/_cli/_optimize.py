@@ -16,7 +16,14 @@ from ._common import (
     _write_json,
     _zone,
 )
-from ._estimate import EXPORT_S, compare_seconds, duration, optimize_seconds
+from ._estimate import (
+    ESTIMATOR_S,
+    EXPORT_S,
+    STARTUP_S,
+    compare_seconds,
+    duration,
+    optimize_seconds,
+)
 from ._geometry import _prior_sun_path
 from ._options import (
     _camera_options,
@@ -182,33 +189,41 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from probeopt.optimize import compare_designs, table_markdown
 
     _configure_jax()
-    designs = {}
+    designs, files = {}, {}
     for path in args.designs:
         design = load_design(path)
-        designs[design.name if design.name not in designs else f"{design.name} ({path})"] = design
+        name = design.name if design.name not in designs else f"{design.name} ({path})"
+        designs[name], files[name] = design, path
     if args.prior is not None:
         prior = _prior_from_args(args)
-        source = "--prior"
+        source = "given by --prior"
     else:
-        recorded = [(name, d.prior) for name, d in designs.items() if d.prior is not None]
+        recorded = [(name, d.prior.to_json()) for name, d in designs.items() if d.prior is not None]
         if not recorded:
             raise UsageError("give --prior: none of the designs records the prior it was made for")
-        source = f"the prior recorded in {recorded[0][0]!r}"
-        prior = prior_from_json(recorded[0][1].to_json())
+        name, first = recorded[0]
+        source = f"recorded in {str(files[name])!r}"
+        others = [str(files[n]) for n, record in recorded[1:] if record != first]
+        if others:
+            source += f" ({', '.join(others)} record(s) another; --prior chooses)"
+        prior = prior_from_json(first)
     reconstruction, phrase = _reconstruction(args, prior)
     from probeopt.optimize import N_HELD_OUT, SH_BASELINES
 
     n = N_HELD_OUT if args.n is None else args.n
     methods = len(designs) + len(SH_BASELINES if args.sh is None else args.sh)
-    seconds = compare_seconds(prior.describe()["kind"], n, methods)
+    seconds = STARTUP_S + compare_seconds(
+        prior.describe()["kind"], n, methods, fit_n=_fit_n(prior, reconstruction)
+    )
     given = {"n": args.n, "sh_lmax": args.sh}
     if args.reconstruction is not None:
         given["reconstruction"] = reconstruction
-    # The first design is the one the others are compared with, environment by environment.
-    paired = next(iter(designs)) if len(designs) > 1 else None
+    # The first design is the one the others and SH are compared with, environment by
+    # environment (as in the main job's table).
+    paired = next(iter(designs))
     with Activity(args) as activity:
         activity.note(
-            f"understood: {_prior_line(prior)}, from {source}; {phrase}; {len(designs)} "
+            f"understood: {_prior_line(prior)}, {source}; {phrase}; {len(designs)} "
             f"design(s) and {methods - len(designs)} SH baseline(s) on {n} held-out samples; "
             f"estimated time {duration(seconds)}"
         )
@@ -218,12 +233,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             prior,
             key=_key(args.seed),
             paired=paired,
+            pair_sh=True,
             **{k: v for k, v in given.items() if v is not None},
         )
     if args.json:
-        _print_json({"prior": prior.describe(), "rows": rows})
+        _print_json({"prior": prior.describe(), "prior_source": source, "rows": rows})
     else:
-        sys.stdout.write(table_markdown(rows) + "\n")
+        head = f"{n} held-out samples of the {_prior_line(prior)}, {source}; {phrase}."
+        sys.stdout.write(f"{head}\n\n{table_markdown(rows)}\n")
     return 0
 
 
@@ -286,8 +303,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
     presets, notes = _comparison_presets(args, args.k)
-    kind = prior.describe()["kind"]
-    after_s = compare_seconds(kind, n_test, len(presets) + 2) + EXPORT_S
+    after_s = _after_optimize_seconds(prior, reconstruction, n_test, len(presets) + 2)
     with Activity(args) as activity:
         solution, rows, seen, files = _design_job(
             args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s
@@ -301,6 +317,20 @@ def _cmd_design(args: argparse.Namespace) -> int:
         sys.stdout.write("\n".join([table_markdown(rows), *notes, seen]) + "\n")
         sys.stdout.write(f"wrote the optimized design and its printable probe to {args.output}/\n")
     return 0
+
+
+def _fit_n(prior, reconstruction) -> int:
+    """Training samples a comparison fits its prior estimate on (0: no estimate)."""
+    from probeopt.optimize import default_n_train
+
+    return 0 if reconstruction.prior is None else default_n_train(prior)
+
+
+def _after_optimize_seconds(prior, reconstruction, n_test: int, methods: int) -> float:
+    """The main job's estimated time after the optimizer: the table, the estimate, export."""
+    kind = prior.describe()["kind"]
+    table = compare_seconds(kind, n_test, methods, fit_n=_fit_n(prior, reconstruction))
+    return table + (ESTIMATOR_S if reconstruction.prior is not None else 0.0) + EXPORT_S
 
 
 def _design_job(args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s):
@@ -318,7 +348,13 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
     methods = {"optimized": design, **presets}
     given = {} if args.reconstruction is None else {"reconstruction": reconstruction}
     rows = compare_designs(
-        methods, prior, key=_key(args.seed + 1), n=n_test, paired="optimized", **given
+        methods,
+        prior,
+        key=_key(args.seed + 1),
+        n=n_test,
+        paired="optimized",
+        pair_sh=True,
+        **given,
     )
     estimator = None
     if reconstruction.prior is not None:

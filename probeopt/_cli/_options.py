@@ -288,6 +288,7 @@ _ARGUMENT_FLAGS = {
 _SAME_FLAGS = (
     "time", "date", "hours", "tz", "turbidity", "ground_albedo", "albedo", "exposure",
     "test_files", "test_fraction", "steps", "bounces", "pressure", "temperature",
+    "intrinsics", "every",
 )  # fmt: skip
 
 

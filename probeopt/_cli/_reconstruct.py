@@ -5,6 +5,7 @@ import argparse
 import pathlib
 import sys
 
+from ._activity import Activity
 from ._common import (
     UsageError,
     _configure_jax,
@@ -247,14 +248,8 @@ def _add_reconstruct_options(p: argparse.ArgumentParser) -> None:
         help="overwrite existing output files (the .json, its sky map)",
     )
     p.add_argument("--json", action="store_true", help="print the lighting document")
-    p.add_argument("--quiet", action="store_true", help="no messages on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress and no messages on stderr")
     _add_sun_options(p)
-
-
-def _say(args: argparse.Namespace):
-    if args.quiet or args.json:
-        return lambda message: None
-    return lambda message: sys.stderr.write(f"probeopt: {message}\n")
 
 
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
@@ -271,7 +266,6 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     from ._common import _print_json
 
     _configure_jax()
-    say = _say(args)
     reconstruction = _check_sun_options(args)
     _check_output(args.output, force=args.force)
     if not args.probe.exists():
@@ -292,24 +286,26 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     if save_to is not None:
         _output_file(save_to, force=args.force, flag="-o's estimator")
     probe = "printed probe (its simulated response)" if response is not None else "ideal probe"
-    say(
-        f"understood: {design.name} (k = {design.k}, {probe}), {int(readings.seen.sum())} of "
-        f"{readings.k} patches read, --reconstruction {reconstruction.name}; "
-        f"{_sun_line(sun, None)}" + (f"; {prior_line}" if prior_line else "")
-    )
-    if prior is not None:
-        from probeopt.capture import fit_probe_estimator
+    with Activity(args) as activity:
+        activity.note(
+            f"understood: {design.name} (k = {design.k}, {probe}), {int(readings.seen.sum())} "
+            f"of {readings.k} patches read, --reconstruction {reconstruction.name}; "
+            f"{_sun_line(sun, None)}" + (f"; {prior_line}" if prior_line else "")
+        )
+        if prior is not None:
+            from probeopt.capture import fit_probe_estimator
 
-        say("training the prior estimate")
-        estimator = fit_probe_estimator(design, prior, reconstruction, key=_key(args.seed))
-    lighting = reconstruct_readings(
-        design,
-        readings,
-        reconstruction=reconstruction,
-        sun=sun,
-        response=response,
-        estimator=estimator,
-    )
+            activity.say(f"training the {reconstruction.name} estimate on the prior")
+            estimator = fit_probe_estimator(design, prior, reconstruction, key=_key(args.seed))
+        activity.say("reconstructing the lighting")
+        lighting = reconstruct_readings(
+            design,
+            readings,
+            reconstruction=reconstruction,
+            sun=sun,
+            response=response,
+            estimator=estimator,
+        )
     extra = {"readings": str(args.readings), "probe": str(args.probe)}
     if save_to is not None:
         # The estimator first and the lighting last: an error leaves neither.

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import UsageError, _configure_jax, _key, _output_folder, _print_json
 
 
@@ -30,7 +31,11 @@ def _add_transport_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def _basis_name(label: str, design) -> str:
+    return f"probe's {design.k}-cell" if label == "probe" else label.replace("sh", "SH-")
 
 
 def _cmd_transport(args: argparse.Namespace) -> int:
@@ -64,26 +69,35 @@ def _cmd_transport(args: argparse.Namespace) -> int:
         raise UsageError(f"--texels needs a mesh with UV coordinates; {str(args.mesh)!r} has none")
     bases = {"probe": CellBasis(design)}
     bases.update({f"sh{(lmax + 1) ** 2}": SHBasis(lmax) for lmax in args.sh})
-    options = {
-        "ground": args.ground,
-        "shadowed": not args.unshadowed,
-        "n_directions": args.rays,
-        "progress": None if (args.quiet or args.json) else True,
-    }
+    options = {"ground": args.ground, "shadowed": not args.unshadowed, "n_directions": args.rays}
     key = _key(args.seed)
     files = []
-    with atomic_folder(args.output, force=args.force) as staging:
+    rays = "closed form, no visibility rays" if args.unshadowed else f"{args.rays} rays per vertex"
+    bounced = f", {args.bounces} bounce(s)" if args.bounces else ""
+    with Activity(args) as activity, atomic_folder(args.output, force=args.force) as staging:
         for i, (label, basis) in enumerate(bases.items()):
             stem = "transport" if label == "probe" else f"transport-{label}"
             k = jax.random.fold_in(key, i)
-            transport = precompute_transport(mesh, basis, bounces=args.bounces, key=k, **options)
+            activity.say(
+                f"transport in the {_basis_name(label, design)} basis: {len(mesh.vertices)} "
+                f"vertices, {rays}{bounced}"
+            )
+            transport = precompute_transport(
+                mesh, basis, bounces=args.bounces, key=k, progress=activity.bars, **options
+            )
             save_transport_npz(transport, staging / f"{stem}.npz", basis=basis)
             save_transport_gltf(mesh, transport, staging / f"{stem}.glb",
                                 scene_albedo=args.scene_albedo, basis=basis,
                                 up=args.up)  # fmt: skip
             files += [f"{stem}.npz", f"{stem}.glb"]
             if args.texels:
-                texel = texel_transport(mesh, basis, args.texels, key=k, **options)
+                activity.say(
+                    f"texel transport in the {_basis_name(label, design)} basis at "
+                    f"{args.texels}x{args.texels}"
+                )
+                texel = texel_transport(
+                    mesh, basis, args.texels, key=k, progress=activity.bars, **options
+                )
                 name = "texels.npz" if label == "probe" else f"texels-{label}.npz"
                 save_texel_npz(texel, staging / name)
                 files.append(name)

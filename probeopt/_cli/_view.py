@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import (
     UsageError,
     _configure_jax,
@@ -55,7 +56,7 @@ def _add_view_options(p: argparse.ArgumentParser) -> None:
         help="--serve: the port (default 8000)",
     )
     p.add_argument("--json", action="store_true", help="machine-readable summary")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def _scene(args: argparse.Namespace):
@@ -87,6 +88,11 @@ def _check(args: argparse.Namespace) -> None:
     for flag, path in (("--lighting", args.lighting), ("--env", args.env)):
         if path is not None and not path.is_file():
             raise UsageError(f"{flag} {str(path)!r} does not exist")
+    if args.reconstruction is not None and _needs_estimate(args.reconstruction):
+        raise UsageError(
+            f"--reconstruction {args.reconstruction} needs a trained estimate: reconstruct "
+            "the lighting with probeopt reconstruct and give it as --lighting"
+        )
     if not args.probe.exists():
         raise UsageError(f"probe {str(args.probe)!r} does not exist (a design file or an export)")
     if args.rays is not None and not 1 <= args.rays <= 65536:
@@ -97,7 +103,7 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--port must be within 0..65535, got {args.port}")
 
 
-def _truth(args: argparse.Namespace, key):
+def _truth(args: argparse.Namespace, key, activity: Activity):
     """The true lighting of --env or --prior (a `probeopt.render.Lighting`), or None."""
     import jax
 
@@ -113,22 +119,18 @@ def _truth(args: argparse.Namespace, key):
     from probeopt.sphere import fibonacci_grid
 
     grid = fibonacci_grid(2**14)
+    activity.say(f"sampling held-out environment {args.sample} of the prior")
     batch = _prior_from_args(args).sample(jax.random.fold_in(key, args.sample), 1, grid,
                                           split="test")  # fmt: skip
     return as_lighting(batch, grid=grid)
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    import shutil
 
-    from probeopt.capture import load_probe_design, readings_reconstruction, save_lighting
+    from probeopt.capture import load_probe_design
     from probeopt.view import (
         HOST,
-        VIEWER_RAYS,
-        environment_reconstruction,
-        load_lighting_document,
         viewer_server,
-        write_viewer,
     )
 
     _configure_jax()
@@ -139,7 +141,49 @@ def _cmd_view(args: argparse.Namespace) -> int:
     camera = _camera(args, scene) or scene.camera
     camera = camera.resized(*args.size)
     key = _key(args.seed)
-    truth = _truth(args, key)
+    with Activity(args) as activity:
+        result = _write(args, design, response, scene, camera, key, activity)
+    summary = {
+        "output": str(result.folder),
+        "design": design.name,
+        "files": sorted(result.files),
+        "exposure": result.exposure,
+        "camera": result.camera.describe(),
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        sys.stdout.write(f"wrote the viewer of {design.name} to {result.folder}/ (index.html)\n")
+    if args.serve:
+        try:
+            server = viewer_server(result.folder, port=args.port)
+        except OSError as error:
+            raise UsageError(f"--port {args.port}: cannot listen on {HOST}: {error}") from None
+        sys.stderr.write(
+            f"probeopt: serving http://{HOST}:{server.server_address[1]}/ (Ctrl-C stops)\n"
+        )
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.server_close()
+    return 0
+
+
+def _write(args: argparse.Namespace, design, response, scene, camera, key, activity: Activity):
+    """The lighting as the page shows it, and the page written (`write_viewer`)."""
+    import shutil
+
+    from probeopt.capture import readings_reconstruction, save_lighting
+    from probeopt.view import (
+        VIEWER_RAYS,
+        environment_reconstruction,
+        load_lighting_document,
+        write_viewer,
+    )
+
+    truth = _truth(args, key, activity)
     if args.lighting is not None:
         try:
             document = load_lighting_document(args.lighting, k=design.k)
@@ -158,17 +202,18 @@ def _cmd_view(args: argparse.Namespace) -> int:
             if args.reconstruction is None
             else _reconstruction_named(args.reconstruction)
         )
-        if reconstruction.prior is not None:
-            raise UsageError(
-                f"--reconstruction {args.reconstruction} needs a trained estimate: reconstruct "
-                "the lighting with probeopt reconstruct and give it as --lighting"
-            )
         made, sun = environment_reconstruction(design, truth, reconstruction, response=response)
 
         def write_lighting(staging):
             return save_lighting(staging / "lighting.json", design, made, sun=sun)
 
-    result = write_viewer(
+    activity.say(
+        f"writing the viewer: transport of the mesh ({len(scene.mesh.vertices)} vertices, "
+        f"{VIEWER_RAYS if args.rays is None else args.rays} rays per vertex)"
+        + ("" if truth is None else f", the ground truth at {camera.width}x{camera.height}, "
+           f"{args.spp} samples per pixel")
+    )  # fmt: skip
+    return write_viewer(
         args.output,
         design,
         scene,
@@ -180,29 +225,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
         rays=VIEWER_RAYS if args.rays is None else args.rays,
         key=key,
         force=args.force,
-        progress=None if (args.quiet or args.json) else True,
+        progress=activity.bars,
     )
-    summary = {
-        "output": str(result.folder),
-        "design": design.name,
-        "files": sorted(result.files),
-        "exposure": result.exposure,
-        "camera": result.camera.describe(),
-    }
-    if args.json:
-        _print_json(summary)
-    else:
-        sys.stdout.write(f"wrote the viewer of {design.name} to {result.folder}/ (index.html)\n")
-    if args.serve:
-        try:
-            server = viewer_server(result.folder, port=args.port)
-        except OSError as error:
-            raise UsageError(f"--port {args.port}: cannot listen on {HOST}: {error}") from None
-        sys.stderr.write(f"serving http://{HOST}:{server.server_address[1]}/ (Ctrl-C stops)\n")
-        try:
-            server.serve_forever()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.server_close()
-    return 0
+
+
+def _needs_estimate(name: str) -> bool:
+    return _reconstruction_named(name).prior is not None

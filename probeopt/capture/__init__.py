@@ -26,6 +26,7 @@ from ._capture import capture as capture
 from ._errors import CaptureError as CaptureError
 from ._exif import exif_time as exif_time
 from ._exif import photos_time as photos_time
+from ._frames import VIDEO_SUFFIXES as VIDEO_SUFFIXES
 from ._frames import read_frames as read_frames
 from ._intrinsics import Intrinsics as Intrinsics
 from ._intrinsics import calibrate_camera as calibrate_camera

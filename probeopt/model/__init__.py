@@ -44,6 +44,7 @@ from ._evaluate import evaluation_loss as evaluation_loss
 from ._evaluate import prepare_loss as prepare_loss
 from ._evaluate import score_design as score_design
 from ._evaluate import sh_metrics as sh_metrics
+from ._evaluate import sh_shading_per_environment as sh_shading_per_environment
 from ._evaluate import shading_per_environment as shading_per_environment
 from ._jitter import RotationJitter as RotationJitter
 from ._loss import SUN_SOLID_ANGLE_SR as SUN_SOLID_ANGLE_SR

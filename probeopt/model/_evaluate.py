@@ -208,4 +208,27 @@ def shading_per_environment(
     loss = ShadingLoss() if loss is None else loss
     prepared = prepare_loss(loss, envs, grid, key=key)
     rows = score_design(prepared, design, grid, output="rows")["shading"]
+    return _per_environment(rows, envs)
+
+
+def sh_shading_per_environment(
+    envs: EnvironmentBatch,
+    grid: SphereGrid,
+    *,
+    key: PRNGKeyArray,
+    lmax: int = 4,
+    window: Window = "none",
+    width: float | None = None,
+    loss: ShadingLoss | None = None,
+) -> np.ndarray:
+    """`shading_per_environment` for the SH baseline of `sh_metrics` (SH-25 for `lmax=4`):
+    ε_e of each environment e, shape `(b,)`, on the transport functions drawn from `key`."""
+    loss = ShadingLoss() if loss is None else check_loss(loss)
+    basis = _SH(jnp.asarray(sh_window(lmax, window, width)), lmax)
+    rows = _score(prepare_loss(loss, envs, grid, key=key), basis, grid, "rows")["shading"]
+    return _per_environment(rows, envs)
+
+
+def _per_environment(rows, envs: EnvironmentBatch) -> np.ndarray:
+    # With channels="rgb" an environment has three rows: its value is their mean.
     return np.asarray(rows, np.float64).reshape(envs.size, -1).mean(axis=1)

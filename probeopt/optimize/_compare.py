@@ -21,6 +21,7 @@ from ..model import (
     design_metrics,
     evaluation_loss,
     sh_metrics,
+    sh_shading_per_environment,
     shading_per_environment,
 )
 from ..sphere import SphereGrid, fibonacci_grid
@@ -76,6 +77,7 @@ def compare_designs(
     grid: SphereGrid | None = None,
     sh_lmax: Sequence[int] = SH_BASELINES,
     paired: str | None = None,
+    pair_sh: bool = False,
     reconstruction: AbstractReconstruction | None = None,
     n_train: int | None = None,
 ) -> list[dict]:
@@ -93,7 +95,8 @@ def compare_designs(
     ``"paired": {other: paired_difference(ε_paired, ε_other)}`` for every other design, the
     difference of the per-environment shading errors with its 95 % confidence interval.
     Because both methods see the same environments and transport functions, this interval is
-    much narrower than the spread of either mean between evaluation draws.
+    much narrower than the spread of either mean between evaluation draws. With ``pair_sh``
+    it is also paired with each SH baseline (keyed by its row's method, e.g. "SH-25").
 
     Every probe is scored with `reconstruction` (default `default_reconstruction(prior)`); a
     prior estimate in it is fitted on ``n_train`` samples of the ``"train"`` split (default
@@ -109,6 +112,8 @@ def compare_designs(
         raise ValueError(f"`n` must be >= 1 held-out samples, got {n}")
     if paired is not None and paired not in named:
         raise ValueError(f"`paired` must name one of the designs {list(named)}, got {paired!r}")
+    if not isinstance(pair_sh, bool):
+        raise ValueError(f"`pair_sh` must be True or False, got {pair_sh!r}")
     if paired is not None and n < 2:
         raise ValueError(f"`paired` needs `n` >= 2 held-out samples, got {n}")
     grid = fibonacci_grid(2**14) if grid is None else grid
@@ -145,10 +150,11 @@ def compare_designs(
         }
     for lmax in sh_lmax:
         metrics = sh_metrics(envs, grid, key=transport_key, lmax=lmax, shading=shading)
-        rows.append(
-            {"method": f"SH-{(lmax + 1) ** 2}", "k": (lmax + 1) ** 2}
-            | {m: metrics[m] for m in METRICS}
-        )
+        method = f"SH-{(lmax + 1) ** 2}"
+        rows.append({"method": method, "k": (lmax + 1) ** 2} | {m: metrics[m] for m in METRICS})
+        if paired is not None and pair_sh:
+            sh = sh_shading_per_environment(envs, grid, key=transport_key, lmax=lmax, loss=shading)
+            row["paired"][method] = paired_difference(errors[paired], sh)
     return rows
 
 

@@ -13,6 +13,25 @@ def _finite(value) -> bool:
     return value is not None and math.isfinite(float(value)) and float(value) > 0
 
 
+#: The least gap between two start labels, as a fraction of the log axis's height (the
+#: labels' text is about 3 % of the default figure's axes high).
+LABEL_GAP = 0.05
+
+
+def _label_heights(values: Sequence[float], ylim: tuple[float, float]) -> list[float]:
+    """Heights for labels at `values` on a log axis spanning `ylim`: each at its value, moved
+    up just enough to keep `LABEL_GAP` from the one below (close validation losses would
+    print their names on top of each other)."""
+    gap = LABEL_GAP * (math.log10(ylim[1]) - math.log10(ylim[0]))
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    heights = [0.0] * len(values)
+    floor = -math.inf
+    for i in order:
+        floor = max(math.log10(values[i]), floor + gap)
+        heights[i] = 10.0**floor
+    return heights
+
+
 def plot_loss_history(
     history: Float[ArrayLike, " steps"],
     *,
@@ -53,23 +72,25 @@ def plot_loss_history(
         )  # fmt: skip
     for summary in shown:
         winner = summary.get("name") == start
-        value = float(summary["val_loss"])
         ax.scatter(
-            [last], [value], marker="*" if winner else "o", s=70 if winner else 22,
-            edgecolor="tab:red", facecolor="tab:red" if winner else "none", zorder=3,
+            [last], [float(summary["val_loss"])], marker="*" if winner else "o",
+            s=70 if winner else 22, edgecolor="tab:red",
+            facecolor="tab:red" if winner else "none", zorder=3,
         )  # fmt: skip
+    ax.set_yscale("log")
+    heights = _label_heights([float(s["val_loss"]) for s in shown], ax.get_ylim())
+    for summary, height in zip(shown, heights, strict=True):
+        winner = summary.get("name") == start
         ax.annotate(
             str(summary.get("name")) + (" (winner)" if winner else ""),
-            (last, value),
-            textcoords="offset points",
-            xytext=(6, 0),
+            (last, float(summary["val_loss"])),
+            xytext=(last + 0.03 * max(last, 1), height),
             va="center",
             fontsize=6.5,
             fontweight="bold" if winner else "normal",
         )
     if shown:
         ax.set_xlim(-0.02 * last, 1.3 * last if last else 1.0)  # room for the start names
-    ax.set_yscale("log")
     ax.set_xlabel("step")
     ax.set_ylabel("loss (hard objective)")
     ax.grid(True, which="both", linewidth=0.3)
@@ -78,5 +99,5 @@ def plot_loss_history(
         if start is not None:
             title += ("\n" if title else "") + f"training curve of the winning start: {start}"
         ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="best")  # away from the curve and the start markers
     return ax
