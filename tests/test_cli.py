@@ -1284,6 +1284,7 @@ def _long_commands(tmp_path):
     trimesh.creation.icosphere(0).export(tmp_path / "s.ply")
     save_readings(tmp_path / "r.json", Readings(0.8, np.ones((6, 3))))
     d = str(tmp_path / "d.json")
+    sky = ["--lat", "52.5", "--lon", "13.4", "--time", "2026-06-21T12:00Z"]
     return {
         "transport": (["transport", d, str(tmp_path / "s.ply"), "--rays", "4"], "", "transport"),
         "reconstruct": (
@@ -1291,6 +1292,7 @@ def _long_commands(tmp_path):
             ".json",
             "reconstructing",
         ),
+        "sky": (["sky", *sky, "--height", "4"], ".hdr", "clear sky"),
         "prior preview": (
             ["prior", "preview", "--prior", "indoor", "-n", "1", "--height", "4"],
             ".png",
@@ -1299,7 +1301,7 @@ def _long_commands(tmp_path):
     }
 
 
-@pytest.mark.parametrize("command", ["transport", "reconstruct", "prior preview"])
+@pytest.mark.parametrize("command", ["transport", "reconstruct", "sky", "prior preview"])
 def test_long_commands_show_their_stages_unless_quiet(tmp_path, capsys, command):
     # Every command with a stage longer than a moment shows it through the one display
     # (`probeopt._cli._activity.Activity`): a line per stage on a pipe, none under --quiet.

@@ -70,7 +70,8 @@ def _texts(fig):
     canvas.draw()
     renderer = canvas.get_renderer()
     drawn = list(fig.texts)
-    for ax in fig.axes:
+    # Inset axes (a colour bar's, a map's) are children of an axes, not in fig.axes.
+    for ax in [*fig.axes, *(child for a in fig.axes for child in a.child_axes)]:
         drawn += [*ax.texts, ax.title]
         if ax.get_legend() is not None:
             drawn += ax.get_legend().get_texts()

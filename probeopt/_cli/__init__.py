@@ -199,6 +199,7 @@ def _build_parser() -> _Parser:
     )
     p.add_argument("-o", "--output", type=_path, required=True, help="map to write (.exr/.hdr)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     p = command("prior", None, "Lighting priors.")
     prior_sub = p.add_subparsers(dest="prior_command", required=True, parser_class=_Parser)

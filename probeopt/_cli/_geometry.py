@@ -13,7 +13,7 @@ from ._common import (
     _print_json,
     _zone,
 )
-from ._options import _parameters
+from ._options import _parameters, _with_flags
 
 
 def _cmd_preset(args: argparse.Namespace) -> int:
@@ -104,7 +104,7 @@ def _export_summary(result) -> dict:
     if response is not None:
         summary["response"] = response["summary"]
     if "sizing_note" in result.export.tables:  # the shell radius was raised to fit
-        summary["sizing_note"] = result.export.tables["sizing_note"]
+        summary["sizing_note"] = _with_flags(result.export.tables["sizing_note"])
     return summary
 
 
@@ -118,7 +118,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
     _output_folder(args.output, force=args.force)
     with Activity(args) as activity:
         result = export_with_tables(
-            design, args.output, parameters=parameters, force=args.force, progress=activity.say
+            design,
+            args.output,
+            parameters=parameters,
+            force=args.force,
+            progress=lambda message: activity.say(_with_flags(message)),
         )
     summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}
     files = summary["files"]

@@ -89,14 +89,17 @@ def _cmd_sky(args: argparse.Namespace) -> int:
         raise UsageError(f"--ground-albedo must be within [0, 1], got {args.ground_albedo}")
     if args.height < 2:
         raise UsageError(f"--height must be >= 2 pixels, got {args.height}")
-    env = sky_envmap(
-        args.lat,
-        args.lon,
-        parse_time(args.time),
-        turbidity=args.turbidity,
-        ground_albedo=args.ground_albedo,
-        height=args.height,
-    )
+    time = parse_time(args.time)
+    with Activity(args) as activity:
+        activity.say(f"computing the clear sky and the sun at {2 * args.height}x{args.height}")
+        env = sky_envmap(
+            args.lat,
+            args.lon,
+            time,
+            turbidity=args.turbidity,
+            ground_albedo=args.ground_albedo,
+            height=args.height,
+        )
     save_envmap(args.output, env)
     return 0
 

@@ -32,6 +32,7 @@ from ._options import (
     _parameters,
     _prior_from_args,
     _reconstruction,
+    _with_flags,
 )
 
 
@@ -386,7 +387,7 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
             staging / "export",
             parameters=parameters,
             force=False,
-            progress=say,
+            progress=lambda message: say(_with_flags(message)),
             estimator=estimator,
             estimator_info=info,
         )

@@ -72,8 +72,8 @@ def build_export(
     if grown != asked:
         sizing_note = (
             f"the design does not fit in a shell of R = {asked:g} mm: the shell radius was "
-            f"raised to {grown:g} mm (a {2 * grown:g} mm probe); set `shell_radius_mm` "
-            "(--radius-mm) to choose it"
+            f"raised to {grown:g} mm (a {2 * grown:g} mm probe); set `shell_radius_mm` to "
+            "choose it"
         )
         say(sizing_note)
 

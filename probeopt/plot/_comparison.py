@@ -75,7 +75,8 @@ def comparison_figure(
     fig = Figure(figsize=(column_inches * q, height))
     grid = fig.add_gridspec(
         3, q, height_ratios=[h / w, 1, 1], hspace=0.25, wspace=0.05,
-        bottom=caption_inches / height, top=1 - 0.75 / height, left=0.02, right=0.92,
+        bottom=caption_inches / height, top=1 - 0.75 / height, left=0.02,
+        right=1 - 1.0 / (column_inches * q),  # an inch for the colour bar and its label
     )  # fmt: skip
     image = None
     for j in range(q):
