@@ -61,10 +61,15 @@ def progress_columns() -> tuple:
             return Text(f"{count}{detail}".strip())
 
     class Times(ProgressColumn):
-        # Elapsed time always; the ETA only from measured steps (rich estimates the speed from
-        # the recent updates, so compilation before the first step does not count).
+        # Elapsed time always; the ETA from measured steps (rich estimates the speed from the
+        # recent updates, so compilation before the first step does not count), or for a stage
+        # without steps from its estimated duration ("expected_s", marked "~" as a guess).
         def render(self, task) -> Text:
             elapsed = _clock(task.finished_time if task.finished else task.elapsed)
+            expected = task.fields.get("expected_s")
+            if task.total is None and expected is not None and not task.finished:
+                left = expected - (task.elapsed or 0.0)
+                return Text(f"{elapsed}, ETA ~{_clock(left)}" if left > 0 else elapsed)
             remaining = task.time_remaining
             if task.total is None or task.finished or remaining is None:
                 return Text(elapsed)
@@ -84,7 +89,8 @@ def _clock(seconds: float | None) -> str:
 
 class StepDisplay:
     """Draws progress events on a `rich.progress.Progress`: a spinner with the elapsed time for
-    each stage (``{"stage": text}``) until the next event, and a bar for each start of the
+    each stage (``{"stage": text}``, with ``"expected_s"`` an estimated ETA) until the next
+    event, and a bar for each start of the
     optimizer (``{"start", "name", "step", "steps", "loss", "penalty"}``, `probeopt.optimize`'s
     events) with its loss, elapsed time and an ETA from the measured step times."""
 
@@ -99,7 +105,8 @@ class StepDisplay:
             for task in self._starts.values():  # the steps are over: the next stage replaces them
                 self._progress.remove_task(task)
             self._starts.clear()
-            self._stage = self._progress.add_task(event["stage"], total=None)
+            expected = event.get("expected_s")
+            self._stage = self._progress.add_task(event["stage"], total=None, expected_s=expected)
             return
         self._end_stage()
         task = self._starts.get(event["start"])

@@ -1336,3 +1336,25 @@ def test_the_estimate_of_the_main_job_is_its_measured_time():
         prior, reconstruction, N_HELD_OUT, len(presets) + 2
     )
     assert abs(seconds / MAIN_JOB_S - 1) < 0.3, seconds
+
+
+def test_a_stage_with_an_estimate_shows_its_eta():
+    # A stage without steps (sampling, the evaluation) shows the ETA of its estimated
+    # duration, marked "~" as a guess; without an estimate, the elapsed time only.
+    import io
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from probeopt._progress import StepDisplay, progress_columns
+
+    progress = Progress(*progress_columns(), console=Console(file=io.StringIO(), width=100))
+    display = StepDisplay(progress)
+    display({"stage": "evaluating", "expected_s": 3600.0})
+    (task,) = progress.tasks
+    times = progress.columns[-1].render(task).plain
+    assert ", ETA ~" in times and times.endswith(("59:59", "1:00:00")), times
+    display({"stage": "exporting"})
+    (task,) = progress.tasks
+    assert "ETA" not in progress.columns[-1].render(task).plain
+    display.close()

@@ -44,11 +44,12 @@ class Activity:
                 f"probeopt: {message}", markup=False, highlight=False, soft_wrap=True
             )
 
-    def say(self, message: str) -> None:
-        """A stage begins: its line, and on a terminal a spinner until the next stage."""
+    def say(self, message: str, *, expected_s: float | None = None) -> None:
+        """A stage begins: its line, and on a terminal a spinner until the next stage (with
+        an ETA from `expected_s`, the stage's estimated duration, when given)."""
         self.note(message)
         if self._display is not None:
-            self._display({"stage": message})
+            self._display({"stage": message, "expected_s": expected_s})
 
     @property
     def steps(self):

@@ -228,7 +228,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             f"design(s) and {methods - len(designs)} SH baseline(s) on {n} held-out samples; "
             f"estimated time {duration(seconds)}"
         )
-        activity.say(f"sampling {n} held-out environments and scoring {methods} methods")
+        activity.say(
+            f"sampling {n} held-out environments and scoring {methods} methods",
+            expected_s=seconds - STARTUP_S,
+        )
         rows = compare_designs(
             designs,
             prior,
@@ -345,8 +348,12 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
     say(f"optimizing a k = {args.k} design for the {prior.describe()['kind']} prior")
     # The table's own held-out draw is the evaluation: keep the optimizer's small.
     solution, design = _run_optimize(args, prior, activity, n_test=min(n_test, 32), after_s=after_s)
-    say(f"evaluating against the presets and SH-25 on {n_test} held-out samples")
     methods = {"optimized": design, **presets}
+    kind, fit_n = prior.describe()["kind"], _fit_n(prior, reconstruction)
+    say(
+        f"evaluating against the presets and SH-25 on {n_test} held-out samples",
+        expected_s=compare_seconds(kind, n_test, len(methods) + 1, fit_n=fit_n),
+    )
     given = {} if args.reconstruction is None else {"reconstruction": reconstruction}
     rows = compare_designs(
         methods,
