@@ -369,6 +369,7 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
                 str(tmp_path / "k.json"),
                 "-o",
                 str(tmp_path / "p"),
+                "--quiet",  # the stage lines before the failure aside
             ]
         )
         == 2
@@ -377,7 +378,8 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     assert "no registration board" in err and len(err.strip().splitlines()) == 1
     assert main(["capture", str(tmp_path), str(blank), "-o", str(tmp_path / "q")]) == 2
     assert "has no tables.json" in capsys.readouterr().err
-    # One photo and no --intrinsics: say what to give, not what self-calibration needs.
+    # One photo and no --intrinsics: say what to give, not what self-calibration needs, before
+    # reading the photo (no stage line).
     assert main(["capture", folder, paths[0], "-o", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert (

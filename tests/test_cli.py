@@ -751,7 +751,7 @@ def test_lossy_maps_warn_once_and_say_relative(tmp_path, capsys):
     argv = ["prior", "preview", "--prior", "hdri", "-n", "1", "--height", "8", "-o", gallery]
     code, _, err = run(capsys, *argv, "--hdri", maps / "lossy.npy")
     assert code == 0 and gallery.is_file()
-    lines = err.strip().splitlines()
+    lines = [line for line in err.strip().splitlines() if "warning" in line]  # no stage lines
     assert len(lines) == 1 and lines[0].startswith("probeopt: warning: "), err
     assert "lossy.npy" in lines[0] and "clamped 1 small negative values" in lines[0]
     # Real negatives are refused, the file named.
@@ -1296,7 +1296,7 @@ def _long_commands(tmp_path):
         "prior preview": (
             ["prior", "preview", "--prior", "indoor", "-n", "1", "--height", "4"],
             ".png",
-            "sampling 1",
+            "sampling 1 environment of",
         ),
     }
 

@@ -64,6 +64,21 @@ def _lighting_wanted(args: argparse.Namespace) -> bool:
     return True
 
 
+def _check_views(args: argparse.Namespace) -> None:
+    """Without --intrinsics the camera is calibrated from the photos' views of the board, which
+    needs several: refuse fewer before reading them (a video may hold enough frames)."""
+    from probeopt.capture import VIDEO_SUFFIXES
+
+    if args.intrinsics is not None or any(p.suffix.lower() in VIDEO_SUFFIXES for p in args.inputs):
+        return
+    if len(args.inputs) < 3:
+        raise UsageError(
+            f"{len(args.inputs)} photo(s) and no --intrinsics: give the camera's intrinsics "
+            "(--intrinsics FILE, from calibrate_camera or a pinhole model), or at least 3 "
+            "photos showing the board, from which capture calibrates the camera itself"
+        )
+
+
 def _cmd_capture(args: argparse.Namespace) -> int:
     from probeopt.capture import lighting_summary
 
@@ -75,6 +90,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     if not args.exposure > 0:
         raise UsageError(f"--exposure must be > 0, got {args.exposure}")
     reconstruction = _check_sun_options(args, time_from_photos=True)
+    _check_views(args)
     _output_folder(args.output, force=args.force)
     lit = _lighting_wanted(args)
     with Activity(args) as activity:

@@ -115,7 +115,8 @@ def _cmd_prior_preview(args: argparse.Namespace) -> int:
     _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
     with Activity(args) as activity:
-        activity.say(f"sampling {args.n} environments of the {prior.describe()['kind']} prior")
+        kind, plural = prior.describe()["kind"], "s" if args.n != 1 else ""
+        activity.say(f"sampling {args.n} environment{plural} of the {kind} prior")
         figure = prior_gallery(prior, _key(args.seed), args.n, height=args.height)
     save_figure(figure, args.output)
     return 0
