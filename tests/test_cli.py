@@ -1028,7 +1028,10 @@ def test_ctrl_c_ends_cleanly_with_130(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == 130, (proc.returncode, rest)
-    assert rest.strip().splitlines() == ["probeopt: interrupted"], rest
+    # The stage lines it had reached (a pipe gets them), then the one line.
+    lines = rest.strip().splitlines()
+    assert lines[-1] == "probeopt: interrupted" and "Traceback" not in rest, rest
+    assert all(line.startswith("probeopt: ") for line in lines), rest
     assert stdout == "" and list(tmp_path.iterdir()) == []
 
 

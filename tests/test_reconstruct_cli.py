@@ -353,7 +353,8 @@ def test_no_json_without_its_sky_map(work, capsys, tmp_path, monkeypatch):
     root, _ = work
     out = tmp_path / "l.json"
     code, _, err = _run(capsys, root / "d.json", "--readings", root / "prior.json", "-o", out)
-    assert code == 2 and "disk full" in err and len(err.strip().splitlines()) == 2  # + echo
+    lines = err.strip().splitlines()  # the echo and the stage lines, then the one error
+    assert code == 2 and "disk full" in lines[-1] and sum("disk full" in x for x in lines) == 1
     assert list(tmp_path.iterdir()) == []
 
 
