@@ -376,7 +376,8 @@ def test_cli_end_to_end(probes, shoot, tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert "no registration board" in err and len(err.strip().splitlines()) == 1
-    assert main(["capture", str(tmp_path), str(blank), "-o", str(tmp_path / "q")]) == 2
+    intrinsics = ["--intrinsics", str(tmp_path / "k.json")]  # else: too few photos, first
+    assert main(["capture", str(tmp_path), str(blank), *intrinsics, "-o", str(tmp_path / "q")]) == 2
     assert "has no tables.json" in capsys.readouterr().err
     # One photo and no --intrinsics: say what to give, not what self-calibration needs, before
     # reading the photo (no stage line).
