@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ._activity import Activity
 from ._common import UsageError, _configure_jax, _key, _output_file, _print_json
 from ._options import _prior_from_args
 
@@ -88,14 +89,17 @@ def _cmd_sky(args: argparse.Namespace) -> int:
         raise UsageError(f"--ground-albedo must be within [0, 1], got {args.ground_albedo}")
     if args.height < 2:
         raise UsageError(f"--height must be >= 2 pixels, got {args.height}")
-    env = sky_envmap(
-        args.lat,
-        args.lon,
-        parse_time(args.time),
-        turbidity=args.turbidity,
-        ground_albedo=args.ground_albedo,
-        height=args.height,
-    )
+    time = parse_time(args.time)
+    with Activity(args) as activity:
+        activity.say(f"computing the clear sky and the sun at {2 * args.height}x{args.height}")
+        env = sky_envmap(
+            args.lat,
+            args.lon,
+            time,
+            turbidity=args.turbidity,
+            ground_albedo=args.ground_albedo,
+            height=args.height,
+        )
     save_envmap(args.output, env)
     return 0
 
@@ -110,5 +114,9 @@ def _cmd_prior_preview(args: argparse.Namespace) -> int:
         raise UsageError(f"output {str(args.output)!r} must end in .png, .pdf or .svg")
     _output_file(args.output, force=args.force)
     prior = _prior_from_args(args)
-    save_figure(prior_gallery(prior, _key(args.seed), args.n, height=args.height), args.output)
+    with Activity(args) as activity:
+        kind, plural = prior.describe()["kind"], "s" if args.n != 1 else ""
+        activity.say(f"sampling {args.n} environment{plural} of the {kind} prior")
+        figure = prior_gallery(prior, _key(args.seed), args.n, height=args.height)
+    save_figure(figure, args.output)
     return 0
