@@ -12,6 +12,10 @@ The readings (S_i, `probeopt.readings/1`, `Readings`) become lighting through a
 reconstruction of `probeopt.model` (`reconstruct_readings`, with the sun in the probe frame
 from `probe_sun`), written as `probeopt.lighting/1` with its sky map (`save_lighting`).
 
+Where the probe stands on its board (`Placement`: the foot's offset from its printed
+footprint and the yaw about it) is estimated from the patches' images before they are read,
+and a probe further off than capture corrects is refused (`PlacementError`).
+
 `SyntheticProbe` renders the exported probe under known lighting for the closed loop.
 """
 
@@ -24,6 +28,7 @@ from ._board import estimate_pose as estimate_pose
 from ._capture import CaptureSettings as CaptureSettings
 from ._capture import capture as capture
 from ._errors import CaptureError as CaptureError
+from ._errors import PlacementError as PlacementError
 from ._exif import exif_time as exif_time
 from ._exif import photos_time as photos_time
 from ._frames import read_frames as read_frames
@@ -46,6 +51,8 @@ from ._overlay import draw_overlay as draw_overlay
 from ._patches import PatchView as PatchView
 from ._patches import project_centres as project_centres
 from ._patches import view_patches as view_patches
+from ._placement import Placement as Placement
+from ._placement import PlacementEstimate as PlacementEstimate
 from ._probe import ProbeFiles as ProbeFiles
 from ._probe import load_probe as load_probe
 from ._readings import READINGS_SCHEMA as READINGS_SCHEMA

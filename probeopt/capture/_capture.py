@@ -3,15 +3,18 @@
 import dataclasses
 import os
 from collections.abc import Callable, Iterable
+from typing import Literal
 
 import numpy as np
 
 from ..fabricate import KERNEL_ALBEDO, ProbeExport
 from ._accumulate import OK, Accumulator, Observation
 from ._board import Detection, Pose, charuco_board, detect_board, estimate_pose
-from ._errors import CaptureError
+from ._errors import CaptureError, PlacementError
 from ._intrinsics import Intrinsics, calibrate_camera, load_intrinsics
+from ._locate import View, locate
 from ._patches import PatchView, view_patches
+from ._placement import Placement, PlacementEstimate
 from ._probe import ProbeFiles, load_probe
 from ._result import CaptureResult, FrameRecord, coefficients_from_values
 from ._sampling import polygon_pixels, ring_pixels, robust_sample
@@ -32,6 +35,12 @@ class CaptureSettings:
     - `margin_px`: pixels kept clear of the disk's edge; `min_pixels`: the fewest pixels.
     - `wrong_design_fraction`: below this fraction of found patches the frames are taken
       to show another probe.
+    - `max_offset_mm`, `max_yaw_deg`: the largest placement error (the foot's distance from
+      its printed footprint, the yaw about it) that capture corrects; beyond, it refuses
+      (`PlacementError`). `search_mm`: the first pass's search radius at each patch, mm
+      (covers the offset and the yaw's sweep, with room to name an offset past the limits);
+      `min_ncc`: the least normalised correlation of a matched patch (`probeopt.capture`'s
+      `_locate` module).
     """
 
     max_view_deg: float = 65.0
@@ -42,6 +51,10 @@ class CaptureSettings:
     margin_px: float = 1.0
     min_pixels: int = 4
     wrong_design_fraction: float = 0.5
+    max_offset_mm: float = 3.0
+    max_yaw_deg: float = 5.0
+    search_mm: float = 6.0
+    min_ncc: float = 0.6
 
 
 def _observe(frame, image, view: PatchView, transfer, settings, k_lin) -> Observation:
@@ -76,15 +89,19 @@ def capture(
     exposure=1.0,
     albedo: float | None = None,
     calibrated: bool = True,
+    placement: "Placement | Literal['estimate']" = "estimate",
     settings: CaptureSettings = CaptureSettings(),
     progress: Callable[[int], None] | None = None,
 ) -> CaptureResult:
     """Turn photos of the printed probe into its coefficients L_i = π (Q S)_i / (ρ C_i).
 
-    Per frame: detect the ChArUco board, solve the board pose (solvePnP), compose it with
-    the probe → board pose of the export, project each patch, keep the patches whose sample
-    disk is fully visible (rays to the camera centre against the exported shell) within
-    `max_view_deg`, and reduce each footprint to a trimmed linear mean S_i^f. Over frames,
+    Per frame: detect the ChArUco board, solve the board pose (solvePnP). Over the registered
+    frames, estimate where the probe stands on its board (`Placement`: the patches' images
+    aligned with their ray-cast predictions; `probeopt.capture`'s `_locate` module). Per
+    frame again: compose the board pose with the placed probe → board pose T' = P T, project
+    each patch, keep the patches whose sample disk is fully visible (rays to the camera
+    centre against the exported shell) within `max_view_deg`, and reduce each footprint to a
+    trimmed linear mean S_i^f. Over frames,
     S_i = Σ w_f S_i^f / Σ w_f with w_f = cos θ_f. Then S → L with exposure k, albedo ρ, C_i and,
     when `calibrated` and the export has response.npz, the calibration Q (refitted to the seen
     patches when some are missing: Q_s = argmin ∫|Q m_s(ω) − b_s(ω)|² dω).
@@ -100,11 +117,15 @@ def capture(
     - `exposure`: k, scalar or RGB, linear camera units → radiance (1: relative radiance).
     - `albedo`: ρ of the white patches; default the tables' conversion albedo (the export's
       `kernel_albedo`), else `probeopt.fabricate.KERNEL_ALBEDO`.
+    - `placement`: "estimate" (default) finds the placement from the frames; a `Placement`
+      is used as given (``Placement()``: exactly on the printed footprint, as `export` says).
     - `settings`: `CaptureSettings`; `progress`: called with each frame's index.
 
     **Returns:** a `CaptureResult` (coefficients with NaN for unseen patches, counts, SH,
-    messages; `write(out_dir)`). **Raises:** `CaptureError` when no frame shows the board or
-    the frames show another probe than ``design``.
+    messages, the `placement` used; `write(out_dir)`). Holds every frame in memory: the
+    patches are read once the placement is known. **Raises:** `CaptureError` when no frame
+    shows the board or the frames show another probe than ``design``; `PlacementError` (a
+    `CaptureError`) when the estimated placement exceeds `max_offset_mm` or `max_yaw_deg`.
     """
     probe = load_probe(design)
     transfer = transfer_from(
@@ -117,7 +138,7 @@ def capture(
     if not np.all(np.isfinite(k_exposure) & (k_exposure > 0)):
         raise CaptureError(f"`exposure` must be positive, got {exposure!r}")
     board = charuco_board(probe.marker)
-    frames = list(frames) if intrinsics is None else frames
+    frames = list(frames)
     if intrinsics is None:
         if len(frames) < 3:
             # Self-calibration solves for the lens from several views; with fewer, say what
@@ -131,11 +152,7 @@ def capture(
     elif not isinstance(intrinsics, Intrinsics):
         intrinsics = load_intrinsics(intrinsics)
     virtual = VirtualProbe(probe)
-    acc = Accumulator(probe.k)
-    records: list[FrameRecord] = []
-    best = None
-    # A patch must beat the shell by more than a quantisation step at black.
-    floor = transfer.linear(np.array(3.0))
+    registered: list = []
     for index, (label, image) in enumerate(frames):
         if progress is not None:
             progress(index)
@@ -145,11 +162,28 @@ def capture(
         cam = intrinsics.scaled_to(w, h)
         detection: Detection = detect_board(image, board, intrinsics=cam)
         pose: Pose | None = estimate_pose(detection, cam)
+        registered.append((label, image, cam, detection, pose))
+    views = [View(r[0], r[1], r[4], r[2]) for r in registered if r[4] is not None]
+    if not views:
+        detail = ", ".join(f"{r[0]}: {r[3].markers} markers" for r in registered[:5])
+        raise CaptureError(
+            f"no registration board found in any of the {len(registered)} frames ({detail}); "
+            f"each frame must show enough of the printed ChArUco board "
+            f"({probe.marker.get('dictionary')}, {probe.marker.get('squares')} squares)"
+        )
+    placed, placement_note = _placement(probe, virtual, views, transfer, placement, settings)
+    to_board = placed.placement.probe_to_board(probe.probe_to_board, probe.foot_on_board)
+    acc = Accumulator(probe.k)
+    records: list[FrameRecord] = []
+    best = None
+    # A patch must beat the shell by more than a quantisation step at black.
+    floor = transfer.linear(np.array(3.0))
+    for index, (label, image, cam, detection, pose) in enumerate(registered):
         if pose is None:
             records.append(FrameRecord(label, len(detection.ids), detection.markers, None))
             continue
-        rotation, translation = pose.compose(probe.probe_to_board)
-        views = view_patches(
+        rotation, translation = pose.compose(to_board)
+        patch_views = view_patches(
             probe,
             virtual,
             rotation,
@@ -159,7 +193,7 @@ def capture(
             margin_px=settings.margin_px,
         )
         observations = []
-        for view in views:
+        for view in patch_views:
             if view.status == "visible":
                 obs = _observe(index, image, view, transfer, settings, floor)
             else:
@@ -173,21 +207,14 @@ def capture(
             pose,
             rotation=rotation,
             translation=translation,
-            centres_px=np.stack([v.centre_px for v in views]),
+            centres_px=np.stack([v.centre_px for v in patch_views]),
             statuses=tuple(o.status for o in observations),
         )
         records.append(record)
         accepted = sum(o.status == OK for o in observations)
         if best is None or accepted > best[0]:
-            best = (accepted, len(records) - 1, image, views, detection)
+            best = (accepted, len(records) - 1, image, patch_views, detection)
     with_board = [r for r in records if r.pose is not None]
-    if not with_board:
-        detail = ", ".join(f"{r.label}: {r.markers} markers" for r in records[:5])
-        raise CaptureError(
-            f"no registration board found in any of the {len(records)} frames ({detail}); "
-            f"each frame must show enough of the printed ChArUco board "
-            f"({probe.marker.get('dictionary')}, {probe.marker.get('squares')} squares)"
-        )
     _check_design(probe, with_board, settings)
     values = acc.values()
     seen = acc.seen > 0
@@ -195,6 +222,8 @@ def capture(
         probe, values, seen, exposure=k_exposure, albedo=rho, calibrated=calibrated
     )
     messages = []
+    if placement_note:
+        messages.append(placement_note)
     skipped = [r.label for r in records if r.pose is None]
     if skipped:
         messages.append(
@@ -228,7 +257,53 @@ def capture(
         },
         intrinsics=intrinsics,
         overlay_frame=None if best is None else best[1:],
+        placement=placed,
+        placement_limits=(settings.max_offset_mm, settings.max_yaw_deg),
     )
+
+
+def _placement(probe, virtual, views, transfer, placement, settings):
+    """(`PlacementEstimate`, a message or None) for ``placement`` "estimate" or given."""
+    if isinstance(placement, Placement):
+        return PlacementEstimate(placement), None
+    if placement != "estimate":
+        raise CaptureError(f"`placement` must be 'estimate' or a Placement, got {placement!r}")
+    found = locate(
+        probe,
+        virtual,
+        views,
+        transfer,
+        search_mm=settings.search_mm,
+        min_ncc=settings.min_ncc,
+    )
+    if found.joint is None or found.matched < 3 or found.matched < 0.5 * found.tried:
+        # Too little to go on (a wrong design, dark or hidden patches): read at the printed
+        # footprint and let the patch checks speak.
+        note = (
+            f"placement not estimated: {found.matched} of {found.tried} patch views matched "
+            "their predicted images; the patches were read with the probe exactly on its "
+            "printed footprint"
+        )
+        return PlacementEstimate(Placement(), matches=(found.matched,)), note
+    estimate = PlacementEstimate(
+        Placement.from_vector(found.joint),
+        estimated=True,
+        per_frame=tuple(None if p is None else Placement.from_vector(p) for p in found.per_frame),
+        labels=tuple(v.label for v in views),
+        matches=found.frame_matches,
+        yaw_free=found.yaw_free,
+        rms_px=found.rms_px,
+    )
+    p = estimate.placement
+    if p.distance_mm > settings.max_offset_mm or abs(p.yaw_deg) > settings.max_yaw_deg:
+        raise PlacementError(
+            f"the probe stands {p.describe()} off its printed footprint, more than the "
+            f"{settings.max_offset_mm:g} mm and {settings.max_yaw_deg:g}° that capture "
+            "corrects: stand its foot in the printed outline, turned to the alignment ticks, "
+            "and photograph it again",
+            estimate,
+        )
+    return estimate, None
 
 
 def _check_design(probe: ProbeFiles, records, settings: CaptureSettings) -> None:

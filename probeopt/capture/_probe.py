@@ -29,6 +29,8 @@ class ProbeFiles:
       `circle_segments`: sides of the printed opening (an N-gon circumscribing the disk).
     - `margin_bound_deg`: the analytic bound on how far outside P_i a patch sees.
     - `marker`: the board entry of tables.json; `probe_to_board`: (4, 4), mm.
+    - `foot_on_board`: (2,) mm, board frame: where the stem's foot stands on the page (the
+      centre of its printed footprint), the pivot of a `Placement`'s yaw.
     - `albedo`, `camera_transfer`: tables.json `conversion` when present, else None.
     - `response`: the export's `probeopt.fabricate.Response` (M, its ideal matrix B for
       refitting the calibration to a subset, Q), or None.
@@ -50,6 +52,7 @@ class ProbeFiles:
     margin_bound_deg: float
     marker: dict
     probe_to_board: np.ndarray
+    foot_on_board: np.ndarray
     albedo: float | None
     camera_transfer: "str | float | None"
     response: Response | None
@@ -113,6 +116,12 @@ def load_probe(design: "str | os.PathLike[str] | ProbeExport | ProbeFiles") -> P
             "design with `probeopt export`"
         ) from None
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    foot = tables.get("assembly", {}).get("foot_mm")
+    if foot is not None:
+        foot_on_board = (pose[:3, :3] @ np.asarray(foot, np.float64) + pose[:3, 3])[:2]
+    else:
+        # Older exports: the board centre, where `probeopt.fabricate` puts the foot.
+        foot_on_board = np.asarray(marker["squares"], np.float64) * float(marker["square_mm"]) / 2
     conversion = tables.get("conversion", {})
     transfer = conversion.get("camera_transfer")
     if isinstance(transfer, dict):
@@ -138,6 +147,7 @@ def load_probe(design: "str | os.PathLike[str] | ProbeExport | ProbeFiles") -> P
         margin_bound_deg=float(tables.get("margin_bound_deg", math.degrees(0.1))),
         marker=marker,
         probe_to_board=pose,
+        foot_on_board=foot_on_board,
         albedo=conversion.get("albedo"),
         camera_transfer=transfer,
         response=export.response,

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import ReconstructedLighting
+from ._placement import PlacementEstimate
 from ._probe import ProbeFiles
 from ._readings import Readings
 from ._sun import ProbeSun
@@ -80,6 +81,8 @@ class CaptureResult:
     - `conversion`: albedo, transfer, exposure and how the calibration was applied.
     - `intrinsics`: the camera used; `overlay_frame`: (record index, image, views, detection)
       of the frame with the most accepted patches.
+    - `placement`: the `PlacementEstimate` the patches were read at; `placement_limits`:
+      (max offset mm, max yaw °) of the settings, recorded with it.
     """
 
     probe: ProbeFiles
@@ -94,6 +97,8 @@ class CaptureResult:
     conversion: dict
     intrinsics: object
     overlay_frame: tuple | None
+    placement: PlacementEstimate
+    placement_limits: tuple
 
     @property
     def seen(self) -> np.ndarray:
@@ -160,6 +165,9 @@ class CaptureResult:
             ),
             "sh25_seen_cells": [[float(v) for v in r] for r in self.partial_sh(4)],
             "intrinsics": k.as_dict(),
+            "placement": self.placement.to_json(
+                max_offset_mm=self.placement_limits[0], max_yaw_deg=self.placement_limits[1]
+            ),
             "frames": [
                 {
                     "label": r.label,

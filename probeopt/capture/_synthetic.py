@@ -32,6 +32,7 @@ from ..fabricate import KERNEL_ALBEDO
 from ..partition import nearest_cell
 from ..render import Camera, Lighting
 from ._intrinsics import Intrinsics, pinhole
+from ._placement import Placement
 from ._probe import load_probe
 from ._transfer import Transfer, transfer_from
 from ._virtual import VirtualProbe
@@ -208,12 +209,15 @@ class SyntheticProbe:
         table: float = 0.12,
         background: float = 0.25,
         shell: float = 0.05,
+        placement: Placement | None = None,
     ) -> np.ndarray:
         """One photo (H, W, 3) RGB uint8 from ``camera`` (probe frame, mm) with the patch
         ``textures`` (`patch_textures`) scaled by ``exposure`` into camera-linear units; the
         page's white at ``page``, the table and background at their values, and the black
         shell at ``shell`` × the median patch value (its albedo relative to the kernel's,
-        lit like the patches)."""
+        lit like the patches). `placement`: where the probe stands on its page (`Placement`;
+        default the printed footprint): the page moves under the probe, the camera stays
+        in the probe frame."""
         import cv2
 
         rng = np.random.default_rng(0) if rng is None else rng
@@ -223,6 +227,8 @@ class SyntheticProbe:
         centre = camera.position
         kinv = np.linalg.inv(intr.matrix)
         to_board = self.probe.probe_to_board
+        if placement is not None:
+            to_board = placement.probe_to_board(to_board, self.probe.foot_on_board)
         from_board = np.linalg.inv(to_board)
         plane_point, plane_normal = from_board[:3, 3], from_board[:3, 2]
         ss_page = _PAGE_SUPERSAMPLE
@@ -287,7 +293,7 @@ class SyntheticProbe:
                 sub /= np.linalg.norm(sub, axis=1, keepdims=True)
                 if len(self._rays) > 64:
                     self._rays.clear()
-                self._rays[key] = (sub, *self._cast(centre, sub))
+                self._rays[key] = (sub, *self.virtual.cast(centre, sub))
             sub, best, part, face = self._rays[key]
             level = shell * exposure * float(np.median(textures))
             # Sub-rays that miss the probe see the (anti-aliased) page behind their pixel.
@@ -345,29 +351,6 @@ class SyntheticProbe:
         if x1 <= x0 or y1 <= y0:
             return None
         return int(x0), int(y0), x1, y1
-
-    def _cast(self, centre, dirs):
-        """Nearest hit of each ray among the parts: distance, part (0 kernel, 1–2 shell
-        halves, −1 none) and triangle."""
-        n = len(dirs)
-        origins = np.broadcast_to(centre, (n, 3)).astype(np.float64)
-        best = np.full(n, np.inf)
-        part = np.full(n, -1)
-        face = np.full(n, -1)
-        for index, tracer in enumerate((self.virtual.kernel, *self.virtual.shells)):
-            # First-hit triangle ids only; the distance follows from the triangle's plane.
-            tri = np.asarray(tracer.engine.intersects_first(origins, dirs))
-            hit = np.flatnonzero(tri >= 0)
-            normal = tracer.face_normals[tri[hit]]
-            v0 = tracer.triangles[tri[hit], 0]
-            t = np.einsum("ij,ij->i", v0 - centre, normal) / np.einsum(
-                "ij,ij->i", dirs[hit], normal
-            )
-            closer = t < best[hit]
-            best[hit[closer]] = t[closer]
-            part[hit[closer]] = index
-            face[hit[closer]] = tri[hit[closer]]
-        return best, part, face
 
     def _shade(self, centre, dirs, best, part, face, textures, shell, behind, plane_t):
         """Per sub-ray (n, 3) RGB: the kernel's patch texture, the shell at ``shell`` (lit

@@ -32,3 +32,27 @@ class VirtualProbe:
         for shell in self.shells:
             ok &= shell.visible(points, normals, directions)
         return ok
+
+    def cast(self, centre: np.ndarray, directions: np.ndarray):
+        """The nearest hit of each ray from ``centre`` (3,) along unit ``directions`` (n, 3)
+        among the parts: (distance (n,) mm, inf for none; part (n,): 0 kernel, 1–2 shell
+        halves, −1 none; triangle (n,), −1 for none)."""
+        n = len(directions)
+        origins = np.broadcast_to(centre, (n, 3)).astype(np.float64)
+        best = np.full(n, np.inf)
+        part = np.full(n, -1)
+        face = np.full(n, -1)
+        for index, tracer in enumerate((self.kernel, *self.shells)):
+            # First-hit triangle ids only; the distance follows from the triangle's plane.
+            tri = np.asarray(tracer.engine.intersects_first(origins, directions))
+            hit = np.flatnonzero(tri >= 0)
+            normal = tracer.face_normals[tri[hit]]
+            v0 = tracer.triangles[tri[hit], 0]
+            t = np.einsum("ij,ij->i", v0 - centre, normal) / np.einsum(
+                "ij,ij->i", directions[hit], normal
+            )
+            closer = t < best[hit]
+            best[hit[closer]] = t[closer]
+            part[hit[closer]] = index
+            face[hit[closer]] = tri[hit[closer]]
+        return best, part, face
