@@ -17,6 +17,9 @@ import pytest
 
 from probeopt.capture import (
     CaptureError,
+    CaptureSettings,
+    Placement,
+    PlacementError,
     SyntheticProbe,
     calibrate_camera,
     camera_pose,
@@ -46,6 +49,12 @@ TOL_CAPTURE = {
     # calibrate_camera from 8 synthetic views: the issue asks ~1 % on fx, fy, cx, cy; the
     # corners are exact to ~0.05 px, so what is left is how well 8 views separate f and c.
     "intrinsics_rel": 0.01,
+    # The estimated placement against the rendered one. The photos are geometrically exact
+    # (the estimate's model is the render's meshes): what is left is the board registration
+    # (~0.1 px) and the correlation peak's sub-pixel fit on ~5-px blobs, ~0.02 mm here.
+    # 0.1 mm is a sixth of the 0.64-mm sample disk, where readings start to drop.
+    "placement_mm": 0.1,
+    "placement_yaw_deg": 0.1,
 }
 
 QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
@@ -486,3 +495,123 @@ def test_probe_folder_read_once(probes, monkeypatch):
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
+
+
+@pytest.fixture(scope="module")
+def placed(probes, lightings):
+    """placed(offset_mm, yaw_deg) → (frames, exposure, cameras) of 14d standing off its
+    footprint, outdoors, from two rings of three 800 × 600 cameras (memoised)."""
+    cache = {}
+    size = {"width": 800, "height": 600}
+    cameras = orbit_cameras(3, elevations_deg=(25.0, 25.0), **size) + orbit_cameras(
+        3, elevations_deg=(55.0, 55.0), phase_deg=60.0, **size
+    )
+    synthetic = probes["14d"]
+    textures = synthetic.patch_textures(lightings["outdoor"])
+    exposure = 0.8 / float(textures.max())
+
+    def run(offset_mm, yaw_deg):
+        key = (offset_mm, yaw_deg)
+        if key not in cache:
+            placement = Placement(offset_mm, yaw_deg)
+            cache[key] = [
+                (
+                    f"p{j}",
+                    synthetic.render(
+                        c, textures, exposure=exposure, rng=np.random.default_rng(j),
+                        placement=placement, supersample=2,
+                    ),
+                )
+                for j, c in enumerate(cameras)
+            ]  # fmt: skip
+        return cache[key], exposure, cameras
+
+    return run
+
+
+def test_placement_estimated(probes, placed, tmp_path):
+    """A probe put down 2 mm and 3° off its footprint: capture finds where it stands, per
+    frame and jointly, and records it in coefficients.json."""
+    synthetic = probes["14d"]
+    true = Placement((1.41, -1.41), 3.0)
+    frames, exposure, cameras = placed(true.offset_mm, true.yaw_deg)
+    result = _capture(synthetic, frames, exposure, cameras, calibrated=False)
+    got = result.placement
+    assert got.estimated
+    error = np.abs(got.placement.vector() - true.vector())
+    assert np.all(error[:2] < TOL_CAPTURE["placement_mm"]), got.placement
+    assert error[2] < TOL_CAPTURE["placement_yaw_deg"], got.placement
+    for one in got.per_frame:
+        assert np.all(np.abs(one.vector() - true.vector())[:2] < TOL_CAPTURE["placement_mm"])
+    doc = json.loads(result.write(tmp_path / "out")["coefficients.json"].read_text("utf-8"))
+    field = doc["placement"]
+    assert field["estimated"] is True
+    np.testing.assert_allclose(field["offset_mm"], got.placement.offset_mm, atol=1e-12)
+    assert field["yaw_deg"] == pytest.approx(got.placement.yaw_deg)
+    assert field["distance_mm"] == pytest.approx(got.placement.distance_mm)
+    assert field["limits"] == {"max_offset_mm": 3.0, "max_yaw_deg": 5.0}
+    assert field["spread_mm"] is not None and field["spread_mm"] < TOL_CAPTURE["placement_mm"]
+    assert len(field["frames"]) == len(frames)
+    assert all(f["patches_matched"] >= 1 and f["yaw_from"] for f in field["frames"])
+
+
+@pytest.mark.slow
+def test_misplaced_patches_read_at_the_estimate(probes, lightings, placed):
+    """The same photos' patches, read at the estimate, agree with the simulated response
+    within the closed loop's tolerance, as a correctly placed probe's do; read at the
+    printed footprint (what capture did before), they are lost or read far off."""
+    synthetic = probes["14d"]
+    frames, exposure, cameras = placed((1.41, -1.41), 3.0)
+    result = _capture(synthetic, frames, exposure, cameras, calibrated=False)
+    predicted = synthetic.predicted(lightings["outdoor"])
+    seen = result.seen
+    assert seen.sum() >= 4, result.messages
+    rel = np.abs(result.coefficients[seen] - predicted[seen]) / np.abs(predicted[seen])
+    assert rel.max() < TOL_CAPTURE["closed_loop_rel"], rel
+    # The wrong-design check, which may refuse them, is off.
+    before = _capture(
+        synthetic, frames, exposure, cameras, calibrated=False, placement=Placement(),
+        settings=CaptureSettings(wrong_design_fraction=0.0),
+    )  # fmt: skip
+    assert not before.placement.estimated
+    both = before.seen & seen
+    worst = np.abs(before.coefficients[both] - predicted[both]) / np.abs(predicted[both])
+    assert before.seen.sum() < seen.sum() or worst.max() > 0.1
+
+
+def test_placement_on_footprint_estimates_zero(probes, placed):
+    synthetic = probes["14d"]
+    frames, exposure, cameras = placed((0.0, 0.0), 0.0)
+    result = _capture(synthetic, frames, exposure, cameras, calibrated=False)
+    p = result.placement.placement
+    assert p.distance_mm < TOL_CAPTURE["placement_mm"], p
+    assert abs(p.yaw_deg) < TOL_CAPTURE["placement_yaw_deg"], p
+
+
+def test_placement_beyond_range_is_refused(probes, placed, tmp_path, capsys):
+    from probeopt._cli import main
+
+    synthetic = probes["14d"]
+    frames, exposure, cameras = placed((3.5, 0.0), 0.0)
+    with pytest.raises(PlacementError, match=r"stands 3\.5 mm \(x \+3\.5, y [+-]0\.0 mm") as e:
+        _capture(synthetic, frames, exposure, cameras)
+    assert abs(e.value.placement.placement.offset_mm[0] - 3.5) < TOL_CAPTURE["placement_mm"]
+    # The CLI: exit 2, one line naming the offset, no output folder.
+    paths = []
+    for label, image in frames[:4]:
+        paths.append(str(tmp_path / f"{label}.png"))
+        cv2.imwrite(paths[-1], cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    save_intrinsics(camera_pose(cameras[0])[0], tmp_path / "k.json")
+    out = tmp_path / "o"
+    args = [
+        "capture",
+        str(synthetic.probe.folder),
+        *paths,
+        "--intrinsics",
+        str(tmp_path / "k.json"),
+    ]
+    capsys.readouterr()
+    assert main([*args, "-o", str(out), "--reconstruction", "piecewise"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("probeopt") and "3.5 mm" in err[0], err
+    assert not out.exists()

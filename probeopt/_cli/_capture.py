@@ -33,6 +33,14 @@ def _add_capture_options(p: argparse.ArgumentParser) -> None:
         help="patch albedo (default: tables')",
     )
     p.add_argument("--no-calibration", action="store_true", help="do not apply response Q")
+    p.add_argument(
+        "--placement",
+        choices=("estimate", "nominal"),
+        default="estimate",
+        help="where the probe stands on its board: estimate it from the patches (default; "
+        "refused beyond probeopt.capture.CaptureSettings' max_offset_mm / max_yaw_deg) or "
+        "take it exactly on the printed footprint",
+    )
     p.add_argument("--every", type=_integer(1), default=1, help="use every N-th video frame")
     p.add_argument("-o", "--output", type=_path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
@@ -66,6 +74,7 @@ def _lighting_wanted(args: argparse.Namespace) -> bool:
 def _cmd_capture(args: argparse.Namespace) -> int:
     from probeopt.capture import (
         CaptureError,
+        Placement,
         capture,
         fit_probe_estimator,
         lighting_summary,
@@ -118,6 +127,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
             exposure=args.exposure,
             albedo=args.albedo,
             calibrated=not args.no_calibration,
+            placement="estimate" if args.placement == "estimate" else Placement(),
         )
         lighting, extra = None, {}
         if lit and args.reconstruction is None and not result.seen.all():
@@ -158,6 +168,14 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     except CaptureError as e:
         raise UsageError(f"probeopt capture: {' '.join(str(e).split())}") from None
     if not args.quiet:
+        if result.placement.estimated:
+            spread, _ = result.placement.spread()
+            sys.stderr.write(
+                f"probeopt: the probe stands {result.placement.placement.describe()} off its "
+                "printed footprint; the patches were read there"
+                + ("" if spread is None else f" (per-frame spread {spread:.2f} mm)")
+                + "\n"
+            )
         for message in result.messages:
             sys.stderr.write(f"probeopt: {message}\n")
         if not lit:

@@ -55,7 +55,7 @@ def build_export(
 
     **Raises:** `FabricationError` for a design or parameters that cannot be built.
     """
-    from ._marker import corner_count, detect_board, marker_board, marker_image
+    from ._marker import corner_count, detect_board, footprint, marker_board, marker_image
     from ._observability import printed_observability
     from ._preview import render_preview, stem_side_view
     from ._response import simulate_response
@@ -93,7 +93,14 @@ def build_export(
 
     meshes = probe.meshes
     board = marker_board(probe.solids.foot)
-    page = marker_image(board, probe.parameters.stem_radius_mm)
+    foot = footprint(
+        board,
+        probe.solids.foot,
+        probe.solids.stem_direction,
+        probe.parameters.stem_radius_mm,
+        probe.parameters.shell_radius_mm,
+    )
+    page = marker_image(board, foot)
     found = detect_board(page)
     if found < corner_count() // 2:
         raise RuntimeError(
@@ -116,6 +123,7 @@ def build_export(
     )
     preview = np.concatenate([exploded, side], axis=1)
     tables = _tables_json(probe, board, found, observability)
+    tables["marker"]["footprint"] = foot.as_dict()
     if sizing_note is not None:
         tables["sizing_note"] = sizing_note
     export = ProbeExport(

@@ -8,6 +8,15 @@ the top of the page and Up (+z) out of the page, so probe → board is
 
 with c the board centre and f the foot point (the centre of the stem's flat bottom) in the
 probe frame; both in mm.
+
+The page shows where the probe goes (`Footprint`): the outline of the foot (the tilted stem
+cut by the board plane, an ellipse of semi-axes r/|v_z| along the stem's lean and r across,
+for a stem of radius r along the unit v) with four ticks on its axes, a cross at the point
+under the probe centre joined to the foot by a line along the lean, and the shell's outline
+seen from above with four ticks outside it. The foot on its outline fixes the offset; the
+shell's outline, centred |f_xy| (14 mm for the presets) beside the foot, fixes the yaw: 3°
+moves it by |f_xy| · 3π/180 = 0.7 mm. The marks are left out on the ArUco markers (a line
+across a marker unmakes it). Capture corrects what remains (`probeopt.capture.Placement`).
 """
 
 import dataclasses
@@ -79,9 +88,64 @@ def marker_board(foot: np.ndarray) -> MarkerBoard:
     return MarkerBoard(SQUARES, SQUARE_MM, MARKER_MM, DICTIONARY, PAGE_MM, origin, pose)
 
 
-def marker_image(board: MarkerBoard, foot_radius_mm: float) -> np.ndarray:
-    """The page as a (H, W) uint8 image at 10 px/mm: the board centred, a thin grey circle of
-    the foot's size at the board centre and an arrow towards North (the top of the page)."""
+@dataclasses.dataclass(frozen=True)
+class Footprint:
+    """Where the probe stands, board frame (mm): `outline` (n, 2) the foot's printed outline,
+    `centre` (2,) the foot point, `under_centre` (2,) the point under the probe centre,
+    `shell_radius_mm` R, the radius of the shell's outline seen from above."""
+
+    outline: np.ndarray
+    centre: np.ndarray
+    under_centre: np.ndarray
+    shell_radius_mm: float
+
+    def as_dict(self) -> dict:
+        return {
+            "foot_centre_mm": [float(v) for v in self.centre],
+            "under_probe_centre_mm": [float(v) for v in self.under_centre],
+            "shell_radius_mm": self.shell_radius_mm,
+            "drawn": (
+                "grey 0.3 mm lines, left out on the ArUco markers: the foot's outline (the "
+                "stem's cut by the board plane) with 4 ticks on its axes; the shell's outline "
+                "seen from above (radius shell_radius_mm about under_probe_centre_mm) with 4 "
+                "ticks outside it, along the stem's lean and across; a cross under the centre"
+            ),
+        }
+
+
+def footprint(
+    board: MarkerBoard,
+    foot: np.ndarray,
+    stem_direction: np.ndarray,
+    stem_radius_mm: float,
+    shell_radius_mm: float,
+) -> Footprint:
+    """The `Footprint` of a stem of radius ``stem_radius_mm`` along the unit
+    ``stem_direction`` (3,) ending at ``foot`` (3,), probe frame, mm (module docstring),
+    under a shell of radius ``shell_radius_mm``."""
+    v = np.asarray(stem_direction, dtype=np.float64)
+    f = np.asarray(foot, dtype=np.float64)
+    lean = v[:2] / np.linalg.norm(v[:2]) if np.linalg.norm(v[:2]) > 1e-9 else np.array([0, 1.0])
+    across = np.array([-lean[1], lean[0]])
+    t = 2.0 * np.pi * np.arange(96) / 96
+    ring = (
+        f[:2]
+        + np.cos(t)[:, None] * (stem_radius_mm / abs(v[2])) * lean
+        + np.sin(t)[:, None] * stem_radius_mm * across
+    )
+
+    def to_board(xy):
+        xyz = np.column_stack([xy, np.full(len(xy), f[2])])
+        return xyz @ board.probe_to_board[:3, :3].T + board.probe_to_board[:3, 3]
+
+    outline = to_board(ring)[:, :2]
+    centre, under = to_board(np.array([f[:2], [0.0, 0.0]]))[:, :2]
+    return Footprint(outline, centre, under, float(shell_radius_mm))
+
+
+def marker_image(board: MarkerBoard, foot: Footprint) -> np.ndarray:
+    """The page as a (H, W) uint8 image at 10 px/mm: the board centred, the probe's
+    `Footprint` in grey (module docstring) and an arrow towards North (the top of the page)."""
     import cv2
 
     px = PX_PER_MM
@@ -94,13 +158,63 @@ def marker_image(board: MarkerBoard, foot_radius_mm: float) -> np.ndarray:
         round(board.board_origin_on_page_mm[1] * px),
     )
     page[y0 : y0 + bh, x0 : x0 + bw] = image
-    cx, cy = x0 + bw // 2, y0 + bh // 2
-    cv2.circle(page, (cx, cy), int(foot_radius_mm * px), 128, 3, lineType=cv2.LINE_AA)
+    cx = x0 + bw // 2
+    _draw_footprint(page, foot, np.asarray(board.board_origin_on_page_mm, dtype=np.float64))
     top = y0 - 4 * px
     cv2.arrowedLine(page, (cx, top), (cx, top - 10 * px), 0, 4, tipLength=0.3)
     cv2.putText(page, "N", (cx + 2 * px, top - 4 * px), cv2.FONT_HERSHEY_SIMPLEX, 2.0, 0, 4)
     _scale_bar(page, board.page_mm[0])
     return page
+
+
+def _draw_footprint(page: np.ndarray, foot: Footprint, origin: np.ndarray) -> None:
+    """Draw the outline, its four ticks (2.5 mm, from 1 mm outside it), the lean line and
+    the centre cross (4 mm arms), grey 0.3 mm lines, sub-pixel (cv2 shift 4), everywhere
+    but on the ArUco markers: a line across a marker's bits would unmake it."""
+    import cv2
+
+    shift = 4
+    drawn = page.copy()
+
+    def px(points):
+        return np.round((np.asarray(points) + origin) * PX_PER_MM * (1 << shift)).astype(np.int32)
+
+    def line(a, b):
+        cv2.line(drawn, tuple(px(a)), tuple(px(b)), 128, 3, cv2.LINE_AA, shift)
+
+    cv2.polylines(drawn, [px(foot.outline).reshape(-1, 1, 2)], True, 128, 3, cv2.LINE_AA, shift)
+    c, under = foot.centre, foot.under_centre
+    lean = under - c
+    lean = lean / np.linalg.norm(lean) if np.linalg.norm(lean) > 1e-9 else np.array([0.0, -1.0])
+    across = np.array([-lean[1], lean[0]])
+    for axis in (lean, -lean, across, -across):
+        reach = float(np.max(foot.outline @ axis - c @ axis))
+        line(c + (reach + 1.0) * axis, c + (reach + 3.5) * axis)
+    reach = float(np.max(foot.outline @ lean - c @ lean))
+    if np.linalg.norm(under - c) > reach + 4.0:
+        line(c + (reach + 4.0) * lean, under)
+    for axis in (lean, across):
+        line(under - 4.0 * axis, under + 4.0 * axis)
+    r = foot.shell_radius_mm
+    t = 2.0 * np.pi * np.arange(180) / 180
+    shell = under + r * np.stack([np.cos(t), np.sin(t)], axis=1)
+    cv2.polylines(drawn, [px(shell).reshape(-1, 1, 2)], True, 128, 3, cv2.LINE_AA, shift)
+    for axis in (lean, -lean, across, -across):
+        line(under + (r + 1.0) * axis, under + (r + 6.0) * axis)
+    keep = np.zeros(page.shape, bool)
+    # OpenCV's ChArUco puts a marker in every square (i, j) with i + j odd (the top-left
+    # square is black), centred, MARKER_MM wide; 0.5 mm more keeps its black border whole.
+    half = MARKER_MM / 2 + 0.5
+    for j in range(SQUARES[1]):
+        for i in range(SQUARES[0]):
+            if (i + j) % 2 == 1:
+                centre = origin + SQUARE_MM * np.array([i + 0.5, j + 0.5])
+                (x0, y0), (x1, y1) = (
+                    np.round((centre - half) * PX_PER_MM).astype(int),
+                    np.round((centre + half) * PX_PER_MM).astype(int),
+                )
+                keep[y0:y1, x0:x1] = True
+    page[~keep] = drawn[~keep]
 
 
 def scale_bar_mm(page_width_mm: float) -> tuple[float, float, float]:
