@@ -284,7 +284,7 @@ def _placement(probe, virtual, views, transfer, placement, settings):
             "their predicted images; the patches were read with the probe exactly on its "
             "printed footprint"
         )
-        return PlacementEstimate(Placement(), matches=(found.matched,)), note
+        return PlacementEstimate(Placement()), note
     estimate = PlacementEstimate(
         Placement.from_vector(found.joint),
         estimated=True,

@@ -2,8 +2,8 @@
 
 The patches are small white disks (a ≈ 0.8 mm for the presets) at the bottom of tunnels
 through a black shell, so each one is a sharp, bright blob whose image position moves with
-the probe; the shell's silhouette, by contrast, runs half its length over black squares of
-the board, and a near-spherical shell says nothing about yaw. Per frame f (board pose from
+the probe; the shell's silhouette, by contrast, runs about half its length over black squares
+of the board (31–66 % in 8 views of 14d), and a near-spherical shell says nothing about yaw. Per frame f (board pose from
 the ChArUco corners) and a current placement p = (Δx, Δy, ψ):
 
 1. Cast rays from the camera centre through a 2 × 2 sub-pixel grid of a window around each
@@ -19,7 +19,7 @@ the ChArUco corners) and a current placement p = (Δx, Δy, ψ):
    patch's visible kernel points), solve the weighted least squares
        δp = argmin Σ_i w_i |J_i δp − δu_i|²,   w_i the peak correlation,
    dropping residuals above max(1 px, 3 robust σ) and solving again; p ← p + δp, and repeat
-   (fresh casts, a window of ±2 px) until |δp| < 0.005 mm and 0.01°.
+   (fresh casts, a window of ±3 px) until |δp| < 0.005 mm and 0.01°.
 
 The iteration runs jointly over all frames' patches, from the printed footprint (p = 0) with
 a first window of ±`search_mm`: through its narrow tunnels a patch shows in few views (one
@@ -35,6 +35,7 @@ import numpy as np
 from ..partition import nearest_cell
 from ._board import Pose
 from ._intrinsics import Intrinsics
+from ._patches import _project
 from ._placement import Placement
 from ._probe import ProbeFiles
 from ._transfer import Transfer
@@ -67,20 +68,6 @@ class _Match:
 def _pose(probe: ProbeFiles, view: View, p: np.ndarray):
     to_board = Placement.from_vector(p).probe_to_board(probe.probe_to_board, probe.foot_on_board)
     return view.pose.compose(to_board)
-
-
-def _project(points, rotation, translation, intrinsics: Intrinsics) -> np.ndarray:
-    import cv2
-
-    rvec, _ = cv2.Rodrigues(rotation)
-    out, _ = cv2.projectPoints(
-        np.asarray(points, np.float64).reshape(-1, 1, 3),
-        rvec,
-        np.asarray(translation, np.float64),
-        intrinsics.matrix,
-        intrinsics.distortion,
-    )
-    return out.reshape(-1, 2)
 
 
 def _rays(pixels: np.ndarray, rotation: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
