@@ -235,6 +235,45 @@ def test_3mf_two_named_materials(exported):
     assert re.search(r'name="shell" displaycolor="#141414', model)
 
 
+def test_marker_page_shows_the_footprint_off_the_markers(exported):
+    """The page marks the foot's outline at the board centre (where probe_to_marker puts the
+    foot) and the shell's outline about the point under the probe centre, in grey, and
+    leaves every ChArUco corner detectable."""
+    from probeopt.fabricate._marker import MARKER_MM, SQUARE_MM, SQUARES, corner_count
+
+    tables = json.loads((exported.out_dir / "tables.json").read_text(encoding="utf-8"))
+    marker = tables["marker"]
+    fp = marker["footprint"]
+    np.testing.assert_allclose(
+        fp["foot_centre_mm"], [SQUARES[0] * SQUARE_MM / 2, SQUARES[1] * SQUARE_MM / 2], atol=1e-9
+    )
+    pose = np.array(tables["probe_to_marker"])
+    np.testing.assert_allclose(fp["under_probe_centre_mm"], pose[:2, 3], atol=1e-9)
+    image = cv2.imread(str(exported.out_dir / "marker.png"), cv2.IMREAD_GRAYSCALE)
+    origin = np.array(marker["board_origin_on_page_mm"])
+
+    def on_marker(xy):
+        cell = np.floor(xy / SQUARE_MM)
+        centre = (cell + 0.5) * SQUARE_MM
+        return (cell.sum() % 2 == 1) and np.all(np.abs(xy - centre) <= MARKER_MM / 2 + 0.5)
+
+    # Grey where the shell's outline crosses a black square or a margin, never on a marker.
+    t = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
+    ring = np.array(fp["under_probe_centre_mm"]) + fp["shell_radius_mm"] * np.stack(
+        [np.cos(t), np.sin(t)], axis=1
+    )
+    drawn = [image[tuple(np.round((xy + origin) * 10 - 0.5).astype(int)[::-1])] for xy in ring]
+    kept = np.array([not on_marker(xy) for xy in ring])
+    grey = (np.array(drawn) > 40) & (np.array(drawn) < 215)
+    assert grey[kept].mean() > 0.5  # anti-aliased 3-px lines: most samples land on grey
+    assert not grey[~kept].any()
+    board = cv2.aruco.CharucoBoard(
+        SQUARES, SQUARE_MM, MARKER_MM, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_5X5_100)
+    )
+    _, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
+    assert len(ids) == corner_count() == marker["corners_detected"]
+
+
 def test_marker_detected_and_true_scale(exported):
     from probeopt.fabricate._marker import corner_count
 
