@@ -615,3 +615,16 @@ def test_placement_beyond_range_is_refused(probes, placed, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("probeopt") and "3.5 mm" in err[0], err
     assert not out.exists()
+
+
+def test_placement_transform():
+    """P turns about the foot and moves it by the offset; a positive yaw turns the probe's
+    North (board −y) towards East (board +x), clockwise seen from above."""
+    foot = np.array([90.0, 120.0])
+    p = Placement((1.0, -2.0), 90.0).transform(foot)
+    np.testing.assert_allclose(p @ [*foot, 0.0, 1.0], [91.0, 118.0, 0.0, 1.0], atol=1e-12)
+    yaw = Placement((0.0, 0.0), 90.0).transform(foot)
+    north = yaw[:3, :3] @ [0.0, -1.0, 0.0]
+    np.testing.assert_allclose(north, [1.0, 0.0, 0.0], atol=1e-12)
+    back = Placement.from_vector(Placement((0.3, 0.4), -2.0).vector())
+    assert back == Placement((0.3, 0.4), -2.0) and back.distance_mm == pytest.approx(0.5)

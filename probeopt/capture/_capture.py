@@ -215,7 +215,7 @@ def capture(
         if best is None or accepted > best[0]:
             best = (accepted, len(records) - 1, image, patch_views, detection)
     with_board = [r for r in records if r.pose is not None]
-    _check_design(probe, with_board, settings)
+    _check_design(probe, with_board, settings, placed.estimated or isinstance(placement, Placement))
     values = acc.values()
     seen = acc.seen > 0
     coefficients, q_note = coefficients_from_values(
@@ -306,7 +306,9 @@ def _placement(probe, virtual, views, transfer, placement, settings):
     return estimate, None
 
 
-def _check_design(probe: ProbeFiles, records, settings: CaptureSettings) -> None:
+def _check_design(
+    probe: ProbeFiles, records, settings: CaptureSettings, located: bool = True
+) -> None:
     counts = {"ok": 0, "saturated": 0, "not found": 0}
     for r in records:
         for status in r.statuses:
@@ -320,4 +322,10 @@ def _check_design(probe: ProbeFiles, records, settings: CaptureSettings) -> None
             f"({probe.k} patches, from {str(probe.folder)!r}): only {found} of {predicted} "
             "patch views found a white patch where the design puts one; give the design "
             "folder of the probe that was filmed"
+            + (
+                ""
+                if located
+                else f", or stand the probe on its printed footprint (capture finds it "
+                f"within {settings.search_mm:g} mm of it)"
+            )
         )

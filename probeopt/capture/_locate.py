@@ -3,8 +3,8 @@
 The patches are small white disks (a ≈ 0.8 mm for the presets) at the bottom of tunnels
 through a black shell, so each one is a sharp, bright blob whose image position moves with
 the probe; the shell's silhouette, by contrast, runs about half its length over black squares
-of the board (31–66 % in 8 views of 14d), and a near-spherical shell says nothing about yaw. Per frame f (board pose from
-the ChArUco corners) and a current placement p = (Δx, Δy, ψ):
+of the board (31–66 % in 8 views of 14d), and a near-spherical shell says nothing about yaw.
+Per frame f (board pose from the ChArUco corners) and a current placement p = (Δx, Δy, ψ):
 
 1. Cast rays from the camera centre through a 2 × 2 sub-pixel grid of a window around each
    patch that faces the camera (`VirtualProbe.cast`), giving its predicted image T_i: the

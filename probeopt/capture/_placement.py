@@ -56,10 +56,11 @@ class Placement:
 
     def describe(self) -> str:
         """'1.2 mm (x +1.0, y −0.7 mm) and +2.1° of yaw'."""
-        dx, dy = self.offset_mm
+        # round(−0.04, 1) is −0.0; adding 0.0 makes it 0.0, printed "+0.0".
+        dx, dy, yaw = (round(float(v), 1) + 0.0 for v in (*self.offset_mm, self.yaw_deg))
         return (
             f"{self.distance_mm:.1f} mm (x {dx:+.1f}, y {dy:+.1f} mm on the board) and "
-            f"{self.yaw_deg:+.1f}° of yaw"
+            f"{yaw:+.1f}° of yaw"
         )
 
 
