@@ -101,10 +101,10 @@ def capture(
     frame again: compose the board pose with the placed probe → board pose T' = P T, project
     each patch, keep the patches whose sample disk is fully visible (rays to the camera
     centre against the exported shell) within `max_view_deg`, and reduce each footprint to a
-    trimmed linear mean S_i^f. Over frames,
-    S_i = Σ w_f S_i^f / Σ w_f with w_f = cos θ_f. Then S → L with exposure k, albedo ρ, C_i and,
-    when `calibrated` and the export has response.npz, the calibration Q (refitted to the seen
-    patches when some are missing: Q_s = argmin ∫|Q m_s(ω) − b_s(ω)|² dω).
+    trimmed linear mean S_i^f. Over frames, S_i = Σ w_f S_i^f / Σ w_f with w_f = cos θ_f.
+    Then S → L with exposure k, albedo ρ, C_i and, when `calibrated` and the export has
+    response.npz, the calibration Q (refitted to the seen patches when some are missing:
+    Q_s = argmin ∫|Q m_s(ω) − b_s(ω)|² dω).
 
     **Arguments:**
 
@@ -163,9 +163,9 @@ def capture(
         detection: Detection = detect_board(image, board, intrinsics=cam)
         pose: Pose | None = estimate_pose(detection, cam)
         registered.append((label, image, cam, detection, pose))
-    views = [View(r[0], r[1], r[4], r[2]) for r in registered if r[4] is not None]
+    views = [View(lab, im, pose, cam) for lab, im, cam, _, pose in registered if pose is not None]
     if not views:
-        detail = ", ".join(f"{r[0]}: {r[3].markers} markers" for r in registered[:5])
+        detail = ", ".join(f"{lab}: {det.markers} markers" for lab, _, _, det, _ in registered[:5])
         raise CaptureError(
             f"no registration board found in any of the {len(registered)} frames ({detail}); "
             f"each frame must show enough of the printed ChArUco board "
