@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import QUICK
 
 from probeopt.capture import (
     CaptureError,
@@ -56,8 +57,6 @@ TOL_CAPTURE = {
     "placement_mm": 0.1,
     "placement_yaw_deg": 0.1,
 }
-
-QUICK = os.environ.get("PROBEOPT_QUICK", "0") == "1"
 
 
 @pytest.fixture(scope="module")
