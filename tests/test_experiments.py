@@ -428,3 +428,24 @@ def test_hdri_real_decodes_the_package_offline(tmp_path, monkeypatch):
     assert [p.name for p in folder.glob("*.exr")] == ["tiny.exr"]
     assert np.array_equal(read_hdr_image(folder / "tiny.exr"), image)
     assert stats == {"tiny.exr": {"negative_pixels": 0, "negative_energy_share": 0.0}}
+
+
+@pytest.mark.slow
+def test_placement_quick(tmp_path):
+    out = tmp_path / "placement"
+    module = _load("placement")
+    assert module.main(["--quick", "-o", str(out)]) == 0
+    doc = json.loads((out / "placement.json").read_text(encoding="utf-8"))
+    assert doc["quick"] and [r["true"] for r in doc["rows"]] == [
+        list(p) for p in module.QUICK_PLACEMENTS
+    ]
+    inside, beyond = doc["rows"][:2], doc["rows"][2]
+    for row in inside:
+        # The target: readings within 3 % of the correctly placed probe's.
+        assert row["after"]["max_rel_error"] < 0.03, row
+        np.testing.assert_allclose(row["after"]["estimate"], row["true"], atol=0.1)
+    assert inside[1]["before"]["max_rel_error"] > 0.2  # read at the printed footprint
+    assert "3.5 mm" in beyond["after"]["refused"], beyond
+    table = (out / "placement.md").read_text(encoding="utf-8").splitlines()
+    assert table[0].startswith("# Placement-robust capture (14d, 8 photos each)")
+    assert len(table) == 4 + len(doc["rows"])
