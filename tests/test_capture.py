@@ -410,6 +410,7 @@ def _save_with_exif(path, image, stamp, offset=None):
     Image.fromarray(image).save(path, exif=exif)
 
 
+@pytest.mark.slow
 def test_cli_readings_and_lighting_with_exif_time(probes, shoot, tmp_path, capsys):
     """capture writes readings.json and lighting.json + its sky map; with --lat/--lon and no
     --time the instant is the photos' EXIF DateTimeOriginal − OffsetTimeOriginal."""
@@ -598,7 +599,7 @@ def test_placement_beyond_range_is_refused(probes, placed, tmp_path, capsys):
     with pytest.raises(PlacementError, match=r"stands 3\.5 mm \(x \+3\.5, y [+-]0\.0 mm") as e:
         _capture(synthetic, frames, exposure, cameras)
     assert abs(e.value.placement.placement.offset_mm[0] - 3.5) < TOL_CAPTURE["placement_mm"]
-    # The CLI: exit 2, one line naming the offset, no output folder.
+    # The CLI: exit 2, one error line naming the offset (after the stage line), no output.
     paths = []
     for label, image in frames[:4]:
         paths.append(str(tmp_path / f"{label}.png"))
@@ -615,7 +616,8 @@ def test_placement_beyond_range_is_refused(probes, placed, tmp_path, capsys):
     capsys.readouterr()
     assert main([*args, "-o", str(out), "--reconstruction", "piecewise"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("probeopt") and "3.5 mm" in err[0], err
+    assert err[:-1] == ["probeopt: reading 4 photo(s)"], err
+    assert err[-1].startswith("probeopt: capture: the probe stands 3.5 mm"), err
     assert not out.exists()
 
 

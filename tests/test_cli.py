@@ -135,6 +135,7 @@ def test_plot_writes_png(tmp_path, capsys):
     assert code == 2 and ".png" in _one_line_error(err)
 
 
+@pytest.mark.slow
 def test_design_main_job(tmp_path, capsys):
     out = tmp_path / "job"
     # The sun-path prior samples fastest; the default (indoor) is exercised by the Quick start.
@@ -383,6 +384,7 @@ def test_design_error_exits_2_on_one_line(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "d.json").exists()
 
 
+@pytest.mark.slow
 def test_optimize_then_evaluate(tmp_path, capsys):
     out = tmp_path / "opt.json"
     small = ["--k", "6", "--steps", "3", "--n-train", "4", "--quiet"]
@@ -1183,6 +1185,7 @@ def test_hdri_split_flags_errors(cli_maps, tmp_path, capsys, flags, message):
     assert code == 2 and "only applies to --prior hdri" in _one_line_error(err)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("held_out", ["0", "m3.exr"])
 def test_optimize_hdri_reports_train_and_held_out_files(cli_maps, tmp_path, capsys, monkeypatch,
                                                         held_out):  # fmt: skip
@@ -1212,6 +1215,7 @@ def test_optimize_hdri_reports_train_and_held_out_files(cli_maps, tmp_path, caps
     assert (summary["test"] is None) == (held_out == "0") and summary["validation"]
 
 
+@pytest.mark.slow
 def test_export_too_big_for_the_given_radius_names_the_flag(tmp_path, capsys):
     # Issue 20: 14d-outdoor for a Berlin summer afternoon does not fit at R = 30 mm. With
     # --radius-mm given, the one-line error names the flag and the value that fits; without it,
@@ -1304,7 +1308,10 @@ def _long_commands(tmp_path):
     }
 
 
-@pytest.mark.parametrize("command", ["transport", "reconstruct", "sky", "prior preview"])
+@pytest.mark.parametrize(
+    "command",
+    ["transport", "reconstruct", "sky", pytest.param("prior preview", marks=pytest.mark.slow)],
+)
 def test_long_commands_show_their_stages_unless_quiet(tmp_path, capsys, command):
     # Every command with a stage longer than a moment shows it through the one display
     # (`probeopt._cli._activity.Activity`): a line per stage on a pipe, none under --quiet.

@@ -60,6 +60,7 @@ def _rotation(axis, angle_deg):
     return np.eye(3) + math.sin(t) * k + (1 - math.cos(t)) * k @ k
 
 
+@pytest.mark.slow
 def test_zero_jitter_is_the_wrapped_loss_exactly(getkey):
     grid = fibonacci_grid(GRID)
     envs = _envs(getkey(), 2, grid)
@@ -171,6 +172,7 @@ def test_sh_baseline_under_rotation_matches_a_direct_computation(getkey):
     np.testing.assert_allclose(value, np.mean(out), rtol=TOL_JITTER["rounding"])
 
 
+@pytest.mark.slow
 def test_deterministic_in_the_key_and_jit_safe(getkey):
     grid = fibonacci_grid(GRID)
     envs = _envs(getkey(), 2, grid)

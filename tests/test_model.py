@@ -170,6 +170,7 @@ def test_piecewise_constant_environment_is_reconstructed_exactly(getkey):
     assert float(RadianceLoss()(design, wavy, grid)) > 1e-3
 
 
+@pytest.mark.slow
 def test_design_metadata_does_not_recompile(getkey):
     # A design's name, prior and provenance are static fields: reaching a compiled function,
     # they would compile a new program for every design file. Same arrays, new metadata: no

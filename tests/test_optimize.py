@@ -208,6 +208,7 @@ print(json.dumps({{
 """
 
 
+@pytest.mark.slow
 def test_sharded_run_matches_one_device(grid):
     tests = str(pathlib.Path(__file__).parent)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
@@ -436,6 +437,7 @@ def map_folder(tmp_path_factory):
     return folder
 
 
+@pytest.mark.slow
 def test_design_validates_on_files_it_did_not_train_on(map_folder, grid, monkeypatch):
     from probeopt.lighting import HDRIPrior
     from probeopt.lighting.priors import HDRIFold

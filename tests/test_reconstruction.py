@@ -141,6 +141,7 @@ def _smooth_rooms(key, n, grid) -> EnvironmentBatch:
     return EnvironmentBatch.without_sun(jnp.repeat(field[..., None], 3, axis=2))
 
 
+@pytest.mark.slow
 def test_prior_fills_hidden_patches_and_beats_piecewise(grid):
     """Held out: the prior's estimate lowers the shading error of 14d-indoor; with the
     downward patches hidden it still gives every cell a value (piecewise leaves them at 0).
@@ -164,6 +165,7 @@ def test_prior_fills_hidden_patches_and_beats_piecewise(grid):
     assert prior_hidden < flat_hidden
 
 
+@pytest.mark.slow
 def test_sun_aware_beats_piecewise_outdoors(grid):
     """Zürich, 21 June, held out: the sun as a light takes 14d's shading error from ~40 % to a
     few percent (experiments/reconstructions.py has the full figures)."""

@@ -124,6 +124,7 @@ def test_form_factor_symmetry_blocks_match_every_pair_directly():
     np.testing.assert_allclose(ff, reference, rtol=0, atol=TOL_ROOM["row_sum"])
 
 
+@pytest.mark.slow
 def test_window_bound_gives_the_same_room_and_guards_itself(outdoor):
     """`max_window_patches` only limits which pairs the window term looks up: a bound that
     holds gives the unbounded solve; one that does not raises instead of dropping windows.
@@ -288,6 +289,7 @@ def test_random_room_is_deterministic_and_varied():
         assert jnp.all((room.albedo <= 0.95) & ((room.albedo >= 0.18) | room.window[:, None]))
 
 
+@pytest.mark.slow
 def test_passing_outdoor_changes_no_other_draw():
     """`outdoor` comes from a key of its own: with or without it, the room's box, probe,
     surfaces, panels, lamps and windows are the same draws (a regression of the key consumed
