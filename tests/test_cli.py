@@ -1368,3 +1368,29 @@ def test_a_stage_with_an_estimate_shows_its_eta():
     (task,) = progress.tasks
     assert "ETA" not in progress.columns[-1].render(task).plain
     display.close()
+
+
+def test_the_optimizers_stages_carry_their_estimates():
+    # The optimizer's own stages (sampling, preparing, choosing, scoring: design's progress
+    # events) reach the display with the estimate's seconds for them, so their spinners show
+    # an ETA; the estimate of the whole run is the same terms' sum.
+    import argparse
+
+    from probeopt._cli._activity import Activity
+    from probeopt._cli._estimate import STARTS, STARTUP_S, STEP_S, optimize_seconds, stage_seconds
+
+    activity = Activity(argparse.Namespace(quiet=False))
+    shown = []
+    activity._display = shown.append
+    activity.note = lambda message: None
+    activity.estimates = stage_seconds("indoor", 64, 32, 16, 100)
+    for stage in ("sampling 112 environments", "preparing the loss", "exporting"):
+        activity.steps({"stage": stage})
+    assert [e["expected_s"] for e in shown] == [
+        activity.estimates["sampling"],
+        activity.estimates["preparing"],
+        None,
+    ]
+    assert all(v > 0 for v in activity.estimates.values())
+    total = STARTUP_S + sum(activity.estimates.values()) + STEP_S * STARTS * 100
+    assert optimize_seconds("indoor", 64, 32, 16, 100) == total

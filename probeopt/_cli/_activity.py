@@ -14,6 +14,9 @@ class Activity:
 
     def __init__(self, args: argparse.Namespace):
         self.quiet = bool(getattr(args, "quiet", False) or getattr(args, "json", False))
+        #: Estimated seconds of the optimizer's stages, by their first word ("sampling", ...):
+        #: their spinners show an ETA (`probeopt._cli._estimate.stage_seconds`).
+        self.estimates: dict[str, float] = {}
         self._progress = None
         self._display = None
         if not self.quiet:
@@ -59,7 +62,7 @@ class Activity:
 
     def _event(self, event: dict) -> None:
         if "stage" in event:
-            self.say(event["stage"])
+            self.say(event["stage"], expected_s=self.estimates.get(event["stage"].split()[0]))
         elif self._display is not None:
             self._display(event)
 

@@ -56,15 +56,20 @@ def sample_seconds(kind: str, *sizes: int) -> float:
 def optimize_seconds(kind: str, n_train: int, n_val: int, n_test: int, steps: int) -> float:
     """The optimizer's run (`probeopt.optimize.design`): sampling, compiling, steps (about
     three starts), validation and the held-out scores."""
-    return (
-        STARTUP_S
-        + sample_seconds(kind, n_train, n_val, n_test)
-        + COMPILE_S
-        + STEP_S * STARTS * steps
-        + VALIDATION_SETUP_S
-        + VALIDATION_S * n_val
-        + SCORE_S
-    )
+    stages = stage_seconds(kind, n_train, n_val, n_test, steps)
+    return STARTUP_S + sum(stages.values()) + STEP_S * STARTS * steps
+
+
+def stage_seconds(kind: str, n_train: int, n_val: int, n_test: int, steps: int) -> dict[str, float]:
+    """The optimizer's stages (`probeopt.optimize.design`'s progress events, by their first
+    word) and their estimated seconds, `optimize_seconds`' terms: the steps have bars of their
+    own, timed as they run."""
+    return {
+        "sampling": sample_seconds(kind, n_train, n_val, n_test),
+        "preparing": COMPILE_S,
+        "choosing": VALIDATION_SETUP_S + VALIDATION_S * n_val,
+        "scoring": SCORE_S,
+    }
 
 
 def compare_seconds(kind: str, n: int, methods: int, *, fit_n: int = 0) -> float:

@@ -23,6 +23,7 @@ from ._estimate import (
     compare_seconds,
     duration,
     optimize_seconds,
+    stage_seconds,
 )
 from ._geometry import _prior_sun_path
 from ._options import (
@@ -109,6 +110,7 @@ def _run_optimize(
     )
     kind = prior.describe()["kind"]
     seconds = optimize_seconds(kind, *_sizes(args, prior, n_test)) + after_s
+    activity.estimates = stage_seconds(kind, *_sizes(args, prior, n_test))
     activity.note(
         f"understood: {_prior_line(prior)}; {phrase}; {_sizes_line(args, prior, n_test)}; "
         f"{cameras}; estimated time {duration(seconds)}"
