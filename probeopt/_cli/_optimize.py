@@ -371,7 +371,7 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
         from probeopt.model import train_estimator
         from probeopt.optimize import ESTIMATOR_TRAIN, estimator_grid
 
-        say(f"fitting the {reconstruction.name} estimate to the design")
+        say(f"fitting the {reconstruction.name} estimate to the design", expected_s=ESTIMATOR_S)
         estimator = train_estimator(
             design, prior, reconstruction, estimator_grid(), key=_key(args.seed + 2),
             n=ESTIMATOR_TRAIN,
@@ -388,7 +388,7 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
             starts=solution.starts,
         )
         save_figure(history.figure, staging / "loss_history.png")
-        say("exporting the printable probe")
+        say("exporting the printable probe", expected_s=EXPORT_S)
         from probeopt.prt import export_with_tables
 
         result = export_with_tables(
