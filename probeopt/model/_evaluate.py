@@ -85,6 +85,11 @@ class _SH(eqx.Module):
     window: Float[Array, " s"]
     lmax: int = eqx.field(static=True)
 
+    @classmethod
+    def windowed(cls, lmax: int, window: Window, width: float | None) -> "_SH":
+        """The SH baseline to `lmax`, its bands windowed by `sh_window(lmax, window, width)`."""
+        return cls(jnp.asarray(sh_window(lmax, window, width)), lmax)
+
     def __call__(self, grid: SphereGrid) -> AbstractDiscrete:
         return sh_grid_basis(grid, self.lmax, self.window)
 
@@ -189,7 +194,7 @@ def sh_metrics(
 ) -> dict[str, float]:
     """`design_metrics` for the SH baseline (SH-25 for `lmax=4`), the sun projected as a delta
     (windowed by `window`/`width`, see `sh_window`)."""
-    basis = _SH(jnp.asarray(sh_window(lmax, window, width)), lmax)
+    basis = _SH.windowed(lmax, window, width)
     return _table_row(basis, envs, grid, key, shading, radiance)
 
 
@@ -224,7 +229,7 @@ def sh_shading_per_environment(
     """`shading_per_environment` for the SH baseline of `sh_metrics` (SH-25 for `lmax=4`):
     ε_e of each environment e, shape `(b,)`, on the transport functions drawn from `key`."""
     loss = ShadingLoss() if loss is None else check_loss(loss)
-    basis = _SH(jnp.asarray(sh_window(lmax, window, width)), lmax)
+    basis = _SH.windowed(lmax, window, width)
     rows = _score(prepare_loss(loss, envs, grid, key=key), basis, grid, "rows")["shading"]
     return _per_environment(rows, envs)
 

@@ -6,7 +6,6 @@ environments and transport keys of each split (`_sample`), solve every start at 
 `_cross_validate`) and report its metrics and provenance in a `Solution` (`_assemble`)."""
 
 import dataclasses
-import importlib.metadata
 import math
 import operator
 from collections.abc import Callable, Sequence
@@ -45,6 +44,7 @@ from ._defaults import (
 from ._objective import Constraints, Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
+from ._provenance import key_json, versions
 from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
@@ -60,22 +60,6 @@ def _int(name: str, value: Any, minimum: int) -> int:
     if as_int < minimum:
         raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
     return as_int
-
-
-def _key_json(key: PRNGKeyArray) -> list[int]:
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        key = jax.random.key_data(key)
-    return np.asarray(key).ravel().tolist()
-
-
-def _versions() -> dict[str, str]:
-    def version(name):
-        try:
-            return importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            return "unknown"
-
-    return {name: version(name) for name in ("probeopt", "jax", "equinox", "optimistix")}
 
 
 @eqx.filter_jit
@@ -450,9 +434,9 @@ def _assemble(
     )
     provenance = {
         "built_by": "probeopt.optimize.design",
-        "versions": _versions(),
+        "versions": versions(),
         "loss": loss.describe(),
-        "key": _key_json(key),
+        "key": key_json(key),
         "k": k,
         "steps": run.steps,
         "n_train": run.n_train,
