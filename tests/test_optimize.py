@@ -199,7 +199,7 @@ sol = design(SmoothPrior(), 6, key=jax.random.key(3), grid=grid, n_train=15, n_t
              steps=12, starts=1, progress=False)
 print(json.dumps({{
     "devices": jax.device_count(),
-    "rows_sharded": len(sharded.rows.values.sharding.device_set),
+    "rows_sharded": len(sharded.rows.nodes.sharding.device_set),
     "loss_diff": abs(float(v1) - float(v2)),
     "grad_diff": float(jnp.max(jnp.abs(g1["p"] - g2["p"]))),
     "directions": np.asarray(sol.design.directions).tolist(),

@@ -687,3 +687,59 @@ def test_vmap_over_designs_sharing_a_topology():
             SphericalVoronoi(np.asarray(batch[b])).calculate_areas(),
             atol=TOL["solid_angle_vs_scipy"],
         )
+
+
+def _nearest_reference(generators, points, c):
+    """The c nearest by a stable NumPy sort of −ω·d (ties to the lowest index), float64."""
+    return np.argsort(-(points @ generators.T), axis=1, kind="stable")[:, :c]
+
+
+def _spread(k, seed, jitter):
+    """A Fibonacci set of k directions, each moved by `jitter` mean spacings at random."""
+    from probeopt.sphere import fibonacci_grid
+
+    rng = np.random.default_rng(seed)
+    d = np.asarray(fibonacci_grid(k).directions)
+    d = d + jitter * np.sqrt(4 * np.pi / k) * rng.standard_normal(d.shape)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize(
+    "k, layout",
+    [
+        (5, "random"),
+        (64, "random"),
+        (65, "spread"),
+        (200, "random"),
+        (300, "spread"),
+        (300, "cap"),
+        (700, "spread"),
+    ],
+)
+def test_nearest_generators_match_a_sort(k, layout):
+    """The binned search (k > DENSE_MAX) finds exactly the c nearest, nearest first, whether
+    every point certifies (spread, random) or the dense fallback runs (all in a 10° cap)."""
+    from probeopt.sphere import fibonacci_grid
+
+    rng = np.random.default_rng(k)
+    if layout == "spread":
+        d = _spread(k, k, 0.3)
+    else:
+        d = rng.standard_normal((k, 3))
+        if layout == "cap":
+            d[:, 2] = np.abs(d[:, 2]) * 60
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+    points = np.asarray(fibonacci_grid(8192).directions)
+    got = np.asarray(jax.jit(pp.nearest_generators, static_argnums=2)(d, points, 3))
+    np.testing.assert_array_equal(got, _nearest_reference(d, points, 3))
+
+
+def test_nearest_generators_break_ties_to_the_lowest_index():
+    """Points on the bisector of ±x (exact ties) go to the lower index, as `nearest_cell`."""
+    d = np.concatenate([_spread(200, 1, 0.3), [[1.0, 0, 0], [-1.0, 0, 0]]])
+    d = np.concatenate([[[-1.0, 0, 0]], d[:-1]])  # −x first, +x later: both at x = 0
+    t = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
+    points = np.stack([np.zeros_like(t), np.cos(t), np.sin(t)], axis=1)
+    got = np.asarray(pp.nearest_generators(jnp.asarray(d), jnp.asarray(points), 3))
+    np.testing.assert_array_equal(got, _nearest_reference(d, points, 3))
+    np.testing.assert_array_equal(got[:, 0], pp.nearest_cell(points, d))

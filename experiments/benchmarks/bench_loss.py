@@ -6,8 +6,9 @@ array: the bandwidth bound).
 
     python experiments/benchmarks/bench_loss.py [--quick]
 
-The training rows are luminance in float32, as `probeopt.optimize.design` uses them. k = 30 and
-440 show how the cost grows with k. Targets (issue #18): within 5x the stream of the rows, and
+The training rows are luminance in float32, as `probeopt.optimize.design` uses them; the designs
+are spread (a jittered Fibonacci set), as the optimiser's iterates are. k = 30 and 440 show how
+the cost grows with k. Targets (issue #18): within 5x the stream of the rows, and
 faster than the NumPy value alone. The load average is printed with the figures.
 """
 
@@ -77,13 +78,19 @@ def main() -> None:
     loss = ShadingLoss()
     prepared = loss.prepare(envs, grid, key=jax.random.key(2))
     tau = default_temperature(n)
-    rows = np.asarray(prepared.rows.values)
+    nodes = np.asarray(prepared.rows.nodes)  # (n, b), as the loss reads them
+    rows = np.ascontiguousarray(nodes.T)
     print(
         f"N = {n} directions, {b} environments, {loss.n_transport} transport functions; "
         f"load average {os.getloadavg()[0]:.1f}"
     )
     for k in (14, 30, 110, 440):
-        p = jax.random.normal(jax.random.key(k), (k, 3))
+        # A spread design, as the optimiser's iterates are: a Fibonacci set, each direction
+        # moved by 0.3 mean spacings (random uniform directions bunch, and the nearest-cell
+        # search then falls back to its dense form: exact, slower).
+        spacing = float(np.sqrt(4 * np.pi / k))
+        jitter = jax.random.normal(jax.random.key(k), (k, 3))
+        p = fibonacci_grid(k).directions + 0.3 * spacing * jitter
 
         @jax.jit
         def value_and_grad(p, prepared):
@@ -101,13 +108,13 @@ def main() -> None:
                 rows,
                 prepared.rows.sun_direction,
                 prepared.rows.sun_irradiance,
-                prepared.transport,
+                prepared.transport.T,
                 prepared.truth,
                 prepared.scale,
             )
         )
         ref = _best_of(lambda d=d, a=numpy_args: _numpy_shading(d, *a), repeats)
-        stream = _best_of(lambda: rows.sum(), repeats)
+        stream = _best_of(lambda: nodes.sum(), repeats)
         ours_v = float(value_and_grad(p, prepared)[0])
         ref_v = float(_numpy_shading(d, *numpy_args))
         print(

@@ -159,7 +159,7 @@ def reconstruct_lighting(
 @eqx.filter_jit
 def _fit(prepared, directions, normals, grid, temperature):
     basis = cell_basis(directions, normals, grid, temperature)
-    ct = prepared.transport @ basis.weights.astype(prepared.transport.dtype)
+    ct = basis.integrate(prepared.transport)
     return prepared.fit(basis, ct)
 
 

@@ -25,14 +25,23 @@ Objectives that are smooth functions of cell integrals ∫_{P_i} f dω get the c
 gradient from this, since ∂J/∂a is then evaluated at the exact (hard) integrals. Objectives that
 are pointwise nonlinear in a (such as ∫ (L̂ − L)² written pointwise) would not, which is why the
 radiance loss is written through cell integrals (see `_loss.py`).
+
+Cell integrals by segment sums. A node's hard weight is one-hot, so the cell integrals of r
+functions sampled on n nodes, Σ_j f_jr w_j a_ji, are one segment sum over the nodes: O(n·r),
+whatever k (a dense (n, k) assignment matrix would cost O(n·r·k)). Their gradient in the c
+candidate weights is Σ_r f_jr ḡ_{i(j,c) r}, c gathers of the cotangent's rows (`integrate`).
+Both read the functions node-major, (n, r), so that a node's values are contiguous.
 """
 
+import functools
 import math
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
+
+from ..partition import nearest_generators
 
 # Candidate cells per point: enough for Voronoi vertices (3 cells meet) and sigmoid tails.
 CANDIDATES = 3
@@ -80,19 +89,20 @@ class CellAssignment(eqx.Module):
         """The (p, k) assignment matrix a_ji."""
         return self.densify(self.weight)
 
+    def sums(self, values: Float[Array, "p c ..."]) -> Float[Array, "k ..."]:
+        """Σ over the points' candidate slots that name cell i: per-cell sums of per-candidate
+        `values` (few per point: a scatter of p·c entries, differentiable)."""
+        flat = values.reshape(self.index.size, *values.shape[2:])
+        return jax.ops.segment_sum(flat, self.index.reshape(-1), self.k)
 
-def _nearest(dots: Float[Array, "p k"], c: int) -> Int[Array, "p c"]:
-    """The c largest entries' indices per row, largest first, ties to the lower index.
-
-    c rounds of argmax-and-mask: for c = 3 this is 5-10x faster than `lax.top_k` (a sort) on
-    CPU, and as fast on GPU."""
-    cells = jnp.arange(dots.shape[1])
-    out = []
-    for _ in range(c):
-        i = jnp.argmax(dots, axis=1)
-        out.append(i)
-        dots = jnp.where(cells[None, :] == i[:, None], -jnp.inf, dots)
-    return jnp.stack(out, axis=1)
+    def integrate(
+        self, nodes: Float[Array, "p r"], factor: Float[Array, "p c"]
+    ) -> Float[Array, "r k"]:
+        """Σ_j Σ_c a_jc φ_jc f_jr [cell(j, c) = i]: the cell integrals of r functions f given
+        node-major (p, r) (with φ = w_j, the quadrature ∫_{P_i} f dω), straight-through in
+        the weights a and differentiable in the factor φ. In value only the nearest cell
+        counts (a_jc = 0 for c > 0): one segment sum over the points (module docstring)."""
+        return _straight_through_sums(nodes, self.index, self.weight, factor, self.k).T
 
 
 def assign_cells(
@@ -102,7 +112,7 @@ def assign_cells(
     `directions` (k, 3), with surrogate width `temperature` τ in radians (module docstring)."""
     k = directions.shape[0]
     c = min(CANDIDATES, k)
-    index = _nearest(jax.lax.stop_gradient(points @ directions.T), c)
+    index = nearest_generators(directions, points, c)
     d = directions[index]  # (p, c, 3)
     g = jnp.einsum("pcx,px->pc", d, points)  # d_a·ω
     # σ_a ∝ Π_{b≠a} s_ab with s_ab = sigmoid(x_ab/τ) and s_ba = 1 − s_ab: one sigmoid per
@@ -126,3 +136,46 @@ def assign_cells(
     hard = jnp.zeros_like(soft).at[:, 0].set(1.0)
     weight = hard + (soft - jax.lax.stop_gradient(soft))
     return CellAssignment(index, weight, g[:, 0], k)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _straight_through_sums(nodes, index, weight, factor, k):
+    """(k, r) Σ_{j,c} a_jc φ_jc f_jr [index_jc = i] for straight-through weights a (value
+    one-hot in the first candidate), in f's dtype (float32 rows halve the memory traffic)."""
+    phi = (weight[:, 0] * factor[:, 0]).astype(nodes.dtype)
+    return jax.ops.segment_sum(nodes * phi[:, None], index[:, 0], k)
+
+
+def _zero(tangent) -> bool:
+    return isinstance(tangent, jax.custom_derivatives.SymbolicZero)
+
+
+def _sums_jvp(k, primals, tangents):
+    nodes, index, weight, factor = primals
+    d_nodes, _, d_weight, d_factor = tangents
+    out = _straight_through_sums(nodes, index, weight, factor, k)
+    d_out = jnp.zeros_like(out)
+    if not (_zero(d_weight) and _zero(d_factor)):
+        # The tangent of every candidate's weight a_jc φ_jc; its transpose (the gradient) is
+        # Σ_r f_jr ḡ_{index_jc r}, one pass over the nodes per candidate. A scan, not c
+        # segment sums side by side: XLA fuses their transposes into one slow loop.
+        d_phi = jnp.zeros_like(weight * factor)
+        if not _zero(d_weight):
+            d_phi = d_phi + d_weight * factor
+        if not _zero(d_factor):
+            d_phi = d_phi + weight * d_factor
+
+        def candidate(total, slot):
+            cells, d = slot
+            return total + jax.ops.segment_sum(
+                nodes * d[:, None].astype(nodes.dtype), cells, k
+            ), None
+
+        d_cand = jax.lax.scan(candidate, jnp.zeros(out.shape, nodes.dtype), (index.T, d_phi.T))[0]
+        d_out = d_out + d_cand.astype(out.dtype)
+    if not _zero(d_nodes):
+        d_out = d_out + _straight_through_sums(d_nodes, index, weight, factor, k)
+    return out, d_out
+
+
+_straight_through_sums.defjvp(_sums_jvp, symbolic_zeros=True)

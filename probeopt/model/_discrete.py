@@ -1,10 +1,12 @@
 """A basis on a quadrature grid, with the coefficients its device infers: what the losses score.
 
-Both losses need only linear functionals of the basis B (`_basis.py`): the weighted basis on the
-grid w_j B_i(ω_j) (so ∫ f B_i ≈ Σ_j f_j w_j B_i(ω_j)), B_i at the sun (`evaluate`), the Gram
-matrix ∫ B_i B_l (`quadratic`), and the coefficients c_i of each environment row
-(`coefficients`). The probe (`DiscreteCells`) infers c_i = L_i = S_i / (ρ/π C_i) from its patch
-readings; the SH baseline (`DiscreteSH`) projects, c_lm = σ_l ∫ L Y_lm (windowed).
+Both losses need only linear functionals of the basis B (`_basis.py`): the integrals
+∫ f B_i ≈ Σ_j f_j w_j B_i(ω_j) of functions sampled on the grid (`integrate`), B_i at the sun
+(`evaluate`), the Gram matrix ∫ B_i B_l (`quadratic`), and the coefficients c_i of each
+environment row (`coefficients`). The cells integrate by segment sums over the nodes, O(n)
+per function whatever k (`CellAssignment.integrate`); SH, whose basis is dense, by a product.
+The probe (`DiscreteCells`) infers c_i = L_i = S_i / (ρ/π C_i) from its patch readings; the SH
+baseline (`DiscreteSH`) projects, c_lm = σ_l ∫ L Y_lm (windowed).
 """
 
 import abc
@@ -37,8 +39,16 @@ class AbstractDiscrete(eqx.Module):
 
     #: The functions B_i.
     basis: eqx.AbstractVar[AbstractBasis]
-    #: (n, k) w_j B_i(ω_j), in sr.
-    weights: eqx.AbstractVar[Float[Array, "n k"]]
+
+    @property
+    def size(self) -> int:
+        """k, the number of functions B_i."""
+        return self.basis.size
+
+    @abc.abstractmethod
+    def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r k"]:
+        """Σ_j f_j w_j B_i(ω_j) ≈ ∫ f B_i dω (sr times f's unit) of r functions f sampled on
+        the grid's n nodes, given node-major (n, r), in f's dtype."""
 
     def evaluate(self, points: Float[Array, "p 3"]) -> Float[Array, "p k"]:
         """B_i at unit directions (p, 3)."""
@@ -95,16 +105,17 @@ class AbstractDiscrete(eqx.Module):
 class DiscreteCells(AbstractDiscrete):
     """The probe: the cell basis of the Voronoi partition of `directions`, patch `normals`.
 
-    - `weights`: (n, k) w_j a_ji, the straight-through cell assignment times the grid weight.
-    - `cosine`: (n, k) w_j a_ji (n_i·ω_j)⁺.
-    - `cells`: the sparse assignment (each node's 3 candidate cells) behind both.
+    - `cells`: the straight-through assignment of the n grid nodes (each node's 3 candidate
+      cells, one-hot in value).
+    - `quadrature`: (n,) the grid weights w_j, sr.
+    - `facing`: (n, c) (n_i·ω_j)⁺ for each node's candidate cells i.
     """
 
     basis: CellBasis
     normals: Float[Array, "k 3"]
-    weights: Float[Array, "n k"]
-    cosine: Float[Array, "n k"]
     cells: CellAssignment
+    quadrature: Float[Array, " n"]
+    facing: Float[Array, "n c"]
 
     @property
     def directions(self) -> Float[Array, "k 3"]:
@@ -119,12 +130,18 @@ class DiscreteCells(AbstractDiscrete):
     @property
     def solid_angles(self) -> Float[Array, " k"]:
         """|P_i| = Σ_j w_j a_ji (quadrature), sr."""
-        return jnp.sum(self.weights, axis=0)
+        return self.cells.sums(self.quadrature[:, None] * self.cells.weight)
 
     @property
     def cosine_integrals(self) -> Float[Array, " k"]:
         """C_i = Σ_j w_j a_ji (n_i·ω_j)⁺ (quadrature), sr."""
-        return jnp.sum(self.cosine, axis=0)
+        return self.cells.sums(self.quadrature[:, None] * self.cells.weight * self.facing)
+
+    def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r k"]:
+        """∫_{P_i} f dω ≈ Σ_j w_j a_ji f_j: one segment sum over the nodes."""
+        return self.cells.integrate(
+            nodes, jnp.broadcast_to(self.quadrature[:, None], self.facing.shape)
+        )
 
     def sun_response(self, directions: Float[Array, "r 3"]) -> tuple[Float[Array, "r k"], Array]:
         """(n_i·s)⁺ [s ∈ P_i] for unit sun directions s (r, 3) (straight-through), and the cell
@@ -157,8 +174,8 @@ class DiscreteCells(AbstractDiscrete):
 
     def measurement(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """S_i / (ρ/π) = Σ_j w_j L_j (n_i·ω_j)⁺ [ω_j ∈ P_i] + E (n_i·s)⁺ [s ∈ P_i]."""
-        # The big product runs in the rows' dtype (float32 rows halve the memory traffic).
-        s = rows.values @ self.cosine.astype(rows.values.dtype)
+        # The segment sum runs in the rows' dtype (float32 rows halve the memory traffic).
+        s = self.cells.integrate(rows.nodes, self.quadrature[:, None] * self.facing)
         if not sun:
             return s
         sun_s = self.sun_measurement(rows)
@@ -193,14 +210,12 @@ def cell_basis(
     normalize(Σ_j w_j a_ji ω_j), differentiable through the assignment."""
     basis = CellBasis(directions, temperature=temperature)
     cells = assign_cells(basis.directions, grid.directions, basis.temperature)
-    # Per-candidate (n, 3) work, densified once: a node has weight in at most 3 cells.
-    w = grid.weights[:, None] * cells.weight
-    weights = cells.densify(w)
+    # Per-candidate (n, c) work only: a node has weight in at most c = 3 cells.
     if normals is None:
-        normals = safe_normalize(weights.T @ grid.directions)
+        w = grid.weights[:, None] * cells.weight
+        normals = safe_normalize(cells.sums(w[..., None] * grid.directions[:, None, :]))
     cos = jnp.einsum("ncx,nx->nc", cells.gather(normals), grid.directions)
-    cosine = cells.densify(w * jnp.maximum(cos, 0.0))
-    return DiscreteCells(basis, normals, weights, cosine, cells)
+    return DiscreteCells(basis, normals, cells, grid.weights, jnp.maximum(cos, 0.0))
 
 
 class DiscreteSH(AbstractDiscrete):
@@ -216,9 +231,12 @@ class DiscreteSH(AbstractDiscrete):
     values: Float[Array, "n s"]
     window: Float[Array, " s"]
 
+    def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r s"]:
+        return jnp.einsum("nr,ns->rs", nodes, self.weights.astype(nodes.dtype))
+
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
         """c_lm = σ_l (Σ_j w_j L_j B_lm(ω_j) + E B_lm(s)): the sun projected as a delta."""
-        c = rows.values @ self.weights.astype(rows.values.dtype)
+        c = self.integrate(rows.nodes)
         if sun:
             c = c + rows.sun_irradiance[:, None] * self.evaluate(rows.sun_direction)
         return c * self.window[None, :]

@@ -63,9 +63,8 @@ class _Misregistered(AbstractDiscrete):
     def basis(self) -> AbstractBasis:
         return self.nominal.basis
 
-    @property
-    def weights(self) -> Float[Array, "n k"]:
-        return self.nominal.weights
+    def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r k"]:
+        return self.nominal.integrate(nodes)
 
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         return self.rotated_device.coefficients(rows, sun=sun)
@@ -119,6 +118,9 @@ class PreparedJitter(AbstractPrepared):
 
     def row_arrays(self) -> tuple[Array, ...]:
         return self.inner.row_arrays()
+
+    def node_arrays(self) -> tuple[Array, ...]:
+        return self.inner.node_arrays()
 
 
 class RotationJitter(AbstractLoss):

@@ -53,8 +53,7 @@ class AbstractPrepared(eqx.Module):
     hidden: eqx.AbstractVar[tuple[int, ...]]
 
     def seen(self, basis: AbstractDiscrete) -> Array:
-        k = basis.weights.shape[1]
-        return jnp.ones(k, bool).at[jnp.asarray(self.hidden, int)].set(False)
+        return jnp.ones(basis.size, bool).at[jnp.asarray(self.hidden, int)].set(False)
 
     def estimate(self, basis: AbstractDiscrete, *, sun: bool, fit) -> tuple[Array, Array]:
         """ĉ and Ê of every row through the loss's reconstruction."""
@@ -74,6 +73,10 @@ class AbstractPrepared(eqx.Module):
     @abc.abstractmethod
     def row_arrays(self) -> tuple[Array, ...]:
         """The arrays with a leading row axis (what sharding splits across devices)."""
+
+    def node_arrays(self) -> tuple[Array, ...]:
+        """The node-major arrays, (n, r), whose last axis is the rows' (sharding splits it)."""
+        return (self.rows.nodes,)
 
     def metrics(self, basis: AbstractDiscrete) -> dict[str, Float[Array, ""]]:
         """Every metric, averaged over the environment rows."""
@@ -172,12 +175,12 @@ class RadianceLoss(AbstractLoss):
             fit_rows = as_rows(check_samples(prior.samples, grid), self.channels)
             fit = (fit_rows, sky_norm2(fit_rows, grid))
         # The norms in the wider of the rows' and the grid's dtypes (float32 training rows).
-        wide = wider_float(rows.values.dtype, grid.weights.dtype, rows.sun_irradiance.dtype)
-        norm2 = (rows.values**2).astype(wide) @ grid.weights.astype(wide)
+        norm2 = sky_norm2(rows, grid)
+        wide = wider_float(norm2.dtype, rows.sun_irradiance.dtype)
+        norm2 = norm2.astype(wide)
         if self.sun == "disk":
             nearest = nearest_cell(rows.sun_direction, grid.directions)
-            sky_at_sun = jnp.take_along_axis(rows.values, nearest[:, None], axis=1)[:, 0]
-            sky_at_sun = sky_at_sun.astype(wide)
+            sky_at_sun = rows.nodes[nearest, jnp.arange(rows.size)].astype(wide)
             e = rows.sun_irradiance.astype(wide)
             norm2 = norm2 + 2 * e * sky_at_sun + e**2 / SUN_SOLID_ANGLE_SR
         return PreparedRadiance(
@@ -197,8 +200,8 @@ class RadianceLoss(AbstractLoss):
 
 def sky_norm2(rows: Rows, grid: SphereGrid) -> Float[Array, " r"]:
     """‖L_sky‖² per row, in the wider of the rows' and the grid's dtypes."""
-    wide = wider_float(rows.values.dtype, grid.weights.dtype)
-    return (rows.values**2).astype(wide) @ grid.weights.astype(wide)
+    wide = wider_float(rows.nodes.dtype, grid.weights.dtype)
+    return grid.weights.astype(wide) @ (rows.nodes**2).astype(wide)
 
 
 class PreparedRadiance(AbstractPrepared):
@@ -218,7 +221,7 @@ class PreparedRadiance(AbstractPrepared):
         rows, norm2 = (self.rows, self.norm2) if self.fit_data is None else self.fit_data
         c = basis.coefficients(rows, sun=False)
         omega = basis.solid_angles
-        y = safe_divide(rows.values @ basis.weights.astype(rows.values.dtype), omega[None, :])
+        y = safe_divide(basis.integrate(rows.nodes), omega[None, :])
         w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
         prior = self.reconstruction.prior
         return fit_estimator(c, y.astype(c.dtype), w, metric=jnp.diag(omega), noise=prior.noise)
@@ -229,7 +232,7 @@ class PreparedRadiance(AbstractPrepared):
         # the sky's readings (the sun excluded by linearity) unless the sun is a disk.
         sun = self.with_sun or self.reconstruction.uses_sun
         c, _ = self.estimate(basis, sun=sun, fit=self.fit)
-        proj = rows.values @ basis.weights.astype(rows.values.dtype)
+        proj = basis.integrate(rows.nodes)
         if self.with_sun:
             sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
             proj = proj.astype(wider_float(proj.dtype, sun.dtype)) + sun
@@ -240,7 +243,6 @@ class PreparedRadiance(AbstractPrepared):
     def row_arrays(self):
         r = self.rows
         return (
-            r.values,
             r.sun_direction,
             r.sun_irradiance,
             r.weight,
@@ -291,10 +293,10 @@ class ShadingLoss(AbstractLoss):
             raise ValueError("ShadingLoss needs `key` to draw its transport functions")
         rows = as_rows(envs, self.channels, pad_to=pad_to)
         batch = self.transport.sample(key, self.n_transport)
-        # The table per_row multiplies runs in the rows' dtype (float32 rows in training); the
-        # design-independent truth and scale are summed once, in the wider of the rows' and
-        # the grid's dtypes (the table is rounded to the rows' dtype first in both).
-        t_grid = batch(grid.directions).astype(rows.values.dtype)  # (M, n)
+        # The table per_row integrates runs in the rows' dtype (float32 rows in training),
+        # node-major like the rows; the design-independent truth and scale are summed once, in
+        # the wider of the rows' and the grid's dtypes (the table rounded to the rows' first).
+        t_grid = batch(grid.directions).T.astype(rows.nodes.dtype)  # (n, M)
         truth = shading_truth(rows, batch, t_grid, grid)
         sun_direction = assumed_sun(self.reconstruction, rows)
         sun_transport = batch(sun_direction).T.astype(truth.sky.dtype)
@@ -348,19 +350,20 @@ class ShadingTruth(eqx.Module):
 
 def shading_truth(rows: Rows, batch, t_grid: Array, grid: SphereGrid) -> ShadingTruth:
     """∫ T L of every row, summed in the wider of the rows' and the grid's dtypes."""
-    wide = wider_float(rows.values.dtype, grid.weights.dtype)
-    values, w = rows.values.astype(wide), grid.weights[None, :].astype(wide)
+    wide = wider_float(rows.nodes.dtype, grid.weights.dtype)
+    nodes, w = rows.nodes.astype(wide), grid.weights[:, None].astype(wide)
     e = rows.sun_irradiance[:, None].astype(wide)
-    sky = values @ (t_grid.astype(wide) * w).T
+    sky = jnp.einsum("nr,nm->rm", nodes, t_grid.astype(wide) * w)
     sun = e * batch(rows.sun_direction).T
-    u_grid = batch.unshadowed(grid.directions)
-    lit = values @ (u_grid * w).T + e * batch.unshadowed(rows.sun_direction).T
+    u_grid = batch.unshadowed(grid.directions).T  # (n, M)
+    lit = jnp.einsum("nr,nm->rm", nodes, u_grid * w) + e * batch.unshadowed(rows.sun_direction).T
     return ShadingTruth(rows, sky, sun.astype(sky.dtype), jnp.mean(lit, axis=1))
 
 
 class PreparedShading(AbstractPrepared):
     rows: Rows
-    transport: Float[Array, "m n"]
+    #: (n, M) T_m at the grid's nodes, node-major like the rows.
+    transport: Float[Array, "n m"]
     truth_parts: ShadingTruth
     occluded: Float[Array, " m"]
     reconstruction: AbstractReconstruction
@@ -402,7 +405,7 @@ class PreparedShading(AbstractPrepared):
 
     def per_row(self, basis):
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
-        cell_transport = self.transport @ basis.weights.astype(self.transport.dtype)
+        cell_transport = basis.integrate(self.transport)
         c, e = self.estimate(basis, sun=True, fit=lambda b: self.fit(b, cell_transport))
         # The errors in the widest of the three (float64 truth against float32 training rows).
         wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)
@@ -420,7 +423,6 @@ class PreparedShading(AbstractPrepared):
     def row_arrays(self):
         r, t = self.rows, self.truth_parts
         return (
-            r.values,
             r.sun_direction,
             r.sun_irradiance,
             r.weight,

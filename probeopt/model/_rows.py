@@ -3,7 +3,8 @@
 Measurement, reconstruction and both losses are linear in L per channel, so the losses run on
 scalar "rows": one per environment (its luminance) or three (its R, G and B channels). A row
 also carries its analytic sun and a weight (0 for the padding that makes the row count divisible
-by the number of devices).
+by the number of devices). The sky is stored node-major, (n, r): cell integrals are segment sums
+over the nodes (`CellAssignment.integrate`), which read a node's r values contiguously.
 """
 
 from typing import Literal
@@ -22,20 +23,20 @@ CHANNELS = ("luminance", "rgb")
 class Rows(eqx.Module):
     """r scalar environments on a grid of n directions.
 
-    - `values`: (r, n) sky radiance L(ω_j) (no sun disk), W·sr⁻¹·m⁻².
+    - `nodes`: (n, r) sky radiance L(ω_j) (no sun disk), node-major, W·sr⁻¹·m⁻².
     - `sun_direction`: (r, 3) ENU unit vectors towards the sun.
     - `sun_irradiance`: (r,) the sun's normal irradiance E, W·m⁻² (0 for no sun).
     - `weight`: (r,) 1 for a real row, 0 for padding.
     """
 
-    values: Float[Array, "r n"]
+    nodes: Float[Array, "n r"]
     sun_direction: Float[Array, "r 3"]
     sun_irradiance: Float[Array, " r"]
     weight: Float[Array, " r"]
 
     @property
     def size(self) -> int:
-        return self.values.shape[0]
+        return self.nodes.shape[1]
 
 
 def check_channels(channels: str) -> None:
@@ -53,22 +54,22 @@ def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> R
     b, n, _ = radiance.shape
     if channels == "luminance":
         luma = jnp.asarray(LUMA, radiance.dtype)
-        values = radiance @ luma
+        nodes = (radiance @ luma).T
         sun_e = sun_e @ luma.astype(sun_e.dtype)
     else:
-        values = jnp.swapaxes(radiance, 1, 2).reshape(3 * b, n)
+        nodes = jnp.moveaxis(radiance, 1, 0).reshape(n, 3 * b)
         sun_e = sun_e.reshape(3 * b)
         sun_d = jnp.repeat(sun_d, 3, axis=0)
-    r = values.shape[0]
-    weight = jnp.ones(r, values.dtype)
+    r = nodes.shape[1]
+    weight = jnp.ones(r, nodes.dtype)
     pad = (-r) % pad_to
     if pad:
         up = jnp.zeros((pad, 3), sun_d.dtype).at[:, 2].set(1.0)
-        values = jnp.concatenate([values, jnp.zeros((pad, n), values.dtype)])
+        nodes = jnp.concatenate([nodes, jnp.zeros((n, pad), nodes.dtype)], axis=1)
         sun_d = jnp.concatenate([sun_d, up])
         sun_e = jnp.concatenate([sun_e, jnp.zeros(pad, sun_e.dtype)])
         weight = jnp.concatenate([weight, jnp.zeros(pad, weight.dtype)])
-    return Rows(values, sun_d, sun_e, weight)
+    return Rows(nodes, sun_d, sun_e, weight)
 
 
 def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:

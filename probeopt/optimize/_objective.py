@@ -75,18 +75,12 @@ class Constraints(eqx.Module):
             return jnp.zeros(())
         lo = math.radians(self.camera_elevation_deg[0])
         reach = math.radians(_REACH_DEG) + self.margin_rad
-        cells, k = basis.cells, basis.directions.shape[0]
+        cells = basis.cells
         z = grid.directions[:, 2]
         # exp(β (z − 1)) <= 1: no overflow, and >= e^{-2β} (no underflow at β = 25).
         heat = cells.weight * jnp.exp(_TOP_SHARPNESS * (z - 1.0))[:, None]  # (p, c)
-        index = cells.index.reshape(-1)
-
-        def per_cell(values):  # Σ over every node's candidate slots that name cell i
-            return jax.ops.segment_sum(values.reshape(index.shape[0], -1), index, k)
-
-        total = per_cell(heat)[:, 0]
-        top = per_cell(heat * z[:, None])[:, 0] / total
-        mean = safe_normalize(per_cell(heat[..., None] * grid.directions[:, None, :]))
+        top = cells.sums(heat * z[:, None]) / cells.sums(heat)
+        mean = safe_normalize(cells.sums(heat[..., None] * grid.directions[:, None, :]))
         low = jnp.maximum(math.sin(min(lo + reach, 0.5 * math.pi)) - top, 0.0)
         facing = jnp.sum(basis.normals * mean, axis=-1)
         away = jnp.maximum(math.cos(math.radians(MAX_VIEW_DEG) - reach) - facing, 0.0)

@@ -17,7 +17,8 @@ def device_count() -> int:
 
 def shard_rows(prepared: AbstractPrepared) -> AbstractPrepared:
     """Place each per-row array of `prepared` with a `NamedSharding` over a 1-D mesh of every
-    device, split along its leading (row) axis; the rest stays replicated. A no-op on one
+    device, split along its row axis (the leading one, or the last of the node-major rows); the
+    rest stays replicated. A no-op on one
     device. The rows must already be padded to a multiple of the device count (`pad_to`).
 
     Each process holds the full arrays (every host draws the same samples from the same key), so
@@ -28,10 +29,12 @@ def shard_rows(prepared: AbstractPrepared) -> AbstractPrepared:
         return prepared
     mesh = jax.sharding.Mesh(np.asarray(devices), (AXIS,))
 
-    def put(x):
+    def put(x, axis):
         host = np.asarray(x)
-        spec = jax.sharding.PartitionSpec(AXIS, *([None] * (host.ndim - 1)))
-        sharding = jax.sharding.NamedSharding(mesh, spec)
+        spec = [None] * host.ndim
+        spec[axis] = AXIS
+        sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(*spec))
         return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
-    return eqx.tree_at(lambda p: p.row_arrays(), prepared, replace_fn=put)
+    prepared = eqx.tree_at(lambda p: p.row_arrays(), prepared, replace_fn=lambda x: put(x, 0))
+    return eqx.tree_at(lambda p: p.node_arrays(), prepared, replace_fn=lambda x: put(x, 1))

@@ -5,7 +5,8 @@ k unit directions d_i (ENU) split the sphere into the Voronoi cells P_i = {ω : 
 form in JAX, differentiable in the directions and the patch normals n_i for that fixed topology:
 Voronoi vertices, solid angles |P_i|, vector irradiance ∫_{P_i} ω dω, cosine integrals
 C_i = ∫_{P_i} (n_i·ω)⁺ dω and the largest angle from n_i to its cell. Nothing is sampled.
-`nearest_cell` (argmax_i ω·d_i, NumPy or JAX) is the library's one answer to "which cell holds ω".
+`nearest_cell` (argmax_i ω·d_i, NumPy or JAX) is the library's one answer to "which cell holds ω";
+`nearest_generators` finds a grid's c nearest generators each, binned for large k.
 """
 
 from ._assignment import hard_assignment as hard_assignment
@@ -18,6 +19,7 @@ from ._cosine import cell_cosine_integrals as cell_cosine_integrals
 from ._geometry import PartitionGeometry as PartitionGeometry
 from ._geometry import partition_geometry as partition_geometry
 from ._max_angle import max_angle_to_normal as max_angle_to_normal
+from ._search import nearest_generators as nearest_generators
 from ._stratified import CellLayout as CellLayout
 from ._stratified import cell_layout as cell_layout
 from ._stratified import cell_polygons as cell_polygons
