@@ -181,6 +181,9 @@ def test_export_cli(tmp_path, capsys):
     assert {"patch_center_mm", "polygon"} <= set(tables["cells"][0])
     # The kernel's material, matte white PLA, is declared and converts readings (issue 15).
     assert tables["conversion"]["albedo"] == tables["parameters"]["kernel_albedo"] == 0.8
+    # 6d's automatic sizing leaks little: its geometry is kept, not searched (issue 15).
+    assert not tables["geometry"]["searched"] and not summary["geometry"]["searched"]
+    assert tables["geometry"]["reason"].startswith("kept"), tables["geometry"]
     scale = np.pi / (0.8 * np.asarray([c["cosine_integral_sr"] for c in tables["cells"]]))
     np.testing.assert_allclose([c["coefficient_scale_sr_inv"] for c in tables["cells"]], scale)
     bad = [
@@ -190,12 +193,16 @@ def test_export_cli(tmp_path, capsys):
         ["--radius-mm", "10", "--kernel-radius-mm", "12"],
         ["--radius-mm", "30", "--patch-radius-mm", "20"],
         ["--min-wall-mm", "nan"],
+        ["--camera-pixels", "0"],
+        ["--camera-pixels", "5"],
+        ["--camera-pixels", "many"],
     ]
     for options in bad:
         code, _, err = run(capsys, "export", design, "-o", tmp_path / "bad", "--quiet", *options)
         assert code == 2, options
         line = _one_line_error(err)
-        assert options[0] != "--kernel-albedo" or "--kernel-albedo" in line, line
+        named = ("--kernel-albedo", "--camera-pixels")
+        assert options[0] not in named or options[0] in line, line
         assert not (tmp_path / "bad").exists()
     code, _, err = run(capsys, "export", design, "-o", tmp_path / "probe")
     assert code == 2 and "--force" in _one_line_error(err)

@@ -103,6 +103,15 @@ def _export_summary(result) -> dict:
     }
     if response is not None:
         summary["response"] = response["summary"]
+    geometry = result.export.tables.get("geometry")
+    if geometry is not None:
+        chosen = geometry["candidates"][geometry["chosen"]]
+        summary["geometry"] = {
+            "searched": geometry["searched"],
+            "target_met": geometry["target_met"],
+            "reason": None if geometry["reason"] is None else _with_flags(geometry["reason"]),
+            **{key: chosen[key] for key in ("kernel_radius_mm", "patch_radius_mm", "patch_pixels")},
+        }
     if "sizing_note" in result.export.tables:  # the shell radius was raised to fit
         summary["sizing_note"] = _with_flags(result.export.tables["sizing_note"])
     return summary

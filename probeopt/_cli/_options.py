@@ -250,6 +250,13 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
         "capture (default 0.8, matte white PLA)",
     )
     g.add_argument(
+        "--camera-pixels",
+        type=_number(above=0),
+        help="the camera: pixels across the probe's diameter in your photos; the patches are "
+        "kept large enough to read (3 px in radius) when the geometry is chosen by the simulated "
+        "response (default: the library's, 1000)",
+    )
+    g.add_argument(
         "--margin-deg",
         type=_number(above=0, below=45),
         help="how far outside its cell a patch may see when sizes are chosen (default 4.5)",
@@ -266,6 +273,7 @@ _PARAMETER_FLAGS = {
     "clearance_mm": "--clearance-mm",
     "target_margin_deg": "--margin-deg",
     "kernel_albedo": "--kernel-albedo",
+    "camera_pixels": "--camera-pixels",
 }
 
 

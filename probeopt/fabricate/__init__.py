@@ -17,6 +17,15 @@ for M, leakage, loss, margin and calibration).
 `ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
 """
 
+from ._check import EnvironmentSet as EnvironmentSet
+from ._check import ShadingCheck as ShadingCheck
+from ._check import default_check as default_check
+from ._check import shading_check as shading_check
+from ._choice import MIN_PATCH_PIXELS as MIN_PATCH_PIXELS
+from ._choice import SEARCH_LEAKAGE as SEARCH_LEAKAGE
+from ._choice import TARGET_RATIO as TARGET_RATIO
+from ._choice import GeometryChoice as GeometryChoice
+from ._choice import choose_geometry as choose_geometry
 from ._errors import FabricationError as FabricationError
 from ._export import ExportResult as ExportResult
 from ._export import build_export as build_export
@@ -28,6 +37,7 @@ from ._folder import load_calibration as load_calibration
 from ._folder import load_response as load_response
 from ._folder import load_tables as load_tables
 from ._folder import save_tables as save_tables
+from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS
 from ._parameters import KERNEL_ALBEDO as KERNEL_ALBEDO
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe

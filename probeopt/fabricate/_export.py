@@ -4,6 +4,7 @@
 import dataclasses
 import os
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -48,13 +49,25 @@ def build_export(
     *,
     parameters: ProbeParameters | None = None,
     response: bool = True,
+    check=None,
     progress: Callable[[str], None] | None = None,
 ) -> ExportResult:
     """Build and check the printable probe of ``design`` (a `ProbeDesign`) and every file of
     its export, in memory (nothing written; see `export_probe` for the files).
 
+    With ``response``, the geometry is chosen by the simulated response where it matters
+    (`choose_geometry`): when r and a are sized automatically and the automatic sizing's patches
+    leak more than `SEARCH_LEAKAGE` of their response from outside their cells, or are smaller
+    than the camera resolves (`ProbeParameters.camera_pixels`). ``check`` (a `ShadingCheck`)
+    forces the search and scores it (default: `default_check()`, the sun path and indoor
+    priors). tables.json `geometry` reports what was tried and whether the printed, calibrated
+    probe is within `TARGET_RATIO` of the ideal; when no printable geometry is, a
+    `UserWarning` says so and why.
+
     **Raises:** `FabricationError` for a design or parameters that cannot be built.
     """
+    from ._check import default_check
+    from ._choice import choose_geometry, kept_geometry, needs_search
     from ._marker import corner_count, detect_board, footprint, marker_board, marker_image
     from ._observability import printed_observability
     from ._preview import render_preview, stem_side_view
@@ -77,19 +90,43 @@ def build_export(
         )
         say(sizing_note)
 
-    say("finding the patches a camera can see")
-    start = time.perf_counter()
-    observability = printed_observability(probe, design.camera_elevation_deg)
-    seconds["observability"] = time.perf_counter() - start
-
     simulated = None
+    geometry = None
     start = time.perf_counter()
     if response:
         say("simulating the patch response")
         simulated = simulate_response(
             probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg
         )
+        if check is not None or needs_search(probe, simulated, parameters):
+            say("choosing the geometry by the simulated response")
+            choice = choose_geometry(
+                design,
+                probe.parameters if parameters is None else parameters,
+                default_check() if check is None else check,
+                start=(probe, simulated),
+                progress=say,
+            )
+            probe, simulated = choice.probe, choice.response
+            geometry = choice.report()
+            if not choice.target_met:
+                warnings.warn(f"export: {choice.reason}", stacklevel=2)
     seconds["response"] = time.perf_counter() - start
+    if geometry is None:
+        geometry = kept_geometry(probe, simulated, parameters)
+    elif probe.parameters.shell_radius_mm != grown:
+        grown = probe.parameters.shell_radius_mm
+        sizing_note = (
+            f"the shell radius was raised from {asked:g} mm to {grown:g} mm (a {2 * grown:g} "
+            "mm probe) for a lower simulated calibrated error (tables.json `geometry`); set "
+            "`shell_radius_mm` to choose it"
+        )
+        say(sizing_note)
+
+    say("finding the patches a camera can see")
+    start = time.perf_counter()
+    observability = printed_observability(probe, design.camera_elevation_deg)
+    seconds["observability"] = time.perf_counter() - start
 
     meshes = probe.meshes
     board = marker_board(probe.solids.foot)
@@ -126,6 +163,7 @@ def build_export(
     tables["marker"]["footprint"] = foot.as_dict()
     if sizing_note is not None:
         tables["sizing_note"] = sizing_note
+    tables["geometry"] = geometry
     export = ProbeExport(
         tables=tables,
         meshes={name: meshes[name] for name in MESH_PARTS},

@@ -11,6 +11,10 @@ from ._errors import FabricationError
 #: visible light diffusely (docs/scale.md). `ProbeParameters.kernel_albedo` defaults to it, the
 #: export records it in tables.json `conversion.albedo`, and capture divides by it.
 KERNEL_ALBEDO = 0.8
+#: The camera the probe is photographed with, as the pixels across the probe's outer diameter 2R
+#: in a photo: a 12 MP phone (4032 px wide) at about 25 cm from a 60 mm probe. It bounds the
+#: patch from below when `build_export` chooses the geometry (`probeopt.fabricate._choice`).
+CAMERA_PIXELS = 1000.0
 
 
 class ProbeParameters(eqx.Module):
@@ -34,6 +38,9 @@ class ProbeParameters(eqx.Module):
     - `kernel_albedo`: ρ, the diffuse albedo of the kernel's material, in (0, 1] (default
       `KERNEL_ALBEDO`, 0.8 for matte white PLA; measure your filament for better absolute
       readings). Recorded in tables.json `conversion.albedo`; capture divides by it.
+    - `camera_pixels`: N, the pixels across the probe's diameter 2R in the photos capture will
+      read (default `CAMERA_PIXELS`, 1000). A patch is resolved when its image is at least
+      `MIN_PATCH_PIXELS` (3 px) in radius, so the geometry search keeps a ≥ 3 · 2R / N.
     - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
     - `sphere_segments`: segments around the shell's geodesic sphere.
     - `auto_shell_radius`: when the design does not fit in `shell_radius_mm` with automatic r
@@ -53,6 +60,7 @@ class ProbeParameters(eqx.Module):
     stem_length_mm: float = 20.0
     stem_radius_mm: float = 6.0
     kernel_albedo: float = KERNEL_ALBEDO
+    camera_pixels: float = CAMERA_PIXELS
     circle_segments: int = 24
     sphere_segments: int = 128
     auto_shell_radius: bool = False
@@ -75,6 +83,13 @@ class ProbeParameters(eqx.Module):
         albedo = self.kernel_albedo
         if isinstance(albedo, bool) or not isinstance(albedo, int | float) or not 0 < albedo <= 1:
             raise FabricationError(f"`kernel_albedo` must be in (0, 1], got {albedo!r}")
+        pixels = self.camera_pixels
+        if (
+            isinstance(pixels, bool)
+            or not isinstance(pixels, int | float)
+            or not (math.isfinite(pixels) and pixels >= 10)
+        ):
+            raise FabricationError(f"`camera_pixels` must be a number >= 10, got {pixels!r}")
         if not (math.isfinite(self.clearance_mm) and self.clearance_mm >= 0):
             raise FabricationError(f"`clearance_mm` must be >= 0, got {self.clearance_mm!r}")
         if self.target_margin_deg >= 45:

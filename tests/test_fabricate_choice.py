@@ -1,0 +1,132 @@
+"""The printed geometry chosen by the simulated response (`choose_geometry`, issue 15)."""
+
+import jax
+import numpy as np
+import pytest
+
+from probeopt.design import ProbeDesign
+from probeopt.fabricate import (
+    TARGET_RATIO,
+    EnvironmentSet,
+    ProbeParameters,
+    ShadingCheck,
+    build_export,
+    choose_geometry,
+    shading_check,
+)
+from probeopt.sphere import fibonacci_grid
+
+# A coarse response grid and few environments keep each search to seconds.
+N_GRID = 1500
+# A k = 40 design: cells of about 18° radius, which the automatic sizing (a 4.5° margin) makes
+# leak 20 % of each patch's response from outside its cell.
+K = 40
+SMALL = {"sphere_segments": 64, "circle_segments": 12}
+
+
+def _environments(kind: str, count: int = 6, seed: int = 0):
+    """(sky (b, n), sun (b, 3), irradiance (b,)) on the grid, no sun: "windows" is a dim room
+    with two bright 15° windows (contrast, where leakage costs most); "smooth" a sky with a
+    gentle gradient, whose ideal error is so small that any leakage is many times it."""
+    rng = np.random.default_rng(seed)
+    w = np.asarray(fibonacci_grid(N_GRID).directions)
+    sky, sun = [], []
+    for _ in range(count):
+        s = rng.normal(size=3)
+        s[2] = abs(s[2])
+        s /= np.linalg.norm(s)
+        if kind == "windows":
+            y = np.full(len(w), 0.2)
+            for _ in range(2):
+                c = rng.normal(size=3)
+                y = y + 20.0 * (w @ (c / np.linalg.norm(c)) > np.cos(np.radians(15)))
+        else:
+            y = 1.0 + 0.5 * w[:, 2] + 0.3 * (w @ s)
+        sky.append(y)
+        sun.append(s)
+    return np.array(sky), np.array(sun), np.zeros(count)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return ProbeDesign(fibonacci_grid(K).directions, name="fib40")
+
+
+def _check(kind):
+    """A `ShadingCheck` whose transport is drawn in NumPy (no compilation): 32 clamped cosines
+    of random normals, half of them shadowed by a 40° cap about a random direction."""
+    rng = np.random.default_rng(1)
+    grid = fibonacci_grid(N_GRID)
+    w = np.asarray(grid.directions)
+    normals = rng.normal(size=(32, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    caps = rng.normal(size=(32, 3))
+    caps /= np.linalg.norm(caps, axis=1, keepdims=True)
+    shadowed = rng.random(32) < 0.5
+
+    def transport(points):
+        cos = np.maximum(normals @ points.T, 0.0)
+        hidden = shadowed[:, None] & (caps @ points.T > np.cos(np.radians(40)))
+        return np.where(hidden, 0.0, cos), cos
+
+    sky, sun, irradiance = _environments(kind)
+    t_sun, u_sun = transport(sun)
+    env = EnvironmentSet(sky, sun, irradiance, t_sun.T, u_sun.T)
+    t, u = transport(w)
+    return ShadingCheck(w, np.asarray(grid.weights), t, u, {kind: env})
+
+
+def test_check_matches_the_jax_transport():
+    """`shading_check` (RandomOccluders) and a check built by hand agree on their common
+    contract: transport (M, n) below the unshadowed cosines, which integrate to π."""
+    check = shading_check(200, {"smooth": (np.ones((1, 200)), np.eye(3)[2:], np.ones(1))},
+                          key=jax.random.key(0), transport=8)  # fmt: skip
+    assert check.transport.shape == (8, 200) and np.all(check.transport <= check.unshadowed)
+    # Σ_j w_j (n·ω_j)⁺ = π up to the 200-point quadrature (measured within 1 %).
+    np.testing.assert_allclose(check.unshadowed @ check.weights, np.pi, rtol=0.02)
+
+
+def test_choice_beats_the_automatic_sizing(design):
+    """Measured: the automatic sizing (r 9 mm, a 0.78 mm) is 1.30x its ideal error on the
+    windows; the search's smallest patch (r 3.6 mm, a 0.3 mm) leaks 7 % and is 1.08x, twice it
+    1.20x, so the larger patch that meets the target is kept."""
+    choice = choose_geometry(design, ProbeParameters(**SMALL), _check("windows"))
+    start, chosen = choice.candidates[0], choice.candidates[choice.chosen]
+    assert start["worst_ratio"] > TARGET_RATIO  # the automatic sizing misses the target
+    assert choice.chosen != 0 and choice.target_met and choice.reason is None
+    assert chosen["worst_ratio"] <= TARGET_RATIO < start["worst_ratio"]
+    assert chosen["leakage"] < 0.75 * start["leakage"]
+    assert chosen["patch_radius_mm"] == max(
+        c["patch_radius_mm"] for c in choice.candidates[1:] if c["worst_ratio"] <= TARGET_RATIO
+    )
+    # The chosen probe is the one scored: its own leakage and sizes.
+    assert choice.probe.parameters.patch_radius_mm == chosen["patch_radius_mm"]
+    np.testing.assert_allclose(np.mean(choice.response.leakage), chosen["leakage"], rtol=1e-12)
+
+
+def test_unreachable_target_is_reported(design):
+    """On the smooth sky no printable patch in R = 30 mm gets within 1.25x (measured 2.96x at
+    the best): the export warns, says why, and records it in tables.json `geometry`."""
+    with pytest.warns(UserWarning, match="no printable geometry") as caught:
+        result = build_export(design, parameters=ProbeParameters(**SMALL), check=_check("smooth"))
+    geometry = result.export.tables["geometry"]
+    assert geometry["searched"] and geometry["target_met"] is False
+    chosen = geometry["candidates"][geometry["chosen"]]
+    assert chosen["worst_ratio"] > TARGET_RATIO
+    assert all(c["worst_ratio"] > TARGET_RATIO for c in geometry["candidates"] if c["built"])
+    assert geometry["reason"] in str(caught[0].message)
+    assert "camera_pixels" in geometry["reason"] and "leak" not in geometry["reason"][:10]
+    assert result.probe.parameters.patch_radius_mm == chosen["patch_radius_mm"]
+    assert result.export.tables["parameters"]["patch_radius_mm"] == chosen["patch_radius_mm"]
+
+
+def test_camera_bounds_the_patch(design):
+    """A coarse camera (100 px across a 60 mm probe) needs a patch of 3 px = 1.8 mm: every
+    candidate it allows has at least 3 px, and a kernel that cannot hold it is not built."""
+    choice = choose_geometry(
+        design, ProbeParameters(camera_pixels=100.0, **SMALL), _check("windows")
+    )
+    assert len(choice.candidates) > 1
+    for c in choice.candidates[1:]:
+        assert c["patch_radius_mm"] >= 3 * 60 / 100 - 1e-12
+        assert not c["built"] or c["patch_pixels"] >= 3 - 1e-9
