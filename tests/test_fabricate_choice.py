@@ -130,3 +130,53 @@ def test_camera_bounds_the_patch(design):
     for c in choice.candidates[1:]:
         assert c["patch_radius_mm"] >= 3 * 60 / 100 - 1e-12
         assert not c["built"] or c["patch_pixels"] >= 3 - 1e-9
+
+
+def test_check_errors_of_known_responses(design):
+    """A probe that sees exactly its cells (M = B, Q = I) reads the ideal error; one that sees
+    twice as much (M = 2B) is off until Q = I / 2 undoes it, exactly."""
+    from probeopt.fabricate import Response
+    from probeopt.fabricate._cells import design_cells
+
+    cells = design_cells(design)
+    check = _check("windows")
+    owner = np.argmax(check.directions @ cells.directions.T, axis=1)
+    cos = np.maximum(check.directions @ cells.normals.T, 0.0).T  # (k, n)
+    ideal = check.weights * cos * (owner[None, :] == np.arange(K)[:, None])
+
+    def response(matrix, q):
+        zeros = np.zeros(K)
+        return Response(matrix, ideal, check.directions, check.weights, zeros, zeros, zeros,
+                        q, cells.cosine_integrals, 0, 0.0)  # fmt: skip
+
+    exact = check.errors(response(ideal, np.eye(K)), cells)["windows"]
+    assert exact["printed"] == exact["calibrated"] == exact["ideal"] > 0
+    doubled = check.errors(response(2 * ideal, np.eye(K) / 2), cells)["windows"]
+    assert doubled["printed"] > 2 * doubled["ideal"]
+    np.testing.assert_allclose(doubled["calibrated"], doubled["ideal"], rtol=1e-12)
+    coarse = Response(ideal[:, :-1], ideal[:, :-1], check.directions[:-1], check.weights[:-1],
+                      *([np.zeros(K)] * 3), np.eye(K), cells.cosine_integrals, 0, 0.0)  # fmt: skip
+    with pytest.raises(ValueError, match="n_grid=1500"):
+        check.errors(coarse, cells)
+
+
+def test_no_search_when_the_sizing_meets_the_target():
+    """14d's automatic sizing leaks 10 % and meets the target on the windows (measured 0.95x):
+    nothing is searched. A `calibrate` hook is what the candidates are scored with and carry:
+    with Q = I the calibrated error is the printed one."""
+    from probeopt.design import preset
+
+    d = preset("14d")
+    choice = choose_geometry(d, ProbeParameters(**SMALL), _check("windows"))
+    assert choice.candidates[0]["worst_ratio"] <= TARGET_RATIO
+    assert len(choice.candidates) == 1 and choice.chosen == 0 and choice.target_met
+    plain = choose_geometry(
+        d, ProbeParameters(**SMALL), _check("windows"), calibrate=lambda r, cells: np.eye(cells.k)
+    )
+    errors = plain.candidates[0]["errors"]["windows"]
+    assert (
+        errors["calibrated"]
+        == errors["printed"]
+        != choice.candidates[0]["errors"]["windows"]["calibrated"]
+    )
+    np.testing.assert_array_equal(plain.response.calibration, np.eye(14))

@@ -115,6 +115,8 @@ def choose_geometry(
     start=None,
     n_grid: int | None = None,
     progress: Callable[[str], None] | None = None,
+    keep: list | None = None,
+    calibrate: Callable | None = None,
 ) -> GeometryChoice:
     """Search the printable (R, r, a) of ``design`` (a `ProbeDesign`) for the lowest simulated
     calibrated error on ``check`` (a `ShadingCheck`), as the module docstring describes.
@@ -122,6 +124,10 @@ def choose_geometry(
     ``parameters`` give the shell radius, walls, clearance, camera and segments; their r and a
     are replaced. ``start``: the (probe, response) of the automatic sizing, scored as the first
     candidate (built here when None). ``n_grid``: the response grid (default: the check's).
+    ``keep``: a list that receives the (probe, response) of every built candidate, in order.
+    ``calibrate``: ``calibrate(response, cells) -> Q`` (k, k), the calibration each candidate
+    is scored with and carries (default: the response's own, the white-noise
+    `calibration_matrix`).
     """
     from ._probe import build_probe
     from ._response import simulate_response
@@ -130,16 +136,24 @@ def choose_geometry(
     n_grid = len(check.directions) if n_grid is None else n_grid
 
     def simulate(probe):
-        return simulate_response(
+        response = simulate_response(
             probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg,
             n_grid=n_grid,
         )  # fmt: skip
+        return calibrated(probe, response)
+
+    def calibrated(probe, response):
+        if calibrate is None:
+            return response
+        return dataclasses.replace(response, calibration=calibrate(response, probe.cells))
 
     if start is None:
         probe = build_probe(design, parameters)
         start = (probe, simulate(probe))
     elif len(start[1].directions) != n_grid:
         start = (start[0], simulate(start[0]))
+    else:
+        start = (start[0], calibrated(*start))
     tried = [start]
     candidates = [_score(*start, check)]
     base = dataclasses.replace(
@@ -154,6 +168,8 @@ def choose_geometry(
             }
         )
     lim0 = start[0].limits
+    if candidates[0]["worst_ratio"] <= TARGET_RATIO:
+        radii = []  # the automatic sizing already meets the target
     for R in radii:
         at_r = dataclasses.replace(base, shell_radius_mm=R)
         lim = dataclasses.replace(lim0, parameters=at_r)
@@ -182,6 +198,8 @@ def choose_geometry(
                 break  # a larger patch leaks more
         if any(c.get("worst_ratio", math.inf) <= TARGET_RATIO for c in candidates[1:]):
             break
+    if keep is not None:
+        keep.extend(tried)
     built = [i for i, c in enumerate(candidates) if c.get("built", True)]
     meeting = [i for i in built if candidates[i]["worst_ratio"] <= TARGET_RATIO]
     if meeting:
@@ -199,7 +217,7 @@ def choose_geometry(
     index = sum(1 for i in built if i <= chosen) - 1
     probe, response = tried[index]
     met = bool(meeting)
-    reason = None if met else _why(candidates[chosen], probe, parameters, radii)
+    reason = None if met else _why(candidates[chosen], probe, parameters, radii or [0.0])
     return GeometryChoice(probe, response, candidates, chosen, met, reason)
 
 
