@@ -180,3 +180,15 @@ def test_no_search_when_the_sizing_meets_the_target():
         != choice.candidates[0]["errors"]["windows"]["calibrated"]
     )
     np.testing.assert_array_equal(plain.response.calibration, np.eye(14))
+
+
+def test_given_sizes_are_never_searched():
+    """With r and a given, even a check does not move them: tables.json says they were kept."""
+    from probeopt.design import preset
+
+    sizes = ProbeParameters(kernel_radius_mm=9.0, patch_radius_mm=1.0, **SMALL)
+    result = build_export(preset("6d"), parameters=sizes, check=_check("windows"))
+    geometry = result.export.tables["geometry"]
+    assert not geometry["searched"] and geometry["target_met"] is None
+    assert "given" in geometry["reason"]
+    assert result.probe.parameters.patch_radius_mm == 1.0

@@ -59,10 +59,10 @@ def build_export(
     (`choose_geometry`): when r and a are sized automatically and the automatic sizing's patches
     leak more than `SEARCH_LEAKAGE` of their response from outside their cells, or are smaller
     than the camera resolves (`ProbeParameters.camera_pixels`). ``check`` (a `ShadingCheck`)
-    forces the search and scores it (default: `default_check()`, the sun path and indoor
-    priors). tables.json `geometry` reports what was tried and whether the printed, calibrated
-    probe is within `TARGET_RATIO` of the ideal; when no printable geometry is, a
-    `UserWarning` says so and why.
+    forces the search (still only for automatic r and a) and scores it (default:
+    `default_check()`, the sun path and indoor priors). tables.json `geometry` reports what
+    was tried and whether the printed, calibrated probe is within `TARGET_RATIO` of the ideal;
+    when no printable geometry is, a `UserWarning` says so and why.
 
     **Raises:** `FabricationError` for a design or parameters that cannot be built.
     """
@@ -98,7 +98,10 @@ def build_export(
         simulated = simulate_response(
             probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg
         )
-        if check is not None or needs_search(probe, simulated, parameters):
+        automatic = parameters is None or (
+            parameters.kernel_radius_mm is None and parameters.patch_radius_mm is None
+        )
+        if automatic and (check is not None or needs_search(probe, simulated, parameters)):
             say("choosing the geometry by the simulated response")
             choice = choose_geometry(
                 design,
