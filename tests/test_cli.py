@@ -1350,7 +1350,7 @@ def test_the_estimate_of_the_main_job_is_its_measured_time():
     reconstruction, _ = _reconstruction(args, prior)
     presets, _ = _comparison_presets(args, args.k)
     seconds = optimize_seconds("indoor", *_sizes(args, prior, 32)) + _after_optimize_seconds(
-        prior, reconstruction, N_HELD_OUT, len(presets) + 2
+        prior, reconstruction, N_HELD_OUT, len(presets) + 2, args.k
     )
     assert abs(seconds / MAIN_JOB_S - 1) < 0.3, seconds
 

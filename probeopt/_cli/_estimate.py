@@ -43,6 +43,13 @@ FIT_S = 5.0
 ESTIMATOR_S = 20.0
 #: Seconds to export the printable probe with its tables.
 EXPORT_S = 20.0
+#: Seconds export spends choosing the geometry by the simulated response, where it searches
+#: (`probeopt.fabricate.choose_geometry`: cells small enough to leak more than
+#: `SEARCH_LEAKAGE` through the automatic margin; 110d took 125 s more than 14d, 2026-12-24).
+GEOMETRY_SEARCH_S = 125.0
+#: Patches from which the automatic sizing's leakage passes `SEARCH_LEAKAGE` (14d leaks 10 %,
+#: a k = 40 design more than 15 %, 110d 31 %).
+GEOMETRY_SEARCH_K = 30
 #: Seconds to start: imports and JAX's set-up.
 STARTUP_S = 5.0
 BASIS = "a rough guess from timings on a shared 2-core CPU, not measured on this machine"
@@ -70,6 +77,11 @@ def stage_seconds(kind: str, n_train: int, n_val: int, n_test: int, steps: int) 
         "choosing": VALIDATION_SETUP_S + VALIDATION_S * n_val,
         "scoring": SCORE_S,
     }
+
+
+def export_seconds(k: int) -> float:
+    """Exporting a k-patch probe: the geometry search where small cells make export search."""
+    return EXPORT_S + (GEOMETRY_SEARCH_S if k >= GEOMETRY_SEARCH_K else 0.0)
 
 
 def compare_seconds(kind: str, n: int, methods: int, *, fit_n: int = 0) -> float:

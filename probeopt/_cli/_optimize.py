@@ -18,10 +18,10 @@ from ._common import (
 )
 from ._estimate import (
     ESTIMATOR_S,
-    EXPORT_S,
     STARTUP_S,
     compare_seconds,
     duration,
+    export_seconds,
     optimize_seconds,
     stage_seconds,
 )
@@ -309,7 +309,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if n_test < 2:
         raise UsageError(f"--n-test must be >= 2 (a paired comparison), got {n_test}")
     presets, notes = _comparison_presets(args, args.k)
-    after_s = _after_optimize_seconds(prior, reconstruction, n_test, len(presets) + 2)
+    after_s = _after_optimize_seconds(prior, reconstruction, n_test, len(presets) + 2, args.k)
     with Activity(args) as activity:
         solution, rows, seen, files = _design_job(
             args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s
@@ -332,11 +332,12 @@ def _fit_n(prior, reconstruction) -> int:
     return 0 if reconstruction.prior is None else default_n_train(prior)
 
 
-def _after_optimize_seconds(prior, reconstruction, n_test: int, methods: int) -> float:
+def _after_optimize_seconds(prior, reconstruction, n_test: int, methods: int, k: int) -> float:
     """The main job's estimated time after the optimizer: the table, the estimate, export."""
     kind = prior.describe()["kind"]
     table = compare_seconds(kind, n_test, methods, fit_n=_fit_n(prior, reconstruction))
-    return table + (ESTIMATOR_S if reconstruction.prior is not None else 0.0) + EXPORT_S
+    estimate = ESTIMATOR_S if reconstruction.prior is not None else 0.0
+    return table + estimate + export_seconds(k)
 
 
 def _design_job(args, prior, activity, parameters, reconstruction, n_test, presets, notes, after_s):
@@ -388,7 +389,7 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
             starts=solution.starts,
         )
         save_figure(history.figure, staging / "loss_history.png")
-        say("exporting the printable probe", expected_s=EXPORT_S)
+        say("exporting the printable probe", expected_s=export_seconds(design.k))
         from probeopt.prt import export_with_tables
 
         result = export_with_tables(
