@@ -113,7 +113,9 @@ class PreparedJitter(AbstractPrepared):
         def one(rotation):
             return self.inner.per_row(_Misregistered(basis, basis.rotated(rotation, self.grid)))
 
-        per = jax.vmap(one)(self.rotations)
+        # One rotation after another: the cells' segment sums are per design (batched by
+        # vmap they run 10-15x slower).
+        per = jax.lax.map(one, self.rotations)
         return {name: jnp.mean(v, axis=0) for name, v in per.items()}
 
     def row_arrays(self) -> tuple[Array, ...]:

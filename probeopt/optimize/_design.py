@@ -64,9 +64,10 @@ def _int(name: str, value: Any, minimum: int) -> int:
 
 @eqx.filter_jit
 def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
-    """All starts at once (vmapped): the environment rows are read once per step for every
-    start, which is what bounds a step's time. Returns the final iterates, the solver results
-    and the hard training loss at each final iterate."""
+    """Every start in one program, one after the other (`lax.map`, not `vmap`: the loss's
+    segment sums and its nearest-cell search are per design, and batched they run 10-15x
+    slower than three designs in turn). Returns the final iterates, the solver results and
+    the hard training loss at each final iterate."""
 
     def one(y0, token):
         args = (prepared, grid, token)
@@ -79,7 +80,7 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
         value = prepared(objective.basis(sol.value, grid))
         return sol.value, sol.result, value
 
-    return jax.vmap(one)(y0, tokens)
+    return jax.lax.map(lambda start: one(*start), (y0, tokens))
 
 
 def _unit_rows(x):
