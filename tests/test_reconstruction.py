@@ -236,3 +236,47 @@ def test_names_and_unseen_patches_under_piecewise():
     c[2] = np.nan
     out = reconstruct_lighting(preset("6d"), c, reconstruction=PiecewiseConstant())
     assert np.isnan(out.coefficients[2]).all() and not out.estimated.any()
+
+
+@pytest.mark.parametrize("k", [1, 3, 14, 110])
+def test_spd_solve_matches_lapack(k):
+    """The loop-written Cholesky solve against NumPy's LAPACK solve, and its gradient along a
+    symmetric direction against `jnp.linalg.solve`'s."""
+    from probeopt.model._estimator import spd_solve
+
+    rng = np.random.default_rng(k)
+    m = rng.standard_normal((k, k + 5))
+    a, b = m @ m.T + 1e-3 * np.eye(k), rng.standard_normal((k, 4))
+    x = np.asarray(jax.jit(spd_solve)(jnp.asarray(a), jnp.asarray(b)))
+    np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-9, atol=1e-9 * np.abs(x).max())
+    d = rng.standard_normal((k, k))
+    d = jnp.asarray(d + d.T)
+    b = jnp.asarray(b)
+
+    def along(solve):
+        return jnp.sum(jax.grad(lambda a: jnp.sum(jnp.sin(solve(a, b))))(jnp.asarray(a)) * d)
+
+    np.testing.assert_allclose(float(along(spd_solve)), float(along(jnp.linalg.solve)), rtol=1e-9)
+
+
+def test_held_out_estimates_match_one_solve_each():
+    """The rank-one downdates behind `readings` and `held_out_apply` against one solve per
+    held-out cell (`reading`, `matrix`), with an unseen cell among them."""
+    from probeopt.model._estimator import LinearEstimator
+
+    rng = np.random.default_rng(3)
+    k = 9
+    c = rng.standard_normal((200, k)) + 2.0
+    y = c @ rng.standard_normal((k, k)) * 0.1 + c
+    est = LinearEstimator(jnp.asarray(c.T @ c / 200), jnp.asarray(y.T @ c / 200), jnp.asarray(0.3))
+    seen = jnp.ones(k, bool).at[4].set(False)
+    cells = jnp.arange(k)
+    np.testing.assert_allclose(
+        est.readings(seen), np.stack([est.reading(i, seen) for i in range(k)]), atol=1e-10
+    )
+    x = jnp.asarray(rng.standard_normal((k, k)))  # row r: its cell r held out
+    np.testing.assert_allclose(
+        est.held_out_apply(seen, cells, x),
+        np.stack([est.matrix(seen & (cells != i)) @ x[i] for i in range(k)]),
+        atol=1e-10,
+    )

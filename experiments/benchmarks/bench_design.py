@@ -1,7 +1,8 @@
 """Benchmark: wall time of `probeopt.optimize.design(...)`, compilation included, for a
 sun-path prior at k = 14 and k = 110, with the default sizes (2^14 grid, 256 training,
 128 validation and 256 held-out environments, the default steps); also the held-out shading
-error against the k-matching preset's, on the same environments and transport functions.
+error (with the design's reconstruction, the sun-path default) beside the k-matching preset's as
+the paper reads it (piecewise-constant), on the same environments and transport functions.
 
     python experiments/benchmarks/bench_design.py [--quick]
 
@@ -79,10 +80,11 @@ def main() -> None:
     from probeopt.lighting import SunPathPrior
     from probeopt.lighting.priors import split_key
     from probeopt.model import design_metrics, evaluation_loss
-    from probeopt.optimize import design
+    from probeopt.optimize import default_reconstruction, design
 
     # What `probeopt optimize --prior sunpath --lat 47.3769 --lon 8.5417 --date 2026-06-21` builds.
     prior = SunPathPrior(47.3769, 8.5417, dates=["2026-06-21"])
+    recon = default_reconstruction(prior).name
     for k in args.k:
         kwargs = dict(steps=30, n_train=64, n_val=32, n_test=64) if args.quick else {}
         key = jax.random.key(0)
@@ -102,15 +104,17 @@ def main() -> None:
             t_key = split_key(jax.random.fold_in(key, 1), "test")
             shading = evaluation_loss()  # what `design` reports its test metrics with
             ref = design_metrics(preset(name), envs, grid, key=t_key, shading=shading)["shading"]
-            ratio = sol.test_metrics["shading"] / ref
-            baseline = f"; {name} {ref:.4f}, ratio optimised/{name} {ratio:.2f}"
+            # The preset is scored as the paper reads it (piecewise-constant); the design with
+            # its own reconstruction (the sun-path default, the sun and the prior's estimate).
+            baseline = f"; {name} (piecewise-constant) {ref:.4f}"
         print(
             f"k = {k}: design() {seconds:.1f} s incl. compilation ({programs} programs compiled "
             f"in {compile_s:.1f} s, of which XLA {xla_s:.1f} s; {hits} from the persistent "
             f"cache; run "
             f"{seconds - compile_s:.1f} s), {sol.history.size} steps x {len(sol.starts)} starts, "
             f"outcome {sol.starts and sol.design.provenance['outcome']}; held-out shading "
-            f"{sol.test_metrics['shading']:.4f}{baseline}; load average {os.getloadavg()[0]:.1f}"
+            f"({recon}) {sol.test_metrics['shading']:.4f}{baseline}; "
+            f"load average {os.getloadavg()[0]:.1f}"
         )
 
 

@@ -23,7 +23,7 @@ saturated or rejected patches) take ŷ alone: filled from the seen ones.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool, Float, Int
 
 #: The relative noise of a reading (σ above): 1 %, what an exposure-bracketed photo of a
 #: matte patch reaches (docs/model.md). It regularises the regression.
@@ -65,7 +65,7 @@ class LinearEstimator(eqx.Module):
         """A_O: (k, k), zero columns on unseen cells (the Wiener filter, before shrinkage)."""
         m = seen.astype(self.second_moment.dtype)
         syx = self.cross_moment * m[None, :]
-        return jnp.linalg.solve(self._normal(seen), syx.T).T
+        return spd_solve(self._normal(seen), syx.T).T
 
     def matrix(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
         """The estimate's matrix W (ŷ = W c, c zero on unseen cells): (1 − λ) A_O + λ I on the
@@ -74,16 +74,91 @@ class LinearEstimator(eqx.Module):
         m = seen.astype(a.dtype)
         return a - self.shrinkage * m[:, None] * (a - jnp.diag(m))
 
+    def _held_out_solve(
+        self, seen: Bool[Array, " k"], cell: Int[Array, " r"], b: Float[Array, "r k"]
+    ) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
+        """Row r: N_r⁻¹ b_r on the cells seen but cell_r (N_r the normal matrix with cell_r
+        held out), and that mask. From one inverse P of the normal matrix of `seen`, by the
+        rank-one downdate (N_{−i,−i})⁻¹ = P_{−i,−i} − P_{−i,i} P_{i,−i} / P_ii (the Schur
+        complement): O(k²) per row, no matrix per row."""
+        k, dtype = self.k, self.second_moment.dtype
+        p = spd_solve(self._normal(seen), jnp.eye(k, dtype=dtype))
+        m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(dtype)  # (r, k)
+        b = b * m
+        column = p[cell]  # (r, k): P_{i·} = P_{·i}
+        z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
+        return m * z, m
+
+    def held_out_apply(
+        self, seen: Bool[Array, " k"], cell: Int[Array, " r"], c: Float[Array, "r k"]
+    ) -> Float[Array, "r k"]:
+        """`matrix(seen & (cells ≠ cell_r)) @ c_r` for every row r (`_held_out_solve`)."""
+        z, m = self._held_out_solve(seen, cell, c)
+        a = z @ self.cross_moment.T  # A_i c = Σ_yc (m_i ⊙ N_i⁻¹ c)
+        return a - self.shrinkage * m * (a - m * c)
+
+    def readings(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """Row i: the weights (k,) of the linear estimate of c_i from the other seen
+        coefficients, the row of Σ_cc's regression with i held out (zero at i and at unseen
+        cells): `reading(i, seen)` for every i (`_held_out_solve`)."""
+        return self._held_out_solve(seen, jnp.arange(self.k), self.second_moment)[0]
+
     def reading(self, cell: int | Array, seen: Bool[Array, " k"]) -> Float[Array, " k"]:
-        """The weights (k,) of the linear estimate of c_cell from the other seen coefficients:
-        the row of Σ_cc's regression with `cell` held out (zero at `cell` and unseen cells)."""
+        """The weights (k,) of the linear estimate of c_cell from the other seen coefficients
+        (a row of `readings`), by one solve."""
         seen = seen & (jnp.arange(self.k) != cell)
         m = seen.astype(self.second_moment.dtype)
         target = self.second_moment[cell] * m
-        return jnp.linalg.solve(self._normal(seen), target)
+        return spd_solve(self._normal(seen), target[:, None])[:, 0]
 
     def describe(self) -> dict:
         return {"noise": self.noise, "shrinkage": float(self.shrinkage), "k": self.k}
+
+
+def spd_solve(a: Float[Array, "k k"], b: Float[Array, "k m"]) -> Float[Array, "k m"]:
+    """a⁻¹ b for a symmetric positive-definite a: a Cholesky factorisation written in JAX
+    loops, differentiated implicitly (`lax.custom_linear_solve`: the gradient is one more solve
+    with the same factor, not the loops' own derivative). O(k³); forward and reverse mode.
+
+    Not `jnp.linalg.solve`: on the CPU its LAPACK kernel hands the work to XLA's thread pool
+    and waits, and two such kernels scheduled side by side in one program (the folds' fits, the
+    per-cell estimates) can hold every thread of a small pool while each waits on the other,
+    which hung the sun-path design about one run in three on 2 cores (jaxlib 0.10.2)."""
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    a = 0.5 * (a + a.T)
+    lower = _cholesky(jax.lax.stop_gradient(a))
+    return jax.lax.custom_linear_solve(
+        lambda x: a @ x, b, lambda _, rhs: _substitute(lower, rhs), symmetric=True
+    )
+
+
+def _cholesky(a: Float[Array, "k k"]) -> Float[Array, "k k"]:
+    """The lower Cholesky factor L (a = L Lᵀ), right-looking, one column per iteration."""
+    k = a.shape[0]
+    index = jnp.arange(k)
+
+    def column(j, lower):
+        pivot = jnp.sqrt(lower[j, j])
+        below = jnp.where(index > j, lower[:, j] / pivot, 0.0).at[j].set(pivot)
+        trailing = (index[:, None] > j) & (index[None, :] > j)
+        lower = lower - jnp.where(trailing, jnp.outer(below, below), 0.0)
+        return lower.at[:, j].set(below)
+
+    return jnp.tril(jax.lax.fori_loop(0, k, column, a))
+
+
+def _substitute(lower: Float[Array, "k k"], b: Float[Array, "k m"]) -> Float[Array, "k m"]:
+    """(L Lᵀ)⁻¹ b: forward substitution through L, then back through Lᵀ."""
+    k = lower.shape[0]
+
+    def forward(i, x):
+        return x.at[i].set((b[i] - lower[i] @ x) / lower[i, i])
+
+    def backward(step, x):
+        i = k - 1 - step
+        return x.at[i].set((x[i] - lower[:, i] @ x + lower[i, i] * x[i]) / lower[i, i])
+
+    return jax.lax.fori_loop(0, k, backward, jax.lax.fori_loop(0, k, forward, jnp.zeros_like(b)))
 
 
 def _moments(c, y, w):

@@ -18,7 +18,7 @@ from ..lighting import EnvironmentBatch
 from ..partition import nearest_cell
 from ..sphere import SphereGrid, wider_float
 from ._discrete import AbstractDiscrete, DiscreteCells, safe_divide
-from ._estimator import LinearEstimator, fit_estimator
+from ._estimator import LinearEstimator, fit_estimator, spd_solve
 from ._reconstruction import (
     AbstractReconstruction,
     PiecewiseConstant,
@@ -398,7 +398,7 @@ class PreparedShading(AbstractPrepared):
         m = t.shape[0]
         gram = t.T @ t / m
         gram = gram + 1e-9 * jnp.trace(gram) / gram.shape[0] * jnp.eye(gram.shape[0], dtype=wide)
-        y = jnp.linalg.solve(gram, (target.astype(wide) @ t / m).T).T
+        y = spd_solve(gram, (target.astype(wide) @ t / m).T).T
         w = safe_divide(data.rows.weight.astype(wide), data.scale.astype(wide) ** 2)
         prior = self.reconstruction.prior
         return fit_estimator(c.astype(wide), y, w, metric=gram, noise=prior.noise)

@@ -26,7 +26,6 @@ c_i = S_i / (ρ/π C_i) (zero on cells that were not seen):
 import abc
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
@@ -264,7 +263,8 @@ class SunAware(AbstractReconstruction):
         elif estimator is None:
             raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         else:
-            a = jax.vmap(lambda i: estimator.reading(i, seen))(cell).astype(c.dtype)
+            # Every cell read from the others (one inverse), then each row's sun cell's.
+            a = estimator.readings(seen)[cell].astype(c.dtype)
         g = -a.at[rows, cell].add(-1.0)  # e_{i*} − a (a is zero at i*)
         den = jnp.sum(g * v, axis=1)
         usable = sun.usable & seen[cell] & (den > 0)
@@ -279,10 +279,11 @@ class SunAware(AbstractReconstruction):
             known = _seen_rows(seen, c)
             return Estimate(x, e, known, known & ~read, detected)
         # The prior, with each row's sun cell held out when the sun was taken out of it.
-        # One solve per row (its sun's cell held out): the same program for any k.
-        held_out = jax.vmap(lambda i: estimator.matrix(seen & (jnp.arange(k) != i)))(cell)
-        w = jnp.where(detected[:, None, None], held_out, estimator.matrix(seen)[None])
-        out = jnp.einsum("rij,rj->ri", w.astype(c.dtype), jnp.where(read, x, 0.0))
+        # Each row's sun cell held out (one inverse, downdated per row).
+        xr = jnp.where(read, x, 0.0)
+        held_out = estimator.held_out_apply(seen, cell, xr.astype(estimator.second_moment.dtype))
+        plain = xr @ estimator.matrix(seen).T.astype(c.dtype)
+        out = jnp.where(detected[:, None], held_out.astype(c.dtype), plain)
         return Estimate(out, e, jnp.ones_like(read), ~read, detected)
 
     def fitted_on(self, samples) -> "SunAware":
