@@ -27,7 +27,8 @@ ALLOWED = {
     "lighting": {"_atomic", "sphere", "solar", "partition"},
     "model": {"_atomic", *_MODEL},
     "optimize": {"_progress", *_MODEL, "model"},
-    "fabricate": {"_atomic", "_progress", "sphere", "partition", "design", "model"},
+    # lighting: export scores a printed geometry on held-out samples of the priors.
+    "fabricate": {"_atomic", "_progress", "sphere", "partition", "design", "lighting", "model"},
     "prt": {"_atomic", "_progress", "sphere", "partition", "design", "model", "fabricate"},
     "plot": {"_atomic", *_MODEL, "model"},
     "render": _EXPORT | {"plot", "optimize"},
