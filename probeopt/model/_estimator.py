@@ -61,28 +61,44 @@ class LinearEstimator(eqx.Module):
         floor = 1e-12 * jnp.maximum(jnp.max(diag), jnp.finfo(diag.dtype).tiny)
         return sxx + jnp.diag(m * (self.noise**2 * diag + floor) + (1.0 - m))
 
-    def regression(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
-        """A_O: (k, k), zero columns on unseen cells (the Wiener filter, before shrinkage)."""
+    def inverse(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """P, the inverse of the normal matrix of `seen` (symmetric): what `regression`,
+        `readings` and `held_out_apply` solve with, computed once for all three."""
+        return spd_solve(self._normal(seen), jnp.eye(self.k, dtype=self.second_moment.dtype))
+
+    def regression(
+        self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
+    ) -> Float[Array, "k k"]:
+        """A_O: (k, k), zero columns on unseen cells (the Wiener filter, before shrinkage);
+        `inverse`: `inverse(seen)` when the caller has it."""
         m = seen.astype(self.second_moment.dtype)
         syx = self.cross_moment * m[None, :]
-        return spd_solve(self._normal(seen), syx.T).T
+        if inverse is None:
+            return spd_solve(self._normal(seen), syx.T).T
+        return syx @ inverse
 
-    def matrix(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+    def matrix(
+        self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
+    ) -> Float[Array, "k k"]:
         """The estimate's matrix W (ŷ = W c, c zero on unseen cells): (1 − λ) A_O + λ I on the
         rows of seen cells, A_O on the rows of unseen ones."""
-        a = self.regression(seen)
+        a = self.regression(seen, inverse)
         m = seen.astype(a.dtype)
         return a - self.shrinkage * m[:, None] * (a - jnp.diag(m))
 
     def _held_out_solve(
-        self, seen: Bool[Array, " k"], cell: Int[Array, " r"], b: Float[Array, "r k"]
+        self,
+        seen: Bool[Array, " k"],
+        cell: Int[Array, " r"],
+        b: Float[Array, "r k"],
+        inverse: Float[Array, "k k"] | None,
     ) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
         """Row r: N_r⁻¹ b_r on the cells seen but cell_r (N_r the normal matrix with cell_r
         held out), and that mask. From one inverse P of the normal matrix of `seen`, by the
         rank-one downdate (N_{−i,−i})⁻¹ = P_{−i,−i} − P_{−i,i} P_{i,−i} / P_ii (the Schur
         complement): O(k²) per row, no matrix per row."""
         k, dtype = self.k, self.second_moment.dtype
-        p = spd_solve(self._normal(seen), jnp.eye(k, dtype=dtype))
+        p = self.inverse(seen) if inverse is None else inverse
         m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(dtype)  # (r, k)
         b = b * m
         column = p[cell]  # (r, k): P_{i·} = P_{·i}
@@ -90,18 +106,24 @@ class LinearEstimator(eqx.Module):
         return m * z, m
 
     def held_out_apply(
-        self, seen: Bool[Array, " k"], cell: Int[Array, " r"], c: Float[Array, "r k"]
+        self,
+        seen: Bool[Array, " k"],
+        cell: Int[Array, " r"],
+        c: Float[Array, "r k"],
+        inverse: Float[Array, "k k"] | None = None,
     ) -> Float[Array, "r k"]:
         """`matrix(seen & (cells ≠ cell_r)) @ c_r` for every row r (`_held_out_solve`)."""
-        z, m = self._held_out_solve(seen, cell, c)
+        z, m = self._held_out_solve(seen, cell, c, inverse)
         a = z @ self.cross_moment.T  # A_i c = Σ_yc (m_i ⊙ N_i⁻¹ c)
         return a - self.shrinkage * m * (a - m * c)
 
-    def readings(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+    def readings(
+        self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
+    ) -> Float[Array, "k k"]:
         """Row i: the weights (k,) of the linear estimate of c_i from the other seen
         coefficients, the row of Σ_cc's regression with i held out (zero at i and at unseen
         cells): `reading(i, seen)` for every i (`_held_out_solve`)."""
-        return self._held_out_solve(seen, jnp.arange(self.k), self.second_moment)[0]
+        return self._held_out_solve(seen, jnp.arange(self.k), self.second_moment, inverse)[0]
 
     def reading(self, cell: int | Array, seen: Bool[Array, " k"]) -> Float[Array, " k"]:
         """The weights (k,) of the linear estimate of c_cell from the other seen coefficients

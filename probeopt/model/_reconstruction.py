@@ -263,8 +263,10 @@ class SunAware(AbstractReconstruction):
         elif estimator is None:
             raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         else:
-            # Every cell read from the others (one inverse), then each row's sun cell's.
-            a = estimator.readings(seen)[cell].astype(c.dtype)
+            # One inverse for the readings, the held-out estimates and the plain one.
+            inverse = estimator.inverse(seen)
+            # Every cell read from the others, then each row's sun cell's.
+            a = estimator.readings(seen, inverse)[cell].astype(c.dtype)
         g = -a.at[rows, cell].add(-1.0)  # e_{i*} − a (a is zero at i*)
         den = jnp.sum(g * v, axis=1)
         usable = sun.usable & seen[cell] & (den > 0)
@@ -281,8 +283,10 @@ class SunAware(AbstractReconstruction):
         # The prior, with each row's sun cell held out when the sun was taken out of it.
         # Each row's sun cell held out (one inverse, downdated per row).
         xr = jnp.where(read, x, 0.0)
-        held_out = estimator.held_out_apply(seen, cell, xr.astype(estimator.second_moment.dtype))
-        plain = xr @ estimator.matrix(seen).T.astype(c.dtype)
+        held_out = estimator.held_out_apply(
+            seen, cell, xr.astype(estimator.second_moment.dtype), inverse
+        )
+        plain = xr @ estimator.matrix(seen, inverse).T.astype(c.dtype)
         out = jnp.where(detected[:, None], held_out.astype(c.dtype), plain)
         return Estimate(out, e, jnp.ones_like(read), ~read, detected)
 

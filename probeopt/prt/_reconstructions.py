@@ -50,9 +50,7 @@ def reconstruction_arrays(
             raise ValueError(f"the estimator is for k = {estimator.k}, the design has k = {k}")
         w = np.asarray(estimator.matrix(seen), np.float64)
         out["reconstruction_prior"] = w @ readings_to_coefficients
-        out["sun_prior_reading"] = np.stack(
-            [np.asarray(estimator.reading(i, seen), np.float64) for i in range(k)]
-        )
+        out["sun_prior_reading"] = np.asarray(estimator.readings(seen), np.float64)
         out["sun_prior_matrices"] = np.stack(
             [
                 np.asarray(estimator.matrix(seen & (jnp.arange(k) != i)), np.float64)
