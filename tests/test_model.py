@@ -13,10 +13,12 @@ from probeopt.design import ProbeDesign, preset
 from probeopt.lighting import AbstractPrior, EnvironmentBatch
 from probeopt.lighting.priors import split_key
 from probeopt.model import (
+    PiecewiseConstant,
     PriorLinear,
     RadianceLoss,
     RandomOccluders,
     ShadingLoss,
+    SunAware,
     basis_coefficients,
     design_metrics,
     measure,
@@ -45,6 +47,10 @@ TOL_MODEL = {
     "gradient_cosine": 0.95,
     # jit vs eager: XLA reorders sums; float64.
     "jit_vs_eager": 1e-12,
+    # A batch padded with weight-0 environments against the batch alone: sums over more
+    # (zero) terms in another order, through the prior estimate's k × k solve (its condition
+    # number amplifies the reordering: measured 3e-9); float64.
+    "padding": 1e-7,
 }
 
 
@@ -198,6 +204,42 @@ def test_design_metadata_does_not_recompile(getkey):
         for design in named:
             use(design)
     assert traces == []
+
+
+@pytest.mark.parametrize("reconstruction", ["piecewise", "sun+prior"])
+def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, reconstruction):
+    # design() scores splits of different sizes padded to one batch (`batch_to`): the dark
+    # padding environments weigh 0, so every metric is that of the real ones, and a second
+    # size reuses the programs the first compiled (no loss is prepared, i.e. traced, again).
+    grid = fibonacci_grid(512)
+    recon = PiecewiseConstant() if reconstruction == "piecewise" else SunAware(PriorLinear())
+    design = preset("14d")
+    key = getkey()
+    losses = {
+        "shading": ShadingLoss(n_transport=8, reconstruction=recon),
+        "radiance": RadianceLoss(reconstruction=recon),
+    }
+    traced = []
+    for cls in (ShadingLoss, RadianceLoss):
+        monkeypatch.setattr(cls, "prepare", _recording(cls.prepare, traced))
+    for b in (5, 3):
+        envs = SmoothPrior().sample(getkey(), b, grid)
+        want = design_metrics(design, envs, grid, key=key, **losses)
+        before = len(traced)
+        got = design_metrics(design, envs, grid, key=key, **losses, batch_to=8)
+        for name in want:
+            np.testing.assert_allclose(got[name], want[name], rtol=TOL_MODEL["padding"])
+        assert len(traced) - before == (2 if b == 5 else 0)
+    with pytest.raises(ValueError, match="batch_to"):
+        design_metrics(design, envs, grid, key=key, batch_to=2)
+
+
+def _recording(prepare, calls):
+    def recorded(self, *args, **kwargs):
+        calls.append(type(self).__name__)
+        return prepare(self, *args, **kwargs)
+
+    return recorded
 
 
 def test_constant_environment_gives_its_value(getkey):

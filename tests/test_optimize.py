@@ -408,7 +408,7 @@ def test_library_defaults_are_the_documented_ones(monkeypatch):
         seen.append((n, split))
         return EnvironmentBatch.without_sun(jnp.ones((n, grid.size, 3)))
 
-    def prepare(self, envs, grid, *, key=None, pad_to=1):
+    def prepare(self, envs, grid, *, key=None, pad_to=1, real=None):
         seen.append(self.n_transport)
         raise Stop
 

@@ -25,6 +25,7 @@ from ._assign import default_temperature
 from ._discrete import AbstractDiscrete, cell_basis, sh_grid_basis
 from ._loss import AbstractLoss, AbstractPrepared, RadianceLoss, ShadingLoss, check_loss
 from ._measure import check_inputs
+from ._rows import pad_environments
 from ._sh import Window, sh_window
 
 #: Transport functions behind the evaluation's shading errors. The shading error is an
@@ -54,7 +55,6 @@ def check_temperature(temperature: float | None, grid: SphereGrid) -> float:
     return float(temperature)
 
 
-@eqx.filter_jit
 def prepare_loss(
     loss: AbstractLoss,
     envs: EnvironmentBatch,
@@ -62,11 +62,29 @@ def prepare_loss(
     *,
     key: PRNGKeyArray | None = None,
     pad_to: int = 1,
+    batch_to: int | None = None,
 ) -> AbstractPrepared:
     """`loss.prepare(envs, grid, key=key, pad_to=pad_to)` as one compiled program (eagerly,
     each of its many small operations would compile on its own for every batch shape). Prepare
-    once, then score any number of designs on the same environments with `score_design`."""
-    return loss.prepare(envs, grid, key=key, pad_to=pad_to)
+    once, then score any number of designs on the same environments with `score_design`.
+
+    `batch_to` pads `envs` with dark environments of weight 0 to that many first
+    (`pad_environments`): batches of different sizes padded to one `batch_to` share one
+    compiled program here and one in `score_design`, and score as their real rows alone."""
+    real = None
+    if batch_to is not None:
+        if not (isinstance(batch_to, int) and batch_to >= envs.size):
+            raise ValueError(
+                f"`batch_to` must be an integer >= the {envs.size} environments, got {batch_to!r}"
+            )
+        real = jnp.asarray(envs.size, jnp.int32)
+        envs = pad_environments(envs, batch_to)
+    return _prepare(loss, envs, grid, key, pad_to, real)
+
+
+@eqx.filter_jit
+def _prepare(loss, envs, grid, key, pad_to, real):
+    return loss.prepare(envs, grid, key=key, pad_to=pad_to, real=real)
 
 
 class _Cells(eqx.Module):
@@ -150,11 +168,14 @@ def _table_row(
     key: PRNGKeyArray,
     shading: AbstractLoss | None,
     radiance: AbstractLoss | None,
+    batch_to: int | None,
 ) -> dict[str, float]:
     shading = ShadingLoss() if shading is None else check_loss(shading)
     radiance = RadianceLoss() if radiance is None else check_loss(radiance)
-    out = dict(_score(prepare_loss(shading, envs, grid, key=key), basis, grid, "metrics"))
-    out.update(_score(prepare_loss(radiance, envs, grid), basis, grid, "metrics"))
+    out = {}
+    for loss, draws in ((shading, key), (radiance, None)):
+        prepared = prepare_loss(loss, envs, grid, key=draws, batch_to=batch_to)
+        out.update(_score(prepared, basis, grid, "metrics"))
     return {name: float(v) for name, v in jax.device_get(out).items()}
 
 
@@ -166,6 +187,7 @@ def design_metrics(
     key: PRNGKeyArray,
     shading: AbstractLoss | None = None,
     radiance: AbstractLoss | None = None,
+    batch_to: int | None = None,
 ) -> dict[str, float]:
     """The evaluation table's row for a probe design, on environments `envs` sampled on `grid`:
 
@@ -174,11 +196,12 @@ def design_metrics(
     - "shadow": the same over the occluded transport functions only.
 
     All hard (exact cells on the grid). `key` draws the transport functions: use the same key
-    to compare designs on the same T. Returns plain floats.
+    to compare designs on the same T. Returns plain floats. `batch_to`: see `prepare_loss`
+    (splits of different sizes scored with one compiled program).
     """
     check_inputs(design, envs, grid)
     probe = _Cells(design.directions, design.normals, default_temperature(grid.size))
-    return _table_row(probe, envs, grid, key, shading, radiance)
+    return _table_row(probe, envs, grid, key, shading, radiance, batch_to)
 
 
 def sh_metrics(
@@ -195,7 +218,7 @@ def sh_metrics(
     """`design_metrics` for the SH baseline (SH-25 for `lmax=4`), the sun projected as a delta
     (windowed by `window`/`width`, see `sh_window`)."""
     basis = _SH.windowed(lmax, window, width)
-    return _table_row(basis, envs, grid, key, shading, radiance)
+    return _table_row(basis, envs, grid, key, shading, radiance, None)
 
 
 def shading_per_environment(

@@ -12,7 +12,7 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, PRNGKeyArray
+from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
 from ..sphere import SphereGrid
@@ -199,8 +199,9 @@ class RotationJitter(AbstractLoss):
         *,
         key: PRNGKeyArray | None = None,
         pad_to: int = 1,
+        real: Int[Array, ""] | None = None,
     ) -> AbstractPrepared:
-        inner = self.loss.prepare(envs, grid, key=key, pad_to=pad_to)
+        inner = self.loss.prepare(envs, grid, key=key, pad_to=pad_to, real=real)
         if self.max_angle_deg == 0.0:
             return inner
         if key is None:

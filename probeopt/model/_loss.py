@@ -12,7 +12,7 @@ from typing import Literal
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float, PRNGKeyArray
+from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ..lighting import EnvironmentBatch
 from ..partition import nearest_cell
@@ -108,9 +108,11 @@ class AbstractLoss(eqx.Module):
         *,
         key: PRNGKeyArray | None = None,
         pad_to: int = 1,
+        real: Int[Array, ""] | None = None,
     ) -> AbstractPrepared:
         """Precompute what does not depend on the design. `key` draws random parts (the
-        transport functions); `pad_to` pads the rows to a multiple (for sharding)."""
+        transport functions); `pad_to` pads the rows to a multiple (for sharding); `real`
+        counts the real environments of a padded batch (`as_rows`)."""
 
     @abc.abstractmethod
     def describe(self) -> dict:
@@ -165,9 +167,9 @@ class RadianceLoss(AbstractLoss):
             )
         check_hidden(self.hidden)
 
-    def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedRadiance":
+    def prepare(self, envs, grid, *, key=None, pad_to=1, real=None) -> "PreparedRadiance":
         del key
-        rows = as_rows(envs, self.channels, pad_to=pad_to)
+        rows = as_rows(envs, self.channels, pad_to=pad_to, real=real)
         sun_direction = assumed_sun(self.reconstruction, rows)
         fit = None
         prior = self.reconstruction.prior
@@ -288,10 +290,10 @@ class ShadingLoss(AbstractLoss):
         check_reconstruction(self.reconstruction)
         check_hidden(self.hidden)
 
-    def prepare(self, envs, grid, *, key=None, pad_to=1) -> "PreparedShading":
+    def prepare(self, envs, grid, *, key=None, pad_to=1, real=None) -> "PreparedShading":
         if key is None:
             raise ValueError("ShadingLoss needs `key` to draw its transport functions")
-        rows = as_rows(envs, self.channels, pad_to=pad_to)
+        rows = as_rows(envs, self.channels, pad_to=pad_to, real=real)
         batch = self.transport.sample(key, self.n_transport)
         # The table per_row integrates runs in the rows' dtype (float32 rows in training),
         # node-major like the rows; the design-independent truth and scale are summed once, in

@@ -11,7 +11,7 @@ from typing import Literal
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from ..lighting import EnvironmentBatch
 from ..lighting.images import LUMA
@@ -44,9 +44,16 @@ def check_channels(channels: str) -> None:
         raise ValueError(f"`channels` must be one of {CHANNELS}, got {channels!r}")
 
 
-def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> Rows:
+def as_rows(
+    envs: EnvironmentBatch,
+    channels: Channels,
+    *,
+    pad_to: int = 1,
+    real: Int[Array, ""] | None = None,
+) -> Rows:
     """Rows of `envs`: b luminance rows, or 3b channel rows ordered (env, channel); then zero
-    rows of weight 0 up to a multiple of `pad_to`."""
+    rows of weight 0 up to a multiple of `pad_to`. With `real` (a traced count), only the
+    first `real` environments are real: the rows of the others weigh 0 (`pad_environments`)."""
     check_channels(channels)
     radiance = jnp.asarray(envs.radiance)
     sun_d = jnp.asarray(envs.sun_direction)
@@ -62,6 +69,9 @@ def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> R
         sun_d = jnp.repeat(sun_d, 3, axis=0)
     r = nodes.shape[1]
     weight = jnp.ones(r, nodes.dtype)
+    if real is not None:
+        weight = (jnp.arange(b, dtype=jnp.asarray(real).dtype) < real).astype(nodes.dtype)
+        weight = weight if channels == "luminance" else jnp.repeat(weight, 3)
     pad = (-r) % pad_to
     if pad:
         up = jnp.zeros((pad, 3), sun_d.dtype).at[:, 2].set(1.0)
@@ -70,6 +80,27 @@ def as_rows(envs: EnvironmentBatch, channels: Channels, *, pad_to: int = 1) -> R
         sun_e = jnp.concatenate([sun_e, jnp.zeros(pad, sun_e.dtype)])
         weight = jnp.concatenate([weight, jnp.zeros(pad, weight.dtype)])
     return Rows(nodes, sun_d, sun_e, weight)
+
+
+def pad_environments(envs: EnvironmentBatch, b: int) -> EnvironmentBatch:
+    """`envs` followed by dark environments (no sky, no sun, the sun "up") up to `b` of them:
+    one batch shape for splits of different sizes, so a loss prepared on any of them compiles
+    once. Pass the real count to `as_rows` (`real`), which weighs the padding 0."""
+    pad = b - envs.size
+    if pad < 0:
+        raise ValueError(f"cannot pad {envs.size} environments down to {b}")
+    if pad == 0:
+        return envs
+    _, n, _ = envs.radiance.shape
+    radiance = jnp.asarray(envs.radiance)
+    up = jnp.zeros((pad, 3), envs.sun_direction.dtype).at[:, 2].set(1.0)
+    return EnvironmentBatch(
+        jnp.concatenate([radiance, jnp.zeros((pad, n, 3), radiance.dtype)]),
+        jnp.concatenate([jnp.asarray(envs.sun_direction), up]),
+        jnp.concatenate(
+            [jnp.asarray(envs.sun_irradiance), jnp.zeros((pad, 3), envs.sun_irradiance.dtype)]
+        ),
+    )
 
 
 def row_mean(per_row: Float[Array, " r"], rows: Rows) -> Float[Array, ""]:

@@ -121,6 +121,8 @@ class _Run(NamedTuple):
     has_test: bool
     camera_elevation_deg: tuple[float, float]
     observable: bool
+    #: Every split is scored padded to this many environments: one compiled program per loss.
+    batch: int
 
 
 class _Splits(NamedTuple):
@@ -214,7 +216,7 @@ def _checked(
         k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
         float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
         default_temperature(grid.size), constraints, folds, has_test, camera_elevation_deg,
-        observable,
+        observable, max(n_train, n_val, n_test if has_test else 0),
     )  # fmt: skip
 
 
@@ -312,7 +314,9 @@ def _validate(
     # fitted on the training environments.
     scoring = held_out(run.loss, splits.train)
     scoring = evaluation_loss(scoring) if isinstance(scoring, ShadingLoss) else scoring
-    validation = prepare_loss(scoring, splits.val, run.grid, key=splits.val_transport)
+    validation = prepare_loss(
+        scoring, splits.val, run.grid, key=splits.val_transport, batch_to=run.batch
+    )
     names = [name for name, _, _ in start_list]
     candidates = evaluate_candidates(
         names,
@@ -412,7 +416,13 @@ def _assemble(
 
     def metrics(envs, transport):
         return design_metrics(
-            provisional, envs, run.grid, key=transport, shading=shading, radiance=radiance
+            provisional,
+            envs,
+            run.grid,
+            key=transport,
+            shading=shading,
+            radiance=radiance,
+            batch_to=run.batch,
         )
 
     train_metrics = metrics(splits.train, splits.train_transport)

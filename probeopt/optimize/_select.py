@@ -52,7 +52,9 @@ def check_design(
 
 def _hard_loss(prepared, directions, normals, grid, temperature):
     design = ProbeDesign(directions, normals)
-    return score_design(prepared, design, grid, temperature=temperature)
+    # The metrics' program, not the value's: validation and the winner's metrics compile once.
+    metrics = score_design(prepared, design, grid, temperature=temperature, output="metrics")
+    return metrics[prepared.metric]
 
 
 class Candidate(NamedTuple):
