@@ -6,6 +6,7 @@ output file is left behind (every file is written atomically, after all checks p
 """
 
 import argparse
+import functools
 import pathlib
 import re
 import sys
@@ -81,7 +82,10 @@ def _usage_line(prog: str, message: str) -> str:
     return f"probeopt: {name}: {_one_line(detail)}{where}"
 
 
+@functools.cache
 def _build_parser() -> _Parser:
+    """The command line's parser, built once per process (parsing leaves it unchanged; building
+    it takes ~40 ms, which the tests' hundreds of in-process calls would pay each time)."""
     from probeopt import __version__
 
     parser = _Parser(
