@@ -99,6 +99,12 @@ def _write_clamped(payload: bytes, path: pathlib.Path) -> dict:
     return {"negative_pixels": int(negative.sum()), "negative_energy_share": share}
 
 
+def design_key(key, k: int, i: int):
+    """The design key of k: by its place in `KS` (so ``--ks 30`` alone repeats the full run's
+    k = 30 design, and experiments/hdri_anchor.py validates the same runs), else by `i`."""
+    return jax.random.fold_in(key, KS.index(k) if k in KS else i)
+
+
 def handmade(k: int) -> dict:
     """The hand-made designs with k cells."""
     from probeopt.design import ProbeDesign, minimal_energy_code, preset
@@ -117,16 +123,36 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes (development)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ks", type=int, nargs="+", default=None, help="run only these k")
+    parser.add_argument(
+        "--reconstruction",
+        choices=("piecewise", "prior"),
+        default=None,
+        help="the reconstruction designed for and scored with (default: the library's, "
+        "default_reconstruction); the other is scored too, on the held-out files",
+    )
+    parser.add_argument(
+        "--anchor", type=float, default=None, help="design's anchor λ (default: the library's)"
+    )
     args = parser.parse_args(argv)
-    return run(args.output, cache=args.cache, quick=args.quick, seed=args.seed, ks=args.ks)
+    return run(
+        args.output,
+        cache=args.cache,
+        quick=args.quick,
+        seed=args.seed,
+        ks=args.ks,
+        reconstruction=args.reconstruction,
+        anchor=args.anchor,
+    )
 
 
-def run(out: pathlib.Path, *, cache, quick=False, seed=0, ks=None) -> int:
+def run(
+    out: pathlib.Path, *, cache, quick=False, seed=0, ks=None, reconstruction=None, anchor=None
+) -> int:
     jax.config.update("jax_enable_x64", True)
     from probeopt.lighting import HDRIPrior
     from probeopt.lighting.priors import HDRIFold
-    from probeopt.model import PiecewiseConstant, ShadingLoss
-    from probeopt.optimize import compare_designs, design
+    from probeopt.model import ShadingLoss, reconstruction_from_name
+    from probeopt.optimize import compare_designs, default_anchor, default_reconstruction, design
     from probeopt.sphere import fibonacci_grid
 
     if quick:
@@ -140,7 +166,15 @@ def run(out: pathlib.Path, *, cache, quick=False, seed=0, ks=None) -> int:
     prior = HDRIPrior(folder, test_files=list(HELD_OUT), resolution=resolution)
     name = lambda i: prior.paths[i].rsplit("/", 1)[1]
     train_view = HDRIFold(prior, prior.test_files, prior.train_files)
-    piecewise = PiecewiseConstant()
+    if reconstruction is None:
+        reconstruction = default_reconstruction(prior).name
+    anchor = default_anchor(prior) if anchor is None else anchor
+    # Designed for and scored with `main`; `other` is scored on the held-out files too. A
+    # prior estimate is fitted on `n_fit` draws of the training files (never the held-out ones).
+    main = reconstruction_from_name(reconstruction)
+    other_name = "prior" if reconstruction == "piecewise" else "piecewise"
+    other = reconstruction_from_name(other_name)
+    n_fit = 16 if quick else 256
     key = jax.random.key(seed)
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -149,18 +183,25 @@ def run(out: pathlib.Path, *, cache, quick=False, seed=0, ks=None) -> int:
         solution = design(
             prior,
             k,
-            key=jax.random.fold_in(key, i),
+            key=design_key(key, k, i),
             n_test=n_eval,
             grid=grid,
-            loss=ShadingLoss(reconstruction=piecewise),
+            loss=ShadingLoss(reconstruction=main),
+            anchor=anchor,
             progress=False,
             **sizes,
         )
         seconds = time.perf_counter() - t0
         methods = {"optimized": solution.design, **handmade(k)}
-        common = dict(grid=grid, sh_lmax=(), reconstruction=piecewise)
+        common = dict(grid=grid, sh_lmax=(), reconstruction=main, n_train=n_fit)
         eval_key = jax.random.fold_in(key, 1000 + i)
         held = compare_designs(methods, prior, key=eval_key, n=n_eval, paired="optimized", **common)
+        held_other = compare_designs(
+            methods, prior, key=eval_key, n=n_eval, paired="optimized",
+            **{**common, "reconstruction": other},
+        )  # fmt: skip
+        # The training files' view holds the held-out files as its "train" split: a prior
+        # estimate scored there is fitted on those (out of sample for the training files).
         train = compare_designs(methods, train_view, key=eval_key, n=n_eval, **common)
         per_file = {}
         for j, f in enumerate(prior.test_files):
@@ -178,7 +219,11 @@ def run(out: pathlib.Path, *, cache, quick=False, seed=0, ks=None) -> int:
                 "cv_presets": provenance["cross_validation"]["preset_means"],
                 "cv_starts": provenance["cross_validation"]["start_means"],
                 "design_seconds": seconds,
+                "anchor": anchor,
+                "reconstruction": reconstruction,
+                "n_fit": n_fit,
                 "held_out": held,
+                "held_out_other": {"reconstruction": other_name, "rows": held_other},
                 "train": train,
                 "per_file": per_file,
             }
@@ -222,6 +267,10 @@ def _write(out, prior, results, negatives, sizes, n_eval, n_file, grid_size, sta
     from probeopt._atomic import write_text
 
     name = lambda i: prior.paths[i].rsplit("/", 1)[1]
+    phrases = {"piecewise": "piecewise-constant reconstruction", "prior": "prior-linear estimate"}
+    main_phrase = phrases[results[0]["reconstruction"]]
+    other = results[0]["held_out_other"]["reconstruction"]
+    other_phrase = phrases[other]
     train_names = ", ".join(name(i) for i in prior.train_files)
     lines = [
         "# Optimized vs hand-made designs on real maps, held out by file",
@@ -232,25 +281,30 @@ def _write(out, prior, results, negatives, sizes, n_eval, n_file, grid_size, sta
         f"training environments, {sizes['n_val']} per validation fold, {sizes['steps']} Adam "
         f"steps, {sizes['starts']} random starts plus the presets, a {grid_size}-node grid, "
         f"maps at {prior.resolution} rows, default augmentation "
-        f"({prior.augmentation.describe()}). Shading error: relative RMSE of ∫T L̂ over random "
-        f"occluded transport, piecewise-constant reconstruction; pooled over {n_eval} draws "
-        f"(random yaw) of the held-out files, of the training files (no augmentation), and "
-        f"{n_file} draws per held-out file.",
+        f"({prior.augmentation.describe()}), anchor λ = {results[0]['anchor']:g}. Shading "
+        f"error: relative RMSE of ∫T L̂ over random occluded transport, {main_phrase} (the "
+        f"design's own); pooled over {n_eval} draws (random yaw) of the held-out files, of "
+        f"the training files (no augmentation), and {n_file} draws per held-out file. The "
+        f"last column scores the same designs on the same held-out draws with the "
+        f"{other_phrase} (a prior estimate is fitted on "
+        f"{results[0]['n_fit']} draws of the training files).",
         "",
         "## Pooled shading error: training files against held-out files",
         "",
-        "| k | method | training files | held-out files | cross-validated (training folds) |",
-        "| ---: | --- | ---: | ---: | ---: |",
+        f"| k | method | training files | held-out files | cross-validated (training folds) "
+        f"| held-out files, {other} |",
+        "| ---: | --- | ---: | ---: | ---: | ---: |",
     ]
     for r in results:
         train = {row["method"]: row["shading"] for row in r["train"]}
+        held_other = {row["method"]: row["shading"] for row in r["held_out_other"]["rows"]}
         cv = {"optimized": r["cv_loss"], **r["cv_presets"]}
         for row in r["held_out"]:
             m = row["method"]
             c = cv.get(m)
             lines.append(
                 f"| {r['k']} | {m} | {100 * train[m]:.2f} % | {100 * row['shading']:.2f} % | "
-                f"{'' if c is None else f'{100 * c:.2f} %'} |"
+                f"{'' if c is None else f'{100 * c:.2f} %'} | {100 * held_other[m]:.2f} % |"
             )
     lines += ["", "## Per held-out file (shading error)", ""]
     for r in results:
@@ -285,6 +339,13 @@ def _write(out, prior, results, negatives, sizes, n_eval, n_file, grid_size, sta
                 f"- paired, optimized − {other}: {100 * d['mean']:+.2f} pp [{lo:+.2f}, "
                 f"{hi:+.2f}] 95 % CI, lower in {100 * d['a_better']:.0f} % of {d['n']} draws"
             )
+        other_row = next(row for row in r["held_out_other"]["rows"] if row["method"] == "optimized")
+        for o, d in other_row.get("paired", {}).items():
+            lo, hi = (100 * c for c in d["ci"])
+            lines.append(
+                f"- paired with the {other_phrase}, optimized − {o}: {100 * d['mean']:+.2f} pp "
+                f"[{lo:+.2f}, {hi:+.2f}] 95 % CI"
+            )
         lines.append("")
     lines += ["## Targets (issue 16, part 5)", "", *verdicts(results), ""]
     negative = ", ".join(
@@ -303,6 +364,8 @@ def _write(out, prior, results, negatives, sizes, n_eval, n_file, grid_size, sta
             "grid_size": grid_size,
             "resolution": prior.resolution,
             "augmentation": prior.augmentation.describe(),
+            "anchor": results[0]["anchor"],
+            "reconstruction": results[0]["reconstruction"],
             "package": {"url": PACKAGE_URL, "sha256": PACKAGE_SHA256},
             "negatives": negatives,
             "seconds": time.perf_counter() - started,

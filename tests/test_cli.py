@@ -601,6 +601,8 @@ _ZURICH_NOON = ["--lat", "47.3769", "--lon", "8.5417", "--time", "2026-06-21T11:
     [
         (["sun", "--lat", "10", "--lon", "500", "--time", "2026-06-21T12:00Z"], "--lon"),
         (["design", "-o", "{out}", "--k", "3", "--quiet"], "--k"),
+        (["design", "-o", "{out}", "--anchor", "-1", "--quiet"], "--anchor"),
+        (["optimize", "--k", "6", "--anchor", "inf", "-o", "{out}.json"], "--anchor"),
         (["sky", *_ZURICH_NOON, "--turbidity", "50", "-o", "{out}.exr"], "--turbidity"),
         (["sky", *_ZURICH_NOON, "--ground-albedo", "5", "-o", "{out}.exr"], "--ground-albedo"),
     ],
@@ -628,6 +630,17 @@ def test_hours_need_a_zone(tmp_path, capsys):
     )
     assert code == 2 and "--tz" in _one_line_error(err)
     assert not list(tmp_path.iterdir())
+
+
+def test_anchor_flag_reaches_design_and_unset_is_the_library_default():
+    from probeopt._cli import _build_parser
+    from probeopt._cli._options import _design_anchor
+
+    parser = _build_parser()
+    optimize = ["optimize", "--prior", "indoor", "--k", "6", "-o", "d.json"]
+    for command in (optimize, ["design", "-o", "job"]):
+        assert _design_anchor(parser.parse_args([*command, "--anchor", "0.25"])) == {"anchor": 0.25}
+        assert _design_anchor(parser.parse_args(command)) == {}  # design() takes its default
 
 
 def test_keep_orientation_turns_the_random_yaw_off(tmp_path):

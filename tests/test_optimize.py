@@ -105,6 +105,9 @@ def test_bad_input_is_a_value_error(grid, no_runtime_typecheck):
         (dict(steps=0), "`steps`"),
         (dict(min_solid_angle_sr=5.0), "`min_solid_angle_sr`"),
         (dict(max_angle_to_normal_deg=120.0), "`max_angle_to_normal_deg`"),
+        (dict(anchor=-1.0), "`anchor` must be a finite number >= 0"),
+        (dict(anchor=float("nan")), "`anchor`"),
+        (dict(anchor="1"), "`anchor`"),
         (dict(k=7, presets=True, starts=0), "no starts"),
     ]
     for kwargs, message in cases:
@@ -189,7 +192,7 @@ loss = ShadingLoss(n_transport=16)
 objective = Objective(Constraints(0.2, 1.4, 0.05), 0.08)
 y = {{"p": jnp.asarray(np.random.default_rng(0).standard_normal((6, 3)))}}
 def value_and_grad(prepared):
-    f = lambda y: objective(y, (prepared, grid, jnp.asarray(-1)))[0]
+    f = lambda y: objective(y, (prepared, grid, jnp.asarray(-1), None))[0]
     return jax.jit(jax.value_and_grad(f))(y)
 plain = loss.prepare(envs, grid, key=jax.random.key(2), pad_to=2)
 v1, g1 = value_and_grad(plain)
@@ -298,7 +301,7 @@ def test_objective_is_finite_over_100_degenerate_starts(grid):
     p[1::3, 2] = p[1::3, 0] + 1e-10 * rng.standard_normal(p[1::3, 0].shape)
     p[0::7, 4] = 0.0
     p = jnp.asarray(p)
-    args = (prepared, grid, jnp.asarray(-1))  # token -1: no recorder
+    args = (prepared, grid, jnp.asarray(-1), None)  # token -1: no recorder; no anchor
 
     def f(p):
         return objective({"p": p}, args)[0] + objective({"p": p, "q": p[::-1]}, args)[0]
@@ -327,6 +330,91 @@ def test_validation_chooses_the_winner_and_guards_the_best_preset(grid):
     assert kept.design.provenance["start"] == "6d" and kept.design.name == "optimized-k6-from-6d"
     np.testing.assert_array_equal(kept.design.directions, preset("6d").directions)
     assert kept.history.shape == (12,) and kept.history[-1] > kept.history[0]
+
+
+# -- the anchor: a pull toward each start (issue 16, item 3) ------------------------------------
+
+
+def test_anchor_term_matches_its_closed_form_and_finite_differences():
+    from helpers import check_grad_fd
+
+    from probeopt.optimize import anchor_term
+    from probeopt.sphere import safe_normalize
+
+    rng = np.random.default_rng(4)
+    k, weight = 6, 0.7
+    anchor = safe_normalize(jnp.asarray(rng.standard_normal((k, 3))))
+    p = jnp.asarray(rng.standard_normal((k, 3)))
+    d = safe_normalize(p)
+    # λ (k/4π) mean 2 (1 − d·a): the chord written through the angle between d and a.
+    closed = weight * k / (4 * np.pi) * np.mean(2 * (1 - np.sum(np.asarray(d * anchor), -1)))
+    np.testing.assert_allclose(float(anchor_term(d, anchor, weight)), closed, rtol=1e-12)
+    assert float(anchor_term(anchor, anchor, weight)) == 0.0
+    # Through the normalisation d = p/|p|, as the objective uses it.
+    check_grad_fd(lambda p: anchor_term(safe_normalize(p), anchor, weight), p, jax.random.key(5))
+    g = jax.grad(lambda p: anchor_term(safe_normalize(p), anchor, weight))(anchor)
+    # No pull at the start itself (re-normalising a unit vector rounds by an ulp: ~1e-18).
+    assert np.max(np.abs(np.asarray(g))) < 1e-15
+
+
+def test_zero_anchor_is_the_objective_without_the_term(grid):
+    from probeopt.optimize._objective import Constraints, Objective
+
+    envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
+    prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
+    constraints = Constraints(0.2, np.radians(80.0), 0.05)
+    rng = np.random.default_rng(2)
+    y = {"p": jnp.asarray(rng.standard_normal((6, 3)))}
+    elsewhere = jnp.asarray(rng.standard_normal((6, 3)))
+    args = (prepared, grid, jnp.asarray(-1), elsewhere)
+    zero = Objective(constraints, 0.08, anchor=0.0)
+    basis = zero.basis(y, grid)
+    # Bit for bit: λ = 0 neither reads the anchor nor adds a zero to the sum.
+    total, (value, penalty) = zero(y, args)
+    assert float(value) == float(prepared(basis))
+    assert float(penalty) == float(constraints.penalty(basis, grid))
+    assert float(total) == float(prepared(basis) + constraints.penalty(basis, grid))
+    pulled, _ = Objective(constraints, 0.08, anchor=2.0)(y, args)
+    assert float(pulled) > float(total)  # an anchor away from y costs
+
+
+def test_zero_anchor_reproduces_the_unanchored_design(smooth, grid):
+    # λ = 0 is today's run bit for bit (the shared fixture takes this prior's default, 0).
+    sol = design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, anchor=0.0, **SMALL)
+    np.testing.assert_array_equal(
+        np.asarray(sol.design.directions), np.asarray(smooth.design.directions)
+    )
+    np.testing.assert_array_equal(sol.history, smooth.history)
+
+
+@pytest.mark.slow  # two compiled design runs: ~60 s on 2 busy cores
+def test_a_large_anchor_keeps_the_design_at_its_start(grid):
+    # One random start, no preset guard; `throw=False`: held at a jittered start, a cell may
+    # stay below the smallest allowed solid angle, and the design returned is then the start's
+    # final iterate all the same. A large λ keeps every direction within a few Adam steps of
+    # the start; unanchored, the run moves much farther.
+    from probeopt.optimize._starts import random_starts
+
+    key = jax.random.key(0)
+    run = {**SMALL, "presets": False, "throw": False}
+    start = random_starts(jax.random.fold_in(key, 2), 6, 1)[0][1]
+    free = design(SmoothPrior(), 6, key=key, grid=grid, anchor=0.0, **run)
+    held = design(SmoothPrior(), 6, key=key, grid=grid, anchor=1e4, **run)
+    angle = lambda sol: np.degrees(
+        np.arccos(np.clip(np.sum(np.asarray(sol.design.directions) * start, -1), -1, 1))
+    )
+    lr_deg = np.degrees(0.03 * np.sqrt(4 * np.pi / 6))  # `default_solver`'s first step
+    assert held.design.provenance["anchor"] == 1e4
+    assert angle(held).max() < 3 * lr_deg, angle(held)
+    assert angle(free).max() > 3 * angle(held).max(), (angle(free), angle(held))
+
+
+def test_default_anchor_is_the_library_policy(map_folder):
+    from probeopt.lighting import HDRIPrior
+    from probeopt.optimize import DEFAULT_ANCHOR, HDRI_ANCHOR, default_anchor
+
+    assert default_anchor(SmoothPrior()) == DEFAULT_ANCHOR == 0.0
+    assert default_anchor(HDRIPrior(map_folder, test_files=2)) == HDRI_ANCHOR >= 0.0
 
 
 def test_paired_difference_matches_scipy():

@@ -28,6 +28,7 @@ from ._estimate import (
 from ._geometry import _prior_sun_path
 from ._options import (
     _camera_options,
+    _design_anchor,
     _design_sizes,
     _loss,
     _parameters,
@@ -124,6 +125,7 @@ def _run_optimize(
             **({} if n_test is None else {"n_test": n_test}),
             progress=activity.steps,
             **_design_sizes(args),
+            **_design_anchor(args),
             **camera,
         )
     except DesignError as e:

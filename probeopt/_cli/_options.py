@@ -195,6 +195,15 @@ def _optimize_options(p: argparse.ArgumentParser, *, default_k: int | None) -> N
         type=_integer(1),
         help="validation environments, which choose the winner (default: the library's)",
     )
+    g.add_argument(
+        "--anchor",
+        type=_number(at_least=0),
+        metavar="LAMBDA",
+        help="pull each start's directions toward the start itself (a preset start: the "
+        "preset), λ (k/4π) mean |d − d0|²: λ in loss units per squared mean cell spacing; 0 "
+        "turns it off (default: the library's for the prior, "
+        "probeopt.optimize.default_anchor)",
+    )
 
 
 def _camera_options(args: argparse.Namespace) -> dict:
@@ -223,6 +232,12 @@ def _camera_options(args: argparse.Namespace) -> dict:
             f"got {text!r}"
         ) from None
     return out
+
+
+def _design_anchor(args: argparse.Namespace) -> dict[str, float]:
+    """design()'s `anchor` from --anchor (checked while parsing); unset, the library's."""
+    value = getattr(args, "anchor", None)
+    return {} if value is None else {"anchor": value}
 
 
 def _design_sizes(args: argparse.Namespace) -> dict[str, int]:

@@ -49,6 +49,24 @@ def default_folds(prior: AbstractPrior) -> int:
     return 0
 
 
+#: The pull of a design toward its start (`design`'s `anchor`, λ in loss units per squared mean
+#: cell spacing; `anchor_term`): none for the indoor and sun-path priors, whose validation
+#: draws come from the distribution the design trains on.
+DEFAULT_ANCHOR = 0.0
+#: λ for an `HDRIPrior`, whose held-out files are new maps rather than new draws: also none.
+#: On the 3 file folds of the 12 training maps of experiments/hdri_real.py (k = 14, 100 steps;
+#: experiments/hdri_anchor.py) the cross-validated loss of the chosen design rose with λ:
+#: 13.96 % at 0, 14.24 % at 0.03, 15.44 % at 0.1, 16.04 % at 0.3 (the best unchanged preset,
+#: 14d-indoor, 16.15 %): the pull holds the winning start back more than it saves.
+HDRI_ANCHOR = 0.0
+
+
+def default_anchor(prior: AbstractPrior) -> float:
+    """The `anchor` λ `design` uses unless told: `HDRI_ANCHOR` for an `HDRIPrior`,
+    `DEFAULT_ANCHOR` (0, no pull) for every other prior."""
+    return HDRI_ANCHOR if isinstance(prior, HDRIPrior) else DEFAULT_ANCHOR
+
+
 def default_solver(k: int, steps: int) -> optx.OptaxMinimiser:
     """Adam over `steps` with a cosine-decayed step of 0.03 mean cell spacings √(4π/k) (rad)
     down to 5 % of it. The hard objective is piecewise constant on the grid, so solvers that

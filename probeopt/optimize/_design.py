@@ -36,6 +36,7 @@ from ._defaults import (
     DEFAULT_STEPS,
     DEFAULT_TEST,
     DEFAULT_VAL,
+    default_anchor,
     default_folds,
     default_n_train,
     default_reconstruction,
@@ -70,7 +71,8 @@ def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
     the hard training loss at each final iterate."""
 
     def one(y0, token):
-        args = (prepared, grid, token)
+        # Each start is its own anchor (`Objective.anchor`): the pull is toward where it began.
+        args = (prepared, grid, token, y0["p"])
         # optax's Adam raises a float to its int32 step count, which strict promotion refuses:
         # the solver runs under standard promotion, the objective under the caller's own.
         with jax.numpy_dtype_promotion("standard"):
@@ -121,6 +123,7 @@ class _Run(NamedTuple):
     has_test: bool
     camera_elevation_deg: tuple[float, float]
     observable: bool
+    anchor: float
 
 
 class _Splits(NamedTuple):
@@ -148,7 +151,7 @@ class _Solved(NamedTuple):
 def _checked(
     prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
     min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
-    camera_elevation_deg, observable,
+    camera_elevation_deg, observable, anchor,
 ) -> _Run:  # fmt: skip
     if not isinstance(prior, AbstractPrior):
         raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
@@ -202,6 +205,14 @@ def _checked(
                 f"`folds` must be 0 or an integer in [2, {n_files}] (the prior's training "
                 f"files), got {folds!r}"
             )
+    anchor = default_anchor(prior) if anchor is None else anchor
+    if (
+        isinstance(anchor, bool)
+        or not isinstance(anchor, int | float)
+        or not math.isfinite(anchor)
+        or anchor < 0
+    ):
+        raise ValueError(f"`anchor` must be a finite number >= 0, got {anchor!r}")
     has_test = not isinstance(prior, HDRIPrior) or prior.has_test_files
     spacing = math.sqrt(4 * math.pi / grid.size)
     constraints = Constraints(
@@ -214,7 +225,7 @@ def _checked(
         k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
         float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
         default_temperature(grid.size), constraints, folds, has_test, camera_elevation_deg,
-        observable,
+        observable, float(anchor),
     )  # fmt: skip
 
 
@@ -264,7 +275,9 @@ def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Report
         run.loss, train32, run.grid, key=splits.train_transport, pad_to=device_count()
     )
     prepared = shard_rows(prepared)
-    objective = Objective(run.constraints, run.temperature, jax.config.jax_numpy_dtype_promotion)
+    objective = Objective(
+        run.constraints, run.temperature, jax.config.jax_numpy_dtype_promotion, run.anchor
+    )
 
     histories: list[list[float]] = [[] for _ in start_list]
     tokens = [
@@ -453,6 +466,7 @@ def _assemble(
         # A start whose design failed a fold scores inf: JSON records it as null.
         "cross_validation": finite_tree(cv),
         "optimize_normals": run.optimize_normals,
+        "anchor": run.anchor,
         "observable": run.observable,
         "min_solid_angle_sr": run.min_solid_angle_sr,
         "max_angle_to_normal_deg": run.max_angle_to_normal_deg,
@@ -502,6 +516,7 @@ def design(
     observable: bool = False,
     steps: int = DEFAULT_STEPS,
     folds: int | None = None,
+    anchor: float | None = None,
     progress: bool | Callable[[dict], None] = True,
     throw: bool = True,
 ) -> Solution:
@@ -564,6 +579,13 @@ def design(
     - `folds`: file folds for an `HDRIPrior` (0: validate on new draws of the training files;
       2 … training files); None takes `default_folds(prior)`. Other priors take 0 only.
     - `steps`: the step budget per start.
+    - `anchor`: λ >= 0, the weight of a pull of each start's directions toward the start
+      itself (for a preset start, the preset): λ (k/4π) mean_i |d_i − d⁰_i|² is added to the
+      objective (`anchor_term`: loss units per squared mean cell spacing, so a design whose
+      every direction moved one spacing √(4π/k) pays λ). It trades training fit for staying
+      near a design known to generalise. None takes `default_anchor(prior)`; 0 turns it off
+      (the objective is then exactly the loss + fabrication penalty). Normals optimised with
+      `optimize_normals` are not anchored.
     - `progress`: True for a progress bar on stderr (on a terminal), False for none, or a
       callable that gets a dict per step and one per stage without steps (see `Reporter`).
     - `throw`: raise `DesignError` when the outcome is a failure; else return it in `outcome`.
@@ -573,7 +595,7 @@ def design(
     run = _checked(
         prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
         min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
-        camera_elevation_deg, observable,
+        camera_elevation_deg, observable, anchor,
     )  # fmt: skip
     start_list = _start_list(key, run)
     reporter = Reporter(progress, run.steps)  # validates `progress` before any work

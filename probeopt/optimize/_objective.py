@@ -125,6 +125,19 @@ def _report(token, value, penalty):
         recorder(float(value), float(penalty))
 
 
+def anchor_term(
+    directions: Float[Array, "k 3"], anchor: Float[Array, "k 3"], weight: float
+) -> Float[Array, ""]:
+    """The pull toward a start: λ (k/4π) mean_i |d_i − a_i|², the squared chordal distance
+    |d − a|² = 2 (1 − d·a) of each unit direction d_i from its anchor a_i (the start it was
+    solved from) in units of the mean cell spacing squared, s² = 4π/k sr. λ = `weight` is in
+    loss units: a design whose every direction moved one mean spacing pays λ; moving by a
+    small angle θ costs λ θ² k/4π. Smooth everywhere, and zero with zero gradient at d = a."""
+    k = directions.shape[0]
+    chord2 = jnp.sum((directions - anchor) ** 2, axis=-1)
+    return weight * (k / (4 * math.pi)) * jnp.mean(chord2)
+
+
 def directions_and_normals(y: PyTree) -> tuple[Float[Array, "k 3"], Float[Array, "k 3"] | None]:
     d = safe_normalize(y["p"])
     n = safe_normalize(y["q"]) if "q" in y else None
@@ -133,27 +146,39 @@ def directions_and_normals(y: PyTree) -> tuple[Float[Array, "k 3"], Float[Array,
 
 class Objective(eqx.Module):
     """fn(y, args) -> (loss + penalty, (loss, penalty)) for `optx.minimise`, with
-    args = (prepared loss, grid, recorder token). With `promotion` ("standard" or "strict")
-    it is traced under that dtype promotion whatever the solver around it runs under."""
+    args = (prepared loss, grid, recorder token, anchor directions (k, 3) or None). The
+    penalty is the fabrication penalty (`Constraints`) plus, with `anchor` λ > 0, the pull of
+    the directions toward the anchor (`anchor_term`); at λ = 0 the anchor is not read and the
+    objective is exactly the loss + fabrication penalty. With `promotion` ("standard" or
+    "strict") it is traced under that dtype promotion whatever the solver around it runs
+    under."""
 
     constraints: Constraints
     temperature: float = eqx.field(static=True)
     promotion: str | None = eqx.field(static=True, default=None)
+    anchor: float = eqx.field(static=True, default=0.0)
 
     def basis(self, y: PyTree, grid: SphereGrid) -> DiscreteCells:
         d, n = directions_and_normals(y)
         return cell_basis(d, n, grid, self.temperature)
 
-    def __call__(self, y: PyTree, args: tuple[AbstractPrepared, SphereGrid, Int[Array, ""]]):
+    def __call__(
+        self,
+        y: PyTree,
+        args: tuple[AbstractPrepared, SphereGrid, Int[Array, ""], Float[Array, "k 3"] | None],
+    ):
         if self.promotion is None:
             return self._value(y, args)
         with jax.numpy_dtype_promotion(self.promotion):
             return self._value(y, args)
 
     def _value(self, y, args):
-        prepared, grid, token = args
+        prepared, grid, token, anchor = args
         basis = self.basis(y, grid)
         value = prepared(basis)
         penalty = self.constraints.penalty(basis, grid)
+        # A Python-level branch: λ = 0 traces the same program as before the term existed.
+        if self.anchor != 0.0:
+            penalty = penalty + anchor_term(basis.directions, anchor, self.anchor)
         jax.debug.callback(_report, token, value, penalty)
         return value + penalty, (value, penalty)
