@@ -98,7 +98,7 @@ def _run_optimize(
     samples give the solution's test metrics (default: the library's); `after_s` is the
     estimated time of the command's work after the optimizer, for the estimate it says."""
     from probeopt.design import ProbeDesign
-    from probeopt.optimize import DesignError, design
+    from probeopt.optimize import DesignError, default_anchor, design
 
     _check_k(args)
     camera = _camera_options(args)
@@ -109,6 +109,10 @@ def _run_optimize(
     cameras = f"cameras {lo:g}° to {hi:g}° above the board" + (
         ", every patch observable" if camera["observable"] else ""
     )
+    # The pull toward each start, said when there is one (the flag's, else the library's).
+    anchor = _design_anchor(args).get("anchor", default_anchor(prior))
+    if anchor:
+        cameras += f"; each start anchored to itself, λ = {anchor:g}"
     kind = prior.describe()["kind"]
     seconds = optimize_seconds(kind, *_sizes(args, prior, n_test)) + after_s
     activity.estimates = stage_seconds(kind, *_sizes(args, prior, n_test))
