@@ -13,14 +13,18 @@ with a sun, one forest, three interiors), written out in `HELD_OUT`, never seen 
 optimizer, and the 12 others for training, on which `design` validates by 3-fold
 cross-validation over files (`HDRIPrior.folds`). No setting was tuned on the held-out files.
 
-For each k in 14, 30 and 110: `probeopt.optimize.design` (ShadingLoss with the paper's
-piecewise-constant reconstruction, default augmentation) against the hand-made designs with k
-cells (14: 14d and 14d-indoor; 30: the minimal-energy code, no preset; 110: 110d), all through
-`compare_designs` on the same environments: pooled over the held-out files, pooled over the
-training files (yaw only, no augmentation) and per held-out file. Writes ``results.md`` and
-``results.json``.
+For each k in 14, 30 and 110: `probeopt.optimize.design` (ShadingLoss with the library's
+reconstruction for the prior, `default_reconstruction`: the paper's piecewise-constant one, or
+``--reconstruction prior``; the library's anchor λ, `default_anchor`, or ``--anchor``; default
+augmentation) against the hand-made designs with k cells (14: 14d and 14d-indoor; 30: the
+minimal-energy code, no preset; 110: 110d), all through `compare_designs` on the same
+environments: pooled over the held-out files, pooled over the training files (yaw only, no
+augmentation) and per held-out file, scored with the design's reconstruction; and pooled over
+the held-out files with the other one (piecewise against prior-linear, its estimate fitted on
+the training files). Writes ``results.md`` and ``results.json``.
 
     python experiments/hdri_real.py -o out/hdri-real [--quick] [--cache DIR] [--ks 14 30]
+        [--reconstruction piecewise|prior] [--anchor LAMBDA]
 """
 
 import argparse

@@ -57,7 +57,8 @@ DEFAULT_ANCHOR = 0.0
 #: On the 3 file folds of the 12 training maps of experiments/hdri_real.py (k = 14, 100 steps;
 #: experiments/hdri_anchor.py) the cross-validated loss of the chosen design rose with λ:
 #: 13.96 % at 0, 14.24 % at 0.03, 15.44 % at 0.1, 16.04 % at 0.3 (the best unchanged preset,
-#: 14d-indoor, 16.15 %): the pull holds the winning start back more than it saves.
+#: 14d-indoor, 16.15 %): the pull holds the winning start back more than it saves. At k = 110:
+#: 6.15 % at 0, 6.14 % at 0.1 (a tie), 6.26 % at 0.3 (110d unchanged: 6.48 %).
 HDRI_ANCHOR = 0.0
 
 
