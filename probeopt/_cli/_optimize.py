@@ -28,6 +28,7 @@ from ._estimate import (
 from ._geometry import _prior_sun_path
 from ._options import (
     _camera_options,
+    _design_anchor,
     _design_sizes,
     _loss,
     _parameters,
@@ -97,7 +98,7 @@ def _run_optimize(
     samples give the solution's test metrics (default: the library's); `after_s` is the
     estimated time of the command's work after the optimizer, for the estimate it says."""
     from probeopt.design import ProbeDesign
-    from probeopt.optimize import DesignError, design
+    from probeopt.optimize import DesignError, default_anchor, design
 
     _check_k(args)
     camera = _camera_options(args)
@@ -108,6 +109,10 @@ def _run_optimize(
     cameras = f"cameras {lo:g}° to {hi:g}° above the board" + (
         ", every patch observable" if camera["observable"] else ""
     )
+    # The pull toward each start, said when there is one (the flag's, else the library's).
+    anchor = _design_anchor(args).get("anchor", default_anchor(prior))
+    if anchor:
+        cameras += f"; each start anchored to itself, λ = {anchor:g}"
     kind = prior.describe()["kind"]
     seconds = optimize_seconds(kind, *_sizes(args, prior, n_test)) + after_s
     activity.estimates = stage_seconds(kind, *_sizes(args, prior, n_test))
@@ -124,6 +129,7 @@ def _run_optimize(
             **({} if n_test is None else {"n_test": n_test}),
             progress=activity.steps,
             **_design_sizes(args),
+            **_design_anchor(args),
             **camera,
         )
     except DesignError as e:
