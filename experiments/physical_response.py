@@ -7,9 +7,10 @@ measured three ways,
 
 - ideal: S_i = Σ_j B_ij L_j + E (n_i·s)⁺ [s ∈ P_i], B the response file's ideal matrix
   (w_j (n_i·ω_j)⁺ on P_i);
-- printed: S_i = Σ_j M_ij L_j + E M_ij*/w_j* (`probeopt.fabricate.simulate_response`'s M, the
-  sun at its nearest node j*), the patch seeing through its tunnel;
-- printed + calibrated: Q S (Q = `calibration_matrix`, least squares of M onto B),
+- printed: S_i = Σ_j M_b,ij L_j + E m_s,i (`probeopt.fabricate.simulate_response`'s M on its
+  page, `Response.on_page`, and the exact sun response `Response.sun_response`), the patch
+  seeing through its tunnel;
+- printed + calibrated: Q S (Q the export's, least squares of M_b onto the ideal target),
 
 each giving L_i = S_i / C_i. The error is `probeopt.model.ShadingLoss`'s: with M_t random
 occluded cosines T_m (`RandomOccluders`),
@@ -27,9 +28,24 @@ the full Q; patches the orbit cannot see (those facing below the board) take the
 prediction, so the end-to-end error adds exactly what capture loses on the seen ones. The
 "virtual object" is the set of T_m: each is a diffuse surface point with its own occluders.
 
+Part C (a 1° sun anywhere in a cell, 14d): clear skies (`outdoor_environment`) with the sun
+at several positions in every cell that reaches above 3° of elevation: its generator pushed up,
+and the grid nodes nearest 0.5°, 1°, 2°, 4° and 8° inside its edges (`SUN_DEPTHS_DEG`). Each
+cell's reading is compared with the ideal basis, (B L + E b_s)/C (b_s = (n·s)⁺ [s ∈ P]):
+
+- before (today's files: no page in M, Q the white-noise fit of M, the sun at its nearest
+  grid node): piecewise Q S / C, and SunAware with that Q and the nearest-node signature;
+- after (M_b with the page, Q fitted on the sun-path prior's own training samples,
+  `Response.fitted_on`, the sun removed exactly, `Response.sun_response`): SunAware's sky
+  x plus the ideal sun E b_s / C;
+
+on the response (S = M_b L + E m_s, the page and the exact sun) and, for the seen patches, in
+rendered photos (`SyntheticProbe` with the page, captured). Per cell: the largest and the
+median relative error over its sun positions and all cells' readings.
+
 Writes ``results.md``, ``results.json`` and ``shading_error.png``.
 
-    python experiments/physical_response.py -o out/physical-response [--quick]
+    python experiments/physical_response.py -o out/physical-response [--quick] [--part sun]
 """
 
 import argparse
@@ -89,15 +105,14 @@ class Shading:
 def measurements(probe, y, sun, e) -> dict:
     """Luminance coefficients (b, k) of each method for skies y (b, n) and suns (b, 3), e (b,)."""
     r = probe.response
-    m, q, c = np.asarray(r.matrix), np.asarray(r.calibration), np.asarray(r.cosine_integrals)
-    w = np.asarray(r.weights)
+    m, q, c = r.on_page, np.asarray(r.calibration), np.asarray(r.cosine_integrals)
     b_ideal = np.asarray(r.ideal)
     owner_sun = np.argmax(sun @ probe.directions.T, axis=1)
     cos_sun = np.maximum(np.einsum("bx,bx->b", probe.normals[owner_sun], sun), 0.0)
     s_ideal = y @ b_ideal.T
     s_ideal[np.arange(len(y)), owner_sun] += e * cos_sun
-    node = np.argmax(sun @ np.asarray(r.directions).T, axis=1)
-    s_print = y @ m.T + e[:, None] * (m[:, node] / w[node]).T
+    m_sun = np.stack([r.sun_response(s) for s in sun])  # (b, k), exact
+    s_print = y @ m.T + e[:, None] * m_sun
     return {
         "ideal": s_ideal / c,
         "printed": s_print / c,
@@ -206,6 +221,315 @@ def capture_loop(synthetic, lighting, shading, cameras) -> dict:
     }
 
 
+#: Part C: the sun's depth inside its cell's edges (degrees), besides the generator itself.
+SUN_DEPTHS_DEG = (0.5, 1.0, 2.0, 4.0, 8.0)
+#: Part C's methods (see the module docstring).
+SUN_METHODS = ("piecewise (today)", "sun-aware (today)", "sun-aware (after)", "known E (after)")
+#: Part C: the lowest sun (degrees of elevation) a cell's positions may take.
+SUN_MIN_ELEVATION_DEG = 3.0
+
+
+def sun_positions(probe, depths=SUN_DEPTHS_DEG, *, n_grid: int = 40000) -> list:
+    """[(cell, depth_deg or None for the generator, direction (3,))]: for every cell that
+    reaches above `SUN_MIN_ELEVATION_DEG`, its generator raised to that elevation if below it,
+    and the fine-grid nodes in the cell (above that elevation) nearest each depth inside its
+    edges (the signed angle to the nearest neighbour's bisector plane)."""
+    from probeopt.sphere import fibonacci_grid
+
+    d = probe.directions
+    omega = np.asarray(fibonacci_grid(n_grid).directions, dtype=np.float64)
+    low = np.sin(np.radians(SUN_MIN_ELEVATION_DEG))
+    owner = np.argmax(omega @ d.T, axis=1)
+    out = []
+    for i in range(len(d)):
+        mine = np.flatnonzero((owner == i) & (omega[:, 2] > low))
+        if not len(mine):
+            continue
+        g = d[i].copy()
+        if g[2] <= low or owner[np.argmax(omega @ g)] != i:
+            g = omega[mine[np.argmax(omega[mine] @ d[i])]]
+        out.append((i, None, g / np.linalg.norm(g)))
+        diff = d[i] - np.delete(d, i, axis=0)
+        depth = np.degrees(
+            np.arcsin(
+                np.clip(omega[mine] @ (diff / np.linalg.norm(diff, axis=1)[:, None]).T, -1, 1)
+            )
+        ).min(axis=1)
+        for t in depths:
+            j = int(np.argmin(np.abs(depth - t)))
+            if abs(depth[j] - t) < 0.25 * t + 0.1:
+                out.append((i, t, omega[mine[j]]))
+    return out
+
+
+def ideal_readings(probe, y, sun, e):
+    """(b, k) the ideal basis, (B L + E b_s)/C, b_s = (n·s)⁺ [s ∈ P]."""
+    r = probe.response
+    c = np.asarray(r.cosine_integrals)
+    owner = np.argmax(sun @ probe.directions.T, axis=1)
+    s = y @ np.asarray(r.ideal).T
+    rows = np.arange(len(y))
+    s[rows, owner] += e * np.maximum(np.einsum("bx,bx->b", probe.normals[owner], sun), 0.0)
+    return s / c
+
+
+def sun_aware_readings(probe, response, readings, sun, seen=None, *, irradiance=None):
+    """(k,) what the ideal probe would read, from one row of readings S (k,) (over ρ/π, NaN
+    unseen) with Q of ``response``: SunAware's sky x plus the ideal sun E b_s / C; with
+    ``irradiance`` E given (known, e.g. measured), x = Q S / C − E v instead of SunAware's
+    estimate of E."""
+    from probeopt.model import SunAware, ideal_sun_signature, reconstruct_lighting
+
+    k = probe.k
+    seen = np.isfinite(readings) if seen is None else seen
+    c = np.asarray(response.cosine_integrals)
+    q = response.calibration_for(seen)
+    cal = np.full(k, np.nan)
+    cal[seen] = q @ readings[seen] / c[seen]
+    v = response.sun_signature(sun, seen=seen)
+    design = probe.export.design
+    ideal_v = np.asarray(ideal_sun_signature(design, sun, cosine_integrals=c), np.float64)
+    if irradiance is not None:
+        return np.where(seen, cal - irradiance * v + irradiance * ideal_v, np.nan)
+    out = reconstruct_lighting(
+        design,
+        np.repeat(cal[:, None], 3, axis=1),
+        reconstruction=SunAware(),
+        sun_direction=sun,
+        sun_signature=v,
+    )
+    e = float(out.sun_irradiance[0]) if out.sun_detected else 0.0
+    return out.coefficients[:, 0] + e * ideal_v
+
+
+def old_response(response):
+    """Today's response (format /1): no page, Q the white-noise fit of M, nearest-node sun."""
+    import dataclasses
+
+    from probeopt.fabricate import calibration_matrix
+
+    m = np.asarray(response.matrix)
+    return dataclasses.replace(
+        response,
+        page=None,
+        page_albedo=None,
+        normal_matrix=None,
+        cross_matrix=None,
+        calibration=calibration_matrix(m, np.asarray(response.ideal), response.weights),
+        calibration_fit="white",
+        sunlight=None,
+    )
+
+
+def sun_in_cells(probe, fit, *, photos: dict | None = None) -> dict:
+    """Part C (see the module docstring): {"positions", "response": {method: per cell
+    {"max", "p50", "p95"}}, "photos": ...}. ``photos``:
+    {"synthetic", "cameras", "depths"} renders the positions at those depths (None: the
+    generator) in photos (None: response level only). ``fit``:
+    (radiance (b, n, 3), sun directions (b, 3), sun irradiance (b, 3)) of the prior's
+    training samples on the response grid, for `Response.fitted_on`."""
+    import jax.numpy as jnp
+
+    from probeopt.lighting.outdoor import outdoor_environment
+
+    fit_radiance = fit[0]
+    after = probe.response.fitted_on(luminance(fit_radiance))
+    before = old_response(probe.response)
+    positions = sun_positions(probe)
+    directions = np.asarray(after.directions)
+    rows = {name: [] for name in SUN_METHODS}
+    envs = []
+    for _, _, s in positions:
+        env = outdoor_environment(jnp.asarray(s))
+        y = luminance(np.asarray(env.radiance(jnp.asarray(directions))))
+        e = float(luminance(np.asarray(env.sun.irradiance)))
+        envs.append((env, y, e))
+        truth = after.on_page @ y + e * after.sun_response(s)  # the probe on its page
+        ideal = ideal_readings(probe, y[None], s[None], np.array([e]))[0]
+        c = np.asarray(after.cosine_integrals)
+        got = {
+            "piecewise (today)": before.calibration @ truth / c,
+            "sun-aware (today)": sun_aware_readings(probe, before, truth, s),
+            "sun-aware (after)": sun_aware_readings(probe, after, truth, s),
+            "known E (after)": sun_aware_readings(probe, after, truth, s, irradiance=e),
+        }
+        for name, v in got.items():
+            rows[name].append(np.abs(v / ideal - 1.0))
+    table = {name: _per_cell(positions, np.array(v)) for name, v in rows.items()}
+    result = {
+        "positions": [
+            {"cell": c, "depth_deg": t, "direction": s.tolist()} for c, t, s in positions
+        ],
+        "response": table,
+        "by_reading_cell": {
+            name: np.nanmax(np.array(v), axis=0).tolist() for name, v in rows.items()
+        },
+        "fit": {"samples": len(fit_radiance), "fit": after.calibration_fit},
+    }
+    if photos is not None:
+        result["photos"] = _sun_photos(probe, before, after, positions, envs, photos)
+    return result
+
+
+def _per_cell(positions, err) -> dict:
+    """{cell: {"max", "p50", "p95"}} over a cell's sun positions, every cell's reading."""
+    out = {}
+    cells = np.array([c for c, _, _ in positions])
+    for i in np.unique(cells):
+        e = err[cells == i]
+        e = e[np.isfinite(e)]
+        out[int(i)] = {
+            "max": float(e.max()),
+            "p50": float(np.median(e)),
+            "p95": float(np.percentile(e, 95)),
+        }
+    every = err[np.isfinite(err)]
+    out["all"] = {
+        "max": float(every.max()),
+        "p50": float(np.median(every)),
+        "p95": float(np.percentile(every, 95)),
+    }
+    return out
+
+
+def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
+    """The same comparison through rendered photos of the seen patches (`capture`)."""
+    from probeopt.capture import camera_pose, capture
+    from probeopt.render import as_lighting
+
+    synthetic, cameras = photos["synthetic"], photos["cameras"]
+    depths = photos["depths"]
+    c = np.asarray(after.cosine_integrals)
+    rows = {name: [] for name in SUN_METHODS}
+    picked = []
+    for index, (cell, depth, s) in enumerate(positions):
+        if depth not in depths or not synthetic_sees(synthetic, cell):
+            continue
+        env, y, e = envs[index]
+        lighting = as_lighting_env(env, as_lighting, after)
+        textures = synthetic.patch_textures(lighting)
+        exposure = 0.8 / float(textures.max())
+        frames = [
+            (
+                f"f{j}",
+                synthetic.render(cam, textures, exposure=exposure, rng=np.random.default_rng(j)),
+            )
+            for j, cam in enumerate(cameras)
+        ]
+        result = capture(
+            probe,
+            frames,
+            intrinsics=camera_pose(cameras[0])[0],
+            exposure=1.0 / exposure,
+            albedo=synthetic.albedo,
+            calibrated=False,
+        )
+        seen = result.seen
+        if not seen[cell]:
+            continue
+        picked.append((cell, depth, s))
+        readings = np.where(seen, luminance(np.nan_to_num(result.coefficients)) * c, np.nan)
+        y = luminance(lighting.radiance(np.asarray(after.directions)))  # the rendered sky
+        ideal = ideal_readings(probe, y[None], s[None], np.array([e]))[0]
+        got = {
+            "piecewise (today)": np.where(seen, np.nan, 0.0),
+            "sun-aware (today)": sun_aware_readings(probe, before, readings, s, seen),
+            "sun-aware (after)": sun_aware_readings(probe, after, readings, s, seen),
+            "known E (after)": sun_aware_readings(probe, after, readings, s, seen, irradiance=e),
+        }
+        q = before.calibration_for(seen)
+        pw = np.full(probe.k, np.nan)
+        pw[seen] = q @ readings[seen] / c[seen]
+        got["piecewise (today)"] = pw
+        for name, v in got.items():
+            err = np.abs(v / ideal - 1.0)
+            err[~seen] = np.nan
+            rows[name].append(err)
+    return {name: _per_cell(picked, np.array(v)) for name, v in rows.items()}
+
+
+def synthetic_sees(synthetic, cell: int) -> bool:
+    """Whether the export says a camera of its elevation range sees ``cell``'s patch."""
+    hidden = synthetic.probe.export.tables.get("observability", {}).get("unobservable", [])
+    return cell not in hidden
+
+
+def part_c(out: pathlib.Path, quick: bool, key) -> tuple[list, dict]:
+    """Part C on 14d (the export under ``out``/probes): markdown lines and the JSON blob."""
+    from probeopt.capture import SyntheticProbe, load_probe, orbit_cameras
+    from probeopt.design import preset
+    from probeopt.fabricate import export_probe
+    from probeopt.lighting import SunPathPrior
+    from probeopt.sphere import fibonacci_grid
+
+    folder = out / "probes" / "14d"
+    if not (folder / "response.npz").is_file():
+        export_probe(preset("14d"), folder, force=True)
+    probe = load_probe(folder)
+    n_fit, depths, ring = (32, (None, 1.0), 3) if quick else (256, (None, 1.0, 4.0), 6)
+    prior = SunPathPrior(*ZURICH, dates=[DATE])
+    grid = fibonacci_grid(len(probe.response.weights))
+    fit = prior.sample(key, n_fit, grid, split="train")
+    cameras = orbit_cameras(ring, elevations_deg=(20.0, 35.0)) + orbit_cameras(
+        ring, elevations_deg=(45.0, 70.0), phase_deg=180.0 / ring
+    )
+    photos = {"synthetic": SyntheticProbe(probe), "cameras": cameras, "depths": depths}
+    result = sun_in_cells(probe, (np.asarray(fit.radiance),), photos=photos)
+    lines = [
+        "## A 1° sun anywhere in a cell (14d)",
+        "",
+        f"{len(result['positions'])} sun positions (the generators and the grid nodes "
+        f"{', '.join(f'{t:g}°' for t in SUN_DEPTHS_DEG)} inside each cell's edges, above "
+        f"{SUN_MIN_ELEVATION_DEG:g}° elevation) in clear skies; Q fitted on {n_fit} training "
+        "samples of the sun-path prior. Relative error of every cell's reading against the "
+        "ideal basis (B L + E b_s)/C, per cell of the sun: max / median.",
+        "",
+        "On the response:",
+        "",
+        *sun_table(result["response"]),
+        "",
+        f"In rendered photos ({len(cameras)} frames, the seen patches; the sun at depths "
+        f"{', '.join('generator' if t is None else f'{t:g}°' for t in depths)}):",
+        "",
+        *sun_table(result["photos"]),
+        "",
+    ]
+    return lines, result
+
+
+def as_lighting_env(env, as_lighting, response):
+    """A `probeopt.render.Lighting` of one outdoor environment (its sky on an equirect map
+    and its sun as a directional light)."""
+    import jax.numpy as jnp
+
+    from probeopt.lighting import EnvironmentBatch
+    from probeopt.sphere import fibonacci_grid
+
+    grid = fibonacci_grid(len(response.weights))
+    batch = EnvironmentBatch(
+        jnp.asarray(env.radiance(grid.directions))[None],
+        jnp.asarray(env.sun.direction)[None],
+        jnp.asarray(env.sun.irradiance)[None],
+    )
+    return as_lighting(batch, grid=grid, index=0, height=64)
+
+
+def sun_table(result: dict) -> list:
+    """Markdown rows of Part C: per cell, max / median of each method."""
+    names = list(result)
+    lines = [
+        "| cell | " + " | ".join(f"{n}: max / p50" for n in names) + " |",
+        "| --- |" + " ---: |" * len(names),
+    ]
+    for cell in result[names[0]]:
+        row = " | ".join(
+            f"{100 * result[n][cell]['max']:.1f} % / {100 * result[n][cell]['p50']:.1f} %"
+            for n in names
+        )
+        lines.append(f"| {cell} | {row} |")
+    return lines
+
+
 def error_figure(table: dict, kinds: dict):
     from matplotlib.figure import Figure
 
@@ -233,6 +557,12 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--quick", action="store_true", help="small sizes (CI)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--part",
+        choices=("all", "sun"),
+        default="all",
+        help="'sun': part C alone (writes sun_in_cells.md and .json)",
+    )
     args = parser.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
 
@@ -246,6 +576,16 @@ def main(argv=None) -> int:
     from probeopt.sphere import fibonacci_grid
 
     started = time.perf_counter()
+    out = args.output
+    key = jax.random.key(args.seed)
+    if args.part == "sun":
+        out.mkdir(parents=True, exist_ok=True)
+        lines, result = part_c(out, args.quick, jax.random.fold_in(key, 9))
+        result["seconds"] = time.perf_counter() - started
+        write_text(out / "sun_in_cells.md", "\n".join(lines) + "\n")
+        write_text(out / "sun_in_cells.json", json.dumps(result, indent=1) + "\n")
+        print("\n".join(lines))
+        return 0
     # presets (part A), presets through the capture loop, held-out environments per kind
     # (quick: fixed), loop environments per kind, transport functions, frames per ring
     if args.quick:
@@ -259,9 +599,7 @@ def main(argv=None) -> int:
             64,
             12,
         )
-    out = args.output
     out.mkdir(parents=True, exist_ok=True)
-    key = jax.random.key(args.seed)
     grid = fibonacci_grid(6000)  # the response's grid (`simulate_response`'s n_grid)
     shading = Shading(grid, jax.random.fold_in(key, 1), n_transport)
     kinds = {"sunpath": f"Sun path, Zürich, {DATE}", "indoor": "Indoor rooms"}
@@ -348,7 +686,10 @@ def main(argv=None) -> int:
         "\n".join(loop_lines),
         "",
         "Figure: `shading_error.png`.",
+        "",
     ]
+    sun_lines, sun_result = part_c(out, args.quick, jax.random.fold_in(key, 9))
+    report += sun_lines
     settings = {
         "quick": args.quick,
         "seed": args.seed,
@@ -364,7 +705,12 @@ def main(argv=None) -> int:
     }
     text = "\n".join(report) + "\n"
     write_text(out / "results.md", text)
-    blob = {"settings": settings, "shading_error": table, "capture_loop": loop}
+    blob = {
+        "settings": settings,
+        "shading_error": table,
+        "capture_loop": loop,
+        "sun_in_cells": sun_result,
+    }
     write_text(out / "results.json", json.dumps(blob, indent=1) + "\n")
     print(text)
     return 0

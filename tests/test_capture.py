@@ -172,15 +172,14 @@ def test_calibrated_coefficients_match_calibrated_prediction(probes, lightings, 
     frames, exposure, cameras = shoot("14d", "indoor")
     result = _capture(synthetic, frames, exposure, cameras)
     assert result.conversion["calibrated"] == "refit on the seen patches"
-    # Q refit on the seen rows of M and B, applied to the seen S: it must agree with the
-    # same refit applied to the predicted S, and differ from the uncalibrated values.
+    # Q refit on the seen rows of M_b and the target, applied to the seen S: it must agree
+    # with the same refit applied to the predicted S, and differ from the uncalibrated values.
     from probeopt.fabricate import calibration_matrix
 
     seen = result.seen
     r = synthetic.probe.response
-    q = calibration_matrix(
-        np.asarray(r.matrix)[seen], np.asarray(r.ideal)[seen], np.asarray(r.weights)
-    )
+    q = calibration_matrix(r.on_page[seen], r.target[seen], np.asarray(r.weights))
+    np.testing.assert_allclose(q, r.calibration_for(seen), atol=1e-12)
     raw = synthetic.predicted(lightings["indoor"]) * np.asarray(r.cosine_integrals)[:, None]
     expected = (q @ raw[seen]) / np.asarray(r.cosine_integrals)[seen, None]
     rel = np.abs(result.coefficients[seen] - expected) / np.abs(expected)

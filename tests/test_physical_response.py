@@ -16,6 +16,9 @@ TOL_PHYSICAL = {
     # End-to-end vs printed + calibrated shading error (absolute, in ε): the unseen patches
     # take the prediction, so only the seen ones' ≤ 3 % coefficient errors remain.
     "end_to_end_abs": 0.01,
+    # Part C with the sun's irradiance known: the largest relative error of any cell's reading
+    # (measured 5.0 % at full size; the quick run's positions are a subset).
+    "sun_known_e": 0.08,
 }
 
 
@@ -78,6 +81,29 @@ def check_physical_response(out: pathlib.Path) -> None:
         assert line.startswith(f"| 14d | {env} | {row['seen']}/14 | 6/6 |"), line
         assert line.endswith(f" {tail} |"), line
     assert text.count("| 14d |") == 4  # 2 environment kinds × (table + loop)
+    check_sun_in_cells(report["sun_in_cells"], text)
+
+
+def check_sun_in_cells(result: dict, text: str) -> None:
+    """Part C: per sun cell and method max / p50 / p95; the page, the prior-fitted Q and the
+    exact sun removal beat today's Q by far (measured 109 % median today, 0.4 % after)."""
+    from_json = _load()
+    methods = list(from_json.SUN_METHODS)
+    for where in ("response", "photos"):
+        table = result[where]
+        assert list(table) == methods
+        for rows in table.values():
+            assert "all" in rows
+            assert all(0 <= r["p50"] <= r["p95"] <= r["max"] for r in rows.values())
+    response = result["response"]
+    assert response["known E (after)"]["all"]["max"] < response["piecewise (today)"]["all"]["max"]
+    assert (
+        response["sun-aware (after)"]["all"]["p50"]
+        < 0.1 * response["sun-aware (today)"]["all"]["p50"]
+    )
+    # With E known the readings are within the calibration's own error (measured ≤ 5 %).
+    assert response["known E (after)"]["all"]["max"] < TOL_PHYSICAL["sun_known_e"]
+    assert "## A 1° sun anywhere in a cell (14d)" in text
 
 
 @pytest.mark.slow

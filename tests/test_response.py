@@ -19,6 +19,14 @@ TOL_RESP = {
     "margin_float32_deg": 0.01,
     # Q = A⁻¹ for M = A·B is an exact linear solve (the ridge term is 1e-10 of the trace).
     "calibration_inverse": 1e-6,
+    # Two equal-area samplings of the same disk (256 sunflower points against 4000 uniform
+    # random ones): the visible fraction differs by the random one's σ ≈ 0.5/√4000 ≈ 0.008.
+    "direct_sun": 0.03,
+    # The page term against Monte Carlo over cosine-weighted rays (20000 per patch): a few
+    # per cent of the term, plus the grid's 2.6° nodes in the response's own sum.
+    "page_sun_rel": 0.15,
+    # Σ_j w_j (ω_j·z)⁺ on the 6000-node Fibonacci grid against π (quadrature, ~1e-3).
+    "hemisphere": 5e-3,
 }
 
 
@@ -118,9 +126,12 @@ def test_calibration_matrix_inverts_a_mixing():
 
 
 def test_calibration_lowers_reconstruction_error(exported_14d):
-    data = np.load(exported_14d.out_dir / "response.npz")
-    matrix, ideal, q = data["matrix"], data["ideal"], data["calibration"]
-    omega = data["directions"]
+    # On its page: the probe reads M_b L; the ideal probe sees the ground below the horizon,
+    # here the ground Q assumes (albedo a_g, lit by the sky), so B L = B_g L.
+    r = exported_14d.export.response
+    matrix, ideal, q = r.on_page, r.ideal, r.calibration
+    omega = r.directions
+    h = r.weights * np.maximum(omega[:, 2], 0.0)
     rng = np.random.default_rng(1)
     raw, calibrated = [], []
     for _ in range(40):
@@ -135,6 +146,7 @@ def test_calibration_lowers_reconstruction_error(exported_14d):
                 for c in lobes
             )
         )
+        radiance = np.where(omega[:, 2] >= 0, radiance, r.ground_albedo / np.pi * (h @ radiance))
         target = ideal @ radiance
         measured = matrix @ radiance
         raw.append(np.linalg.norm(measured - target) / np.linalg.norm(target))
@@ -150,10 +162,209 @@ def test_response_read_back(exported_14d):
     simulated = exported_14d.export.response
     loaded = load_response(exported_14d.out_dir)
     for field in dataclasses.fields(simulated):
+        if field.name == "sunlight":  # built from the meshes, which the export holds
+            continue
         assert np.array_equal(getattr(loaded, field.name), getattr(simulated, field.name))
+    assert loaded.sunlight is None
+    assert ProbeExport.load(exported_14d.out_dir).response.sunlight is not None
     # response.json is a function of the Response (and the tables' bound), so a re-save is equal.
     bound = exported_14d.export.tables["margin_bound_deg"]
     assert response_json(loaded, bound) == exported_14d.response
     assert ProbeExport.load(exported_14d.out_dir).response.ideal.shape == (14, 6000)
     with pytest.raises(ValueError, match="probe response"):
         load_response(exported_14d.out_dir / "missing")
+
+
+def _direction(azimuth_deg, elevation_deg):
+    a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
+    return np.array([np.sin(a) * np.cos(e), np.cos(a) * np.cos(e), np.sin(e)])
+
+
+def _cells_above(export):
+    d = np.array([c["direction"] for c in export.tables["cells"]])
+    n = np.array([c["normal"] for c in export.tables["cells"]])
+    return d, n
+
+
+def test_exact_sun_against_brute_force(exported_14d):
+    """m_s direct: (n·s)⁺ × the disk's visible fraction, against 4000 random disk points."""
+    export = exported_14d.export
+    r, probe = export.response, exported_14d.probe
+    engine = ray_intersector([export.meshes["shell_top"], export.meshes["shell_bottom"]])
+    d, n = _cells_above(export)
+    rng = np.random.default_rng(3)
+    # The generator of an upper cell, and a direction 1° outside its edge with a neighbour.
+    i = int(np.argmax(d[:, 2]))
+    j = int(np.argsort(-(d @ d[i]))[1])
+    mid = d[i] + d[j]
+    mid /= np.linalg.norm(mid)
+    outside = mid + np.radians(1.0) * (d[j] - d[i]) / np.linalg.norm(d[j] - d[i])
+    for s in (d[i], outside / np.linalg.norm(outside)):
+        exact = r.sun_response(s, part="direct")
+        for p in (i, j):
+            rho = probe.parameters.patch_radius_mm * np.sqrt(rng.uniform(size=4000))
+            t = rng.uniform(0, 2 * np.pi, 4000)
+            e1, e2 = probe.solids.patch_frames[p]
+            pts = probe.solids.patch_centres[p] + rho[:, None] * (
+                np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2
+            )
+            pts = pts + 1e-3 * n[p]
+            free = ~engine.intersects_any(pts, np.broadcast_to(s, pts.shape))
+            reference = max(float(n[p] @ s), 0.0) * free.mean()
+            assert abs(exact[p] - reference) < TOL_RESP["direct_sun"]
+    # Deep inside its own cell the sun is seen whole, and not at all by a far patch.
+    deep = r.sun_response(d[i], part="direct")
+    assert deep[i] == pytest.approx(float(n[i] @ d[i]), abs=1e-12)
+    assert deep[int(np.argmin(d @ d[i]))] == 0.0
+
+
+def test_page_sun_against_monte_carlo(exported_14d):
+    """The page's reflection of the sun into a downward patch, against Monte Carlo: cosine-
+    weighted rays from random disk points, through the tunnel, to the page, shadow toward s."""
+    export = exported_14d.export
+    r, probe = export.response, exported_14d.probe
+    meshes = export.meshes
+    shell = ray_intersector([meshes["shell_top"], meshes["shell_bottom"]])
+    every = ray_intersector([meshes[p] for p in ("kernel", "shell_top", "shell_bottom")])
+    _, n = _cells_above(export)
+    z0 = float(export.tables["assembly"]["foot_plane_z_mm"])
+    s = _direction(200.0, 40.0)
+    m_page = r.sun_response(s, part="page")
+    p = int(np.argmin(n[:, 2]))  # the patch facing most downward sees most page
+    assert m_page[p] > 0.02
+    rng = np.random.default_rng(4)
+    count = 20000
+    rho = probe.parameters.patch_radius_mm * np.sqrt(rng.uniform(size=count))
+    t = rng.uniform(0, 2 * np.pi, count)
+    e1, e2 = probe.solids.patch_frames[p]
+    pts = probe.solids.patch_centres[p] + rho[:, None] * (
+        np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2
+    )
+    pts = pts + 1e-3 * n[p]
+    # cosine-weighted directions about n_p: pdf cos/π, so E[f] = (1/π) ∫ f cos dω
+    u1, u2 = rng.uniform(size=count), rng.uniform(size=count)
+    local = np.stack(
+        [
+            np.sqrt(u1) * np.cos(2 * np.pi * u2),
+            np.sqrt(u1) * np.sin(2 * np.pi * u2),
+            np.sqrt(1 - u1),
+        ],
+        axis=1,
+    )
+    dirs = local[:, :1] * e1 + local[:, 1:2] * e2 + local[:, 2:] * n[p]
+    free = ~shell.intersects_any(pts, dirs)
+    down = free & (dirs[:, 2] < 0)
+    tt = (z0 - pts[down, 2]) / dirs[down, 2]
+    x = pts[down] + tt[:, None] * dirs[down] + np.array([0.0, 0.0, 1e-3])
+    lit = ~every.intersects_any(x, np.broadcast_to(s, x.shape))
+    # m_page = ρ_b/π s_z ∫ vis_page(ω) lit (n·ω) dω = ρ_b s_z E[vis lit] (π from the pdf)
+    reference = r.page_albedo * s[2] * lit.sum() / count
+    assert m_page[p] == pytest.approx(reference, rel=TOL_RESP["page_sun_rel"])
+
+
+def test_page_grid_closed_forms(exported_14d):
+    from probeopt.fabricate import Page
+
+    export = exported_14d.export
+    r = export.response
+    every = ray_intersector([export.meshes[p] for p in ("kernel", "shell_top", "shell_bottom")])
+    foot = np.array(export.tables["assembly"]["foot_mm"])
+    page = Page.build(
+        every, foot[2], foot[:2], 30.0, r.directions, r.weights, n_radii=6, n_azimuths=8
+    )
+    # Unoccluded page under a uniform sky L = 1: E = ∫ (ω·z)⁺ dω = π.
+    assert page.irradiance[-1].sum() == pytest.approx(np.pi, rel=TOL_RESP["hemisphere"])
+    # The probe hides sky from the page near its foot, and less farther out.
+    near, far = page.irradiance[: len(page.azimuths)].sum(1), page.irradiance[-2].sum()
+    assert near.max() < far <= page.irradiance[-1].sum() + 1e-12
+    # Interpolation: a partition of unity, exact at the grid's own points.
+    from probeopt.fabricate._page import page_points
+
+    pts = page_points(page.height, page.centre, page.radii, page.azimuths)
+    a = page.interpolate(pts[17:18])
+    assert a.sum() == pytest.approx(1.0) and a[17] == pytest.approx(1.0)
+    rng = np.random.default_rng(5)
+    xy = page.centre + rng.normal(scale=40.0, size=(50, 2))
+    x = np.column_stack([xy, np.full(50, page.height)])
+    assert page.interpolate(x).sum() == pytest.approx(50.0)
+
+
+def test_ideal_probe_signature_is_the_closed_form():
+    """M = B, no page, Q = I: v = (n·s)⁺ [s ∈ P] / C at a grid node (the closed form)."""
+    from probeopt.design import preset as design_preset
+    from probeopt.fabricate import Response
+    from probeopt.model import ideal_sun_signature
+    from probeopt.partition import nearest_cell
+    from probeopt.sphere import fibonacci_grid
+
+    design = design_preset("14d")
+    grid = fibonacci_grid(2000)
+    omega = np.asarray(grid.directions, np.float64)
+    w = np.asarray(grid.weights, np.float64)
+    d, nrm = np.asarray(design.directions), np.asarray(design.normals)
+    owner = np.asarray(nearest_cell(omega, d))
+    ideal = w * np.maximum(omega @ nrm.T, 0).T * (owner[None] == np.arange(14)[:, None])
+    c = ideal.sum(axis=1)
+    zeros = np.zeros(14)
+    r = Response(ideal, ideal, omega, w, zeros, zeros, zeros, np.eye(14), c, 0, 0.0)
+    s = omega[123]
+    expected = np.asarray(ideal_sun_signature(design, s, cosine_integrals=c))
+    np.testing.assert_allclose(r.sun_signature(s), expected, atol=1e-12)
+    assert r.calibration_for(np.arange(14) != 3).shape == (13, 13)
+
+
+def test_prior_fit_inverts_a_mixing_and_refits_subsets():
+    from probeopt.fabricate import Response
+
+    rng = np.random.default_rng(6)
+    n, k = 400, 5
+    omega = rng.normal(size=(n, 3))
+    omega /= np.linalg.norm(omega, axis=1, keepdims=True)
+    w = np.full(n, 4 * np.pi / n)
+    ideal = np.abs(rng.normal(size=(k, n))) * w
+    mix = np.eye(k) + 0.1 * rng.normal(size=(k, k))
+    zeros = np.zeros(k)
+    r = Response(mix @ ideal, ideal, omega, w, zeros, zeros, zeros, np.eye(k), zeros + 1, 0, 0.0)
+    samples = np.abs(rng.normal(size=(50, n)))
+    fitted = r.fitted_on(samples)
+    assert fitted.calibration_fit == "prior"
+    np.testing.assert_allclose(fitted.calibration, np.linalg.inv(mix), atol=1e-6)
+    # A subset refits on the same statistics: least squares of the seen rows alone.
+    seen = np.array([True, False, True, True, False])
+    read = samples @ (mix @ ideal)[seen].T
+    want = samples @ ideal[seen].T
+    mu = (
+        0.01
+        * np.trace((samples @ (mix @ ideal).T).T @ (samples @ (mix @ ideal).T))
+        / np.trace(((mix @ ideal) / w) @ (mix @ ideal).T)
+    )
+    g = read.T @ read + mu * (((mix @ ideal)[seen] / w) @ (mix @ ideal)[seen].T)
+    x = want.T @ read + mu * ((ideal[seen] / w) @ (mix @ ideal)[seen].T)
+    np.testing.assert_allclose(fitted.calibration_for(seen), x @ np.linalg.inv(g), atol=1e-8)
+    with pytest.raises(ValueError, match="radiance"):
+        r.fitted_on(samples[:, :10])
+
+
+def test_version_1_response_still_reads(exported_14d, tmp_path):
+    """A probeopt.response/1 folder (no page, white-noise Q of M) reads as before."""
+    import shutil
+
+    from probeopt.fabricate import load_response
+
+    folder = tmp_path / "old"
+    shutil.copytree(exported_14d.out_dir, folder)
+    doc = json.loads((folder / "response.json").read_text(encoding="utf-8"))
+    doc["schema"] = "probeopt.response/1"
+    doc.pop("page")
+    doc["calibration"].pop("fit")
+    (folder / "response.json").write_text(json.dumps(doc), encoding="utf-8")
+    with np.load(folder / "response.npz") as data:
+        keep = {name: data[name] for name in data.files if name != "page"}
+    np.savez(folder / "response.npz", **keep)
+    old = load_response(folder)
+    assert old.page is None and old.calibration_fit == "white"
+    assert np.array_equal(old.on_page, old.matrix)
+    assert np.array_equal(old.target, old.ideal)
+    s = _direction(30.0, 50.0)
+    j = int(np.argmax(old.directions @ s))
+    np.testing.assert_allclose(old.sun_response(s), old.matrix[:, j] / old.weights[j])

@@ -5,11 +5,17 @@ halves (black) and the ChArUco page of the export (marker.png) on the board plan
 `probeopt.render.Camera` pinhole. A kernel point p on patch i is shaded with the integral that
 `probeopt.fabricate.simulate_response` uses, on the same direction grid ω_j, w_j:
 
-    L_o(p) = ρ/π [ Σ_j w_j (n_i·ω_j)⁺ vis(p, ω_j) L_sky(ω_j) + (n_i·ω_{j*})⁺ vis(p, ω_{j*}) E_sun ],
+    L_o(p) = ρ/π [ Σ_{j: ω_j,z ≥ 0} w_j (n_i·ω_j)⁺ vis(p, ω_j) L_sky(ω_j)
+                 + Σ_{j: ω_j,z < 0} w_j (n_i·ω_j)⁺ vis(p, ω_j) L_page(X_pj)
+                 + (n_i·s)⁺ vis(p, s) [s_z > 0] E_sun ],
 
-ω_{j*} the grid node nearest the sun (as `probeopt.render.measured_probe_coefficients`), so
-the disk average of L_o is the simulated measurement S_i = ρ/π (M L)_i and what remains of a
-closed-loop error is registration, sampling, quantisation and the disk's own non-uniformity.
+the sun at its exact direction s (a shadow ray per lookup point), and below the horizon the
+page the probe stands on (`probeopt.fabricate._page`: albedo ρ_b, lit by the sky through its
+own polar grid of page points and by the sun through one shadow ray per page point X_pj, so
+the probe's shadow is sharp). With ``page_albedo=None`` the rays below the horizon see the
+environment (no page). The disk average of L_o is the printed probe's reading S_i = ρ/π
+(M_b L + E m_s)_i up to the response's sampling, so what remains of a closed-loop error is
+registration, sampling, quantisation and the disk's own non-uniformity.
 vis is cast against the exported shell (Embree) for every direction within a band about the
 cell's boundary; deeper inside P_i a tunnel D_i ⊕ cone(P_i) sees everything, and beyond
 1.5 × the margin bound (+ 2°) outside nothing, so those are set without casting. L_o is
@@ -28,7 +34,7 @@ import math
 
 import numpy as np
 
-from ..fabricate import KERNEL_ALBEDO
+from ..fabricate import KERNEL_ALBEDO, PAGE_ALBEDO, Page, ray_intersector
 from ..partition import nearest_cell
 from ..render import Camera, Lighting
 from ._intrinsics import Intrinsics, pinhole
@@ -38,6 +44,7 @@ from ._transfer import Transfer, transfer_from
 from ._virtual import VirtualProbe
 
 _PAGE_PX_PER_MM = 10.0
+_PARTS = ("kernel", "shell_top", "shell_bottom")
 #: Page samples per pixel along each axis (box-filtered to the pixel).
 _PAGE_SUPERSAMPLE = 3
 
@@ -109,10 +116,18 @@ class SyntheticProbe:
 
     **Arguments:** `design`: the exported folder (needs response.npz), its `ProbeExport` or
     its `load_probe`;
-    `albedo`: ρ of the kernel; `grid`: G, lookup points across the opening.
+    `albedo`: ρ of the kernel; `grid`: G, lookup points across the opening;
+    `page_albedo`: ρ_b of the page under the probe (None: no page, the environment below).
     """
 
-    def __init__(self, design, *, albedo: float = KERNEL_ALBEDO, grid: int = 12):
+    def __init__(
+        self,
+        design,
+        *,
+        albedo: float = KERNEL_ALBEDO,
+        grid: int = 12,
+        page_albedo: float | None = PAGE_ALBEDO,
+    ):
         probe = load_probe(design)
         if probe.response is None:
             raise ValueError(f"{probe.name!r} has no response.npz to shade the patches")
@@ -140,6 +155,25 @@ class SyntheticProbe:
         inner = math.radians(2.0)
         outer = math.radians(1.5 * probe.margin_bound_deg + 2.0)
         self._fronts, self._vis, self._cosw = [], [], []
+        self._points, self._page_x, self._page_a = [], [], []
+        self.page = None
+        if page_albedo is not None:
+            foot = np.asarray(probe.export.tables["assembly"]["foot_mm"], dtype=np.float64)
+            radius = float(probe.export.tables["parameters"]["shell_radius_mm"])
+            engine = ray_intersector([probe.export.meshes[p] for p in _PARTS])
+            # A finer page grid than the response's: an independent sampling of the page.
+            self.page = Page.build(
+                engine,
+                foot[2],
+                foot[:2],
+                radius,
+                omega,
+                weights,
+                albedo=page_albedo,
+                n_radii=32,
+                n_azimuths=48,
+            )
+            self._engine = engine
         for i in range(probe.k):
             n = probe.normals[i]
             cos = omega @ n
@@ -155,42 +189,84 @@ class SyntheticProbe:
                 dirs = np.tile(omega[front][band], (len(points), 1))
                 hit = self.virtual.unoccluded(o, np.broadcast_to(n, o.shape), dirs)
                 vis[:, band] = hit.reshape(len(points), len(band))
+            cosw = cos[front] * weights[front]
+            if self.page is not None:
+                # Below the horizon the rays meet the page: their sky term is the page's.
+                down = omega[front, 2] < 0
+                xs, ws, owners = [], [], []
+                rows = np.zeros((len(points), self.page.irradiance.shape[0]))
+                for q, p in enumerate(points):
+                    sel = np.flatnonzero(vis[q] & down)
+                    x, _ = self.page.hits(np.broadcast_to(p, (len(sel), 3)), omega[front][sel])
+                    rows[q] = self.page.interpolate(x, cosw[sel])
+                    xs.append(x)
+                    ws.append(cosw[sel])
+                    owners.append(np.full(len(sel), q))
+                # Page points X_pj (lifted off the page), their weights and lookup points.
+                self._page_x.append(
+                    (
+                        np.concatenate(xs) + np.array([0.0, 0.0, 1e-3]),
+                        np.concatenate(ws),
+                        np.concatenate(owners),
+                    )
+                )
+                self._page_a.append(rows)
+                vis = vis & ~down[None, :]
+            self._points.append(points)
             self._fronts.append(front)
             self._vis.append(vis)
-            self._cosw.append(cos[front] * weights[front])
+            self._cosw.append(cosw)
 
     def patch_textures(self, lighting: Lighting) -> np.ndarray:
         """(k, G, G, 3) L_o on each patch's lookup grid (row: e2, column: e1), W·sr⁻¹·m⁻²."""
         sky = lighting.radiance(self.directions)
-        sun_j = None
+        sun = None
         if lighting.has_sun:
-            sun_j = int(nearest_cell(np.asarray(lighting.sun.direction), self.directions))
+            sun = np.asarray(lighting.sun.direction, dtype=np.float64)
+            sun = sun / np.linalg.norm(sun)
             e_sun = np.asarray(lighting.sun.irradiance, dtype=np.float64)
+        page_sky = None if self.page is None else self.page.irradiance @ sky  # (rows, 3)
+        rho_b = 0.0 if self.page is None else self.page.albedo / math.pi
         g = self.grid
         out = np.zeros((self.probe.k, g * g, 3))
         for i, (front, vis, cosw) in enumerate(
             zip(self._fronts, self._vis, self._cosw, strict=True)
         ):
             values = (vis * cosw) @ sky[front]
-            if sun_j is not None:
-                where = np.flatnonzero(front == sun_j)
-                if len(where):
-                    c = cosw[where[0]] / self.node_weights[sun_j]
-                    values = values + np.outer(vis[:, where[0]] * c, e_sun)
+            if page_sky is not None:
+                values = values + rho_b * self._page_a[i] @ page_sky
+            if sun is not None and (self.page is None or sun[2] > 0):
+                n = self.probe.normals[i]
+                cos = float(n @ sun)
+                lit = np.zeros(len(values))
+                if cos > 0:
+                    p = self._points[i]
+                    free = self.virtual.unoccluded(
+                        p, np.broadcast_to(n, p.shape), np.broadcast_to(sun, p.shape)
+                    )
+                    lit = cos * free
+                if self.page is not None:
+                    x, w, owner = self._page_x[i]
+                    if len(x):
+                        shade = ~self._engine.intersects_any(x, np.broadcast_to(sun, x.shape))
+                        lit = lit + rho_b * sun[2] * np.bincount(
+                            owner, weights=w * shade, minlength=len(lit)
+                        )
+                values = values + np.outer(lit, e_sun)
             full = np.zeros((g * g, 3))
             full[self._inside] = values
             out[i] = full[self._nearest]
         return (self.albedo / math.pi) * out.reshape(self.probe.k, g, g, 3)
 
     def predicted(self, lighting: Lighting, *, calibrated: bool = False) -> np.ndarray:
-        """(k, 3) the coefficients the simulated response predicts, L_i = (Q (M L))_i / C_i
-        (Q = I unless ``calibrated``), the sun at its nearest node as in the shading."""
+        """(k, 3) the coefficients the simulated response predicts on the page,
+        L_i = (Q (M_b L + E m_s))_i / C_i (Q = I unless ``calibrated``; m_s
+        `Response.sun_response`, exact)."""
         r = self.probe.response
-        m = np.asarray(r.matrix)
-        s = m @ lighting.radiance(self.directions)
+        s = r.on_page @ lighting.radiance(self.directions)
         if lighting.has_sun:
-            j = int(nearest_cell(np.asarray(lighting.sun.direction), self.directions))
-            s = s + np.outer(m[:, j] / self.node_weights[j], np.asarray(lighting.sun.irradiance))
+            m_s = r.sun_response(np.asarray(lighting.sun.direction))
+            s = s + np.outer(m_s, np.asarray(lighting.sun.irradiance))
         if calibrated:
             s = np.asarray(r.calibration) @ s
         return s / np.asarray(r.cosine_integrals)[:, None]

@@ -14,6 +14,8 @@ origin at the probe centre):
 a `ProbeExport` (the one owner of the exported folder: its files, schemas, `save` and `load`);
 `export_probe` writes it; `simulate_response` casts rays through the meshes (see its docstring
 for M, leakage, loss, margin and calibration).
+`Response` also models the page under the probe (`Page`, albedo `PAGE_ALBEDO`) and the exact
+response to the sun (`PrintedSun`); `Response.fitted_on` fits Q on a prior's samples.
 `ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
 """
 
@@ -38,12 +40,16 @@ from ._folder import load_response as load_response
 from ._folder import load_tables as load_tables
 from ._folder import save_tables as save_tables
 from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS
+from ._page import PAGE_ALBEDO as PAGE_ALBEDO
+from ._page import Page as Page
 from ._parameters import KERNEL_ALBEDO as KERNEL_ALBEDO
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
 from ._probe import build_probe as build_probe
 from ._rays import ray_intersector as ray_intersector
+from ._response import CALIBRATION_SHRINK as CALIBRATION_SHRINK
 from ._response import Response as Response
 from ._response import calibration_matrix as calibration_matrix
 from ._response import simulate_response as simulate_response
+from ._sunlight import PrintedSun as PrintedSun
 from ._threemf import read_3mf_materials as read_3mf_materials

@@ -138,7 +138,7 @@ def choose_geometry(
     def simulate(probe):
         response = simulate_response(
             probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg,
-            n_grid=n_grid,
+            n_grid=n_grid, page_albedo=probe.parameters.page_albedo,
         )  # fmt: skip
         return calibrated(probe, response)
 

@@ -96,7 +96,12 @@ def build_export(
     if response:
         say("simulating the patch response")
         simulated = simulate_response(
-            probe.cells, probe.solids, probe.meshes, probe.parameters, probe.margin_bound_deg
+            probe.cells,
+            probe.solids,
+            probe.meshes,
+            probe.parameters,
+            probe.margin_bound_deg,
+            page_albedo=probe.parameters.page_albedo,
         )
         automatic = parameters is None or (
             parameters.kernel_radius_mm is None and parameters.patch_radius_mm is None

@@ -21,7 +21,9 @@ from ..design import ProbeDesign
 from ._response import Response
 
 TABLES_SCHEMA = "probeopt.tables/1"
-RESPONSE_SCHEMA = "probeopt.response/1"
+RESPONSE_SCHEMA = "probeopt.response/2"
+#: Response files this version reads: /1 has no page and a white-noise Q.
+RESPONSE_SCHEMAS = ("probeopt.response/1", RESPONSE_SCHEMA)
 
 #: The printed parts, each written as ``<part>.stl`` and together as probe.3mf.
 MESH_PARTS = ("kernel", "shell_top", "shell_bottom")
@@ -40,10 +42,14 @@ FILES = (
 RESPONSE_FILES = ("response.json", "response.npz")
 #: The arrays of response.npz: the `Response` fields of the same names.
 RESPONSE_ARRAYS = ("matrix", "ideal", "calibration", "directions", "weights", "cosine_integrals")
+#: Arrays of response.npz that /2 adds when present (the page's share of M_b, the fit's G, X).
+RESPONSE_OPTIONAL = ("page", "normal_matrix", "cross_matrix")
 _RESPONSE_FORMULATION = (
-    "S_i = rho/pi sum_j M_ij L(omega_j); Q = argmin_Q int |Q m(omega) - b(omega)|^2 "
-    "domega = (B W^-1 M^T)(M W^-1 M^T)^-1 with W = diag(weights); calibrated "
-    "coefficients L_i = (Q S)_i / (rho/pi C_i), C_i = cosine_integrals"
+    "on the page: S_i = rho/pi sum_j Mb_ij L(omega_j), Mb_ij = M_ij [omega_j,z >= 0] + "
+    "page_ij (no page array: Mb = M); Q = X G^-1 with G = Mb W^-1 Mb^T, X = B W^-1 Mb^T "
+    "(white noise, W = diag(weights)), or with a prior's samples added (fit 'prior', G and X "
+    "stored as normal_matrix, cross_matrix); calibrated coefficients L_i = (Q S)_i / "
+    "(rho/pi C_i), C_i = cosine_integrals"
 )
 
 
@@ -84,6 +90,29 @@ class ProbeExport:
         clash = set(self.files) & {*FILES, *RESPONSE_FILES}
         if clash:
             raise ValueError(f"`files` must not hold the export's own files, got {sorted(clash)}")
+        if self.response is not None and self.response.sunlight is None:
+            # The exact sun response needs the meshes, which the export holds.
+            object.__setattr__(
+                self, "response", dataclasses.replace(self.response, sunlight=self._sunlight())
+            )
+
+    def _sunlight(self):
+        from ._sunlight import PrintedSun
+
+        cells = self.tables["cells"]
+        normals = np.array([c.get("patch_normal", c["normal"]) for c in cells], np.float64)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        r = self.response
+        return PrintedSun(
+            self.meshes,
+            normals,
+            np.array([c["patch_center_mm"] for c in cells], np.float64),
+            float(cells[0]["patch_radius_mm"]),
+            None if r.page is None else float(self.tables["assembly"]["foot_plane_z_mm"]),
+            r.page_albedo,
+            np.asarray(r.directions, np.float64),
+            np.asarray(r.weights, np.float64),
+        )
 
     @property
     def name(self) -> str:
@@ -140,9 +169,15 @@ class ProbeExport:
         if self.response is not None:
             report = response_json(self.response, self.tables["margin_bound_deg"])
             (folder / "response.json").write_text(encode_json(report), encoding="utf-8")
+            optional = {
+                name: getattr(self.response, name)
+                for name in RESPONSE_OPTIONAL
+                if getattr(self.response, name) is not None
+            }
             np.savez_compressed(
                 folder / "response.npz",
                 **{name: getattr(self.response, name) for name in RESPONSE_ARRAYS},
+                **optional,
             )
         for name, data in self.files.items():
             (folder / name).write_bytes(data)
@@ -238,9 +273,11 @@ def load_response(path: "str | os.PathLike[str]") -> Response:
     try:
         with np.load(npz) as data:
             arrays = {name: np.asarray(data[name]) for name in RESPONSE_ARRAYS}
+            arrays |= {name: np.asarray(data[name]) for name in RESPONSE_OPTIONAL if name in data}
         doc = json.loads(report.read_text(encoding="utf-8"))
-        if doc.get("schema") != RESPONSE_SCHEMA:
-            raise ValueError(f"schema {doc.get('schema')!r}, expected {RESPONSE_SCHEMA!r}")
+        if doc.get("schema") not in RESPONSE_SCHEMAS:
+            raise ValueError(f"schema {doc.get('schema')!r}, expected one of {RESPONSE_SCHEMAS}")
+        fit = doc.get("calibration", {})
         patches, summary = doc["patches"], doc["summary"]
         per_patch = {
             key: np.array([patch[key] for patch in patches], dtype=np.float64)
@@ -251,6 +288,9 @@ def load_response(path: "str | os.PathLike[str]") -> Response:
             **per_patch,
             rays=int(summary["rays"]),
             seconds=float(summary["seconds"]),
+            page_albedo=(doc.get("page") or {}).get("albedo"),
+            ground_albedo=(doc.get("page") or {}).get("ground_albedo"),
+            calibration_fit=str(fit.get("fit", "white")),
         )
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"cannot read the probe response in {str(folder)!r}: {e}") from None
@@ -302,9 +342,20 @@ def response_json(r: Response, margin_bound_deg: float) -> dict:
             "rays": int(r.rays),
             "seconds": float(r.seconds),
         },
+        "page": (
+            None
+            if r.page is None
+            else {
+                "albedo": r.page_albedo,
+                "ground_albedo": r.ground_albedo,
+                "model": "infinite Lambertian plane at the foot plane",
+            }
+        ),
         "calibration": {
             "file": "response.npz",
-            "arrays": list(RESPONSE_ARRAYS),
+            "arrays": list(RESPONSE_ARRAYS)
+            + [name for name in RESPONSE_OPTIONAL if getattr(r, name) is not None],
+            "fit": r.calibration_fit,
             "formulation": _RESPONSE_FORMULATION,
         },
     }

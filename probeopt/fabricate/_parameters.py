@@ -6,6 +6,7 @@ import math
 import equinox as eqx
 
 from ._errors import FabricationError
+from ._page import PAGE_ALBEDO
 
 #: The diffuse albedo ρ of the printed white kernel: matte white PLA reflects about 80 % of
 #: visible light diffusely (docs/scale.md). `ProbeParameters.kernel_albedo` defaults to it, the
@@ -41,6 +42,9 @@ class ProbeParameters(eqx.Module):
     - `camera_pixels`: N, the pixels across the probe's diameter 2R in the photos capture will
       read (default `CAMERA_PIXELS`, 1000). A patch is resolved when its image is at least
       `MIN_PATCH_PIXELS` (3 px) in radius, so the geometry search keeps a ≥ 3 · 2R / N.
+    - `page_albedo`: ρ_b of the page the probe stands on, in [0, 1] (default `PAGE_ALBEDO`,
+      0.85 for white office paper): the simulated response models its reflection into the
+      patches that look below the horizon (`probeopt.fabricate.Response.on_page`).
     - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
     - `sphere_segments`: segments around the shell's geodesic sphere.
     - `auto_shell_radius`: when the design does not fit in `shell_radius_mm` with automatic r
@@ -61,6 +65,7 @@ class ProbeParameters(eqx.Module):
     stem_radius_mm: float = 6.0
     kernel_albedo: float = KERNEL_ALBEDO
     camera_pixels: float = CAMERA_PIXELS
+    page_albedo: float = PAGE_ALBEDO
     circle_segments: int = 24
     sphere_segments: int = 128
     auto_shell_radius: bool = False
@@ -90,6 +95,9 @@ class ProbeParameters(eqx.Module):
             or not (math.isfinite(pixels) and pixels >= 10)
         ):
             raise FabricationError(f"`camera_pixels` must be a number >= 10, got {pixels!r}")
+        page = self.page_albedo
+        if isinstance(page, bool) or not isinstance(page, int | float) or not 0 <= page <= 1:
+            raise FabricationError(f"`page_albedo` must be in [0, 1], got {page!r}")
         if not (math.isfinite(self.clearance_mm) and self.clearance_mm >= 0):
             raise FabricationError(f"`clearance_mm` must be >= 0, got {self.clearance_mm!r}")
         if self.target_margin_deg >= 45:

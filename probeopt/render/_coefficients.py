@@ -6,27 +6,27 @@ import numpy as np
 from ..design import ProbeDesign
 from ..fabricate import Response
 from ..model import probe_coefficients, reconstruct, sh_coefficients
-from ..partition import nearest_cell
 from ..sphere import sh_evaluate
 from ._environment import Lighting
 
 
 def probe_readings(response: Response, lighting: Lighting, *, albedo: float = 1.0) -> np.ndarray:
     """The printed patches' readings S (k, 3), W·m⁻² (radiance × sr) times ρ/π, through a
-    simulated `probeopt.fabricate.Response` (`simulate_response`, or an export's `response`):
+    simulated `probeopt.fabricate.Response` (`simulate_response`, or an export's `response`),
+    the probe standing on its page:
 
-        S_i = ρ/π [Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*}],
+        S_i = ρ/π [Σ_j M_b,ij L_sky(ω_j) + E_sun m_s,i],
 
-    with j* the response grid node nearest the sun (the sun's irradiance spread over that
-    node's solid angle); `albedo` ρ of the kernel's white patches.
+    M_b `Response.on_page` (M for a response without a page) and m_s `Response.sun_response`
+    (exact when the export's meshes are at hand, else the nearest grid node's); `albedo` ρ of
+    the kernel's white patches.
     """
-    m = np.asarray(response.matrix, dtype=np.float64)
+    m = response.on_page
     directions = np.asarray(response.directions, dtype=np.float64)
     s = m @ lighting.radiance(directions)
     if lighting.has_sun:
-        sun = np.asarray(lighting.sun.direction, dtype=np.float64)
-        j = int(nearest_cell(sun, directions))
-        s = s + np.outer(m[:, j] / response.weights[j], np.asarray(lighting.sun.irradiance))
+        m_s = response.sun_response(np.asarray(lighting.sun.direction, dtype=np.float64))
+        s = s + np.outer(m_s, np.asarray(lighting.sun.irradiance))
     return albedo / np.pi * s
 
 
@@ -38,8 +38,8 @@ def measured_probe_coefficients(
     Ideal (no `response`): `probeopt.model.probe_coefficients` on the sky map's pixel grid,
     L_i = S_i / (ρ/π C_i), the sun added exactly. Through a simulated `response` (a
     `probeopt.fabricate.Response`, e.g. a loaded `ProbeExport`'s `response`): the printed
-    patches read S_i ∝ Σ_j M_ij L_sky(ω_j) + E_sun M_{i j*}/w_{j*} (j* the response grid node
-    nearest the sun), calibrated as L_i = (Q S)_i / C_i (the factor ρ/π cancels).
+    patches read S_i ∝ Σ_j M_b,ij L_sky(ω_j) + E_sun m_s,i (`probe_readings`), calibrated as
+    L_i = (Q S)_i / C_i (the factor ρ/π cancels).
     """
     if response is None:
         envs, grid = lighting.batch()
