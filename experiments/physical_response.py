@@ -224,7 +224,15 @@ def capture_loop(synthetic, lighting, shading, cameras) -> dict:
 #: Part C: the sun's depth inside its cell's edges (degrees), besides the generator itself.
 SUN_DEPTHS_DEG = (0.5, 1.0, 2.0, 4.0, 8.0)
 #: Part C's methods (see the module docstring).
-SUN_METHODS = ("piecewise (today)", "sun-aware (today)", "sun-aware (after)", "known E (after)")
+SUN_METHODS = (
+    "piecewise (today)",
+    "sun-aware (today)",
+    "sun-aware (after)",
+    "known E (after)",
+    "after, penumbra filled",
+)
+#: Part C, "after, penumbra filled": a cell whose leaked sun exceeds this × its sky is filled.
+LEAK_LIMIT = 1.0
 #: Part C: the lowest sun (degrees of elevation) a cell's positions may take.
 SUN_MIN_ELEVATION_DEG = 3.0
 
@@ -273,11 +281,16 @@ def ideal_readings(probe, y, sun, e):
     return s / c
 
 
-def sun_aware_readings(probe, response, readings, sun, seen=None, *, irradiance=None):
+def sun_aware_readings(
+    probe, response, readings, sun, seen=None, *, irradiance=None, fill_leaky: bool = False
+):
     """(k,) what the ideal probe would read, from one row of readings S (k,) (over ρ/π, NaN
     unseen) with Q of ``response``: SunAware's sky x plus the ideal sun E b_s / C; with
     ``irradiance`` E given (known, e.g. measured), x = Q S / C − E v instead of SunAware's
-    estimate of E."""
+    estimate of E. ``fill_leaky``: cells other than the sun's whose leaked sun E v_j exceeds
+    `LEAK_LIMIT` × their sky x_j take the mean of the 3 nearest seen cells that do not (as
+    SunAware fills the sun's own cell): their reading is mostly the sun's penumbra, which
+    a photo measures to a few per cent of itself at best."""
     from probeopt.model import SunAware, ideal_sun_signature, reconstruct_lighting
 
     k = probe.k
@@ -299,6 +312,16 @@ def sun_aware_readings(probe, response, readings, sun, seen=None, *, irradiance=
         sun_signature=v,
     )
     e = float(out.sun_irradiance[0]) if out.sun_detected else 0.0
+    x = np.array(out.coefficients[:, 0])
+    if fill_leaky and e > 0:
+        d = probe.directions
+        own = int(np.argmax(d @ sun))
+        leaky = seen & (e * v > LEAK_LIMIT * np.abs(x)) & (np.arange(k) != own)
+        good = seen & ~leaky & (np.arange(k) != own)
+        for j in np.flatnonzero(leaky):
+            near = np.flatnonzero(good)[np.argsort(-(d[good] @ d[j]))[:3]]
+            x[j] = x[near].mean()
+        return x + e * ideal_v
     return out.coefficients[:, 0] + e * ideal_v
 
 
@@ -352,15 +375,30 @@ def sun_in_cells(probe, fit, *, photos: dict | None = None) -> dict:
             "sun-aware (today)": sun_aware_readings(probe, before, truth, s),
             "sun-aware (after)": sun_aware_readings(probe, after, truth, s),
             "known E (after)": sun_aware_readings(probe, after, truth, s, irradiance=e),
+            "after, penumbra filled": sun_aware_readings(probe, after, truth, s, fill_leaky=True),
         }
         for name, v in got.items():
             rows[name].append(np.abs(v / ideal - 1.0))
     table = {name: _per_cell(positions, np.array(v)) for name, v in rows.items()}
+    # The board: the cells that reach below the horizon (G_i > 0) see the page, not the
+    # ground; their readings over every sun position, per method.
+    z = directions[:, 2]
+    below = np.flatnonzero(np.asarray(after.ideal)[:, z < 0].sum(axis=1) > 0)
+    board = {}
+    for name, v in rows.items():
+        e = np.array(v)[:, below]
+        e = e[np.isfinite(e)]
+        board[name] = {
+            "max": float(e.max()),
+            "p50": float(np.median(e)),
+            "p95": float(np.percentile(e, 95)),
+        }
     result = {
         "positions": [
             {"cell": c, "depth_deg": t, "direction": s.tolist()} for c, t, s in positions
         ],
         "response": table,
+        "below_horizon": {"cells": below.tolist(), "errors": board},
         "by_reading_cell": {
             name: np.nanmax(np.array(v), axis=0).tolist() for name, v in rows.items()
         },
@@ -394,7 +432,7 @@ def _per_cell(positions, err) -> dict:
 
 def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
     """The same comparison through rendered photos of the seen patches (`capture`)."""
-    from probeopt.capture import camera_pose, capture
+    from probeopt.capture import CaptureSettings, camera_pose, capture
     from probeopt.render import as_lighting
 
     synthetic, cameras = photos["synthetic"], photos["cameras"]
@@ -423,6 +461,7 @@ def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
             exposure=1.0 / exposure,
             albedo=synthetic.albedo,
             calibrated=False,
+            settings=photos.get("settings", CaptureSettings()),
         )
         seen = result.seen
         if not seen[cell]:
@@ -436,6 +475,9 @@ def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
             "sun-aware (today)": sun_aware_readings(probe, before, readings, s, seen),
             "sun-aware (after)": sun_aware_readings(probe, after, readings, s, seen),
             "known E (after)": sun_aware_readings(probe, after, readings, s, seen, irradiance=e),
+            "after, penumbra filled": sun_aware_readings(
+                probe, after, readings, s, seen, fill_leaky=True
+            ),
         }
         q = before.calibration_for(seen)
         pw = np.full(probe.k, np.nan)
@@ -454,9 +496,9 @@ def synthetic_sees(synthetic, cell: int) -> bool:
     return cell not in hidden
 
 
-def part_c(out: pathlib.Path, quick: bool, key) -> tuple[list, dict]:
+def part_c(out: pathlib.Path, quick: bool, key, *, trim: float | None = None) -> tuple[list, dict]:
     """Part C on 14d (the export under ``out``/probes): markdown lines and the JSON blob."""
-    from probeopt.capture import SyntheticProbe, load_probe, orbit_cameras
+    from probeopt.capture import CaptureSettings, SyntheticProbe, load_probe, orbit_cameras
     from probeopt.design import preset
     from probeopt.fabricate import export_probe
     from probeopt.lighting import SunPathPrior
@@ -474,6 +516,8 @@ def part_c(out: pathlib.Path, quick: bool, key) -> tuple[list, dict]:
         ring, elevations_deg=(45.0, 70.0), phase_deg=180.0 / ring
     )
     photos = {"synthetic": SyntheticProbe(probe), "cameras": cameras, "depths": depths}
+    if trim is not None:
+        photos["settings"] = CaptureSettings(trim=trim)
     result = sun_in_cells(probe, (np.asarray(fit.radiance),), photos=photos)
     lines = [
         "## A 1° sun anywhere in a cell (14d)",
@@ -488,7 +532,19 @@ def part_c(out: pathlib.Path, quick: bool, key) -> tuple[list, dict]:
         "",
         *sun_table(result["response"]),
         "",
-        f"In rendered photos ({len(cameras)} frames, the seen patches; the sun at depths "
+        "The board: the readings of the cells reaching below the horizon "
+        f"({', '.join(str(c) for c in result['below_horizon']['cells'])}), every sun position, "
+        "on the response: max / p95 / median.",
+        "",
+        "| method | max | p95 | median |",
+        "| --- | ---: | ---: | ---: |",
+        *[
+            f"| {name} | {100 * v['max']:.1f} % | {100 * v['p95']:.1f} % | {100 * v['p50']:.2f} % |"
+            for name, v in result["below_horizon"]["errors"].items()
+        ],
+        "",
+        f"In rendered photos ({len(cameras)} frames, the seen patches"
+        f"{'' if trim is None else f', capture trim {trim:g}'}; the sun at depths "
         f"{', '.join('generator' if t is None else f'{t:g}°' for t in depths)}):",
         "",
         *sun_table(result["photos"]),
@@ -563,6 +619,12 @@ def main(argv=None) -> int:
         default="all",
         help="'sun': part C alone (writes sun_in_cells.md and .json)",
     )
+    parser.add_argument(
+        "--trim",
+        type=float,
+        default=None,
+        help="part C's capture: the trimmed mean's fraction (default the library's)",
+    )
     args = parser.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
 
@@ -580,7 +642,7 @@ def main(argv=None) -> int:
     key = jax.random.key(args.seed)
     if args.part == "sun":
         out.mkdir(parents=True, exist_ok=True)
-        lines, result = part_c(out, args.quick, jax.random.fold_in(key, 9))
+        lines, result = part_c(out, args.quick, jax.random.fold_in(key, 9), trim=args.trim)
         result["seconds"] = time.perf_counter() - started
         write_text(out / "sun_in_cells.md", "\n".join(lines) + "\n")
         write_text(out / "sun_in_cells.json", json.dumps(result, indent=1) + "\n")
@@ -688,7 +750,7 @@ def main(argv=None) -> int:
         "Figure: `shading_error.png`.",
         "",
     ]
-    sun_lines, sun_result = part_c(out, args.quick, jax.random.fold_in(key, 9))
+    sun_lines, sun_result = part_c(out, args.quick, jax.random.fold_in(key, 9), trim=args.trim)
     report += sun_lines
     settings = {
         "quick": args.quick,

@@ -103,6 +103,10 @@ def check_sun_in_cells(result: dict, text: str) -> None:
     )
     # With E known the readings are within the calibration's own error (measured ≤ 5 %).
     assert response["known E (after)"]["all"]["max"] < TOL_PHYSICAL["sun_known_e"]
+    # The board: today the page-lit cells below the horizon read far above the ground's ideal
+    # (measured ≥ 250 %); with the page modelled and the sun known, within a few per cent.
+    board = result["below_horizon"]["errors"]
+    assert board["known E (after)"]["max"] < 0.1 * board["piecewise (today)"]["max"]
     assert "## A 1° sun anywhere in a cell (14d)" in text
 
 

@@ -317,7 +317,7 @@ def _response_npz(path: "str | os.PathLike[str]") -> Path:
 
 
 def response_json(r: Response, margin_bound_deg: float) -> dict:
-    """The response.json document of ``r`` (schema `probeopt.response/1`)."""
+    """The response.json document of ``r`` (schema `RESPONSE_SCHEMA`, probeopt.response/2)."""
     patches = [
         {
             "cell": i,
