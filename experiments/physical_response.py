@@ -10,7 +10,8 @@ measured three ways,
 - printed: S_i = Σ_j M_b,ij L_j + E m_s,i (`probeopt.fabricate.simulate_response`'s M on its
   page, `Response.on_page`, and the exact sun response `Response.sun_response`), the patch
   seeing through its tunnel;
-- printed + calibrated: Q S (Q the export's, least squares of M_b onto the ideal target),
+- printed + calibrated: Q S (Q the least squares of M_b onto the ideal target with the
+  ground below the horizon of albedo `GROUND_ALBEDOS` for the kind: `Response.with_ground`),
 
 each giving L_i = S_i / C_i. The error is `probeopt.model.ShadingLoss`'s: with M_t random
 occluded cosines T_m (`RandomOccluders`),
@@ -172,12 +173,26 @@ def environments(kind: str, n: int, key, grid, quick: bool):
     return tuple(np.asarray(a, dtype=np.float64) for a in out)
 
 
-def capture_loop(synthetic, lighting, shading, cameras) -> dict:
+#: The ground's albedo a_g below the horizon per kind of environment (`Response.with_ground`):
+#: outdoors the library's default (0.2, the sun-path prior's middle); in a room floor and walls
+#: below the horizon are about as bright as the room above (measured on the quick rooms: mean
+#: radiance below/above 1.05 and 0.60), so the page's own albedo.
+GROUND_ALBEDOS = {"sunpath": 0.2, "indoor": 0.85}
+
+
+def scene_probe(probe, kind: str):
+    """``probe`` with its response's Q aimed at the ground of ``kind`` (`GROUND_ALBEDOS`)."""
+    import dataclasses
+
+    return dataclasses.replace(probe, response=probe.response.with_ground(GROUND_ALBEDOS[kind]))
+
+
+def capture_loop(synthetic, lighting, shading, cameras, probe) -> dict:
     """End-to-end shading error through rendered photos, with the printed and ideal errors
-    of the same lighting, and the captured coefficients' error on the seen patches."""
+    of the same lighting, and the captured coefficients' error on the seen patches
+    (``probe``: the synthetic probe's export with the scene's Q, `scene_probe`)."""
     from probeopt.capture import camera_pose, capture
 
-    probe = synthetic.probe
     directions = shading.directions
     y = luminance(lighting.radiance(directions))[None]
     sun = np.asarray(lighting.sun.direction, dtype=np.float64)[None]
@@ -680,7 +695,7 @@ def main(argv=None) -> int:
         table[name] = {}
         for kind, (radiance, sun, irradiance) in envs.items():
             y, e = luminance(radiance), luminance(irradiance)
-            coefficients = measurements(probe, y, sun, e)
+            coefficients = measurements(scene_probe(probe, kind), y, sun, e)
             table[name][kind] = {
                 method: float(np.mean(shading.errors(v, owner, probe.k, y, sun, e)))
                 for method, v in coefficients.items()
@@ -699,7 +714,9 @@ def main(argv=None) -> int:
             )
             for index in range(n_loop):
                 lighting = as_lighting(batch, grid=grid, index=index, height=64)
-                loop[name][f"{kind} #{index}"] = capture_loop(synthetic, lighting, shading, cameras)
+                loop[name][f"{kind} #{index}"] = capture_loop(
+                    synthetic, lighting, shading, cameras, scene_probe(probes[name], kind)
+                )
     save_figure(error_figure(table, kinds), out / "shading_error.png")
 
     lines = [

@@ -19,6 +19,11 @@ TOL_PHYSICAL = {
     # Part C with the sun's irradiance known: the largest relative error of any cell's reading
     # (measured 5.0 % at full size; the quick run's positions are a subset).
     "sun_known_e": 0.08,
+    # Indoors on the page, calibrated against uncalibrated shading error (absolute ε; measured
+    # 1.4 points apart on the quick rooms).
+    "indoor_page": 0.04,
+    # Outdoors, calibrated against ideal shading error (absolute ε; measured 0.6 points).
+    "sunpath_gap": 0.02,
 }
 
 
@@ -44,12 +49,16 @@ def check_physical_response(out: pathlib.Path) -> None:
         assert list(errors) == ["ideal", "printed", "printed + calibrated"]
         assert all(np.isfinite(v) and 0 < v < 1 for v in errors.values())
     sunpath, indoor = table["14d"]["sunpath"], table["14d"]["indoor"]
-    # Indoors (smooth light) the tunnels' blur costs the printed probe (measured 12.6 % against
-    # 8.4 % ideal) and Q buys it back to within 0.3 % of the ideal.
+    # Indoors the printed probe on its page cannot see the room below the horizon (floor and
+    # walls as bright as the room above): it reads the page instead (measured 20.1 % against
+    # 8.6 % ideal), and Q, aimed at a uniform ground of the page's albedo, can only hold that
+    # (21.6 %): see docs/model.md, "The printed probe under a sun, on its page".
     assert indoor["ideal"] < indoor["printed"]
-    assert indoor["printed + calibrated"] < indoor["printed"]
-    gap = {m: abs(indoor[m] - indoor["ideal"]) for m in ("printed", "printed + calibrated")}
-    assert gap["printed + calibrated"] < gap["printed"], indoor
+    assert abs(indoor["printed + calibrated"] - indoor["printed"]) < TOL_PHYSICAL["indoor_page"]
+    # Outdoors Q with the page and the ground model buys the printed probe back to the ideal
+    # (measured 64.5 % printed, 42.1 % calibrated, 42.8 % ideal).
+    assert sunpath["printed + calibrated"] < sunpath["printed"]
+    assert abs(sunpath["printed + calibrated"] - sunpath["ideal"]) < TOL_PHYSICAL["sunpath_gap"]
     # Under the sun, 14 piecewise-constant cells cannot place the sun's delta: every method's
     # error is above every indoor one (measured 42-44 % against 8-13 %).
     assert min(sunpath.values()) > max(indoor.values()), table
@@ -64,7 +73,9 @@ def check_physical_response(out: pathlib.Path) -> None:
         gap = abs(errors["captured + calibrated"] - errors["printed + calibrated"])
         assert gap < TOL_PHYSICAL["end_to_end_abs"], errors
     room = loop["14d"]["indoor #0"]["errors"]
-    assert room["ideal"] < room["printed"] and room["printed + calibrated"] < room["printed"]
+    assert room["ideal"] < room["printed"]
+    sky = loop["14d"]["sunpath #0"]["errors"]
+    assert sky["printed + calibrated"] < sky["printed"]
     # results.md: one row per preset and kind (table) and per loop environment, with the
     # JSON's numbers in the JSON's columns.
     text = (out / "results.md").read_text(encoding="utf-8")

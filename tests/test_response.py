@@ -368,3 +368,21 @@ def test_version_1_response_still_reads(exported_14d, tmp_path):
     s = _direction(30.0, 50.0)
     j = int(np.argmax(old.directions @ s))
     np.testing.assert_allclose(old.sun_response(s), old.matrix[:, j] / old.weights[j])
+
+
+def test_ground_target_and_with_ground(exported_14d):
+    """B_g: B above the horizon, a_g/π G_i h_j below; a uniform sky L = 1 over a ground of
+    albedo a_g (L_g = a_g/π · π = a_g) gives B_g L = B L exactly."""
+    r = exported_14d.export.response
+    z = r.directions[:, 2]
+    for albedo in (0.2, 0.85):
+        g = r.with_ground(albedo)
+        assert g.ground_albedo == albedo and g.calibration_fit == "white"
+        sky = np.ones(len(z))
+        # the ideal probe over that ground: the sky's horizontal irradiance Σ h_j = π (grid)
+        e_h = float((r.weights * np.maximum(z, 0)) @ sky)
+        radiance = np.where(z >= 0, 1.0, albedo / np.pi * e_h)
+        np.testing.assert_allclose(g.target @ sky, r.ideal @ radiance, rtol=1e-12)
+    assert not np.allclose(r.with_ground(0.2).calibration, r.with_ground(0.85).calibration)
+    with pytest.raises(ValueError, match="albedo"):
+        r.with_ground(1.5)

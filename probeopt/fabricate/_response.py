@@ -148,12 +148,41 @@ class Response:
         c = np.asarray(self.cosine_integrals, np.float64)
         return self._ground / math.pi * max(s[2], 0.0) * below / c
 
-    def fitted_on(self, radiance: np.ndarray, *, shrink: float = CALIBRATION_SHRINK):
+    def with_ground(self, albedo: float) -> "Response":
+        """This response for a scene whose ground (below the horizon) has albedo a_g =
+        ``albedo``: `ground_albedo` set and Q the white-noise fit onto the new target (a fit on
+        samples would need them again: refit with `fitted_on`). Outdoors the ground is dark
+        (0.1–0.3); in a room, floor and walls below the horizon are about as bright as the
+        room above it, an effective a_g near 1."""
+        if not 0 <= albedo <= 1:
+            raise ValueError(f"`albedo` must be in [0, 1], got {albedo!r}")
+        out = dataclasses.replace(
+            self,
+            ground_albedo=float(albedo),
+            normal_matrix=None,
+            cross_matrix=None,
+            calibration_fit="white",
+        )
+        return dataclasses.replace(
+            out, calibration=calibration_matrix(out.on_page, out.target, self.weights)
+        )
+
+    def fitted_on(
+        self,
+        radiance: np.ndarray,
+        *,
+        shrink: float = CALIBRATION_SHRINK,
+        aim: Literal["ground", "samples"] = "ground",
+    ):
         """This response with Q fitted on a prior's environments (module docstring):
         ``radiance`` (b, n) on the response grid (one channel, e.g. luminance), without the
         sun, which `SunAware` removes exactly (`sun_signature`): Q = argmin Σ_n |Q M_b L_n −
-        B_g L_n|² + μ (the white-noise fit)."""
-        m, b = self.on_page, self.target
+        T L_n|² + μ (the white-noise fit), T = B_g (``aim="ground"``: below the horizon the
+        ground model, whose sunlit share the sun signature carries) or B (``"samples"``: the
+        samples' own view below the horizon, learnt from the rest, for priors without a sun
+        such as rooms, where floor and walls are not a sky-lit ground)."""
+        m = self.on_page
+        b = self.target if aim == "ground" else np.asarray(self.ideal, np.float64)
         y = np.asarray(radiance, np.float64)
         if y.ndim != 2 or y.shape[1] != m.shape[1]:
             raise ValueError(f"`radiance` must have shape (b, {m.shape[1]}), got {y.shape}")

@@ -22,17 +22,7 @@ import numpy as np
 
 from ._page import page_hits
 from ._rays import ray_intersector
-
-
-def disk_frames(normals: np.ndarray) -> np.ndarray:
-    """(k, 2, 3) unit axes (e1, e2) with (e1, e2, n) right-handed, for unit normals (k, 3)."""
-    out = np.zeros((len(normals), 2, 3))
-    for i, n in enumerate(normals):
-        helper = [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0]
-        e1 = np.cross(n, helper)
-        e1 /= np.linalg.norm(e1)
-        out[i] = (e1, np.cross(n, e1))
-    return out
+from ._solids import in_plane_frame
 
 
 class PrintedSun:
@@ -70,7 +60,7 @@ class PrintedSun:
         self.weights = np.asarray(weights, dtype=np.float64)
         self.points = points
         self.page_points = page_points
-        self._frames = disk_frames(self.normals)
+        self._frames = np.stack([in_plane_frame(n) for n in self.normals])
         self._shell = None
         self._all = None
         self._page_rays = {}
