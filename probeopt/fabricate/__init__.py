@@ -39,9 +39,9 @@ from ._folder import load_calibration as load_calibration
 from ._folder import load_response as load_response
 from ._folder import load_tables as load_tables
 from ._folder import save_tables as save_tables
-from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS
 from ._page import PAGE_ALBEDO as PAGE_ALBEDO
 from ._page import Page as Page
+from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS
 from ._parameters import KERNEL_ALBEDO as KERNEL_ALBEDO
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
