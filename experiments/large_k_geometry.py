@@ -124,7 +124,9 @@ def main(argv=None) -> int:
                 preset(args.preset),
                 parameters,
                 check,
-                calibrate=lambda response, cells: fitted_calibration(response, cells, train),
+                calibrate=lambda response, cells: dataclasses.replace(
+                    response, calibration=fitted_calibration(response, cells, train)
+                ),
             )
             blob[f"{pixels:g}"]["fitted_choice"] = refit.report()
             c = refit.candidates[refit.chosen]

@@ -10,8 +10,10 @@ measured three ways,
 - printed: S_i = Σ_j M_b,ij L_j + E m_s,i (`probeopt.fabricate.simulate_response`'s M on its
   page, `Response.on_page`, and the exact sun response `Response.sun_response`), the patch
   seeing through its tunnel;
-- printed + calibrated: Q S (Q the least squares of M_b onto the ideal target with the
-  ground below the horizon of albedo `GROUND_ALBEDOS` for the kind: `Response.with_ground`),
+- printed + calibrated: Q S, Q the export's (`probeopt export`'s default: fitted on 256
+  training samples of each of the geometry check's priors, `prior_calibration`; for an export
+  with the white-noise Q, the least squares of M_b onto the ideal target with the ground below
+  the horizon of albedo `GROUND_ALBEDOS` for the kind, `Response.with_ground`),
 
 each giving L_i = S_i / C_i. The error is `probeopt.model.ShadingLoss`'s: with M_t random
 occluded cosines T_m (`RandomOccluders`),
@@ -181,9 +183,13 @@ GROUND_ALBEDOS = {"sunpath": 0.2, "indoor": 0.85}
 
 
 def scene_probe(probe, kind: str):
-    """``probe`` with its response's Q aimed at the ground of ``kind`` (`GROUND_ALBEDOS`)."""
+    """``probe`` with the Q the scene reads it with: the export's own when it was fitted on the
+    priors' samples (`prior_calibration`: those samples' ground below the horizon is learnt
+    from them), else the white-noise Q aimed at the ground of ``kind`` (`GROUND_ALBEDOS`)."""
     import dataclasses
 
+    if probe.response.calibration_fit == "prior":
+        return probe
     return dataclasses.replace(probe, response=probe.response.with_ground(GROUND_ALBEDOS[kind]))
 
 
@@ -245,6 +251,7 @@ SUN_METHODS = (
     "sun-aware (after)",
     "known E (after)",
     "after, penumbra filled",
+    "after, joint E",
 )
 #: Part C, "after, penumbra filled": a cell whose leaked sun exceeds this × its sky is filled.
 LEAK_LIMIT = 1.0
@@ -296,8 +303,36 @@ def ideal_readings(probe, y, sun, e):
     return s / c
 
 
+def joint_irradiance(directions, calibrated, signature, seen) -> float:
+    """Ê by least squares over every seen cell, not the sun's alone: with A the mean of each
+    cell's 3 nearest seen cells (SunAware's sky model, `sun_neighbour_weights`) and G = I − A,
+    a smooth sky has G x ≈ 0 in every row, so from c = x + E v,
+
+        Ê = (G v)·(G c) / |G v|²,
+
+    which weights each cell by how much of the sun it sees relative to its neighbours: the
+    neighbour that a sun near the edge leaks into carries as much of E as the sun's own cell.
+    SunAware's estimate is this with row i* alone. 0 when no sun is seen."""
+    index = np.flatnonzero(seen)
+    d = directions[index]
+    near = np.argsort(-(d @ d.T), axis=1)[:, 1:4]  # the 3 nearest other seen cells
+    g = np.eye(len(index))
+    np.add.at(g, (np.repeat(np.arange(len(index)), 3), near.ravel()), -1.0 / 3.0)
+    gv, gc = g @ signature[index], g @ calibrated[index]
+    e = float(gv @ gc / max(gv @ gv, 1e-300))
+    return max(e, 0.0)
+
+
 def sun_aware_readings(
-    probe, response, readings, sun, seen=None, *, irradiance=None, fill_leaky: bool = False
+    probe,
+    response,
+    readings,
+    sun,
+    seen=None,
+    *,
+    irradiance=None,
+    fill_leaky: bool = False,
+    joint: bool = False,
 ):
     """(k,) what the ideal probe would read, from one row of readings S (k,) (over ρ/π, NaN
     unseen) with Q of ``response``: SunAware's sky x plus the ideal sun E b_s / C; with
@@ -319,6 +354,16 @@ def sun_aware_readings(
     ideal_v = np.asarray(ideal_sun_signature(design, sun, cosine_integrals=c), np.float64)
     if irradiance is not None:
         return np.where(seen, cal - irradiance * v + irradiance * ideal_v, np.nan)
+    if joint:
+        d = probe.directions
+        e = joint_irradiance(d, cal, v, seen)
+        x = np.where(seen, cal - e * v, np.nan)
+        own = int(np.argmax(d @ sun))
+        if e > 0 and seen[own]:
+            # the sun's own cell: its sky from the 3 nearest seen cells, as SunAware fills it
+            good = np.flatnonzero(seen & (np.arange(k) != own))
+            x[own] = x[good[np.argsort(-(d[good] @ d[own]))[:3]]].mean()
+        return x + e * ideal_v
     out = reconstruct_lighting(
         design,
         np.repeat(cal[:, None], 3, axis=1),
@@ -391,6 +436,7 @@ def sun_in_cells(probe, fit, *, photos: dict | None = None) -> dict:
             "sun-aware (after)": sun_aware_readings(probe, after, truth, s),
             "known E (after)": sun_aware_readings(probe, after, truth, s, irradiance=e),
             "after, penumbra filled": sun_aware_readings(probe, after, truth, s, fill_leaky=True),
+            "after, joint E": sun_aware_readings(probe, after, truth, s, joint=True),
         }
         for name, v in got.items():
             rows[name].append(np.abs(v / ideal - 1.0))
@@ -493,6 +539,7 @@ def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
             "after, penumbra filled": sun_aware_readings(
                 probe, after, readings, s, seen, fill_leaky=True
             ),
+            "after, joint E": sun_aware_readings(probe, after, readings, s, seen, joint=True),
         }
         q = before.calibration_for(seen)
         pw = np.full(probe.k, np.nan)

@@ -1,5 +1,7 @@
 """The printed geometry chosen by the simulated response (`choose_geometry`, issue 15)."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -21,7 +23,9 @@ N_GRID = 1500
 # A k = 40 design: cells of about 18° radius, which the automatic sizing (a 4.5° margin) makes
 # leak 20 % of each patch's response from outside its cell.
 K = 40
-SMALL = {"sphere_segments": 64, "circle_segments": 12}
+# No page (`page_albedo=None`): these tests are about the search, on environments whose ground the
+# page would hide; the page's own cost is measured in tests/test_response.py.
+SMALL = {"sphere_segments": 64, "circle_segments": 12, "page_albedo": None}
 
 
 def _environments(kind: str, count: int = 6, seed: int = 0):
@@ -108,7 +112,12 @@ def test_unreachable_target_is_reported(design):
     """On the smooth sky no printable patch in R = 30 mm gets within 1.25x (measured 2.96x at
     the best): the export warns, says why, and records it in tables.json `geometry`."""
     with pytest.warns(UserWarning, match="no printable geometry") as caught:
-        result = build_export(design, parameters=ProbeParameters(**SMALL), check=_check("smooth"))
+        result = build_export(
+            design,
+            parameters=ProbeParameters(**SMALL),
+            check=_check("smooth"),
+            calibration="white",
+        )
     geometry = result.export.tables["geometry"]
     assert geometry["searched"] and geometry["target_met"] is False
     chosen = geometry["candidates"][geometry["chosen"]]
@@ -171,7 +180,10 @@ def test_no_search_when_the_sizing_meets_the_target():
     assert choice.candidates[0]["worst_ratio"] <= TARGET_RATIO
     assert len(choice.candidates) == 1 and choice.chosen == 0 and choice.target_met
     plain = choose_geometry(
-        d, ProbeParameters(**SMALL), _check("windows"), calibrate=lambda r, cells: np.eye(cells.k)
+        d,
+        ProbeParameters(**SMALL),
+        _check("windows"),
+        calibrate=lambda r, cells: dataclasses.replace(r, calibration=np.eye(cells.k)),
     )
     errors = plain.candidates[0]["errors"]["windows"]
     assert (
@@ -187,7 +199,9 @@ def test_given_sizes_are_never_searched():
     from probeopt.design import preset
 
     sizes = ProbeParameters(kernel_radius_mm=9.0, patch_radius_mm=1.0, **SMALL)
-    result = build_export(preset("6d"), parameters=sizes, check=_check("windows"))
+    result = build_export(
+        preset("6d"), parameters=sizes, check=_check("windows"), calibration="white"
+    )
     geometry = result.export.tables["geometry"]
     assert not geometry["searched"] and geometry["target_met"] is None
     assert "given" in geometry["reason"]

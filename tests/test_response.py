@@ -386,3 +386,31 @@ def test_ground_target_and_with_ground(exported_14d):
     assert not np.allclose(r.with_ground(0.2).calibration, r.with_ground(0.85).calibration)
     with pytest.raises(ValueError, match="albedo"):
         r.with_ground(1.5)
+
+
+def test_prior_calibration_scales_samples_and_records_them():
+    """`prior_calibration` (the export's fit): each sample scaled by 1 / |B L_n| is the same
+    least squares as `fitted_on` of the scaled samples (aim "samples"), and Q still inverts an
+    exact mixing; the record says what was fitted on."""
+    from probeopt.fabricate import Response, prior_calibration
+
+    rng = np.random.default_rng(3)
+    n, k = 300, 4
+    omega = rng.normal(size=(n, 3))
+    omega /= np.linalg.norm(omega, axis=1, keepdims=True)
+    w = np.full(n, 4 * np.pi / n)
+    ideal = np.abs(rng.normal(size=(k, n))) * w
+    mix = np.eye(k) + 0.2 * rng.normal(size=(k, k))
+    zeros = np.zeros(k)
+    r = Response(mix @ ideal, ideal, omega, w, zeros, zeros, zeros, np.eye(k), zeros + 1, 0, 0.0)
+    # Samples of very different brightness, one of them dark (dropped: |B L| = 0).
+    samples = np.abs(rng.normal(size=(40, n))) * rng.uniform(0.1, 100.0, size=(40, 1))
+    samples[0] = 0.0
+    fitted = prior_calibration(r, samples, source="check")
+    assert fitted.calibration_fit == "prior"
+    assert fitted.calibration_priors == {"source": "check", "samples": 39, "priors": None}
+    np.testing.assert_allclose(fitted.calibration, np.linalg.inv(mix), atol=1e-6)
+    scaled = samples[1:] / np.linalg.norm(samples[1:] @ ideal.T, axis=1, keepdims=True)
+    np.testing.assert_allclose(
+        fitted.calibration, r.fitted_on(scaled, aim="samples").calibration, rtol=1e-10
+    )

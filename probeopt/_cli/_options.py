@@ -250,6 +250,12 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
         "capture (default 0.8, matte white PLA)",
     )
     g.add_argument(
+        "--page-albedo",
+        type=_number(at_least=0, at_most=1),
+        help="diffuse albedo of the page the probe stands on, modelled in the simulated "
+        "response (default 0.85, white office paper)",
+    )
+    g.add_argument(
         "--camera-pixels",
         type=_number(above=0),
         help="the camera: pixels across the probe's diameter in your photos; the patches are "
@@ -274,6 +280,7 @@ _PARAMETER_FLAGS = {
     "target_margin_deg": "--margin-deg",
     "kernel_albedo": "--kernel-albedo",
     "camera_pixels": "--camera-pixels",
+    "page_albedo": "--page-albedo",
 }
 
 

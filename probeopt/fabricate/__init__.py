@@ -15,10 +15,15 @@ a `ProbeExport` (the one owner of the exported folder: its files, schemas, `save
 `export_probe` writes it; `simulate_response` casts rays through the meshes (see its docstring
 for M, leakage, loss, margin and calibration).
 `Response` also models the page under the probe (`Page`, albedo `PAGE_ALBEDO`) and the exact
-response to the sun (`PrintedSun`); `Response.fitted_on` fits Q on a prior's samples.
+response to the sun (`PrintedSun`); `Response.fitted_on` fits Q on a prior's samples, and
+`prior_calibration` is the export's fit on the design's prior (`calibration_priors`).
 `ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
 """
 
+from ._calibrate import CALIBRATION_SAMPLES as CALIBRATION_SAMPLES
+from ._calibrate import calibration_priors as calibration_priors
+from ._calibrate import calibration_samples as calibration_samples
+from ._calibrate import prior_calibration as prior_calibration
 from ._check import EnvironmentSet as EnvironmentSet
 from ._check import ShadingCheck as ShadingCheck
 from ._check import default_check as default_check

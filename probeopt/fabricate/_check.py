@@ -4,7 +4,9 @@ On the response grid (ω_j, w_j), an environment (luminance sky y_j, sun s with 
 measured three ways, each giving L_i = S_i / C_i:
 
 - ideal: S_i = Σ_j B_ij y_j + E (n_i·s)⁺ [s ∈ P_i];
-- printed: S_i = Σ_j M_ij y_j + E M_ij*/w_j* (the sun at its nearest node j*);
+- printed: S_i = Σ_j M_b,ij y_j + E M_b,ij*/w_j* (the sun at its nearest node j*), M_b the
+  response of the probe on its page (`Response.on_page`: M above the horizon plus the page's
+  reflection; M for a response without a page);
 - calibrated: Q S of the printed S (Q the response's `calibration`).
 
 The error is `probeopt.model.ShadingLoss`'s for the piecewise-constant reconstruction: with M_t
@@ -67,7 +69,7 @@ class ShadingCheck:
                 f"({len(self.directions)}): simulate it with n_grid={len(self.directions)}"
             )
         k = cells.k
-        m, b = np.asarray(response.matrix), np.asarray(response.ideal)
+        m, b = response.on_page, np.asarray(response.ideal)
         q, c = np.asarray(response.calibration), np.asarray(response.cosine_integrals)
         w = self.weights
         owner = np.asarray(nearest_cell(self.directions, np.asarray(cells.directions)))

@@ -125,9 +125,9 @@ def choose_geometry(
     are replaced. ``start``: the (probe, response) of the automatic sizing, scored as the first
     candidate (built here when None). ``n_grid``: the response grid (default: the check's).
     ``keep``: a list that receives the (probe, response) of every built candidate, in order.
-    ``calibrate``: ``calibrate(response, cells) -> Q`` (k, k), the calibration each candidate
-    is scored with and carries (default: the response's own, the white-noise
-    `calibration_matrix`).
+    ``calibrate``: ``calibrate(response, cells) -> Response``, the response with the
+    calibration each candidate is scored with and carries (default: the response's own, the
+    white-noise `calibration_matrix`; the export's: `prior_calibration`).
     """
     from ._probe import build_probe
     from ._response import simulate_response
@@ -145,7 +145,7 @@ def choose_geometry(
     def calibrated(probe, response):
         if calibrate is None:
             return response
-        return dataclasses.replace(response, calibration=calibrate(response, probe.cells))
+        return calibrate(response, probe.cells)
 
     if start is None:
         probe = build_probe(design, parameters)
@@ -217,7 +217,12 @@ def choose_geometry(
     index = sum(1 for i in built if i <= chosen) - 1
     probe, response = tried[index]
     met = bool(meeting)
-    reason = None if met else _why(candidates[chosen], probe, parameters, radii or [0.0])
+    reason = None
+    if not met:
+        reason = _why(candidates[chosen], probe, parameters, radii or [0.0])
+        page = _page_note(candidates, built, response)
+        reason = reason if page is None else f"{reason}; {page}"
+
     return GeometryChoice(probe, response, candidates, chosen, met, reason)
 
 
@@ -265,6 +270,26 @@ def _why(best: dict, probe, parameters: ProbeParameters, radii) -> str:
         f"radius); a smaller margin needs a patch below {floor:.2f} mm (the printing floor "
         f"{PATCH_FLOOR_MM} mm, or {MIN_PATCH_PIXELS:g} px at `camera_pixels` "
         f"{parameters.camera_pixels:g}) or a shell beyond R = {max(radii):g} mm"
+    )
+
+
+def _page_note(candidates, built, response) -> str | None:
+    """Why the page, not the leakage, may be the limit: the probe on its page sees the page
+    below the horizon, where the ideal probe sees the scene (a room's floor and walls), and
+    no geometry gives that back. Said when the built candidates' leakage differs by more than
+    half but their worst ratio by under 10 %."""
+    if response.page is None or len(built) < 2:
+        return None
+    leak = [candidates[i]["leakage"] for i in built]
+    worst = [candidates[i]["worst_ratio"] for i in built]
+    if max(leak) < 1.5 * min(leak) or max(worst) > 1.1 * min(worst):
+        return None
+    return (
+        f"the candidates leak {100 * min(leak):.0f}–{100 * max(leak):.0f} % yet all reach "
+        f"{min(worst):.2f}–{max(worst):.2f}x: the limit is the page under the probe "
+        f"(`page_albedo` {response.page_albedo:g}), which hides the scene below the horizon "
+        "from the patches that look down; a probe held above the scene (ProbeParameters "
+        "page_albedo=None) sees it"
     )
 
 

@@ -7,6 +7,7 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -50,6 +51,7 @@ def build_export(
     parameters: ProbeParameters | None = None,
     response: bool = True,
     check=None,
+    calibration: Literal["prior", "white"] = "prior",
     progress: Callable[[str], None] | None = None,
 ) -> ExportResult:
     """Build and check the printable probe of ``design`` (a `ProbeDesign`) and every file of
@@ -64,8 +66,13 @@ def build_export(
     was tried and whether the printed, calibrated probe is within `TARGET_RATIO` of the ideal;
     when no printable geometry is, a `UserWarning` says so and why.
 
+    ``calibration``: the Q that response.npz carries and the search scores: "prior", fitted
+    on `CALIBRATION_SAMPLES` training environments of the design's prior, or of the check's
+    priors when the design records none (`prior_calibration`); "white", the white-noise fit.
+
     **Raises:** `FabricationError` for a design or parameters that cannot be built.
     """
+    from ._calibrate import calibration_priors, calibration_samples, prior_calibration
     from ._check import default_check
     from ._choice import choose_geometry, kept_geometry, needs_search
     from ._marker import corner_count, detect_board, footprint, marker_board, marker_image
@@ -103,6 +110,16 @@ def build_export(
             probe.margin_bound_deg,
             page_albedo=probe.parameters.page_albedo,
         )
+        fit = None
+        if calibration == "prior":
+            say("fitting the calibration on the prior's samples")
+            priors, source = calibration_priors(design)
+
+            def fit(r, cells):
+                radiance = calibration_samples(priors, len(r.weights))
+                return prior_calibration(r, radiance, source=source, priors=priors)
+
+            simulated = fit(simulated, probe.cells)
         automatic = parameters is None or (
             parameters.kernel_radius_mm is None and parameters.patch_radius_mm is None
         )
@@ -114,6 +131,7 @@ def build_export(
                 default_check() if check is None else check,
                 start=(probe, simulated),
                 progress=say,
+                calibrate=fit,
             )
             probe, simulated = choice.probe, choice.response
             geometry = choice.report()
@@ -190,14 +208,16 @@ def export_probe(
     parameters: ProbeParameters | None = None,
     force: bool = False,
     response: bool = True,
+    calibration: Literal["prior", "white"] = "prior",
     progress: Callable[[str], None] | None = None,
 ) -> ExportResult:
     """Build, check and write the printable probe of ``design`` (a `ProbeDesign`) into
     ``out_dir``: kernel.stl, shell_top.stl, shell_bottom.stl, probe.3mf (materials `kernel`
     white and `shell` black), tables.json (schema `probeopt.tables/1`), marker.png/.pdf (a
     ChArUco board at true scale), preview.png and, with ``response``, response.json and
-    response.npz (the simulated response M and the calibration Q; see `simulate_response`).
-    `probeopt.prt.export_with_tables` adds the PRT tables in the same write.
+    response.npz (the simulated response M and the calibration Q, fitted as ``calibration``
+    says: see `build_export`). `probeopt.prt.export_with_tables` adds the PRT tables in the
+    same write.
 
     Everything is in the probe frame: mm, origin at the probe centre, axes of the design's ENU
     frame. Files are written into a temporary folder next to ``out_dir`` and renamed into place,
@@ -208,7 +228,13 @@ def export_probe(
     """
     # Checked before the minutes of work below; atomic_folder checks again when writing.
     check_output_folder(out_dir, force=force)
-    result = build_export(design, parameters=parameters, response=response, progress=progress)
+    result = build_export(
+        design,
+        parameters=parameters,
+        response=response,
+        calibration=calibration,
+        progress=progress,
+    )
     if progress is not None:
         progress("writing files")
     return result.save(out_dir, force=force)

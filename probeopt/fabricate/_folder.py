@@ -291,6 +291,7 @@ def load_response(path: "str | os.PathLike[str]") -> Response:
             page_albedo=(doc.get("page") or {}).get("albedo"),
             ground_albedo=(doc.get("page") or {}).get("ground_albedo"),
             calibration_fit=str(fit.get("fit", "white")),
+            calibration_priors=fit.get("priors"),
         )
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"cannot read the probe response in {str(folder)!r}: {e}") from None
@@ -356,6 +357,7 @@ def response_json(r: Response, margin_bound_deg: float) -> dict:
             "arrays": list(RESPONSE_ARRAYS)
             + [name for name in RESPONSE_OPTIONAL if getattr(r, name) is not None],
             "fit": r.calibration_fit,
+            "priors": r.calibration_priors,
             "formulation": _RESPONSE_FORMULATION,
         },
     }

@@ -44,7 +44,8 @@ class ProbeParameters(eqx.Module):
       `MIN_PATCH_PIXELS` (3 px) in radius, so the geometry search keeps a ≥ 3 · 2R / N.
     - `page_albedo`: ρ_b of the page the probe stands on, in [0, 1] (default `PAGE_ALBEDO`,
       0.85 for white office paper): the simulated response models its reflection into the
-      patches that look below the horizon (`probeopt.fabricate.Response.on_page`).
+      patches that look below the horizon (`probeopt.fabricate.Response.on_page`). None: no
+      page (a probe held above the scene on a thin stand, seeing the environment below).
     - `circle_segments`: polygon sides of each patch disk (the polygon circumscribes the disk).
     - `sphere_segments`: segments around the shell's geodesic sphere.
     - `auto_shell_radius`: when the design does not fit in `shell_radius_mm` with automatic r
@@ -65,7 +66,7 @@ class ProbeParameters(eqx.Module):
     stem_radius_mm: float = 6.0
     kernel_albedo: float = KERNEL_ALBEDO
     camera_pixels: float = CAMERA_PIXELS
-    page_albedo: float = PAGE_ALBEDO
+    page_albedo: float | None = PAGE_ALBEDO
     circle_segments: int = 24
     sphere_segments: int = 128
     auto_shell_radius: bool = False
@@ -96,8 +97,10 @@ class ProbeParameters(eqx.Module):
         ):
             raise FabricationError(f"`camera_pixels` must be a number >= 10, got {pixels!r}")
         page = self.page_albedo
-        if isinstance(page, bool) or not isinstance(page, int | float) or not 0 <= page <= 1:
-            raise FabricationError(f"`page_albedo` must be in [0, 1], got {page!r}")
+        if page is not None and (
+            isinstance(page, bool) or not isinstance(page, int | float) or not 0 <= page <= 1
+        ):
+            raise FabricationError(f"`page_albedo` must be in [0, 1] or None, got {page!r}")
         if not (math.isfinite(self.clearance_mm) and self.clearance_mm >= 0):
             raise FabricationError(f"`clearance_mm` must be >= 0, got {self.clearance_mm!r}")
         if self.target_margin_deg >= 45:

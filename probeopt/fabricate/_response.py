@@ -80,7 +80,8 @@ class Response:
       M_b = M); `page_albedo`: its ρ_b; `ground_albedo`: a_g of the ground the page hides,
       for the calibration's target B_g (None: `GROUND_ALBEDO`).
     - `normal_matrix`, `cross_matrix`: (k, k) G and X of the fit (None: the white-noise fit
-      of M_b, recomputed); `calibration_fit`: "white" or "prior" (fitted on samples).
+      of M_b, recomputed); `calibration_fit`: "white" or "prior" (fitted on samples);
+      `calibration_priors`: what the export's prior fit used (`prior_calibration`), or None.
     - `sunlight`: the exact directional response (`PrintedSun`, from the meshes), or None
       (then the sun's response is the nearest grid node's column of M_b).
     """
@@ -102,6 +103,7 @@ class Response:
     normal_matrix: np.ndarray | None = None
     cross_matrix: np.ndarray | None = None
     calibration_fit: str = "white"
+    calibration_priors: dict | None = None
     sunlight: PrintedSun | None = None
 
     @property
@@ -162,6 +164,7 @@ class Response:
             normal_matrix=None,
             cross_matrix=None,
             calibration_fit="white",
+            calibration_priors=None,
         )
         return dataclasses.replace(
             out, calibration=calibration_matrix(out.on_page, out.target, self.weights)
@@ -198,6 +201,7 @@ class Response:
             cross_matrix=x,
             calibration=_solve(g, x),
             calibration_fit="prior",
+            calibration_priors=None,
         )
 
     def calibration_for(self, seen: np.ndarray | None = None) -> np.ndarray:
