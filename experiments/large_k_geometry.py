@@ -52,8 +52,9 @@ def training_sets(n: int) -> dict:
 
 def fitted_calibration(response, cells, train: dict) -> np.ndarray:
     """Q = argmin Σ_e |Q S_e − S*_e|² / |S*_e|² + λ|Q|² over every training environment e
-    (S the printed reading, S* the ideal; the sun at its nearest node for S, exact for S*)."""
-    m, b, w = response.matrix, response.ideal, response.weights
+    (S the printed reading on its page, `Response.on_page`, as `ShadingCheck` reads it; S* the
+    ideal; the sun at its nearest node for S, exact for S*)."""
+    m, b, w = response.on_page, response.ideal, response.weights
     printed, ideal = [], []
     for y, sun, e in train.values():
         node = np.argmax(sun @ response.directions.T, axis=1)

@@ -64,7 +64,8 @@ def probes(tmp_path_factory):
     root = tmp_path_factory.mktemp("capture")
     out = {}
     for name in ("6d", "14d"):
-        export_probe(preset(name), root / name)
+        # The white-noise Q: capture is under test, not the prior fit (tests/test_response.py).
+        export_probe(preset(name), root / name, calibration="white")
         out[name] = SyntheticProbe(root / name)
     return out
 

@@ -438,3 +438,12 @@ def test_export_explains_the_stem(exported):
     preview = exported.export.preview
     assert preview.shape[1] > 640  # render_preview's width, plus the side view
     assert "sizing_note" not in exported.export.tables  # 6d fits at the default radius
+
+
+def test_page_albedo_is_checked_or_none():
+    """`page_albedo` is ρ_b in [0, 1], or None for a probe with no page under it."""
+    assert ProbeParameters(page_albedo=None).page_albedo is None
+    assert ProbeParameters(page_albedo=0.0).page_albedo == 0.0
+    for bad in (1.5, -0.1):
+        with pytest.raises(FabricationError, match="`page_albedo` must be in"):
+            ProbeParameters(page_albedo=bad)

@@ -19,9 +19,6 @@ TOL_PHYSICAL = {
     # Part C with the sun's irradiance known: the largest relative error of any cell's reading
     # (measured 5.0 % at full size; the quick run's positions are a subset).
     "sun_known_e": 0.08,
-    # Indoors on the page, calibrated against uncalibrated shading error (absolute ε; measured
-    # 1.4 points apart on the quick rooms).
-    "indoor_page": 0.04,
     # Outdoors, calibrated against ideal shading error (absolute ε; measured 0.6 points).
     "sunpath_gap": 0.02,
 }
@@ -50,11 +47,10 @@ def check_physical_response(out: pathlib.Path) -> None:
         assert all(np.isfinite(v) and 0 < v < 1 for v in errors.values())
     sunpath, indoor = table["14d"]["sunpath"], table["14d"]["indoor"]
     # Indoors the printed probe on its page cannot see the room below the horizon (floor and
-    # walls as bright as the room above): it reads the page instead (measured 20.1 % against
-    # 8.6 % ideal), and Q, aimed at a uniform ground of the page's albedo, can only hold that
-    # (21.6 %): see docs/model.md, "The printed probe under a sun, on its page".
-    assert indoor["ideal"] < indoor["printed"]
-    assert abs(indoor["printed + calibrated"] - indoor["printed"]) < TOL_PHYSICAL["indoor_page"]
+    # walls as bright as the room above): it reads the page instead, and the export's Q,
+    # fitted on the priors' samples, gives part of it back but not all (see docs/model.md,
+    # "110d on its page").
+    assert indoor["ideal"] < indoor["printed + calibrated"] < indoor["printed"]
     # Outdoors Q with the page and the ground model buys the printed probe back to the ideal
     # (measured 64.5 % printed, 42.1 % calibrated, 42.8 % ideal).
     assert sunpath["printed + calibrated"] < sunpath["printed"]
@@ -112,6 +108,9 @@ def check_sun_in_cells(result: dict, text: str) -> None:
         response["sun-aware (after)"]["all"]["p50"]
         < 0.1 * response["sun-aware (today)"]["all"]["p50"]
     )
+    # E by least squares over every cell halves the worst case of SunAware's own estimate
+    # near a cell edge (measured 75.6 % against 153 % at full size), but is no fix.
+    assert response["after, joint E"]["all"]["max"] < response["sun-aware (after)"]["all"]["max"]
     # With E known the readings are within the calibration's own error (measured ≤ 5 %).
     assert response["known E (after)"]["all"]["max"] < TOL_PHYSICAL["sun_known_e"]
     # The board: today the page-lit cells below the horizon read far above the ground's ideal

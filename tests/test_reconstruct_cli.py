@@ -472,7 +472,7 @@ def test_printed_probe_from_its_export(work, capsys, tmp_path):
     from probeopt.render import Lighting, probe_readings
 
     _, truth = work
-    export_probe(preset("14d"), tmp_path / "export")
+    export_probe(preset("14d"), tmp_path / "export", calibration="white")
     response = ProbeExport.load(tmp_path / "export").response
     sun = truth["clear"]["sun"]
     outdoor = outdoor_environment(jnp.asarray(sun.direction))

@@ -33,7 +33,9 @@ TOL_RESP = {
 @pytest.fixture(scope="module")
 def exported_14d(tmp_path_factory):
     out = tmp_path_factory.mktemp("response") / "probe14d"
-    return export_probe(preset("14d"), out)
+    # The white-noise Q keeps the fixture fast; the export's default prior fit is
+    # `test_export_fits_q_on_the_check_priors` (slow).
+    return export_probe(preset("14d"), out, calibration="white")
 
 
 def test_embree_engine_present():
@@ -414,3 +416,21 @@ def test_prior_calibration_scales_samples_and_records_them():
     np.testing.assert_allclose(
         fitted.calibration, r.fitted_on(scaled, aim="samples").calibration, rtol=1e-10
     )
+
+
+@pytest.mark.slow
+def test_export_fits_q_on_the_check_priors(tmp_path):
+    """The default export (14d records no prior): Q fitted on 256 samples of each of the
+    check's priors, recorded in response.json and read back with G and X (about 2.5 min: the
+    rooms' samples)."""
+    from probeopt.fabricate import CALIBRATION_SAMPLES, load_response
+
+    export_probe(preset("14d"), tmp_path / "p")
+    doc = json.loads((tmp_path / "p" / "response.json").read_text(encoding="utf-8"))
+    fit = doc["calibration"]
+    assert fit["fit"] == "prior" and fit["priors"]["source"] == "check"
+    assert [p["kind"] for p in fit["priors"]["priors"]] == ["sunpath", "indoor"]
+    assert fit["priors"]["samples"] <= 2 * CALIBRATION_SAMPLES
+    back = load_response(tmp_path / "p")
+    assert back.calibration_fit == "prior" and back.normal_matrix is not None
+    np.testing.assert_allclose(back.calibration_for(), back.calibration)
