@@ -170,9 +170,14 @@ def test_design_main_job(tmp_path, capsys):
 def test_export_cli(tmp_path, capsys):
     design = tmp_path / "d.json"
     run(capsys, "preset", "6d", "-o", design)
-    code, out, err = run(capsys, "export", design, "-o", tmp_path / "probe", "--json")
+    # --calibration white keeps this fast; the default prior fit is test_response's (slow).
+    code, out, err = run(
+        capsys, "export", design, "-o", tmp_path / "probe", "--json", "--calibration", "white"
+    )
     assert code == 0, err
     summary = json.loads(out)
+    fit = json.loads((tmp_path / "probe" / "response.json").read_text(encoding="utf-8"))
+    assert fit["calibration"]["fit"] == "white" and fit["calibration"]["priors"] is None
     assert {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "probe.3mf"} <= set(summary["files"])
     # The PRT tables sit beside the geometry, merged into the same tables.json.
     assert {"tables.npz", "cells_equirect.png", "prt_shading.glsl"} <= set(summary["files"])
@@ -196,12 +201,13 @@ def test_export_cli(tmp_path, capsys):
         ["--camera-pixels", "0"],
         ["--camera-pixels", "5"],
         ["--camera-pixels", "many"],
+        ["--page-albedo", "1.5"],
     ]
     for options in bad:
         code, _, err = run(capsys, "export", design, "-o", tmp_path / "bad", "--quiet", *options)
         assert code == 2, options
         line = _one_line_error(err)
-        named = ("--kernel-albedo", "--camera-pixels")
+        named = ("--kernel-albedo", "--camera-pixels", "--page-albedo")
         assert options[0] not in named or options[0] in line, line
         assert not (tmp_path / "bad").exists()
     code, _, err = run(capsys, "export", design, "-o", tmp_path / "probe")

@@ -131,6 +131,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
             args.output,
             parameters=parameters,
             force=args.force,
+            calibration=args.calibration,
             progress=lambda message: activity.say(_with_flags(message)),
         )
     summary = {"output": str(args.output), "design": design.name, **_export_summary(result)}

@@ -397,6 +397,7 @@ def _design_job(args, prior, activity, parameters, reconstruction, n_test, prese
             staging / "export",
             parameters=parameters,
             force=False,
+            calibration=args.calibration,
             progress=lambda message: say(_with_flags(message)),
             estimator=estimator,
             estimator_info=info,

@@ -263,6 +263,14 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
         "response (default: the library's, 1000)",
     )
     g.add_argument(
+        "--calibration",
+        choices=("prior", "white"),
+        default="prior",
+        help="the calibration Q: fitted on 256 samples of each of the design's priors (the "
+        "Zürich sun path and rooms when the design records none; 1-2.5 min), or the white-noise "
+        "fit (default prior)",
+    )
+    g.add_argument(
         "--margin-deg",
         type=_number(above=0, below=45),
         help="how far outside its cell a patch may see when sizes are chosen (default 4.5)",

@@ -9,6 +9,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 from types import MappingProxyType
+from typing import Literal
 
 import numpy as np
 
@@ -257,6 +258,7 @@ def export_with_tables(
     parameters: ProbeParameters | None = None,
     force: bool = False,
     response: bool = True,
+    calibration: Literal["prior", "white"] = "prior",
     progress: Callable[[str], None] | None = None,
     estimator: LinearEstimator | None = None,
     estimator_info: dict | None = None,
@@ -273,7 +275,13 @@ def export_with_tables(
     when ``out_dir`` exists and is not empty, unless ``force``.
     """
     check_output_folder(out_dir, force=force)
-    result = build_export(design, parameters=parameters, response=response, progress=progress)
+    result = build_export(
+        design,
+        parameters=parameters,
+        response=response,
+        calibration=calibration,
+        progress=progress,
+    )
     if progress is not None:
         progress("computing the PRT tables")
     fabricated = result.export
