@@ -317,7 +317,8 @@ def test_lookup_depth_and_shader_limits():
 def fabricated_6d():
     from probeopt.fabricate import build_export
 
-    return build_export(preset("6d"))
+    # The white-noise Q: the tables are under test, not the prior fit (test_response, slow).
+    return build_export(preset("6d"), calibration="white")
 
 
 def _writes_of(monkeypatch, name: str) -> list:
