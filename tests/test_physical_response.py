@@ -16,6 +16,14 @@ TOL_PHYSICAL = {
     # End-to-end vs printed + calibrated shading error (absolute, in ε): the unseen patches
     # take the prediction, so only the seen ones' ≤ 3 % coefficient errors remain.
     "end_to_end_abs": 0.01,
+    # Part C with the sun's irradiance known: the largest relative error of any cell's reading
+    # (measured 5.0 % at full size; the quick run's positions are a subset).
+    "sun_known_e": 0.08,
+    # Indoors on the page, calibrated against uncalibrated shading error (absolute ε; measured
+    # 1.8 points apart on the quick rooms with the export's prior-fitted Q).
+    "indoor_page": 0.04,
+    # Outdoors, calibrated against ideal shading error (absolute ε; measured 0.6 points).
+    "sunpath_gap": 0.02,
 }
 
 
@@ -41,12 +49,17 @@ def check_physical_response(out: pathlib.Path) -> None:
         assert list(errors) == ["ideal", "printed", "printed + calibrated"]
         assert all(np.isfinite(v) and 0 < v < 1 for v in errors.values())
     sunpath, indoor = table["14d"]["sunpath"], table["14d"]["indoor"]
-    # Indoors (smooth light) the tunnels' blur costs the printed probe (measured 12.6 % against
-    # 8.4 % ideal) and Q buys it back to within 0.3 % of the ideal.
-    assert indoor["ideal"] < indoor["printed"]
-    assert indoor["printed + calibrated"] < indoor["printed"]
-    gap = {m: abs(indoor[m] - indoor["ideal"]) for m in ("printed", "printed + calibrated")}
-    assert gap["printed + calibrated"] < gap["printed"], indoor
+    # Indoors the printed probe on its page cannot see the room below the horizon (floor and
+    # walls as bright as the room above): it reads the page instead (measured 20.1 % against
+    # 8.6 % ideal on the quick rooms), and the export's Q, fitted on the indoor prior's own
+    # rooms, cannot give it back on these two (21.95 %; on 64 of the prior's rooms it does in
+    # part: README). See docs/model.md, "110d on its page".
+    assert indoor["ideal"] < min(indoor["printed"], indoor["printed + calibrated"])
+    assert abs(indoor["printed + calibrated"] - indoor["printed"]) < TOL_PHYSICAL["indoor_page"]
+    # Outdoors Q with the page and the ground model buys the printed probe back to the ideal
+    # (measured 64.5 % printed, 42.1 % calibrated, 42.8 % ideal).
+    assert sunpath["printed + calibrated"] < sunpath["printed"]
+    assert abs(sunpath["printed + calibrated"] - sunpath["ideal"]) < TOL_PHYSICAL["sunpath_gap"]
     # Under the sun, 14 piecewise-constant cells cannot place the sun's delta: every method's
     # error is above every indoor one (measured 42-44 % against 8-13 %).
     assert min(sunpath.values()) > max(indoor.values()), table
@@ -61,7 +74,9 @@ def check_physical_response(out: pathlib.Path) -> None:
         gap = abs(errors["captured + calibrated"] - errors["printed + calibrated"])
         assert gap < TOL_PHYSICAL["end_to_end_abs"], errors
     room = loop["14d"]["indoor #0"]["errors"]
-    assert room["ideal"] < room["printed"] and room["printed + calibrated"] < room["printed"]
+    assert room["ideal"] < room["printed"]
+    sky = loop["14d"]["sunpath #0"]["errors"]
+    assert sky["printed + calibrated"] < sky["printed"]
     # results.md: one row per preset and kind (table) and per loop environment, with the
     # JSON's numbers in the JSON's columns.
     text = (out / "results.md").read_text(encoding="utf-8")
@@ -78,6 +93,36 @@ def check_physical_response(out: pathlib.Path) -> None:
         assert line.startswith(f"| 14d | {env} | {row['seen']}/14 | 6/6 |"), line
         assert line.endswith(f" {tail} |"), line
     assert text.count("| 14d |") == 4  # 2 environment kinds × (table + loop)
+    check_sun_in_cells(report["sun_in_cells"], text)
+
+
+def check_sun_in_cells(result: dict, text: str) -> None:
+    """Part C: per sun cell and method max / p50 / p95; the page, the prior-fitted Q and the
+    exact sun removal beat today's Q by far (measured 109 % median today, 0.4 % after)."""
+    from_json = _load()
+    methods = list(from_json.SUN_METHODS)
+    for where in ("response", "photos"):
+        table = result[where]
+        assert list(table) == methods
+        for rows in table.values():
+            assert "all" in rows
+            assert all(0 <= r["p50"] <= r["p95"] <= r["max"] for r in rows.values())
+    response = result["response"]
+    assert response["known E (after)"]["all"]["max"] < response["piecewise (today)"]["all"]["max"]
+    assert (
+        response["sun-aware (after)"]["all"]["p50"]
+        < 0.1 * response["sun-aware (today)"]["all"]["p50"]
+    )
+    # E by least squares over every cell halves the worst case of SunAware's own estimate
+    # near a cell edge (measured 75.6 % against 153 % at full size), but is no fix.
+    assert response["after, joint E"]["all"]["max"] < response["sun-aware (after)"]["all"]["max"]
+    # With E known the readings are within the calibration's own error (measured ≤ 5 %).
+    assert response["known E (after)"]["all"]["max"] < TOL_PHYSICAL["sun_known_e"]
+    # The board: today the page-lit cells below the horizon read far above the ground's ideal
+    # (measured ≥ 250 %); with the page modelled and the sun known, within a few per cent.
+    board = result["below_horizon"]["errors"]
+    assert board["known E (after)"]["max"] < 0.1 * board["piecewise (today)"]["max"]
+    assert "## A 1° sun anywhere in a cell (14d)" in text
 
 
 @pytest.mark.slow

@@ -265,11 +265,25 @@ def _fabrication_options(p: argparse.ArgumentParser) -> None:
         "capture (default 0.8, matte white PLA)",
     )
     g.add_argument(
+        "--page-albedo",
+        type=_number(at_least=0, at_most=1),
+        help="diffuse albedo of the page the probe stands on, modelled in the simulated "
+        "response (default 0.85, white office paper)",
+    )
+    g.add_argument(
         "--camera-pixels",
         type=_number(above=0),
         help="the camera: pixels across the probe's diameter in your photos; the patches are "
         "kept large enough to read (3 px in radius) when the geometry is chosen by the simulated "
         "response (default: the library's, 1000)",
+    )
+    g.add_argument(
+        "--calibration",
+        choices=("prior", "white"),
+        default="prior",
+        help="the calibration Q: fitted on 256 samples of each of the design's priors (the "
+        "Zürich sun path and rooms when the design records none; 1-2.5 min), or the white-noise "
+        "fit (default prior)",
     )
     g.add_argument(
         "--margin-deg",
@@ -289,6 +303,7 @@ _PARAMETER_FLAGS = {
     "target_margin_deg": "--margin-deg",
     "kernel_albedo": "--kernel-albedo",
     "camera_pixels": "--camera-pixels",
+    "page_albedo": "--page-albedo",
 }
 
 
