@@ -1,48 +1,45 @@
 """Rough time estimates for the "understood:" lines of design, optimize and evaluate.
 
-The costs are the stage timings of the command line itself on the 2-core development machine
-shared with other work (load about 7-9, first runs with an empty compilation cache), measured
-2026-12-23 from the stage lines' times:
+The costs are the stage timings of the command line itself on the 2-core development machine,
+measured 2026-12-24 from the stage lines' times (load about 2, a first run with an empty
+compilation cache):
 
-- the main job, `probeopt design -o probe-design` (indoor, k = 14): 9 min 00 s in all
-  (`MAIN_JOB_S`); 1184 rooms sampled in 295 s, compiling and 3 x 200 steps 54 s, choosing the
-  winner 13 s, scoring it 31 s, the table (256 held-out rooms, 5 methods) 116 s, export 23 s;
-- `--k 6 --steps 50 --n-train 32` (indoor): 7 min 04 s; 192 rooms in 166 s (each split's
-  batch shape compiles the radiosity once, about 45 s), compiling and 3 x 50 steps 37 s;
-- `--prior sunpath ... --dates 2026-06-01..2026-08-31 --hours 14-18 --k 14 --steps 20
-  --n-train 32 --n-val 16 --n-test 16`: 4 min 07 s; 64 skies in 12 s, compiling and steps
-  45 s, validation 17 s, scoring 31 s, the table 62 s, the sun+prior estimate 19 s, export 21 s.
+- the main job, `probeopt design -o probe-design` (indoor, k = 14): 3 min 07 s in all
+  (`MAIN_JOB_S`); 1184 rooms sampled in 76 s, compiling and the starts' 200 steps 44 s,
+  choosing the winner 7 s, scoring it 10 s, the table (256 held-out rooms, 4 methods) 26 s,
+  export 18 s (10 s of it sampling the rooms its calibration is fitted on).
 
-On another machine, or under another load, they are a guess and say so; the progress bars'
-ETAs come from the step times measured during the run itself.
+The sun-path and HDRI sampling costs and the geometry search's are older figures (2026-12-23,
+load 7-9). On another machine, or under another load, they are a guess and say so; the
+progress bars' ETAs come from the step times measured during the run itself.
 """
 
 #: The main job's measured wall time, s (the README states it; the model reproduces it).
-MAIN_JOB_S = 540.0
+MAIN_JOB_S = 187.0
 #: Seconds per environment sampled from each prior (an indoor room solves its radiosity).
-SAMPLE_S = {"indoor": 0.13, "sunpath": 0.05, "hdri": 0.25}
+SAMPLE_S = {"indoor": 0.04, "sunpath": 0.05, "hdri": 0.25}
 #: Seconds to compile a prior's sampler for one batch shape (each split has its own).
-SAMPLE_SETUP_S = {"indoor": 45.0, "sunpath": 3.0, "hdri": 5.0}
+SAMPLE_SETUP_S = {"indoor": 10.0, "sunpath": 3.0, "hdri": 5.0}
 #: Seconds to prepare the loss and compile the optimizer.
-COMPILE_S = 35.0
+COMPILE_S = 25.0
 #: Seconds of one optimizer step of one start (the prepared loss makes it nearly independent
 #: of the number of training environments).
 STEP_S = 0.03
 #: Starts the optimizer runs by default (the presets of that k and random ones).
 STARTS = 3
 #: Seconds to compile the validation, and per validation environment.
-VALIDATION_SETUP_S, VALIDATION_S = 12.0, 0.02
+VALIDATION_SETUP_S, VALIDATION_S = 5.0, 0.02
 #: Seconds to score the winner on the held-out environments (mostly compiling the metrics).
-SCORE_S = 28.0
+SCORE_S = 10.0
 #: Seconds per compared method (preparing and compiling its scores), and per method and
 #: held-out environment.
-METHOD_S, COMPARE_S = 7.0, 0.0023
+METHOD_S, COMPARE_S = 1.0, 0.0023
 #: Seconds to fit a prior estimate once its training environments are sampled.
 FIT_S = 5.0
 #: Seconds to fit the exported design's prior estimate (`sun+prior`, `prior`).
 ESTIMATOR_S = 20.0
 #: Seconds to export the printable probe with its tables.
-EXPORT_S = 20.0
+EXPORT_S = 18.0
 #: Seconds export spends choosing the geometry by the simulated response, where it searches
 #: (`probeopt.fabricate.choose_geometry`: cells small enough to leak more than
 #: `SEARCH_LEAKAGE` through the automatic margin; 110d took 125 s more than 14d, 2026-12-24).
