@@ -47,7 +47,12 @@ import numpy as np
 from IPython.display import display
 
 from probeopt.design import load_design, preset
-from probeopt.fabricate import build_export, load_response
+from probeopt.fabricate import (
+    build_export,
+    calibration_priors,
+    calibration_samples,
+    load_response,
+)
 from probeopt.lighting.images import srgb_oetf
 from probeopt.lighting.outdoor import AnalyticSun, outdoor_environment
 from probeopt.prt import basis_tables, patch_coefficients, with_tables
@@ -119,9 +124,12 @@ for ax in (ax_preview, ax_marker):
 #
 # A printed patch is a disk, not a point, so it sees a little outside its cell (leakage) and its
 # tunnel may hide a little of it (loss). `response.npz` holds the response matrix M (k × n) on a
-# Fibonacci grid, S_i = ρ/π Σ_j M_ij L(ω_j), the ideal matrix B (the cell's clamped cosine), and
-# the calibration Q that maps M's readings back to B's best in least squares. Q M should be much
-# closer to B than M is.
+# Fibonacci grid, S_i = ρ/π Σ_j M_ij L(ω_j), the ideal matrix B (the cell's clamped cosine), the
+# page the probe stands on and the calibration Q. Standing on its page the probe reads M_b
+# (`Response.on_page`: below the horizon it sees the page, not the ground), and Q maps those
+# readings to the ideal probe's over a Lambertian ground, B_g (`Response.target`). Q is fitted on
+# the samples of the priors the probe is made for (`calibration_samples`; response.json says
+# which), so on those environments Q M_b L should be much closer to B_g L than M_b L is.
 
 # %%
 summary = result.response["summary"]
@@ -131,11 +139,17 @@ print(
     f"margin {summary['margin_deg_max']:.2f}° "
     f"(analytic bound {summary['margin_bound_deg']:.2f}°)"
 )
-with np.load(probe_dir / "response.npz") as data:
-    m, b, q = data["matrix"], data["ideal"], data["calibration"]
-raw = np.linalg.norm(m - b) / np.linalg.norm(b)
-calibrated = np.linalg.norm(q @ m - b) / np.linalg.norm(b)
-print(f"‖M − B‖/‖B‖ = {raw:.3f}; after calibration ‖QM − B‖/‖B‖ = {calibrated:.3f}")
+response = load_response(probe_dir)
+m_b, b_g, q = response.on_page, response.target, np.asarray(response.calibration)
+priors, _ = calibration_priors(design)
+samples = calibration_samples(priors, m_b.shape[1])  # (b, n), drawn once per process
+ideal_readings = samples @ b_g.T
+raw = np.linalg.norm(samples @ m_b.T - ideal_readings) / np.linalg.norm(ideal_readings)
+calibrated = np.linalg.norm(samples @ (q @ m_b).T - ideal_readings) / np.linalg.norm(ideal_readings)
+print(
+    f"on the priors' {len(samples)} samples: ‖M_b L − B_g L‖/‖B_g L‖ = {raw:.3f}; "
+    f"after calibration ‖Q M_b L − B_g L‖/‖B_g L‖ = {calibrated:.3f}"
+)
 assert calibrated < raw
 
 fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
@@ -205,9 +219,9 @@ decoded = patch_coefficients(
 agreement = np.abs(decoded - printed).max() / np.abs(printed).max()
 print(f"decoded vs simulated coefficients: max relative difference {agreement:.1e}")
 assert agreement < 1e-3
-# The calibration is a least-squares fit over white-noise lighting (every direction equally
-# likely to be bright). Compare the printed probe's coefficients with the ideal probe's, with the
-# sky alone and with the sun: the sun's cell is what matters most for shading.
+# The calibration is fitted on the priors' samples (above); only a sun-aware reconstruction
+# removes the sun's leakage exactly. Compare the printed probe's coefficients with the ideal
+# probe's, with the sky alone and with the sun: the sun's cell is what matters most for shading.
 luma = np.array([0.2126, 0.7152, 0.0722])
 no_sun = Lighting(lighting.sky, AnalyticSun(lighting.sun.direction, jnp.zeros(3)))
 sky_printed = measured_probe_coefficients(design, no_sun, response=response) @ luma
