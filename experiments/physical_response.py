@@ -193,30 +193,38 @@ def scene_probe(probe, kind: str):
     return dataclasses.replace(probe, response=probe.response.with_ground(GROUND_ALBEDOS[kind]))
 
 
-def capture_loop(synthetic, lighting, shading, cameras, probe) -> dict:
-    """End-to-end shading error through rendered photos, with the printed and ideal errors
-    of the same lighting, and the captured coefficients' error on the seen patches
-    (``probe``: the synthetic probe's export with the scene's Q, `scene_probe`)."""
-    from probeopt.capture import camera_pose, capture
+def photographed(synthetic, lighting, cameras, probe, settings=None):
+    """`capture` (uncalibrated) of the synthetic probe's photos from every camera under
+    `lighting`, exposed so the brightest patch sits at 0.8 of white."""
+    from probeopt.capture import CaptureSettings, camera_pose, capture
 
-    directions = shading.directions
-    y = luminance(lighting.radiance(directions))[None]
-    sun = np.asarray(lighting.sun.direction, dtype=np.float64)[None]
-    e = np.atleast_1d(luminance(np.asarray(lighting.sun.irradiance)))
     textures = synthetic.patch_textures(lighting)
     exposure = 0.8 / float(textures.max())
     frames = [
         (f"f{j}", synthetic.render(c, textures, exposure=exposure, rng=np.random.default_rng(j)))
         for j, c in enumerate(cameras)
     ]
-    result = capture(
+    return capture(
         probe,
         frames,
         intrinsics=camera_pose(cameras[0])[0],
         exposure=1.0 / exposure,
         albedo=synthetic.albedo,
         calibrated=False,
+        settings=CaptureSettings() if settings is None else settings,
     )
+
+
+def capture_loop(synthetic, lighting, shading, cameras, probe) -> dict:
+    """End-to-end shading error through rendered photos, with the printed and ideal errors
+    of the same lighting, and the captured coefficients' error on the seen patches
+    (``probe``: the synthetic probe's export with the scene's Q, `scene_probe`)."""
+
+    directions = shading.directions
+    y = luminance(lighting.radiance(directions))[None]
+    sun = np.asarray(lighting.sun.direction, dtype=np.float64)[None]
+    e = np.atleast_1d(luminance(np.asarray(lighting.sun.irradiance)))
+    result = photographed(synthetic, lighting, cameras, probe)
     seen = result.seen
     predicted = luminance(synthetic.predicted(lighting))  # printed, uncalibrated L_i
     captured = np.where(seen, luminance(np.nan_to_num(result.coefficients)), predicted)
@@ -236,7 +244,7 @@ def capture_loop(synthetic, lighting, shading, cameras, probe) -> dict:
         "errors": errors,
         "seen": int(seen.sum()),
         "k": probe.k,
-        "frames": len(frames),
+        "frames": len(result.frames),
         "frames_registered": sum(f.pose is not None for f in result.frames),
         "coefficient_error_max": float(rel.max()) if seen.any() else None,
     }
@@ -493,7 +501,7 @@ def _per_cell(positions, err) -> dict:
 
 def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
     """The same comparison through rendered photos of the seen patches (`capture`)."""
-    from probeopt.capture import CaptureSettings, camera_pose, capture
+    from probeopt.capture import CaptureSettings
     from probeopt.render import as_lighting
 
     synthetic, cameras = photos["synthetic"], photos["cameras"]
@@ -506,23 +514,8 @@ def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
             continue
         env, y, e = envs[index]
         lighting = as_lighting_env(env, as_lighting, after)
-        textures = synthetic.patch_textures(lighting)
-        exposure = 0.8 / float(textures.max())
-        frames = [
-            (
-                f"f{j}",
-                synthetic.render(cam, textures, exposure=exposure, rng=np.random.default_rng(j)),
-            )
-            for j, cam in enumerate(cameras)
-        ]
-        result = capture(
-            probe,
-            frames,
-            intrinsics=camera_pose(cameras[0])[0],
-            exposure=1.0 / exposure,
-            albedo=synthetic.albedo,
-            calibrated=False,
-            settings=photos.get("settings", CaptureSettings()),
+        result = photographed(
+            synthetic, lighting, cameras, probe, photos.get("settings", CaptureSettings())
         )
         seen = result.seen
         if not seen[cell]:

@@ -315,18 +315,27 @@ def test_ideal_probe_signature_is_the_closed_form():
     assert r.calibration_for(np.arange(14) != 3).shape == (13, 13)
 
 
-def test_prior_fit_inverts_a_mixing_and_refits_subsets():
+def _mixed_response(rng, n: int, k: int, spread: float):
+    """(response, mix, ideal): a `Response` on n random directions whose matrix is an exact
+    mixing `mix` (I + spread · N(0, 1)) of a random ideal basis, without page or sun."""
     from probeopt.fabricate import Response
 
-    rng = np.random.default_rng(6)
-    n, k = 400, 5
     omega = rng.normal(size=(n, 3))
     omega /= np.linalg.norm(omega, axis=1, keepdims=True)
     w = np.full(n, 4 * np.pi / n)
     ideal = np.abs(rng.normal(size=(k, n))) * w
-    mix = np.eye(k) + 0.1 * rng.normal(size=(k, k))
+    mix = np.eye(k) + spread * rng.normal(size=(k, k))
     zeros = np.zeros(k)
     r = Response(mix @ ideal, ideal, omega, w, zeros, zeros, zeros, np.eye(k), zeros + 1, 0, 0.0)
+    return r, mix, ideal
+
+
+def test_prior_fit_inverts_a_mixing_and_refits_subsets():
+
+    rng = np.random.default_rng(6)
+    n, k = 400, 5
+    r, mix, ideal = _mixed_response(rng, n, k, 0.1)
+    w = np.asarray(r.weights)
     samples = np.abs(rng.normal(size=(50, n)))
     fitted = r.fitted_on(samples)
     assert fitted.calibration_fit == "prior"
@@ -394,17 +403,11 @@ def test_prior_calibration_scales_samples_and_records_them():
     """`prior_calibration` (the export's fit): each sample scaled by 1 / |B L_n| is the same
     least squares as `fitted_on` of the scaled samples (aim "samples"), and Q still inverts an
     exact mixing; the record says what was fitted on."""
-    from probeopt.fabricate import Response, prior_calibration
+    from probeopt.fabricate import prior_calibration
 
     rng = np.random.default_rng(3)
     n, k = 300, 4
-    omega = rng.normal(size=(n, 3))
-    omega /= np.linalg.norm(omega, axis=1, keepdims=True)
-    w = np.full(n, 4 * np.pi / n)
-    ideal = np.abs(rng.normal(size=(k, n))) * w
-    mix = np.eye(k) + 0.2 * rng.normal(size=(k, k))
-    zeros = np.zeros(k)
-    r = Response(mix @ ideal, ideal, omega, w, zeros, zeros, zeros, np.eye(k), zeros + 1, 0, 0.0)
+    r, mix, ideal = _mixed_response(rng, n, k, 0.2)
     # Samples of very different brightness, one of them dark (dropped: |B L| = 0).
     samples = np.abs(rng.normal(size=(40, n))) * rng.uniform(0.1, 100.0, size=(40, 1))
     samples[0] = 0.0

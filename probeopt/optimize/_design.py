@@ -1,13 +1,12 @@
 """`design`: optimise a probe's partition for a lighting prior.
 
-A run has five stages, each a function below: check the arguments (`_checked`), draw the
+A run has five stages, each a function below: check the arguments (`checked`, in `_run`), draw the
 environments and transport keys of each split (`_sample`), solve every start at once
 (`_solve_starts`), choose the winner on validation (`_choose`, or by file folds:
 `_cross_validate`) and report its metrics and provenance in a `Solution` (`_assemble`)."""
 
 import dataclasses
 import math
-import operator
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -18,49 +17,33 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import PRNGKeyArray
 
-from ..design import CAMERA_ELEVATION_DEG, Metadata, ProbeDesign, check_camera_elevation
+from ..design import CAMERA_ELEVATION_DEG, Metadata, ProbeDesign
 from ..lighting import AbstractPrior, EnvironmentBatch, HDRIPrior
 from ..lighting.priors import split_key
 from ..model import (
     AbstractLoss,
     RadianceLoss,
     ShadingLoss,
-    default_temperature,
     design_metrics,
     evaluation_loss,
     prepare_loss,
 )
-from ..sphere import SphereGrid, fibonacci_grid
+from ..sphere import SphereGrid
 from ._defaults import (
-    DEFAULT_GRID_SIZE,
     DEFAULT_STEPS,
     DEFAULT_TEST,
     DEFAULT_VAL,
-    default_anchor,
-    default_folds,
-    default_n_train,
-    default_reconstruction,
-    default_solver,
 )
-from ._objective import Constraints, Objective, register, unregister
+from ._objective import Objective, register, unregister
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
 from ._provenance import key_json, versions
+from ._run import Run, checked
 from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
 from ._starts import preset_starts, random_starts
 from ._validation import finite, finite_tree, validation_note
-
-
-def _int(name: str, value: Any, minimum: int) -> int:
-    try:
-        as_int = operator.index(value)
-    except TypeError:
-        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}") from None
-    if as_int < minimum:
-        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
-    return as_int
 
 
 @eqx.filter_jit
@@ -100,34 +83,6 @@ def _verdict(ran_out: bool, converged: bool, default: bool) -> str:
     return "successful" if converged else "nonfinite"
 
 
-class _Run(NamedTuple):
-    """The checked arguments of a run, and what follows from them alone."""
-
-    k: int
-    loss: AbstractLoss
-    solver: optx.AbstractMinimiser
-    default_solver: bool
-    n_train: int
-    n_val: int
-    n_test: int
-    grid: SphereGrid
-    starts: int
-    presets: bool
-    min_solid_angle_sr: float
-    max_angle_to_normal_deg: float
-    optimize_normals: bool
-    steps: int
-    temperature: float
-    constraints: Constraints
-    folds: int
-    has_test: bool
-    camera_elevation_deg: tuple[float, float]
-    observable: bool
-    #: Every split is scored padded to this many environments: one compiled program per loss.
-    batch: int
-    anchor: float
-
-
 class _Splits(NamedTuple):
     """The environments of each split and the keys of their transport functions."""
 
@@ -150,88 +105,7 @@ class _Solved(NamedTuple):
     histories: list[list[float]]
 
 
-def _checked(
-    prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
-    min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
-    camera_elevation_deg, observable, anchor,
-) -> _Run:  # fmt: skip
-    if not isinstance(prior, AbstractPrior):
-        raise ValueError(f"`prior` must be an AbstractPrior, got {type(prior).__name__}")
-    k = _int("k", k, 4)
-    loss = ShadingLoss(reconstruction=default_reconstruction(prior)) if loss is None else loss
-    if not isinstance(loss, AbstractLoss):
-        raise ValueError(
-            "`loss` must be a probeopt.model loss such as ShadingLoss() or RadianceLoss(), "
-            f"got {loss!r}"
-        )
-    steps = _int("steps", steps, 1)
-    if solver is None:
-        solver = default_solver(k, steps)
-        default = True
-    elif isinstance(solver, optx.AbstractMinimiser):
-        default = False
-    else:
-        raise ValueError(
-            "`solver` must be an optimistix minimiser such as "
-            f"optx.OptaxMinimiser(optax.adam(1e-2), rtol=1e-6, atol=1e-6), got {solver!r}"
-        )
-    n_train = _int("n_train", default_n_train(prior) if n_train is None else n_train, 1)
-    n_val = _int("n_val", n_val, 1)
-    n_test = _int("n_test", n_test, 1)
-    starts = _int("starts", starts, 0)
-    grid = fibonacci_grid(DEFAULT_GRID_SIZE) if grid is None else grid
-    if not isinstance(grid, SphereGrid):
-        raise ValueError(f"`grid` must be a SphereGrid, got {type(grid).__name__}")
-    if min_solid_angle_sr is None:
-        min_solid_angle_sr = 0.2 * 4 * math.pi / k
-    if not 0 < min_solid_angle_sr < 4 * math.pi / k:
-        raise ValueError(
-            f"`min_solid_angle_sr` must be in (0, 4π/k) = (0, {4 * math.pi / k:.4g}), "
-            f"got {min_solid_angle_sr!r}"
-        )
-    if not 0 < max_angle_to_normal_deg <= 90:
-        raise ValueError(
-            f"`max_angle_to_normal_deg` must be in (0, 90], got {max_angle_to_normal_deg!r}"
-        )
-    camera_elevation_deg = check_camera_elevation(camera_elevation_deg)
-    if not isinstance(observable, bool):
-        raise ValueError(f"`observable` must be True or False, got {observable!r}")
-    if folds is None:
-        folds = default_folds(prior)
-    elif not isinstance(prior, HDRIPrior) and folds != 0:
-        raise ValueError(f"`folds` needs an HDRIPrior (folds of its files), got folds={folds!r}")
-    elif folds != 0:
-        n_files = len(prior.train_files)
-        if isinstance(folds, bool) or not isinstance(folds, int) or not 2 <= folds <= n_files:
-            raise ValueError(
-                f"`folds` must be 0 or an integer in [2, {n_files}] (the prior's training "
-                f"files), got {folds!r}"
-            )
-    anchor = default_anchor(prior) if anchor is None else anchor
-    if (
-        isinstance(anchor, bool)
-        or not isinstance(anchor, int | float)
-        or not math.isfinite(anchor)
-        or anchor < 0
-    ):
-        raise ValueError(f"`anchor` must be a finite number >= 0, got {anchor!r}")
-    has_test = not isinstance(prior, HDRIPrior) or prior.has_test_files
-    spacing = math.sqrt(4 * math.pi / grid.size)
-    constraints = Constraints(
-        float(min_solid_angle_sr),
-        math.radians(max_angle_to_normal_deg),
-        spacing,
-        camera_elevation_deg if observable else None,
-    )
-    return _Run(
-        k, loss, solver, default, n_train, n_val, n_test, grid, starts, presets,
-        float(min_solid_angle_sr), float(max_angle_to_normal_deg), optimize_normals, steps,
-        default_temperature(grid.size), constraints, folds, has_test, camera_elevation_deg,
-        observable, max(n_train, n_val, n_test if has_test else 0), float(anchor),
-    )  # fmt: skip
-
-
-def _start_list(key: PRNGKeyArray, run: _Run) -> list[tuple[str, np.ndarray, bool]]:
+def _start_list(key: PRNGKeyArray, run: Run) -> list[tuple[str, np.ndarray, bool]]:
     """(name, directions, is_preset) of every start: the k-matching presets, then the random
     starts."""
     out = [(name, d, True) for name, d in (preset_starts(run.k) if run.presets else [])]
@@ -243,7 +117,7 @@ def _start_list(key: PRNGKeyArray, run: _Run) -> list[tuple[str, np.ndarray, boo
     return out
 
 
-def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run, *, fold: bool = False) -> _Splits:
+def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: Run, *, fold: bool = False) -> _Splits:
     """The splits of a run; for a `fold` (an `HDRIFold`) the validation environments are its
     held-out files (its "test" split) and there is no test split."""
     env_key, transport_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
@@ -265,7 +139,7 @@ def _sample(prior: AbstractPrior, key: PRNGKeyArray, run: _Run, *, fold: bool = 
     )
 
 
-def _solve_starts(run: _Run, splits: _Splits, start_list: list, reporter: Reporter) -> _Solved:
+def _solve_starts(run: Run, splits: _Splits, start_list: list, reporter: Reporter) -> _Solved:
     """Minimise the training loss from every start at once."""
     # The training products run in float32: half the memory traffic of float64, and the loss
     # is needed to ~1e-6 only. Metrics are evaluated on the original (float64) samples.
@@ -319,7 +193,7 @@ def held_out(loss: AbstractLoss, train: EnvironmentBatch) -> AbstractLoss:
 
 
 def _validate(
-    run: _Run, splits: _Splits, start_list: list, solved: _Solved
+    run: Run, splits: _Splits, start_list: list, solved: _Solved
 ) -> tuple[list[Candidate], list[Candidate]]:
     """Every start's final design checked exactly and scored on the validation environments,
     and the unchanged presets scored there too: (candidates, presets)."""
@@ -347,7 +221,7 @@ def _validate(
 
 
 def _cross_validate(
-    prior: HDRIPrior, key: PRNGKeyArray, run: _Run, start_list: list, reporter: Reporter
+    prior: HDRIPrior, key: PRNGKeyArray, run: Run, start_list: list, reporter: Reporter
 ) -> dict[str, Any]:
     """Validation by file: for each fold of the prior's training files, solve every start on
     the other folds' files and score its design, and each unchanged preset, on the fold's own
@@ -378,7 +252,7 @@ def _cross_validate(
 
 
 def _choose(
-    run: _Run, splits: _Splits, start_list: list, solved: _Solved, cv: dict | None
+    run: Run, splits: _Splits, start_list: list, solved: _Solved, cv: dict | None
 ) -> tuple[str, int, np.ndarray, np.ndarray | None, list[Candidate], list[Candidate]]:
     """Check every start exactly and pick the winner on validation: (outcome, start index,
     directions, normals, candidates, kept presets). With `cv` (validation by file) a start's
@@ -408,7 +282,7 @@ def _choose(
 def _assemble(
     prior: AbstractPrior,
     key: PRNGKeyArray,
-    run: _Run,
+    run: Run,
     splits: _Splits,
     start_list: list,
     solved: _Solved,
@@ -602,7 +476,7 @@ def design(
 
     Environment rows are split across all devices (`jax.devices()`) when there are several.
     """
-    run = _checked(
+    run = checked(
         prior, k, loss, solver, n_train, n_val, n_test, grid, starts, presets,
         min_solid_angle_sr, max_angle_to_normal_deg, optimize_normals, steps, folds,
         camera_elevation_deg, observable, anchor,
