@@ -175,6 +175,7 @@ def test_export_files_and_tables(exported):
         "kernel.stl",
         "shell_top.stl",
         "shell_bottom.stl",
+        "base.stl",
         "probe.3mf",
         "tables.json",
         "marker.png",
@@ -183,7 +184,7 @@ def test_export_files_and_tables(exported):
     ):
         assert (out / name).stat().st_size > 0, name
     assert not (out / "response.json").exists()
-    for name in ("kernel", "shell_top", "shell_bottom"):
+    for name in ("kernel", "shell_top", "shell_bottom", "base"):
         mesh = trimesh.load(out / f"{name}.stl")
         assert mesh.is_watertight and mesh.is_volume
     tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
@@ -219,12 +220,14 @@ def test_export_files_and_tables(exported):
 def test_3mf_two_named_materials(exported):
     path = exported.out_dir / "probe.3mf"
     scene = trimesh.load(path)
-    assert sorted(scene.geometry) == ["kernel", "shell_bottom", "shell_top"]
+    assert sorted(scene.geometry) == ["base", "kernel", "shell_bottom", "shell_top"]
     assert all(g.is_watertight for g in scene.geometry.values())
+    # The base is printed white, like the kernel: the page under the probe stays white.
     assert read_3mf_materials(path) == {
         "kernel": "kernel",
         "shell_top": "shell",
         "shell_bottom": "shell",
+        "base": "kernel",
     }
     import zipfile
 
@@ -353,7 +356,7 @@ def test_probe_export_round_trip(exported, tmp_path):
     assert loaded.name == "6d" and loaded.k == 6 and dict(loaded.files) == {}
     assert np.array_equal(loaded.marker, export.marker)
     assert np.array_equal(loaded.preview, export.preview)
-    for part in ("kernel", "shell_top", "shell_bottom"):
+    for part in ("kernel", "shell_top", "shell_bottom", "base"):
         # STL stores float32 triangles: the loaded mesh is the written one, triangle by triangle.
         written = np.asarray(export.meshes[part].triangles, dtype=np.float32)
         assert np.array_equal(np.asarray(loaded.meshes[part].triangles, np.float32), written)
@@ -366,6 +369,21 @@ def test_probe_export_round_trip(exported, tmp_path):
     assert read_3mf_materials(tmp_path / "again" / "probe.3mf") == read_3mf_materials(
         exported.out_dir / "probe.3mf"
     )
+
+
+def test_export_without_a_base_still_loads(exported, tmp_path):
+    """A folder written before the mount had a base (no base.stl) loads, and saves as it was."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(exported.out_dir, old)
+    (old / "base.stl").unlink()
+    loaded = ProbeExport.load(old)
+    assert "base" not in loaded.meshes and "base.stl" not in loaded.names
+    assert loaded.parts == ("kernel", "shell_top", "shell_bottom")
+    loaded.save(tmp_path / "again")
+    assert not (tmp_path / "again" / "base.stl").exists()
+    assert "base" not in read_3mf_materials(tmp_path / "again" / "probe.3mf")
 
 
 def test_probe_export_refuses_bad_content(exported, tmp_path):

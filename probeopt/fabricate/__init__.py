@@ -17,6 +17,8 @@ for M, leakage, loss, margin and calibration).
 `Response` also models the page under the probe (`Page`, albedo `PAGE_ALBEDO`) and the exact
 response to the sun (`PrintedSun`); `Response.fitted_on` fits Q on a prior's samples, and
 `prior_calibration` is the export's fit on the design's prior (`calibration_priors`).
+The probe stands in a printed base on its page (`Mount`, `Probe.solids.mount`: base.stl, a
+socket and two keys in grooves of the foot, notches that line up with the page's marks).
 `ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
 """
 
@@ -44,6 +46,7 @@ from ._folder import load_calibration as load_calibration
 from ._folder import load_response as load_response
 from ._folder import load_tables as load_tables
 from ._folder import save_tables as save_tables
+from ._mount import Mount as Mount
 from ._page import PAGE_ALBEDO as PAGE_ALBEDO
 from ._page import Page as Page
 from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS

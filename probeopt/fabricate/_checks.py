@@ -124,7 +124,7 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
 
     report: dict = {}
     parts = {}
-    for name in ("kernel", "shell_top", "shell_bottom"):
+    for name in ("kernel", "shell_top", "shell_bottom", "base"):
         mesh, check = check_part(name, getattr(solids, name))
         meshes[name] = mesh
         parts[name] = dataclasses.asdict(check)
@@ -134,6 +134,17 @@ def verify(cells: Cells, lim: Limits, solids: Solids, parameters, meshes: dict) 
                 "bug or a degenerate design: perturb the directions slightly"
             )
     report["parts"] = parts
+
+    # The seated probe and its base share no material (the socket's and the keys' clearance).
+    seated = sum(
+        (solids.base ^ getattr(solids, part)).volume() for part in ("shell_top", "shell_bottom")
+    )
+    report["base_overlap_mm3"] = float(seated)
+    if seated > _OVERLAP_RTOL * solids.base.volume():
+        raise FabricationError(
+            f"the base meets the seated probe ({seated:.3g} mm³); this is a bug or a "
+            "degenerate design: perturb the directions slightly"
+        )
 
     total = sum(t.volume() for t in solids.tunnels)
     overlap = max(total - solids.tunnel_union.volume(), 0.0)

@@ -162,6 +162,7 @@ def build_export(
         probe.solids.stem_direction,
         probe.parameters.stem_radius_mm,
         probe.parameters.shell_radius_mm,
+        mount=probe.solids.mount,
     )
     page = marker_image(board, foot)
     found = detect_board(page)
@@ -212,8 +213,9 @@ def export_probe(
     progress: Callable[[str], None] | None = None,
 ) -> ExportResult:
     """Build, check and write the printable probe of ``design`` (a `ProbeDesign`) into
-    ``out_dir``: kernel.stl, shell_top.stl, shell_bottom.stl, probe.3mf (materials `kernel`
-    white and `shell` black), tables.json (schema `probeopt.tables/1`), marker.png/.pdf (a
+    ``out_dir``: kernel.stl, shell_top.stl, shell_bottom.stl, base.stl (the mount's plate,
+    `probeopt.fabricate._mount`), probe.3mf (materials `kernel` white for the kernel and the
+    base, `shell` black), tables.json (schema `probeopt.tables/1`), marker.png/.pdf (a
     ChArUco board at true scale), preview.png and, with ``response``, response.json and
     response.npz (the simulated response M and the calibration Q, fitted as ``calibration``
     says: see `build_export`). `probeopt.prt.export_with_tables` adds the PRT tables in the
@@ -281,6 +283,7 @@ def _tables_json(probe: Probe, board, detected: int, observability: dict) -> dic
             "foot_plane_z_mm": float(solids.foot[2]),
             **stem_geometry(solids.stem_direction, solids.foot),
             "stem_note": stem_note(solids.stem_direction, solids.foot),
+            "base": solids.mount.as_dict(),
         },
         "marker": {**board.as_dict(), "corners_detected": detected},
         "probe_to_marker": board.probe_to_board.tolist(),

@@ -25,14 +25,17 @@ RESPONSE_SCHEMA = "probeopt.response/2"
 #: Response files this version reads: /1 has no page and a white-noise Q.
 RESPONSE_SCHEMAS = ("probeopt.response/1", RESPONSE_SCHEMA)
 
-#: The printed parts, each written as ``<part>.stl`` and together as probe.3mf.
-MESH_PARTS = ("kernel", "shell_top", "shell_bottom")
-#: (object name, 3MF material) of each part in probe.3mf.
-_MATERIALS = (("kernel", "kernel"), ("shell_top", "shell"), ("shell_bottom", "shell"))
+#: The printed parts, each written as ``<part>.stl`` and together as probe.3mf. The base (the
+#: mount's plate, `probeopt.fabricate._mount`) is optional: exports written before it have none.
+MESH_PARTS = ("kernel", "shell_top", "shell_bottom", "base")
+_OPTIONAL_PARTS = ("base",)
+#: (object name, 3MF material) of each part in probe.3mf: the base is white, like the page.
+_MATERIALS = {"kernel": "kernel", "shell_top": "shell", "shell_bottom": "shell", "base": "kernel"}
 FILES = (
     "kernel.stl",
     "shell_top.stl",
     "shell_bottom.stl",
+    "base.stl",
     "probe.3mf",
     "tables.json",
     "marker.png",
@@ -60,8 +63,9 @@ class ProbeExport:
     Probe frame: mm, origin at the probe centre, the design's ENU axes (x East, y North, z Up).
 
     - `tables`: the tables.json document (schema `probeopt.tables/1`; see docs/formats.md).
-    - `meshes`: {"kernel", "shell_top", "shell_bottom"}: trimesh.Trimesh, mm, probe frame
-      (kernel.stl, shell_top.stl, shell_bottom.stl and together probe.3mf).
+    - `meshes`: {"kernel", "shell_top", "shell_bottom", "base"}: trimesh.Trimesh, mm, probe
+      frame (kernel.stl, shell_top.stl, shell_bottom.stl, base.stl and together probe.3mf;
+      "base" is absent from exports written before the mount had one).
     - `marker`: (H, W) uint8, the ChArUco page at 10 px/mm (marker.png; marker.pdf at the true
       size ``tables["marker"]["page_mm"]``).
     - `preview`: (H, W, 3) uint8 BGR, preview.png.
@@ -84,7 +88,7 @@ class ProbeExport:
             raise ValueError(
                 f"`tables` must have schema {TABLES_SCHEMA!r}, got {self.tables.get('schema')!r}"
             )
-        missing = [p for p in MESH_PARTS if p not in self.meshes]
+        missing = [p for p in MESH_PARTS if p not in self.meshes and p not in _OPTIONAL_PARTS]
         if missing:
             raise ValueError(f"`meshes` lacks the parts {missing}")
         clash = set(self.files) & {*FILES, *RESPONSE_FILES}
@@ -136,9 +140,16 @@ class ProbeExport:
         return ProbeDesign(directions, normals, name=self.name, camera_elevation_deg=tuple(camera))
 
     @property
+    def parts(self) -> tuple[str, ...]:
+        """The printed parts it holds, of `MESH_PARTS`."""
+        return tuple(p for p in MESH_PARTS if p in self.meshes)
+
+    @property
     def names(self) -> tuple[str, ...]:
         """Every file name `save` writes."""
-        own = FILES + (RESPONSE_FILES if self.response is not None else ())
+        absent = {f"{p}.stl" for p in MESH_PARTS if p not in self.meshes}
+        own = tuple(n for n in FILES if n not in absent)
+        own += RESPONSE_FILES if self.response is not None else ()
         return own + tuple(sorted(self.files))
 
     def save(self, path: "str | os.PathLike[str]", *, force: bool = False) -> dict:
@@ -156,11 +167,11 @@ class ProbeExport:
         from ._pdf import write_image_pdf
         from ._threemf import write_3mf
 
-        for part in MESH_PARTS:
+        for part in self.parts:
             self.meshes[part].export(folder / f"{part}.stl")
         write_3mf(
             folder / "probe.3mf",
-            [(name, material, self.meshes[name]) for name, material in _MATERIALS],
+            [(name, _MATERIALS[name], self.meshes[name]) for name in self.parts],
         )
         (folder / "tables.json").write_text(encode_json(self.tables), encoding="utf-8")
         _write_png(folder / "marker.png", self.marker)
@@ -193,7 +204,11 @@ class ProbeExport:
 
         root = Path(path)
         tables = load_tables(root)
-        meshes = {part: _load_mesh(root / f"{part}.stl") for part in MESH_PARTS}
+        meshes = {
+            part: _load_mesh(root / f"{part}.stl")
+            for part in MESH_PARTS
+            if part not in _OPTIONAL_PARTS or (root / f"{part}.stl").is_file()
+        }
         images = {}
         for name in ("marker.png", "preview.png"):
             image = cv2.imread(str(root / name), cv2.IMREAD_UNCHANGED)

@@ -13,13 +13,18 @@ The page shows where the probe goes (`Footprint`): the outline of the foot (the 
 cut by the board plane, an ellipse of semi-axes r/|v_z| along the stem's lean and r across,
 for a stem of radius r along the unit v) with four ticks on its axes, a cross at the point
 under the probe centre joined to the foot by a line along the lean, and the shell's outline
-seen from above with four ticks outside it. The foot on its outline fixes the offset; the
-shell's outline, centred |f_xy| (14 mm for the presets) beside the foot, fixes the yaw: 3°
-moves it by |f_xy| · 3π/180 = 0.7 mm. The marks are left out on the ArUco markers (a line
-across a marker unmakes it). Capture corrects what remains (`probeopt.capture.Placement`).
+seen from above with four ticks outside it; and the outline of the printed base the foot
+seats in (`probeopt.fabricate._mount`) with a tick through each of its two notches, on the
+diagonal through the two black squares beside the foot (`dark_diagonal`). The foot on its
+outline fixes the offset; the shell's outline, centred |f_xy| (14 mm for the presets) beside
+the foot, fixes the yaw: 3° moves it by |f_xy| · 3π/180 = 0.7 mm. The base does better: its
+notches, 25 mm from the foot, turn a tick set by eye to 0.25 mm into 0.6° of yaw, and its keys
+hold the probe to it. The marks are left out on the ArUco markers (a line across a marker
+unmakes it). Capture corrects what remains (`probeopt.capture.Placement`).
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -77,6 +82,18 @@ def _board():
     return cv2.aruco.CharucoBoard(SQUARES, SQUARE_MM, MARKER_MM, dictionary)
 
 
+def dark_diagonal() -> np.ndarray:
+    """(2,) the unit direction, probe frame (x East, y North), from the board centre (where the
+    foot stands, a corner of four squares) along the diagonal through its two black squares:
+    the base's notches lie on it (`probeopt.fabricate._mount`), so their ticks are drawn on
+    black, never on a marker. Probe → board flips y (module docstring)."""
+    i, j = SQUARES[0] // 2, SQUARES[1] // 2
+    # The square up and to the right of the centre on the page is (i, j − 1); OpenCV's
+    # ChArUco squares (i, j) with i + j even are black.
+    board = np.array([1.0, -1.0]) if (i + j - 1) % 2 == 0 else np.array([1.0, 1.0])
+    return np.array([board[0], -board[1]]) / math.sqrt(2.0)
+
+
 def marker_board(foot: np.ndarray) -> MarkerBoard:
     """The board and the pose of a probe whose foot point is ``foot`` (3,) mm, probe frame."""
     flip = np.diag([1.0, -1.0, -1.0])
@@ -88,19 +105,29 @@ def marker_board(foot: np.ndarray) -> MarkerBoard:
     return MarkerBoard(SQUARES, SQUARE_MM, MARKER_MM, DICTIONARY, PAGE_MM, origin, pose)
 
 
+#: The ticks through the base's notches: from this far inside the notch's bottom to this far
+#: outside the rim (mm), so that a tick shows in its notch and beyond it.
+BASE_TICK_MM = (1.0, 5.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class Footprint:
     """Where the probe stands, board frame (mm): `outline` (n, 2) the foot's printed outline,
     `centre` (2,) the foot point, `under_centre` (2,) the point under the probe centre,
-    `shell_radius_mm` R, the radius of the shell's outline seen from above."""
+    `shell_radius_mm` R, the radius of the shell's outline seen from above; with a base
+    (`probeopt.fabricate._mount`), `base_outline` (m, 2) its outline and `base_ticks`
+    (2, 2, 2) the two ticks through its notches (narrow notch first), each from its inner end
+    to its outer end."""
 
     outline: np.ndarray
     centre: np.ndarray
     under_centre: np.ndarray
     shell_radius_mm: float
+    base_outline: np.ndarray | None = None
+    base_ticks: np.ndarray | None = None
 
     def as_dict(self) -> dict:
-        return {
+        out = {
             "foot_centre_mm": [float(v) for v in self.centre],
             "under_probe_centre_mm": [float(v) for v in self.under_centre],
             "shell_radius_mm": self.shell_radius_mm,
@@ -109,8 +136,17 @@ class Footprint:
                 "stem's cut by the board plane) with 4 ticks on its axes; the shell's outline "
                 "seen from above (radius shell_radius_mm about under_probe_centre_mm) with 4 "
                 "ticks outside it, along the stem's lean and across; a cross under the centre"
+                + (
+                    ""
+                    if self.base_ticks is None
+                    else "; the base's outline with its two notches, and a tick through each "
+                    "notch (base_ticks_mm: inner and outer ends, the narrow notch first)"
+                )
             ),
         }
+        if self.base_ticks is not None:
+            out["base_ticks_mm"] = self.base_ticks.tolist()
+        return out
 
 
 def footprint(
@@ -119,10 +155,13 @@ def footprint(
     stem_direction: np.ndarray,
     stem_radius_mm: float,
     shell_radius_mm: float,
+    *,
+    mount=None,
 ) -> Footprint:
     """The `Footprint` of a stem of radius ``stem_radius_mm`` along the unit
     ``stem_direction`` (3,) ending at ``foot`` (3,), probe frame, mm (module docstring),
-    under a shell of radius ``shell_radius_mm``."""
+    under a shell of radius ``shell_radius_mm``, with the base of ``mount`` (a `Mount`) when
+    given."""
     v = np.asarray(stem_direction, dtype=np.float64)
     f = np.asarray(foot, dtype=np.float64)
     lean = v[:2] / np.linalg.norm(v[:2]) if np.linalg.norm(v[:2]) > 1e-9 else np.array([0, 1.0])
@@ -140,7 +179,18 @@ def footprint(
 
     outline = to_board(ring)[:, :2]
     centre, under = to_board(np.array([f[:2], [0.0, 0.0]]))[:, :2]
-    return Footprint(outline, centre, under, float(shell_radius_mm))
+    if mount is None:
+        return Footprint(outline, centre, under, float(shell_radius_mm))
+    from ._mount import NOTCH_DEPTH_MM
+
+    inner = mount.radius_mm - NOTCH_DEPTH_MM - BASE_TICK_MM[0]
+    outer = mount.radius_mm + BASE_TICK_MM[1]
+    ends = [
+        to_board(np.stack([f[:2] + inner * d, f[:2] + outer * d]))[:, :2]
+        for d in mount.notch_directions
+    ]
+    base = to_board(np.asarray(mount.outline, np.float64))[:, :2]
+    return Footprint(outline, centre, under, float(shell_radius_mm), base, np.stack(ends))
 
 
 def marker_image(board: MarkerBoard, foot: Footprint) -> np.ndarray:
@@ -169,8 +219,9 @@ def marker_image(board: MarkerBoard, foot: Footprint) -> np.ndarray:
 
 def _draw_footprint(page: np.ndarray, foot: Footprint, origin: np.ndarray) -> None:
     """Draw the outline, its four ticks (2.5 mm, from 1 mm outside it), the lean line and
-    the centre cross (4 mm arms), grey 0.3 mm lines, sub-pixel (cv2 shift 4), everywhere
-    but on the ArUco markers: a line across a marker's bits would unmake it."""
+    the centre cross (4 mm arms), the base's outline and the ticks through its notches, grey
+    0.3 mm lines, sub-pixel (cv2 shift 4), everywhere but on the ArUco markers: a line across
+    a marker's bits would unmake it."""
     import cv2
 
     shift = 4
@@ -201,6 +252,11 @@ def _draw_footprint(page: np.ndarray, foot: Footprint, origin: np.ndarray) -> No
     cv2.polylines(drawn, [px(shell).reshape(-1, 1, 2)], True, 128, 3, cv2.LINE_AA, shift)
     for axis in (lean, -lean, across, -across):
         line(under + (r + 1.0) * axis, under + (r + 6.0) * axis)
+    if foot.base_outline is not None:
+        outline = px(foot.base_outline).reshape(-1, 1, 2)
+        cv2.polylines(drawn, [outline], True, 128, 3, cv2.LINE_AA, shift)
+        for a, b in foot.base_ticks:
+            line(a, b)
     keep = np.zeros(page.shape, bool)
     # OpenCV's ChArUco puts a marker in every square (i, j) with i + j odd (the top-left
     # square is black), centred, MARKER_MM wide; 0.5 mm more keeps its black border whole.

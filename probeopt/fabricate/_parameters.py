@@ -31,7 +31,9 @@ class ProbeParameters(eqx.Module):
       `target_margin_deg` and whose tunnels keep walls of `min_wall_mm`.
     - `min_wall_mm`: the thinnest shell wall allowed (between two tunnels, and between the kernel
       cavity and the outer surface). 1.2 mm is three perimeters of a 0.4 mm nozzle.
-    - `clearance_mm`: the gap between the kernel and its cavity in the shell (printer tolerance).
+    - `clearance_mm`: c, the printer's tolerance for a sliding fit: the gap between the kernel
+      and its cavity in the shell, and between the foot and the base's socket and keys (the
+      seated probe's play in its base follows from it: `probeopt.fabricate.Mount`).
     - `target_margin_deg`: the margin (how far outside P_i a patch may see) that automatic
       sizing aims at. Smaller → smaller patches (less light on the camera) or a thicker shell.
     - `stem_length_mm`: length of the mount stem from the shell's outer surface to the foot.

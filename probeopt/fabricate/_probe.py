@@ -17,8 +17,9 @@ class Probe:
 
     - `parameters`: the `ProbeParameters` used, with r and a filled in.
     - `cells`, `kernel`, `limits`: the design's cell geometry, unit kernel and analytic limits.
-    - `solids`: the manifold3d solids; `meshes`: {"kernel", "shell_top", "shell_bottom"} as
-      trimesh.Trimesh (mm, probe frame).
+    - `solids`: the manifold3d solids; `meshes`: {"kernel", "shell_top", "shell_bottom",
+      "base"} as trimesh.Trimesh (mm, probe frame; the base is the mount's plate,
+      `solids.mount`).
     - `checks`: the report of every check (all passed), `seconds`: build + check time.
     """
 
@@ -45,8 +46,10 @@ def build_probe(design: ProbeDesign, parameters: ProbeParameters | None = None) 
     The kernel is ∩_i {x : n_i·x ≤ r}; tunnel T_i = D_i ⊕ cone(P_i ∩ {n_i·ω ≥ 0}) with D_i the
     patch disk of radius a at r·n_i; the shell is the ball of radius R plus a stem through the
     lowest Voronoi vertex, minus the tunnels, split at a horizontal plane, each half minus the
-    kernel cavity (offset by the clearance) swept vertically so it slides on. All lengths in mm,
-    probe frame = the design's ENU frame, origin at the centre.
+    kernel cavity (offset by the clearance) swept vertically so it slides on; the base is a
+    plate on the page with a socket and two keys for the foot, which carries their grooves
+    (`Mount`, `solids.mount`). All lengths in mm, probe frame = the design's ENU frame, origin
+    at the centre.
 
     **Raises:** `FabricationError` (a `ValueError`) when the design cannot be built within
     ``parameters`` or a check fails, with the reason and, where known, the nearest parameters

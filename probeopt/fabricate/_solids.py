@@ -1,4 +1,5 @@
-"""The solids of a probe (manifold3d): kernel, tunnels, shell halves with cavity and stem."""
+"""The solids of a probe (manifold3d): kernel, tunnels, shell halves with cavity and stem, and
+the base it stands in (`probeopt.fabricate._mount`)."""
 
 import dataclasses
 import math
@@ -8,6 +9,7 @@ import numpy as np
 from ._cells import Cells, clip_polygon
 from ._errors import FabricationError
 from ._kernel import UnitKernel
+from ._mount import Mount, build_mount
 from ._parameters import ProbeParameters
 
 # The stem must point at least this far below the horizon (sin of 30°), so the foot's cut is a
@@ -19,7 +21,8 @@ _STEM_MAX_Z = -0.5
 class Solids:
     """Everything built for one probe, in the probe frame (mm, ENU axes, origin at the centre).
 
-    - `kernel`, `shell_top`, `shell_bottom`: the printed parts (manifold3d.Manifold).
+    - `kernel`, `shell_top`, `shell_bottom`, `base`: the printed parts (manifold3d.Manifold);
+      the stem's foot carries the grooves of the base's keys (`mount`, a `Mount`).
     - `tunnels`: k convex solids T_i = D_i ⊕ cone(P_i ∩ {n_i·ω ≥ 0}), truncated beyond `reach`.
     - `patch_centres`: (k, 3) r·n_i; `patch_frames`: (k, 2, 3) in-plane unit axes (e1, e2).
     - `split_z`: height of the split plane; `stem_direction`: unit axis of the stem;
@@ -30,6 +33,8 @@ class Solids:
     kernel: object
     shell_top: object
     shell_bottom: object
+    base: object
+    mount: Mount
     tunnels: tuple
     tunnel_union: object
     stem: object
@@ -121,6 +126,8 @@ def build_solids(cells: Cells, kernel: UnitKernel, p: ProbeParameters) -> Solids
     """Build the kernel, tunnels and the two shell halves (see the package docstring)."""
     import manifold3d
 
+    from ._marker import dark_diagonal
+
     r, R, c = p.kernel_radius_mm, p.shell_radius_mm, p.clearance_mm
     lowest = int(np.argmin(cells.vertices[:, 2]))
     v = cells.vertices[lowest]
@@ -154,14 +161,17 @@ def build_solids(cells: Cells, kernel: UnitKernel, p: ProbeParameters) -> Solids
         )
     top, bottom = body.split_by_plane((0.0, 0.0, 1.0), split_z)
     top = top - _sweep(cavity, split_z, up=False)
-    bottom = bottom - _sweep(cavity, split_z, up=True)
+    mount = build_mount(foot, v, p, dark_diagonal())
+    bottom = bottom - _sweep(cavity, split_z, up=True) - mount.grooves
     return Solids(
         kernel=kernel_solid,
         shell_top=top,
         shell_bottom=bottom,
+        base=mount.base,
+        mount=mount,
         tunnels=tunnels,
         tunnel_union=union,
-        stem=stem - union,
+        stem=stem - union - mount.grooves,
         patch_centres=r * cells.normals,
         patch_frames=np.stack([in_plane_frame(n) for n in cells.normals]),
         split_z=split_z,
