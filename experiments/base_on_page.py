@@ -73,12 +73,12 @@ def base_share(name: str, grid: int) -> dict:
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--out", type=pathlib.Path, required=True)
     parser.add_argument("--grid", type=int, default=3000)
     parser.add_argument("--design", nargs="+", default=["6d", "14d"])
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     rows = [base_share(name, args.grid) for name in args.design]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "base_on_page.json").write_text(json.dumps(rows, indent=1), encoding="utf-8")
@@ -96,7 +96,8 @@ def main() -> None:
         )
     (args.out / "base_on_page.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -449,3 +449,22 @@ def test_placement_quick(tmp_path):
     table = (out / "placement.md").read_text(encoding="utf-8").splitlines()
     assert table[0].startswith("# Placement-robust capture (14d, 8 photos each)")
     assert len(table) == 4 + len(doc["rows"])
+
+
+def test_base_on_page_6d(tmp_path):
+    """The share of each 6d reading that comes from the base's area: none for the three upper
+    faces (they see no page), some for the three lower ones, within [0, 1]; the table's
+    reading changes are the albedo ratio's times the largest share."""
+    out = tmp_path / "base"
+    module = _load("base_on_page")
+    assert module.main(["-o", str(out), "--grid", "1000", "--design", "6d"]) == 0
+    (row,) = json.loads((out / "base_on_page.json").read_text(encoding="utf-8"))
+    share = np.array(row["share"])
+    assert np.all(share[:3] == 0.0) and np.all((share[3:] > 0.0) & (share[3:] < 1.0))
+    assert row["share_max"] == share.max() and row["worst_patch"] == int(share.argmax())
+    seen = [i for i in range(6) if i not in row["unobservable"]]
+    assert row["share_max_observable"] == share[seen].max()
+    white = row["reading_change_max"]["white"]
+    assert white == pytest.approx((0.8 / 0.85 - 1.0) * share.max())
+    (table,) = _tables((out / "base_on_page.md").read_text(encoding="utf-8"))
+    assert table[2][0] == "6d"

@@ -177,6 +177,7 @@ def build_export(
             ("shell", meshes["shell_bottom"]),
         ],
         probe.parameters.shell_radius_mm,
+        seated=[("kernel", meshes["base"])],
     )
     side = stem_side_view(
         probe.parameters.shell_radius_mm,

@@ -12,15 +12,22 @@ _BACKGROUND = np.array([250.0, 244.0, 236.0])  # BGR, a warm white
 
 
 def render_preview(
-    parts: "list[tuple[str, object]]", shell_radius_mm: float, *, width: int = 640
+    parts: "list[tuple[str, object]]",
+    shell_radius_mm: float,
+    *,
+    width: int = 640,
+    seated: "list[tuple[str, object]]" = (),
 ) -> np.ndarray:
     """An exploded view: top shell lifted by 1.2 R, the kernel in place, the bottom shell (with
     its stem) lowered by 1.2 R, seen from the south-east and above. ``parts`` are
-    (material, trimesh.Trimesh) in top-to-bottom order. Returns (H, W, 3) uint8 BGR."""
+    (material, trimesh.Trimesh) in top-to-bottom order; ``seated`` parts (the base) move with
+    the last one, where they are worn. Returns (H, W, 3) uint8 BGR."""
     import trimesh
 
     R = shell_radius_mm
-    shifts = np.linspace(1.2 * R, -1.2 * R, len(parts))
+    shifts = list(np.linspace(1.2 * R, -1.2 * R, len(parts)))
+    parts = [*parts, *seated]
+    shifts += [shifts[-1]] * len(seated)
     meshes, material = [], []
     for (name, mesh), dz in zip(parts, shifts, strict=True):
         moved = mesh.copy()
