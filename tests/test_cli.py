@@ -178,7 +178,8 @@ def test_export_cli(tmp_path, capsys):
     summary = json.loads(out)
     fit = json.loads((tmp_path / "probe" / "response.json").read_text(encoding="utf-8"))
     assert fit["calibration"]["fit"] == "white" and fit["calibration"]["priors"] is None
-    assert {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "probe.3mf"} <= set(summary["files"])
+    parts = {"kernel.stl", "shell_top.stl", "shell_bottom.stl", "base.stl", "probe.3mf"}
+    assert parts <= set(summary["files"])
     # The PRT tables sit beside the geometry, merged into the same tables.json.
     assert {"tables.npz", "cells_equirect.png", "prt_shading.glsl"} <= set(summary["files"])
     tables = json.loads((tmp_path / "probe" / "tables.json").read_text(encoding="utf-8"))
