@@ -192,7 +192,7 @@ loss = ShadingLoss(n_transport=16)
 objective = Objective(Constraints(0.2, 1.4, 0.05), 0.08)
 y = {{"p": jnp.asarray(np.random.default_rng(0).standard_normal((6, 3)))}}
 def value_and_grad(prepared):
-    f = lambda y: objective(y, (prepared, grid, jnp.asarray(-1), None))[0]
+    f = lambda y: objective(y, (prepared, grid, None))[0]
     return jax.jit(jax.value_and_grad(f))(y)
 plain = loss.prepare(envs, grid, key=jax.random.key(2), pad_to=2)
 v1, g1 = value_and_grad(plain)
@@ -301,7 +301,7 @@ def test_objective_is_finite_over_100_degenerate_starts(grid):
     p[1::3, 2] = p[1::3, 0] + 1e-10 * rng.standard_normal(p[1::3, 0].shape)
     p[0::7, 4] = 0.0
     p = jnp.asarray(p)
-    args = (prepared, grid, jnp.asarray(-1), None)  # token -1: no recorder; no anchor
+    args = (prepared, grid, None)  # no anchor
 
     def f(p):
         return objective({"p": p}, args)[0] + objective({"p": p, "q": p[::-1]}, args)[0]
@@ -366,7 +366,7 @@ def test_zero_anchor_is_the_objective_without_the_term(grid):
     rng = np.random.default_rng(2)
     y = {"p": jnp.asarray(rng.standard_normal((6, 3)))}
     elsewhere = jnp.asarray(rng.standard_normal((6, 3)))
-    args = (prepared, grid, jnp.asarray(-1), elsewhere)
+    args = (prepared, grid, elsewhere)
     zero = Objective(constraints, 0.08, anchor=0.0)
     basis = zero.basis(y, grid)
     # Bit for bit: λ = 0 neither reads the anchor nor adds a zero to the sum.

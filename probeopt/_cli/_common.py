@@ -19,16 +19,13 @@ def _one_line(e: BaseException | str) -> str:
 
 
 def _configure_jax() -> None:
-    """float64, inline CPU dispatch, and the persistent compilation cache in
-    `compilation_cache_dir()` (unless turned off), so that a second run starts with its programs
-    compiled."""
+    """float64 and the persistent compilation cache in `compilation_cache_dir()` (unless
+    turned off), so that a second run starts with its programs compiled."""
     import jax
 
     from probeopt._jax_cache import MIN_COMPILE_SECONDS, compilation_cache_dir
 
     jax.config.update("jax_enable_x64", True)
-    # Inline CPU dispatch: the optimiser's solve can hang without it (optimize/_dispatch.py).
-    jax.config.update("jax_cpu_enable_async_dispatch", False)
     folder = compilation_cache_dir()
     if folder is not None and jax.config.jax_compilation_cache_dir is None:
         jax.config.update("jax_compilation_cache_dir", str(folder))

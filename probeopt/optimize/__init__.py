@@ -25,12 +25,9 @@ from ._defaults import default_reconstruction as default_reconstruction
 from ._defaults import default_solver as default_solver
 from ._defaults import estimator_grid as estimator_grid
 from ._design import design as design
-from ._dispatch import synchronous_cpu_dispatch as synchronous_cpu_dispatch
 from ._objective import PENALTY_WEIGHT as PENALTY_WEIGHT
 from ._objective import Constraints as Constraints
 from ._objective import anchor_term as anchor_term
 from ._outcome import DesignError as DesignError
 from ._outcome import Outcome as Outcome
 from ._solution import Solution as Solution
-
-synchronous_cpu_dispatch()  # before the first computation (`_dispatch.py`)

@@ -10,7 +10,6 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -34,7 +33,7 @@ from ._defaults import (
     DEFAULT_TEST,
     DEFAULT_VAL,
 )
-from ._objective import Objective, register, unregister
+from ._objective import Objective
 from ._outcome import USABLE, DesignError, Outcome
 from ._progress import Reporter
 from ._provenance import key_json, versions
@@ -42,30 +41,9 @@ from ._run import Run, checked
 from ._select import Candidate, evaluate_candidates, evaluate_presets, select
 from ._sharding import device_count, shard_rows
 from ._solution import Solution
+from ._solve import solve
 from ._starts import preset_starts, random_starts
 from ._validation import finite, finite_tree, validation_note
-
-
-@eqx.filter_jit
-def _solve(objective, solver, y0, prepared, grid, tokens, max_steps):
-    """Every start in one program, one after the other (`lax.map`, not `vmap`: the loss's
-    segment sums and its nearest-cell search are per design, and batched they run 10-15x
-    slower than three designs in turn). Returns the final iterates, the solver results and
-    the hard training loss at each final iterate."""
-
-    def one(y0, token):
-        # Each start is its own anchor (`Objective.anchor`): the pull is toward where it began.
-        args = (prepared, grid, token, y0["p"])
-        # optax's Adam raises a float to its int32 step count, which strict promotion refuses:
-        # the solver runs under standard promotion, the objective under the caller's own.
-        with jax.numpy_dtype_promotion("standard"):
-            sol = optx.minimise(
-                objective, solver, y0, args, has_aux=True, max_steps=max_steps, throw=False
-            )
-        value = prepared(objective.basis(sol.value, grid))
-        return sol.value, sol.result, value
-
-    return jax.lax.map(lambda start: one(*start), (y0, tokens))
 
 
 def _unit_rows(x):
@@ -156,21 +134,12 @@ def _solve_starts(run: Run, splits: _Splits, start_list: list, reporter: Reporte
     )
 
     histories: list[list[float]] = [[] for _ in start_list]
-    tokens = [
-        register(reporter.start(i, name, histories[i])) for i, (name, _, _) in enumerate(start_list)
-    ]
-    try:
-        d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
-        y0 = {"p": d0, "q": d0} if run.optimize_normals else {"p": d0}
-        y, result, values = _solve(
-            objective, run.solver, y0, prepared, run.grid, jnp.asarray(tokens), run.steps
-        )
-        y, values = jax.device_get((y, values))
-        ran_out = np.asarray(result == optx.RESULTS.nonlinear_max_steps_reached)
-        converged = np.asarray(result == optx.RESULTS.successful)
-    finally:
-        for token in tokens:
-            unregister(token)
+    recorders = [reporter.start(i, name, histories[i]) for i, (name, _, _) in enumerate(start_list)]
+    d0 = jnp.asarray(np.stack([d for _, d, _ in start_list]))
+    y0 = {"p": d0, "q": d0} if run.optimize_normals else {"p": d0}
+    y, ran_out, converged, values = solve(
+        objective, run.solver, y0, prepared, run.grid, run.steps, recorders
+    )
     verdicts = [
         _verdict(bool(r), bool(c), run.default_solver)
         for r, c in zip(ran_out, converged, strict=True)

@@ -9,14 +9,12 @@ a solve. The closed forms of `probeopt.partition` (which need a fixed topology) 
 after the solve, to set the normals and to check the constraints exactly.
 """
 
-import itertools
 import math
-from collections.abc import Callable
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Int, PyTree
+from jaxtyping import Array, Float, PyTree
 
 from ..design import MAX_VIEW_DEG, check_camera_elevation
 from ..model import AbstractPrepared, DiscreteCells, cell_basis
@@ -103,28 +101,6 @@ class Constraints(eqx.Module):
         return PENALTY_WEIGHT * (small + cover + self.unobserved(basis, grid))
 
 
-# Host-side recorders of the running solves, by token: the jitted objective reports each step
-# through a fixed module-level callback, so repeated runs reuse one compiled solve.
-_RECORDERS: dict[int, Callable[[float, float], None]] = {}
-_TOKENS = itertools.count()
-
-
-def register(recorder: Callable[[float, float], None]) -> int:
-    token = next(_TOKENS)
-    _RECORDERS[token] = recorder
-    return token
-
-
-def unregister(token: int) -> None:
-    _RECORDERS.pop(token, None)
-
-
-def _report(token, value, penalty):
-    recorder = _RECORDERS.get(int(token))
-    if recorder is not None:
-        recorder(float(value), float(penalty))
-
-
 def anchor_term(
     directions: Float[Array, "k 3"], anchor: Float[Array, "k 3"], weight: float
 ) -> Float[Array, ""]:
@@ -146,7 +122,7 @@ def directions_and_normals(y: PyTree) -> tuple[Float[Array, "k 3"], Float[Array,
 
 class Objective(eqx.Module):
     """fn(y, args) -> (loss + penalty, (loss, penalty)) for `optx.minimise`, with
-    args = (prepared loss, grid, recorder token, anchor directions (k, 3) or None). The
+    args = (prepared loss, grid, anchor directions (k, 3) or None). The
     penalty is the fabrication penalty (`Constraints`) plus, with `anchor` λ > 0, the pull of
     the directions toward the anchor (`anchor_term`); at λ = 0 the anchor is not read and the
     objective is exactly the loss + fabrication penalty. With `promotion` ("standard" or
@@ -165,7 +141,7 @@ class Objective(eqx.Module):
     def __call__(
         self,
         y: PyTree,
-        args: tuple[AbstractPrepared, SphereGrid, Int[Array, ""], Float[Array, "k 3"] | None],
+        args: tuple[AbstractPrepared, SphereGrid, Float[Array, "k 3"] | None],
     ):
         if self.promotion is None:
             return self._value(y, args)
@@ -173,12 +149,11 @@ class Objective(eqx.Module):
             return self._value(y, args)
 
     def _value(self, y, args):
-        prepared, grid, token, anchor = args
+        prepared, grid, anchor = args
         basis = self.basis(y, grid)
         value = prepared(basis)
         penalty = self.constraints.penalty(basis, grid)
         # A Python-level branch: λ = 0 traces the same program as before the term existed.
         if self.anchor != 0.0:
             penalty = penalty + anchor_term(basis.directions, anchor, self.anchor)
-        jax.debug.callback(_report, token, value, penalty)
         return value + penalty, (value, penalty)
