@@ -378,11 +378,12 @@ def design(
     Minimises the hard `loss` (default `ShadingLoss()`: the relative RMSE of diffuse shading
     under 128 random occluded transport functions) over `n_train` environments drawn from
     `prior` onto `grid`, from several starts: every preset with k directions (when
-    `presets`) and `starts` randomly rotated and jittered Fibonacci sets. Each start runs
-    `optx.minimise` with `solver` (default `default_solver(k, steps)`, Adam) for at most
-    `steps` steps on d_i = p_i/|p_i|, with the straight-through gradient and a fabrication
-    penalty (see `Constraints`). The normals are the cells' mean directions, or optimised too
-    with `optimize_normals`.
+    `presets`) and `starts` randomly rotated and jittered Fibonacci sets. Each start runs the
+    loop of `optx.minimise` with `solver` (default `default_solver(k, steps)`, Adam) for at most
+    `steps` steps (in compiled chunks, the progress reported between them) on
+    d_i = p_i/|p_i|, with the straight-through gradient and a fabrication penalty (see
+    `Constraints`). The normals are the cells' mean directions, or optimised too with
+    `optimize_normals`.
 
     The winner is chosen on `n_val` validation environments (drawn from the training stream
     with their own key, and their own transport functions), not on the training loss: among

@@ -24,10 +24,10 @@ from ..model import AbstractPrepared
 from ..sphere import SphereGrid
 from ._objective import Objective
 
-#: Steps per compiled call. A call costs ~1 ms beyond its steps (dispatch, the transfer of the
-#: losses, the end-of-chunk checks), and a step of a default k = 14 design ~30 ms per start, so
-#: 10 steps keep the overhead under 1 % while the display still moves every 10 steps (about
-#: 1 s for 4 starts); measured in experiments/benchmarks/README.md (2026-12-24, chunked solve).
+#: Steps per compiled call. A call costs ~4 ms beyond its steps (dispatch, the transfer of the
+#: losses, the checks at the chunk's end), a step of a k = 14 design 12-35 ms per start (quick to
+#: default sizes), so 10 steps keep that under 1 % while the display still moves every 0.5-1.4 s
+#: for 4 starts (1 step: 8 %; experiments/benchmarks/bench_chunk.py, README 2026-12-24).
 CHUNK_STEPS = 10
 
 
