@@ -28,10 +28,14 @@ TOL_SOLVE = {
     "iterates": 1e-12,
 }
 
-K, STEPS, CHUNK = 6, 9, 4  # several chunks, the last one partial
+K, STEPS, CHUNK = 6, 9, 4  # steps 1-4, 5-8 and 9: the last chunk partial
 
 
-def _problem():
+@pytest.fixture(scope="module")
+def problem():
+    """A k = 6 objective with the anchor on (each start's own), the prepared loss of
+    tests/test_optimize.py's small sizes, and three starts: the 6d preset, a random set and
+    one that is not finite."""
     grid = fibonacci_grid(1024)
     envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
     prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
@@ -74,8 +78,8 @@ def _reference(objective, solver, y0, prepared, grid, max_steps):
     ],
     ids=["schedule", "tolerance"],
 )
-def test_chunked_solve_matches_optx_minimise(solver):
-    objective, prepared, grid, y0 = _problem()
+def test_chunked_solve_matches_optx_minimise(problem, solver):
+    objective, prepared, grid, y0 = problem
     recorded = [[] for _ in range(3)]
     recorders = [lambda loss, penalty, h=h: h.append((loss, penalty)) for h in recorded]
     solved = solve(objective, solver, y0, prepared, grid, STEPS, recorders, chunk=CHUNK)
@@ -96,6 +100,10 @@ def test_chunked_solve_matches_optx_minimise(solver):
     assert not solved.ran_out[2]
     if solver.rtol == 0:
         assert solved.ran_out[:2].all() and [len(h) for h in recorded][:2] == [STEPS, STEPS]
+        # Step 9 above is a chunk's first; the last step of the first chunk is the loss of the
+        # run stopped there (`optx.minimise` with max_steps = CHUNK reports it).
+        for i, sol in enumerate(_reference(objective, solver, y0, prepared, grid, CHUNK)[:2]):
+            np.testing.assert_allclose(recorded[i][CHUNK - 1], np.asarray(sol.aux), rtol=tol)
     else:  # it converged inside a chunk, before the step budget
         assert solved.converged[:2].all() and CHUNK < len(recorded[0]) < STEPS
     # The hard training loss at the final iterate, as the objective reports it there.
@@ -104,23 +112,6 @@ def test_chunked_solve_matches_optx_minimise(solver):
         np.testing.assert_allclose(
             solved.values[i], float(prepared(objective.basis(y, grid))), rtol=tol
         )
-
-
-def test_every_step_is_recorded_across_chunks():
-    # The per-step losses of a chunked run are those of the same run stopped after j steps
-    # (`optx.minimise` with max_steps = j reports step j's loss): the last step of one chunk and
-    # the first of the next (the final step is checked above).
-    objective, prepared, grid, y0 = _problem()
-    solver = default_solver(K, STEPS)
-    recorded = [[] for _ in range(3)]
-    recorders = [lambda loss, penalty, h=h: h.append(loss) for h in recorded]
-    solve(objective, solver, y0, prepared, grid, STEPS, recorders, chunk=CHUNK)
-    for j in (CHUNK, CHUNK + 1):
-        reference = _reference(objective, solver, y0, prepared, grid, j)
-        for i in range(2):
-            np.testing.assert_allclose(
-                recorded[i][j - 1], float(reference[i].aux[0]), rtol=TOL_SOLVE["iterates"]
-            )
 
 
 _TWICE = """

@@ -45,7 +45,7 @@ class _Carry(NamedTuple):
     evaluated: Bool[Array, ""]
 
 
-class Solved(NamedTuple):
+class Endpoints(NamedTuple):
     """Every start's final iterate (host arrays), whether its solver ran out of steps or
     stopped on its own tolerance, and the hard training loss there."""
 
@@ -151,7 +151,7 @@ def solve(
     recorders: Sequence[Callable[[float, float], None]],
     *,
     chunk: int = CHUNK_STEPS,
-) -> Solved:
+) -> Endpoints:
     """Minimise `objective` from every start in `y0` ({"p": (starts, k, 3)}, and "q"), each
     anchored at its own "p", with `solver` for at most `max_steps` steps, as `optx.minimise`
     would; `recorders[i](loss, penalty)` is called after each of start i's steps, a chunk of
@@ -173,4 +173,4 @@ def solve(
     )
     # What `optx.minimise` reports as nonlinear_max_steps_reached and as successful.
     ran_out = successful & ~terminate
-    return Solved(y, ran_out, successful & terminate, values)
+    return Endpoints(y, ran_out, successful & terminate, values)
