@@ -90,6 +90,32 @@ def count_traces():
 # of probeopt.prt; each takes a GL-frame unit normal n = (x, y, z) (x East, y Up, z South).
 
 
+#: The primitives that call back into Python from a compiled program.
+_CALLBACKS = {"pure_callback", "io_callback", "debug_callback", "callback"}
+
+
+def host_callbacks(fn, *args, **kwargs) -> list[str]:
+    """The host-callback primitives in the program `jax.jit(fn)(*args, **kwargs)` would compile,
+    found by walking its jaxpr and every sub-jaxpr (jit, cond, while, scan, custom rules). JAX
+    keeps no program with one in its persistent compilation cache, so every process compiles
+    it again (jax._src.compiler: "Not writing persistent cache entry ... host callbacks")."""
+    found: list[str] = []
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name in _CALLBACKS:
+                found.append(eqn.primitive.name)
+            for value in eqn.params.values():
+                for sub in value if isinstance(value, tuple | list) else (value,):
+                    if isinstance(sub, jax.extend.core.ClosedJaxpr):
+                        walk(sub.jaxpr)
+                    elif isinstance(sub, jax.extend.core.Jaxpr):
+                        walk(sub)
+
+    walk(jax.make_jaxpr(fn)(*args, **kwargs).jaxpr)
+    return found
+
+
 def threejs_irradiance(sh, n):
     """three.js `shGetIrradianceAt` (lights_pars_begin.glsl): E(n) from LightProbe SH."""
     x, y, z = n

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import jaxtyping
 import numpy as np
 import pytest
+from helpers import host_callbacks
 from matplotlib.figure import Figure
 
 from probeopt.lighting import EnvMap, HDRIPrior, IndoorPrior, SunPathPrior
@@ -701,3 +702,37 @@ def test_hdri_augments_training_samples_only(hdri_folder, grid):
         c = prior.sample(KEY, 4, grid, split="test")
         reference = EnvMap(prior.maps[0]).resample(grid)
         assert np.allclose(np.asarray(c.radiance), np.asarray(reference)[None], rtol=1e-12)
+
+
+def test_sampling_programs_carry_no_host_callback(indoor, zurich, hdri_folder, grid):
+    """Every prior's compiled sampler is free of host callbacks (its run-time range checks are
+    off where the draws are in range by construction), so JAX's persistent compilation cache
+    keeps it and a second process, CLI run or test worker does not compile it again."""
+    from probeopt.lighting.outdoor import outdoor_environment
+    from probeopt.lighting.priors._indoor import _solve_rooms, _view
+
+    keys = jax.random.split(KEY, 2)
+    assert host_callbacks(lambda k: _solve_rooms(indoor, k, indoor.max_windows), keys) == []
+    rooms = _solve_rooms(indoor, keys, indoor.max_windows)
+    for windows in (False, True):
+        assert host_callbacks(lambda r, w=windows: _view(r, grid, w), rooms) == []
+    assert host_callbacks(lambda k: zurich.sample(k, 4, grid), KEY) == []
+    tilted = HDRIPrior(hdri_folder, augmentation=Augmentation(tilt_deg=5.0), resolution=32)
+    assert host_callbacks(lambda k: tilted.sample(k, 4, grid), KEY) == []
+    # The walk finds the callbacks of a checked build with traced arguments.
+    sun = jnp.array([0.0, 0.6, 0.8])
+    checked = host_callbacks(lambda t: outdoor_environment(sun, turbidity=t), jnp.asarray(3.0))
+    assert checked
+
+
+def test_outdoor_sampler_checks_its_ranges_on_the_host():
+    from probeopt.lighting.outdoor import random_outdoor_environment
+
+    for kwargs, name in (
+        ({"turbidity_range": (1.0, 3.0)}, "turbidity_range"),
+        ({"ground_albedo_range": (0.2, 1.5)}, "ground_albedo_range"),
+        ({"max_cloud_cover": 1.5}, "max_cloud_cover"),
+        ({"min_sun_elevation_deg": -5.0}, "min_sun_elevation_deg"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            random_outdoor_environment(KEY, **kwargs)

@@ -236,7 +236,7 @@ class EnvMap(eqx.Module):
     # -- rotation ---------------------------------------------------------------------------
 
     @eqx.filter_jit
-    def rotate(self, matrix: Float[Array, "3 3"]) -> "EnvMap":
+    def rotate(self, matrix: Float[Array, "3 3"], *, checked: bool = True) -> "EnvMap":
         """The environment turned by the rotation R: L'(ω) = L(Rᵀ ω).
 
         A feature seen along d moves to R d. Pixels are resampled by bilinear `lookup` at
@@ -245,15 +245,19 @@ class EnvMap(eqx.Module):
         **Arguments:**
 
         - `matrix`: a proper rotation R (orthonormal, det +1), shape `(3, 3)`, ENU.
+        - `checked`: check R at run time (`eqx.error_if`). A caller that builds R from angles
+          passes False: a run-time check is a host callback, and JAX keeps no program with
+          one in its persistent compilation cache.
         """
         if matrix.shape != (3, 3):
             raise ValueError(f"`matrix` must have shape (3, 3), got {tuple(matrix.shape)}")
-        off = jnp.max(jnp.abs(matrix.T @ matrix - jnp.eye(3, dtype=matrix.dtype)))
-        matrix = eqx.error_if(
-            matrix,
-            (off > 1e-5) | (jnp.linalg.det(matrix) < 0),
-            "`matrix` must be a proper rotation (orthonormal with determinant +1)",
-        )
+        if checked:
+            off = jnp.max(jnp.abs(matrix.T @ matrix - jnp.eye(3, dtype=matrix.dtype)))
+            matrix = eqx.error_if(
+                matrix,
+                (off > 1e-5) | (jnp.linalg.det(matrix) < 0),
+                "`matrix` must be a proper rotation (orthonormal with determinant +1)",
+            )
         # Row vectors: (Rᵀ ω)ᵀ = ωᵀ R.
         return type(self)(self.lookup(self.directions @ matrix))
 
@@ -279,7 +283,7 @@ class EnvMap(eqx.Module):
         matrix = jnp.stack(
             [jnp.stack([c, s, zero]), jnp.stack([-s, c, zero]), jnp.stack([zero, zero, one])]
         )
-        return self.rotate(matrix)
+        return self.rotate(matrix, checked=False)  # a rotation by construction
 
     # -- display ----------------------------------------------------------------------------
 

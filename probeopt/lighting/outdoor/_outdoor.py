@@ -8,10 +8,11 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from ...sphere import check_directions, equirect_directions, equirect_solid_angles
+from .._checks import check_number, check_range
 from ..images import LUMA, EnvMap
 from ._clouds import CloudLayer, cloud_zenith_radiance, overcast_radiance, random_clouds
 from ._ground import ground_radiance, horizontal_irradiance, upper_hemisphere_grid
-from ._sky import check_turbidity, preetham_sky, sun_unit_vector
+from ._sky import TURBIDITY_RANGE, check_turbidity, preetham_sky, sun_unit_vector
 from ._sun import AnalyticSun, analytic_sun, sun_disk_radiance
 
 
@@ -47,7 +48,8 @@ class OutdoorEnvironment(eqx.Module):
         """Sky radiance (clear sky blended with clouds), zero at and below the horizon.
 
         Shape `(*b, 3)` in, `(*b, 3)` out, W·sr⁻¹·m⁻² per channel."""
-        clear = preetham_sky(directions, self.sun_direction, self.turbidity)
+        # T was checked when the environment was built (or drawn in range by a sampler).
+        clear = preetham_sky(directions, self.sun_direction, self.turbidity, checked=False)
         if self.clouds is None:
             return clear
         c = self.clouds.density(directions)[..., None]
@@ -100,6 +102,7 @@ def outdoor_environment(
     cloud_cover: Float[ArrayLike, ""] = 0.0,
     key: PRNGKeyArray | None = None,
     quadrature: tuple[int, int] = (32, 64),
+    checked: bool = True,
 ) -> OutdoorEnvironment:
     """Build the outdoor environment for a sun direction.
 
@@ -119,6 +122,10 @@ def outdoor_environment(
     - `cloud_cover`: N ∈ [0, 1]; N > 0 needs `key`.
     - `key`: PRNG key for the cloud field.
     - `quadrature`: static node counts of the horizontal-irradiance quadrature.
+    - `checked`: check T, a and N at run time when they are traced (`eqx.error_if`; concrete
+      values are checked when traced either way). A sampler whose draws lie in range by
+      construction passes False: a run-time check is a host callback, and JAX keeps no
+      program with one in its persistent compilation cache.
 
     **Returns:** an `OutdoorEnvironment`.
     """
@@ -128,20 +135,24 @@ def outdoor_environment(
     if albedo.shape not in ((), (3,)):
         raise ValueError(f"`ground_albedo` must be a scalar or shape (3,), got {albedo.shape}")
     albedo = jnp.broadcast_to(albedo, (3,))
-    albedo = eqx.error_if(albedo, (albedo < 0) | (albedo > 1), "`ground_albedo` must be in [0, 1]")
+    if checked:
+        albedo = eqx.error_if(
+            albedo, (albedo < 0) | (albedo > 1), "`ground_albedo` must be in [0, 1]"
+        )
     # A cover given as the number 0 is clear at trace time: no cloud field (its density would
     # be exactly 0 everywhere, at the cost of 48 plane waves per direction).
     clear = isinstance(cloud_cover, int | float) and cloud_cover == 0
     if key is None and not clear:
         raise ValueError(f"`cloud_cover` = {cloud_cover!r} needs a `key` for the cloud field")
     cover = jnp.asarray(cloud_cover, dtype=float)
-    cover = eqx.error_if(cover, (cover < 0) | (cover > 1), "`cloud_cover` must be in [0, 1]")
-    t = check_turbidity(turbidity)
+    if checked:
+        cover = eqx.error_if(cover, (cover < 0) | (cover > 1), "`cloud_cover` must be in [0, 1]")
+    t = check_turbidity(turbidity, checked=checked)
     s = sun_unit_vector(sun_direction)
 
     grid = upper_hemisphere_grid(*quadrature)
-    clear_sun = analytic_sun(s, t)
-    clear_sky = preetham_sky(grid.directions, s, t)
+    clear_sun = analytic_sun(s, t, checked=False)  # T is checked above
+    clear_sky = preetham_sky(grid.directions, s, t, checked=False)
     clear_global = (horizontal_irradiance(clear_sky, grid) + clear_sun.horizontal_irradiance()) @ (
         jnp.asarray(LUMA)
     )
@@ -176,6 +187,12 @@ def random_outdoor_environment(
 
     **Returns:** an `OutdoorEnvironment`.
     """
+    # The ranges are checked here, on the host, so every draw lies in range by construction
+    # and the program needs no run-time check (`outdoor_environment`'s `checked`).
+    check_range("turbidity_range", turbidity_range, *TURBIDITY_RANGE)
+    check_range("ground_albedo_range", ground_albedo_range, 0.0, 1.0)
+    check_number("max_cloud_cover", max_cloud_cover, 0.0, 1.0)
+    check_number("min_sun_elevation_deg", min_sun_elevation_deg, 0.0, 89.0)
     k_az, k_el, k_t, k_a, k_tint, k_cover, k_clouds = jax.random.split(key, 7)
     az = jax.random.uniform(k_az, (), minval=-jnp.pi, maxval=jnp.pi)
     sin_el = jax.random.uniform(k_el, (), minval=np.sin(np.deg2rad(min_sun_elevation_deg)))
@@ -185,4 +202,6 @@ def random_outdoor_environment(
     a = jax.random.uniform(k_a, (), minval=ground_albedo_range[0], maxval=ground_albedo_range[1])
     a = jnp.clip(a * jax.random.uniform(k_tint, (3,), minval=0.95, maxval=1.05), 0.0, 1.0)
     cover = jax.random.uniform(k_cover, (), maxval=max_cloud_cover)
-    return outdoor_environment(s, turbidity=t, ground_albedo=a, cloud_cover=cover, key=k_clouds)
+    return outdoor_environment(
+        s, turbidity=t, ground_albedo=a, cloud_cover=cover, key=k_clouds, checked=False
+    )

@@ -179,11 +179,14 @@ def sun_unit_vector(sun_direction: Float[Array, "3"]) -> Float[Array, "3"]:
     return jnp.where(safe_norm(sun_direction)[..., None] > 0, safe_normalize(sun_direction), zenith)
 
 
-def check_turbidity(turbidity: ArrayLike) -> Array:
-    """Turbidity as a float array, with an eqx.error_if outside `TURBIDITY_RANGE`."""
+def check_turbidity(turbidity: ArrayLike, *, checked: bool = True) -> Array:
+    """Turbidity as a float array, with an eqx.error_if outside `TURBIDITY_RANGE` (unless not
+    `checked`: see `outdoor_environment`)."""
     t = jnp.asarray(turbidity, dtype=float)
     if t.ndim != 0:
         raise ValueError(f"`turbidity` must be a scalar, got shape {tuple(t.shape)}")
+    if not checked:
+        return t
     lo, hi = TURBIDITY_RANGE
     return eqx.error_if(t, (t < lo) | (t > hi), f"`turbidity` must lie in [{lo}, {hi}]")
 
@@ -192,6 +195,8 @@ def preetham_sky(
     directions: Float[Array, "*b 3"],
     sun_direction: Float[Array, "3"],
     turbidity: Float[ArrayLike, ""],
+    *,
+    checked: bool = True,
 ) -> Float[Array, "*b 3"]:
     """Clear-sky radiance of the Preetham model in linear Rec.709, W·sr⁻¹·m⁻² per channel.
 
@@ -211,13 +216,15 @@ def preetham_sky(
     - `directions`: unit view directions, shape `(*b, 3)`, ENU frame.
     - `sun_direction`: direction to the sun, shape `(3,)`, ENU (normalised here).
     - `turbidity`: T in [1.7, 10] (2 = very clear, 3 = clear, 6+ = hazy).
+    - `checked`: check a traced T at run time (`check_turbidity`); False for a T checked
+      already (`OutdoorEnvironment`).
 
     **Returns:** radiance, shape `(*b, 3)`, W·sr⁻¹·m⁻² per channel.
     """
     check_directions("directions", directions)
     if sun_direction.shape != (3,):
         raise ValueError(f"`sun_direction` must have shape (3,), got {tuple(sun_direction.shape)}")
-    t = check_turbidity(turbidity)
+    t = check_turbidity(turbidity, checked=checked)
     sun = sun_unit_vector(sun_direction)
     sun_el = jnp.arcsin(jnp.clip(sun[2], -1.0, 1.0))
     theta_s = jnp.clip(0.5 * jnp.pi - sun_el, 0.0, 0.5 * jnp.pi)

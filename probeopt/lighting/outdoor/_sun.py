@@ -146,6 +146,7 @@ def analytic_sun(
     turbidity: Float[ArrayLike, ""],
     *,
     transmittance: Float[ArrayLike, ""] = 1.0,
+    checked: bool = True,
 ) -> AnalyticSun:
     """The clear-sky sun in direction s: E_sun = B_n(e, T) · tint(e, T) · t, W/m² per channel.
 
@@ -158,12 +159,14 @@ def analytic_sun(
     - `sun_direction`: direction to the sun, shape `(3,)`, ENU (normalised here).
     - `turbidity`: Preetham / Linke turbidity T in [1.7, 10].
     - `transmittance`: extra direct-beam transmittance in [0, 1] (keyword-only).
+    - `checked`: check a traced T at run time (`check_turbidity`); False for a T checked
+      already.
 
     **Returns:** an `AnalyticSun` with angular diameter 0.53°.
     """
     if sun_direction.shape != (3,):
         raise ValueError(f"`sun_direction` must have shape (3,), got {tuple(sun_direction.shape)}")
-    t = check_turbidity(turbidity)
+    t = check_turbidity(turbidity, checked=checked)
     s = sun_unit_vector(sun_direction)
     e = jnp.arcsin(jnp.clip(s[2], -1.0, 1.0))
     irradiance = beam_normal_irradiance(e, t) * sun_spectral_tint(e, t) * transmittance

@@ -567,7 +567,8 @@ def _sample(
         # Rolling by k columns adds 360° k / W to every azimuth (EnvMap.rotate_yaw), exactly;
         # a tilt resamples the pixels bilinearly, so it runs only when asked for.
         env = EnvMap(jnp.roll(maps[i], s, axis=1))
-        return (env.rotate(r) if augmentation.tilts else env).resample(grid)
+        # `r` is a rotation by construction (`Augmentation.draw`): no run-time check.
+        return (env.rotate(r, checked=False) if augmentation.tilts else env).resample(grid)
 
     # vmap keeps the pixel-to-node assignment of `resample` unbatched: computed once.
     radiance = jax.vmap(one)(index, shift, rotation)

@@ -220,7 +220,9 @@ def _solve_rooms(prior: IndoorPrior, keys: Key[Array, " b"], max_windows: int) -
 def _view(rooms: Room, grid: SphereGrid, windows: bool) -> EnvironmentBatch:
     def one(room: Room) -> tuple[Float[Array, "m 3"], Float[Array, "3"], Float[Array, "3"]]:
         sun = room.sun
-        return seen_radiance(room, grid.directions, windows=windows), sun.direction, sun.irradiance
+        # `windows` is False only for rooms solved with no windows (`_batches`).
+        radiance = seen_radiance(room, grid.directions, windows=windows, checked=False)
+        return radiance, sun.direction, sun.irradiance
 
     radiance, direction, irradiance = jax.vmap(one)(rooms)
     return EnvironmentBatch(radiance, direction, irradiance)

@@ -335,7 +335,11 @@ def _sample_chunk(
         )
         # A clear-sky prior skips the cloud field statically (its density would be 0).
         c = c if cloudy else 0.0
-        env = outdoor_environment(s, turbidity=t, ground_albedo=a, cloud_cover=c, key=k_c)
+        # The ranges were checked by the prior, so the draws need no run-time check (which
+        # would keep this program out of the persistent compilation cache).
+        env = outdoor_environment(
+            s, turbidity=t, ground_albedo=a, cloud_cover=c, key=k_c, checked=False
+        )
         return env.radiance(grid.directions), env.sun.direction, env.sun.irradiance
 
     radiance, direction, irradiance = jax.vmap(one)(keys, index)

@@ -113,17 +113,19 @@ def room_radiance(room: Room, directions: Float[Array, "*b 3"]) -> Float[Array, 
 
 
 def seen_radiance(
-    room: Room, directions: Float[Array, "*b 3"], *, windows: bool
+    room: Room, directions: Float[Array, "*b 3"], *, windows: bool, checked: bool = True
 ) -> Float[Array, "*b 3"]:
     """`room_radiance` (not jitted); `windows=False` (static) skips the outdoor lookup for a
-    room known to have no windows, which is most of the cost of viewing one."""
+    room known to have no windows, which is most of the cost of viewing one. With `checked`,
+    a room that has windows after all raises at run time (`eqx.error_if`); a caller that
+    knows passes False (see `box_room`'s `checked`)."""
     origins = jnp.broadcast_to(room.probe, directions.shape)
     patch, _ = exit_patch(room.size, room.n_per_side, origins, directions)
     surface = room.radiosity[patch] / jnp.pi
     if windows:
         outdoor = room.outdoor.radiance(directions)
         surface = jnp.where(room.window[patch][..., None], outdoor, surface)
-    else:
+    elif checked:
         surface = eqx.error_if(surface, jnp.any(room.window), "the room has windows")
     if room.lamp_radii.shape[0] == 0:
         return surface
@@ -147,6 +149,7 @@ def _window_irradiance(
     window: Bool[Array, " p"],
     outdoor: OutdoorEnvironment,
     size: int,
+    checked: bool,
 ) -> Float[Array, "p 3"]:
     """H_i^win = π Σ_w F_iw L_out(ω_iw) over the window patches w, ω_iw the unit direction from
     patch i's centre to w's. Only the first `size` window patches (static) are looked up, so the
@@ -154,7 +157,8 @@ def _window_irradiance(
     p = window.shape[0]
     if size == 0:
         message = "a room has window patches but `max_window_patches` is 0"
-        return eqx.error_if(jnp.zeros((p, 3)), jnp.any(window), message)
+        zero = jnp.zeros((p, 3))
+        return eqx.error_if(zero, jnp.any(window), message) if checked else zero
     count = jnp.sum(window)
     index = jnp.nonzero(window, size=size, fill_value=0)[0]
     valid = jnp.arange(size) < count
@@ -164,6 +168,8 @@ def _window_irradiance(
     toward = jnp.where(usable, toward / jnp.sqrt(jnp.where(usable, dist2, 1.0)), 0.0)
     out = outdoor.radiance(jnp.where(usable, toward, jnp.asarray([[[0.0, 0.0, 1.0]]])))
     sky = jnp.pi * jnp.einsum("iw,iwc->ic", jnp.where(valid[None, :], ff[:, index], 0.0), out)
+    if not checked:
+        return sky
     return eqx.error_if(
         sky, count > size, "a room has more window patches than `max_window_patches`"
     )
@@ -184,6 +190,7 @@ def box_room(
     n_per_side: int = 12,
     receiver_samples: int = 2,
     max_window_patches: int | None = None,
+    checked: bool = True,
 ) -> Room:
     """Solve the radiosity of a box room and return the `Room`.
 
@@ -211,6 +218,9 @@ def box_room(
     - `max_window_patches`: an upper bound on the number of window patches (static; default
       all P). The window term looks up the outdoors for every (patch, window patch) pair, so a
       tight bound saves most of its cost; a room with more window patches raises at run time.
+    - `checked`: that run-time check (`eqx.error_if`). A caller whose bound holds by
+      construction (`random_room`) passes False: a run-time check is a host callback, and JAX
+      keeps no program with one in its persistent compilation cache.
 
     **Returns:** the `Room` with `radiosity` and `irradiance` filled in.
     """
@@ -252,7 +262,9 @@ def box_room(
     on_normals = sun.irradiance_on(normals_s)
     sunlit = window[patch][..., None].astype(on_normals.dtype) * on_normals
     direct = jnp.einsum("s,psc->pc", weights, lamps + sunlit)
-    external = direct + _window_irradiance(centres, ff, window, outdoor, max_window_patches)
+    external = direct + _window_irradiance(
+        centres, ff, window, outdoor, max_window_patches, checked
+    )
 
     rhs = emission + albedo * external
     system = jnp.eye(p)[None] - albedo.T[:, :, None] * ff[None]
@@ -415,8 +427,10 @@ def random_room(
         lamp_radiance=lamp_radiance,
         n_per_side=n,
         receiver_samples=receiver_samples,
-        # Each window spans at most 5 columns and the n rows of one wall.
+        # Each window spans at most 5 columns and the n rows of one wall: the bound holds by
+        # construction, so the program carries no run-time check of it.
         max_window_patches=min(max_windows * min(5, n) * n, 4 * n * n),
+        checked=False,
     )
 
 
