@@ -1026,7 +1026,7 @@ def test_a_missing_output_folder_is_refused_for_every_command(tmp_path, capsys, 
 
 
 def test_ctrl_c_ends_cleanly_with_130(tmp_path):
-    # SIGINT in the middle of the optimizer (XLA running, its progress callbacks live): exit
+    # SIGINT in the middle of the optimizer (XLA running a chunk of steps, or between two): exit
     # 130, the one line, no traceback or crash, and no output or staging file left behind.
     import signal
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fabricate import ProbeExport, Response
+from ..fabricate import ProbeExport, Response, in_plane_frame
 from ._errors import CaptureError
 
 
@@ -66,17 +66,6 @@ class ProbeFiles:
         from ..prt import sh_projection_matrix
 
         return np.asarray(sh_projection_matrix(self.directions, 4), dtype=np.float64)
-
-
-def in_plane_frames(normals: np.ndarray) -> np.ndarray:
-    """(k, 2, 3) unit axes (e1, e2) with (e1, e2, n) right-handed, for unit normals (k, 3)."""
-    out = np.zeros((len(normals), 2, 3))
-    for i, n in enumerate(normals):
-        helper = [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0]
-        e1 = np.cross(n, helper)
-        e1 /= np.linalg.norm(e1)
-        out[i] = (e1, np.cross(n, e1))
-    return out
 
 
 def load_probe(design: "str | os.PathLike[str] | ProbeExport | ProbeFiles") -> ProbeFiles:
@@ -141,7 +130,7 @@ def load_probe(design: "str | os.PathLike[str] | ProbeExport | ProbeFiles") -> P
         normals=normals,
         cosine_integrals=cosine,
         patch_centres=centres,
-        patch_frames=in_plane_frames(normals),
+        patch_frames=np.stack([in_plane_frame(n) for n in normals]),
         patch_radius_mm=radius,
         circle_segments=segments,
         margin_bound_deg=float(tables.get("margin_bound_deg", math.degrees(0.1))),

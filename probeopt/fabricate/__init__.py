@@ -19,7 +19,8 @@ response to the sun (`PrintedSun`); `Response.fitted_on` fits Q on a prior's sam
 `prior_calibration` is the export's fit on the design's prior (`calibration_priors`).
 The probe stands in a printed base on its page (`Mount`, `Probe.solids.mount`: base.stl, a
 socket and two keys in grooves of the foot, notches that line up with the page's marks).
-`ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`.
+`ray_intersector` is the one Embree ray engine, shared with `probeopt.prt` and `probeopt.render`;
+`in_plane_frame` the one frame of a patch plane, shared with `probeopt.capture`.
 """
 
 from ._calibrate import CALIBRATION_SAMPLES as CALIBRATION_SAMPLES
@@ -59,5 +60,6 @@ from ._response import CALIBRATION_SHRINK as CALIBRATION_SHRINK
 from ._response import Response as Response
 from ._response import calibration_matrix as calibration_matrix
 from ._response import simulate_response as simulate_response
+from ._solids import in_plane_frame as in_plane_frame
 from ._sunlight import PrintedSun as PrintedSun
 from ._threemf import read_3mf_materials as read_3mf_materials
