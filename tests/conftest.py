@@ -1,7 +1,9 @@
 """Test set-up: float64, strict promotion, warnings as errors (see pyproject)."""
 
+import json
 import os
 import pathlib
+import time
 
 import jax
 import jaxtyping
@@ -34,11 +36,57 @@ def pytest_addoption(parser):
     parser.addoption(
         "--full", action="store_true", help="run sized tests at their full sizes, not quick ones"
     )
+    parser.addoption(
+        "--compile-report",
+        metavar="FILE",
+        help="write each test's wall, XLA compile and tracing seconds and program count to FILE "
+        "(JSON lines; FILE.gw0, FILE.gw1 ... under xdist)",
+    )
 
 
 def pytest_configure(config):
     global QUICK
     QUICK = not config.getoption("--full")
+    if config.getoption("--compile-report"):
+        config.pluginmanager.register(_CompileReport(config.getoption("--compile-report")))
+
+
+class _CompileReport:
+    """Where a test's time goes (`--compile-report FILE`): `jax.monitoring`'s compile events,
+    summed per test. XLA's backend compile, and JAX's tracing plus lowering to MLIR, which the
+    persistent cache does not save."""
+
+    _COMPILE = "/jax/core/compile/backend_compile_duration"
+    _TRACE = (
+        "/jax/core/compile/jaxpr_trace_duration",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    )
+
+    def __init__(self, path: str):
+        worker = os.environ.get("PYTEST_XDIST_WORKER")
+        self.path = pathlib.Path(f"{path}.{worker}" if worker else path)
+        self.totals = {"compiles": 0, "compile_s": 0.0, "trace_s": 0.0}
+        self.rows: list[dict] = []
+        jax.monitoring.register_event_duration_secs_listener(self._on)
+
+    def _on(self, event: str, duration: float, **kwargs) -> None:
+        if event == self._COMPILE:
+            self.totals["compiles"] += 1
+            self.totals["compile_s"] += duration
+        elif event in self._TRACE:
+            self.totals["trace_s"] += duration
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(self, item, nextitem):
+        before, start = dict(self.totals), time.perf_counter()
+        yield
+        row = {k: self.totals[k] - before[k] for k in self.totals}
+        self.rows.append({"test": item.nodeid, "wall_s": time.perf_counter() - start, **row})
+
+    def pytest_sessionfinish(self, session):
+        if not self.rows:  # xdist's controller runs no test
+            return
+        self.path.write_text("".join(json.dumps(r) + "\n" for r in self.rows), encoding="utf-8")
 
 
 def pytest_collection_modifyitems(config, items):
