@@ -52,36 +52,32 @@ def pytest_configure(config):
 
 
 class _CompileReport:
-    """Where a test's time goes (`--compile-report FILE`): `jax.monitoring`'s compile events,
-    summed per test. XLA's backend compile, and JAX's tracing plus lowering to MLIR, which the
+    """Where a test's time goes (`--compile-report FILE`): JAX's compilations per test
+    (`probeopt._jax_cache.CompileTally`): XLA's, and the tracing plus lowering to MLIR that the
     persistent cache does not save."""
 
-    _COMPILE = "/jax/core/compile/backend_compile_duration"
-    _TRACE = (
-        "/jax/core/compile/jaxpr_trace_duration",
-        "/jax/core/compile/jaxpr_to_mlir_module_duration",
-    )
-
     def __init__(self, path: str):
+        from probeopt._jax_cache import CompileTally
+
         worker = os.environ.get("PYTEST_XDIST_WORKER")
         self.path = pathlib.Path(f"{path}.{worker}" if worker else path)
-        self.totals = {"compiles": 0, "compile_s": 0.0, "trace_s": 0.0}
+        self.tally = CompileTally()
         self.rows: list[dict] = []
-        jax.monitoring.register_event_duration_secs_listener(self._on)
-
-    def _on(self, event: str, duration: float, **kwargs) -> None:
-        if event == self._COMPILE:
-            self.totals["compiles"] += 1
-            self.totals["compile_s"] += duration
-        elif event in self._TRACE:
-            self.totals["trace_s"] += duration
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):
-        before, start = dict(self.totals), time.perf_counter()
+        before, start = self.tally.snapshot(), time.perf_counter()
         yield
-        row = {k: self.totals[k] - before[k] for k in self.totals}
-        self.rows.append({"test": item.nodeid, "wall_s": time.perf_counter() - start, **row})
+        split = self.tally.since(before)
+        self.rows.append(
+            {
+                "test": item.nodeid,
+                "wall_s": time.perf_counter() - start,
+                "compiles": split.programs,
+                "compile_s": split.xla_s,
+                "trace_s": split.trace_s,
+            }
+        )
 
     def pytest_sessionfinish(self, session):
         if not self.rows:  # xdist's controller runs no test

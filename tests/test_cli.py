@@ -1285,6 +1285,30 @@ def test_compilation_cache_folder(monkeypatch, tmp_path):
     assert compilation_cache_dir() == tmp_path / "home" / ".cache" / "probeopt" / "jax"
 
 
+def test_compile_tally_counts_a_new_program_once():
+    """`CompileTally` (bench_design's and --compile-report's split): a program never seen before
+    is one XLA compilation with its tracing; running it again compiles nothing."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
+
+    from probeopt._jax_cache import CompileTally
+
+    tally = CompileTally()
+    # A constant of its own: a program no earlier run left in the persistent cache.
+    scale = 1.0 + (time.time_ns() % 10**9) * 1e-12
+    f, x = jax.jit(lambda x: jnp.sin(x) * scale), jnp.arange(3.0)
+    before = tally.snapshot()
+    f(x).block_until_ready()
+    first = tally.since(before)
+    assert first.programs == 1 and first.xla_s > 0 and first.trace_s > 0
+    assert first.compile_s == first.xla_s + first.trace_s
+    again = tally.snapshot()
+    f(x).block_until_ready()
+    assert tally.since(again) == (0, 0.0, 0.0, 0)
+
+
 def test_activity_turns_the_optimizers_stages_into_lines(capsys):
     # A pipe or a log file gets every stage as one line, the optimizer's own stages too (they
     # used to reach only a terminal's spinner); the steps draw nothing there; --quiet and

@@ -17,49 +17,10 @@ tracing, lowering and compiling them, from `jax.monitoring`) and the rest ("run"
 """
 
 import argparse
-import collections
 import os
 import time
 
 import jax
-
-#: The `jax.monitoring` events of one compilation: trace, lower to MLIR, XLA compile.
-_COMPILE_EVENTS = (
-    "/jax/core/compile/jaxpr_trace_duration",
-    "/jax/core/compile/jaxpr_to_mlir_module_duration",
-    "/jax/core/compile/backend_compile_duration",
-)
-
-
-class _Compiles:
-    """Counts compiled programs and sums compilation seconds while registered."""
-
-    def __init__(self):
-        self.seconds = collections.Counter()
-        self.count = collections.Counter()
-        jax.monitoring.register_event_duration_secs_listener(self._on_duration)
-        jax.monitoring.register_event_listener(self._on_event)
-
-    def _on_duration(self, event, duration, **kwargs):
-        self.seconds[event] += duration
-        self.count[event] += 1
-
-    def _on_event(self, event, **kwargs):
-        self.count[event] += 1
-
-    def snapshot(self):
-        return self.seconds.copy(), self.count.copy()
-
-    def since(self, snapshot):
-        seconds, count = snapshot
-        compile_s = sum(self.seconds[e] - seconds[e] for e in _COMPILE_EVENTS)
-        programs = self.count[_COMPILE_EVENTS[2]] - count[_COMPILE_EVENTS[2]]
-        hits = (
-            self.count["/jax/compilation_cache/cache_hits"]
-            - count["/jax/compilation_cache/cache_hits"]
-        )
-        xla_s = self.seconds[_COMPILE_EVENTS[2]] - seconds[_COMPILE_EVENTS[2]]
-        return programs, compile_s, xla_s, hits
 
 
 def main() -> None:
@@ -74,7 +35,9 @@ def main() -> None:
 
         jax.config.update("jax_compilation_cache_dir", args.cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
-    compiles = _Compiles()
+    from probeopt._jax_cache import CompileTally
+
+    compiles = CompileTally()
 
     from probeopt.design import preset
     from probeopt.lighting import SunPathPrior
@@ -92,7 +55,7 @@ def main() -> None:
         start = time.perf_counter()
         sol = design(prior, k, key=key, progress=False, **kwargs)
         seconds = time.perf_counter() - start
-        programs, compile_s, xla_s, hits = compiles.since(before)
+        split = compiles.since(before)
         from probeopt.sphere import fibonacci_grid
 
         grid = fibonacci_grid(2**14)
@@ -108,10 +71,11 @@ def main() -> None:
             # its own reconstruction (the sun-path default, the sun and the prior's estimate).
             baseline = f"; {name} (piecewise-constant) {ref:.4f}"
         print(
-            f"k = {k}: design() {seconds:.1f} s incl. compilation ({programs} programs compiled "
-            f"in {compile_s:.1f} s, of which XLA {xla_s:.1f} s; {hits} from the persistent "
-            f"cache; run "
-            f"{seconds - compile_s:.1f} s), {sol.history.size} steps x {len(sol.starts)} starts, "
+            f"k = {k}: design() {seconds:.1f} s incl. compilation ({split.programs} programs "
+            f"compiled in {split.compile_s:.1f} s, of which XLA {split.xla_s:.1f} s; {split.hits} "
+            f"from the persistent "
+            f"cache; run {seconds - split.compile_s:.1f} s), {sol.history.size} steps x "
+            f"{len(sol.starts)} starts, "
             f"outcome {sol.starts and sol.design.provenance['outcome']}; held-out shading "
             f"({recon}) {sol.test_metrics['shading']:.4f}{baseline}; "
             f"load average {os.getloadavg()[0]:.1f}"
