@@ -416,6 +416,7 @@ def _sized(design, parameters):
     return size_parameters(limits(cells, unit_kernel(cells.normals), parameters))
 
 
+@pytest.mark.slow
 def test_too_big_for_the_shell_names_the_radius_that_fits(berlin_afternoon):
     with pytest.raises(FabricationError, match=r"it fits with `shell_radius_mm` 36 ") as caught:
         _sized(berlin_afternoon, ProbeParameters())

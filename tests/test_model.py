@@ -206,7 +206,9 @@ def test_design_metadata_does_not_recompile(getkey):
     assert traces == []
 
 
-@pytest.mark.parametrize("reconstruction", ["piecewise", "sun+prior"])
+@pytest.mark.parametrize(
+    "reconstruction", [pytest.param("piecewise", marks=pytest.mark.slow), "sun+prior"]
+)
 def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, reconstruction):
     # design() scores splits of different sizes padded to one batch (`batch_to`): the dark
     # padding environments weigh 0, so every metric is that of the real ones, and a second
@@ -431,6 +433,7 @@ def test_gradient_matches_fine_finite_differences(getkey, quick, which):
         assert cosine >= TOL_MODEL["gradient_cosine"], (normals, cosine)
 
 
+@pytest.mark.slow
 def test_loss_gradient_is_finite_at_degenerate_designs(getkey):
     """100 random starts, a third with coincident and a third with near-coincident directions,
     some with a zero vector: every loss value and gradient is finite."""

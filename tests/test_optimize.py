@@ -286,6 +286,7 @@ def test_acceptance_indoor_beats_presets(quick):
         assert sol.test_metrics["shading"] < baseline, name
 
 
+@pytest.mark.slow
 def test_objective_is_finite_over_100_degenerate_starts(grid):
     """The full objective (loss + fabrication penalty) and its gradient stay finite over 100
     random starts, a third with coincident and a third with near-coincident directions, some
@@ -571,6 +572,7 @@ def test_design_without_held_out_files(map_folder, grid):
         design(SmoothPrior(), 6, key=jax.random.key(0), grid=grid, folds=2, **SMALL)
 
 
+@pytest.mark.slow
 def test_a_start_that_fails_a_fold_is_not_chosen(map_folder, grid, monkeypatch):
     import math
 

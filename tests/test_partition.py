@@ -475,7 +475,9 @@ def test_gradients_vs_fd_random_design(getkey):
     check_jacobian_fd(_value_and_jacobian(topo, SMOOTH_FIELDS, default_normals=True), x, getkey())
 
 
-@pytest.mark.parametrize("design", ["cube_corners", "dodecahedron"])
+@pytest.mark.parametrize(
+    "design", ["cube_corners", pytest.param("dodecahedron", marks=pytest.mark.slow)]
+)
 def test_gradients_with_zero_length_edges(design, getkey):
     # Square (pentagonal) hull facets split into 2 (3) triangles with the same circumcentre:
     # the cells have zero-length edges. The fixed-topology formulas stay smooth through them.

@@ -704,6 +704,7 @@ def test_hdri_augments_training_samples_only(hdri_folder, grid):
         assert np.allclose(np.asarray(c.radiance), np.asarray(reference)[None], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_sampling_programs_carry_no_host_callback(indoor, zurich, hdri_folder, grid):
     """Every prior's compiled sampler is free of host callbacks (its run-time range checks are
     off where the draws are in range by construction), so JAX's persistent compilation cache

@@ -161,6 +161,7 @@ def test_jit_matches_eager_and_vmap():
     np.testing.assert_allclose(batched[0], eager, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_zero_sun_direction_is_the_zenith():
     """A sun direction of zero length is the sun overhead, in the sky, the sun and the outdoor
     model alike (explicitly: `probeopt.sphere.safe_normalize` gives 0 there), with a zero

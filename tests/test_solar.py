@@ -224,6 +224,7 @@ def test_gradient_vs_finite_differences(getkey, field):
         check_grad_fd(fn, x, getkey(), h=1e-5, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_gradient_finite_at_refraction_switch():
     # Bisect the time at which the geometric elevation crosses -(0.26667 + 0.5667), the switch.
     base = solar.to_julian_day("2021-06-01T00:00:00Z")
@@ -257,6 +258,7 @@ def _jac_all_fields(x, day, frac):
                                        pos.elevation, pos.hour_angle]), pos.direction])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_gradient_finite_with_sun_overhead():
     # Put the observer under the sun: lat = δ', lon such that H' = 0, iterated for parallax.
     t = solar.to_julian_day("2022-04-20T10:00:00Z")
