@@ -27,8 +27,8 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 # Two tiers (README "Tests"): `pytest -n 2` runs the fast tier, every test not marked `slow`;
 # `pytest -n 2 --runslow` adds the slow tier (the experiments' --quick runs, the notebooks, the
 # sharded subprocess run, end-to-end jobs, edge-case sweeps such as degenerate designs or the
-# refraction switch), as CI does. The fast tier keeps a test of each behaviour. Tests with a
-# size run at their quick sizes unless `--full`.
+# refraction switch, and jit-against-eager checks), as CI does. The fast tier keeps a test of
+# each behaviour. Tests with a size run at their quick sizes unless `--full`.
 
 
 def pytest_addoption(parser):

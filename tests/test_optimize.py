@@ -358,6 +358,7 @@ def test_anchor_term_matches_its_closed_form_and_finite_differences():
     assert np.max(np.abs(np.asarray(g))) < 1e-15
 
 
+@pytest.mark.slow
 def test_zero_anchor_is_the_objective_without_the_term(grid):
     from probeopt.optimize._objective import Constraints, Objective
 

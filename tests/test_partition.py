@@ -656,6 +656,7 @@ def test_soft_assignment_tends_to_hard():
 # --- jit, eager, vmap ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_jit_vs_eager():
     d = jnp.asarray(random_directions(33, 2))
     topo = pp.voronoi_topology(np.asarray(d))

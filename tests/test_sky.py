@@ -151,6 +151,7 @@ def test_preetham_gradients_are_finite_and_match_fd(getkey):
     check_grad_fd(jax.jit(lambda t: preetham_sky(probe, sun, t)), jnp.asarray(3.0), getkey())
 
 
+@pytest.mark.slow
 def test_jit_matches_eager_and_vmap():
     sun = sun_at(10.0, 40.0)
     d = hemisphere(8).directions

@@ -457,6 +457,7 @@ def test_refuses_float32():
 # ---------------------------------------------------------------- jit, vmap, broadcasting, numerics
 
 
+@pytest.mark.slow
 def test_jit_vmap_broadcast():
     base = solar.to_julian_day("2010-05-05T05:05:05Z")
     secs = jnp.linspace(0.0, 86400.0, 7)

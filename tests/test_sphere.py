@@ -600,6 +600,7 @@ def test_grad_finite_at_poles(pole):
 # --- jit, vmap, errors ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_jit_vs_eager_and_vmap(getkey):
     d = _random_directions(getkey(), 30)
     image = jax.random.normal(getkey(), (8, 16, 3), dtype=jnp.float64)
