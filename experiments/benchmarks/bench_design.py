@@ -73,9 +73,8 @@ def main() -> None:
         print(
             f"k = {k}: design() {seconds:.1f} s incl. compilation ({split.programs} programs "
             f"compiled in {split.compile_s:.1f} s, of which XLA {split.xla_s:.1f} s; {split.hits} "
-            f"from the persistent "
-            f"cache; run {seconds - split.compile_s:.1f} s), {sol.history.size} steps x "
-            f"{len(sol.starts)} starts, "
+            f"from the persistent cache; run {seconds - split.compile_s:.1f} s), "
+            f"{sol.history.size} steps x {len(sol.starts)} starts, "
             f"outcome {sol.starts and sol.design.provenance['outcome']}; held-out shading "
             f"({recon}) {sol.test_metrics['shading']:.4f}{baseline}; "
             f"load average {os.getloadavg()[0]:.1f}"
