@@ -237,6 +237,34 @@ def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, rec
         design_metrics(design, envs, grid, key=key, batch_to=2)
 
 
+@pytest.mark.parametrize(
+    "reconstruction", ["sun+prior", pytest.param("prior", marks=pytest.mark.slow)]
+)
+def test_an_estimate_fitted_on_the_scored_rows_shares_their_coefficients(getkey, reconstruction):
+    """Fitted on the scored rows, the prior estimate reads their coefficients once, for itself
+    and for the estimate (`PreparedShading.per_row`): the value and the gradient are those of
+    the same fit handed the same rows as separate samples (which measures them again)."""
+    grid = fibonacci_grid(1024)
+    recon = SunAware(PriorLinear()) if reconstruction == "sun+prior" else PriorLinear()
+    envs = SunPathPrior().sample(getkey(), 12, grid)
+    shared = ShadingLoss(n_transport=16, reconstruction=recon).prepare(envs, grid, key=getkey())
+    assert shared.fit_data is None
+    separate = eqx.tree_at(
+        lambda p: p.fit_data, shared, shared.truth_parts, is_leaf=lambda x: x is None
+    )
+    tau = default_temperature(grid.size)
+    p = _unit(jax.random.normal(getkey(), (10, 3), dtype=jnp.float64))
+    score = jax.jit(
+        lambda p, prepared: jax.value_and_grad(lambda p: prepared(cell_basis(p, None, grid, tau)))(
+            p
+        )
+    )
+    results = [score(p, prepared) for prepared in (shared, separate)]
+    (v0, g0), (v1, g1) = results
+    np.testing.assert_allclose(float(v0), float(v1), rtol=TOL_MODEL["rounding"])
+    np.testing.assert_allclose(g0, g1, rtol=TOL_MODEL["rounding"], atol=1e-12)
+
+
 def _recording(prepare, calls):
     def recorded(self, *args, **kwargs):
         calls.append(type(self).__name__)
@@ -571,6 +599,43 @@ def test_cell_basis_is_the_nearest_cell_indicator():
     # A traced construction (no topology yet) evaluates the same cells.
     traced = jax.jit(lambda d: CellBasis(d).evaluate(points))(design.directions)
     np.testing.assert_array_equal(np.asarray(traced), one_hot)
+
+
+@pytest.mark.parametrize("k", [6, 40])
+def test_cell_sums_gradient_in_both_forms_matches_plain_autodiff(getkey, monkeypatch, k):
+    """The straight-through cell sums' gradient in the design, in both of its forms (one
+    dense product up to `DENSE_TANGENT_MAX` cells, one segment sum per candidate above),
+    against plain autodiff of the same sums written as a dense (n, k) assignment matrix."""
+    from probeopt.model import _assign
+
+    grid = fibonacci_grid(2**10)
+    tau = default_temperature(grid.size)
+    nodes = jax.random.uniform(getkey(), (grid.size, 5), dtype=jnp.float64)
+    cotangent = jax.random.normal(getkey(), (5, k), dtype=jnp.float64)
+    p = _unit(jax.random.normal(getkey(), (k, 3), dtype=jnp.float64))
+
+    def cells(p):
+        return _assign.assign_cells(safe_normalize(p), grid.directions, tau)
+
+    def facing(p, c):
+        cos = jnp.einsum("ncx,nx->nc", c.gather(safe_normalize(p)), grid.directions)
+        return grid.weights[:, None] * jnp.maximum(cos, 0.0)
+
+    def sums(p):
+        c = cells(p)
+        return jnp.sum(c.integrate(nodes, facing(p, c)) * cotangent)
+
+    def dense(p):
+        c = cells(p)
+        return jnp.sum((c.densify(c.weight * facing(p, c)).T @ nodes).T * cotangent)
+
+    reference = jax.grad(dense)(p)
+    for limit in (0, 10**6):  # every k by candidate, every k dense
+        monkeypatch.setattr(_assign, "DENSE_TANGENT_MAX", limit)
+        np.testing.assert_allclose(float(sums(p)), float(dense(p)), rtol=TOL_MODEL["rounding"])
+        np.testing.assert_allclose(
+            jax.grad(sums)(p), reference, rtol=TOL_MODEL["rounding"], atol=1e-12
+        )
 
 
 def test_rotated_sh_closed_forms():

@@ -29,8 +29,10 @@ radiance loss is written through cell integrals (see `_loss.py`).
 Cell integrals by segment sums. A node's hard weight is one-hot, so the cell integrals of r
 functions sampled on n nodes, Σ_j f_jr w_j a_ji, are one segment sum over the nodes: O(n·r),
 whatever k (a dense (n, k) assignment matrix would cost O(n·r·k)). Their gradient in the c
-candidate weights is Σ_r f_jr ḡ_{i(j,c) r}, c gathers of the cotangent's rows (`integrate`).
-Both read the functions node-major, (n, r), so that a node's values are contiguous.
+candidate weights is Σ_r f_jr ḡ_{i(j,c) r}: for many cells c gathers of the cotangent's rows,
+for few (`DENSE_TANGENT_MAX`) the product f ḡᵀ, (n, r)·(r, k), read at the c candidates, which
+XLA's CPU backend runs faster than its gathers (`integrate`). Both read the functions
+node-major, (n, r), so that a node's values are contiguous.
 """
 
 import functools
@@ -45,6 +47,15 @@ from ..partition import nearest_generators
 
 # Candidate cells per point: enough for Voronoi vertices (3 cells meet) and sigmoid tails.
 CANDIDATES = 3
+#: Up to this many cells the gradient's candidate sums run as one dense product (n, r)·(r, k):
+#: O(n·r·k) multiply-adds at the matrix unit's speed, against c gathered passes over the
+#: nodes, each of which XLA's CPU backend writes out before reducing. Measured on 2 CPU cores
+#: (N = 2^14, r = 256 float32 rows, both forms in one process): the candidate sums alone 0.9 ms
+#: against 2.1 ms at k = 14 and 3.5 ms against 2.3 ms at k = 110; ShadingLoss's value and
+#: gradient 6.4 ms against 7.9 ms at k = 14, equal at k = 30 to 48. The value stays a segment
+#: sum at every k (as a dense product it took 8.7 ms at k = 14). `experiments/benchmarks/
+#: bench_loss.py` times the whole loss.
+DENSE_TANGENT_MAX = 32
 #: τ in units of the grid's mean spacing √(4π/n): 1.5 spacings resolve the sigmoid's slope
 #: (tests/test_model.py::test_gradient_matches_fine_finite_differences measures it).
 TEMPERATURE_SPACINGS = 1.5
@@ -114,6 +125,9 @@ def assign_cells(
     c = min(CANDIDATES, k)
     index = nearest_generators(directions, points, c)
     d = directions[index]  # (p, c, 3)
+    # Sums over the 3 coordinates and the c candidates written out: XLA's CPU backend runs a
+    # reduction over so short an axis, and the gradient fused around it, far slower than the
+    # same arithmetic as elementwise adds.
     g = jnp.einsum("pcx,px->pc", d, points)  # d_a·ω
     # σ_a ∝ Π_{b≠a} s_ab with s_ab = sigmoid(x_ab/τ) and s_ba = 1 − s_ab: one sigmoid per
     # pair a < b and no logarithms (the nearest cell's product is >= 1/4, so no underflow).
@@ -121,7 +135,9 @@ def assign_cells(
     for a in range(c):
         for b in range(a + 1, c):
             diff = d[:, a] - d[:, b]
-            chord = jnp.sqrt(jnp.sum(diff * diff, axis=-1) + _COINCIDENT_CHORD**2)
+            chord = jnp.sqrt(
+                diff[:, 0] ** 2 + diff[:, 1] ** 2 + diff[:, 2] ** 2 + _COINCIDENT_CHORD**2
+            )
             s_ab = jax.nn.sigmoid((g[:, a] - g[:, b]) / chord / temperature)
             factors[a][b], factors[b][a] = s_ab, 1.0 - s_ab
     products = []
@@ -131,8 +147,8 @@ def assign_cells(
             if b != a:
                 p = p * factors[a][b]
         products.append(p)
-    unnormalised = jnp.stack(products, axis=-1)
-    soft = unnormalised / jnp.sum(unnormalised, axis=-1, keepdims=True)
+    total = functools.reduce(jnp.add, products)
+    soft = jnp.stack([p / total for p in products], axis=-1)
     hard = jnp.zeros_like(soft).at[:, 0].set(1.0)
     weight = hard + (soft - jax.lax.stop_gradient(soft))
     return CellAssignment(index, weight, g[:, 0], k)
@@ -157,21 +173,14 @@ def _sums_jvp(k, primals, tangents):
     d_out = jnp.zeros_like(out)
     if not (_zero(d_weight) and _zero(d_factor)):
         # The tangent of every candidate's weight a_jc φ_jc; its transpose (the gradient) is
-        # Σ_r f_jr ḡ_{index_jc r}, one pass over the nodes per candidate. A scan, not c
-        # segment sums side by side: XLA fuses their transposes into one slow loop.
+        # Σ_r f_jr ḡ_{index_jc r} (`_candidate_sums`).
         d_phi = jnp.zeros_like(weight * factor)
         if not _zero(d_weight):
             d_phi = d_phi + d_weight * factor
         if not _zero(d_factor):
             d_phi = d_phi + weight * d_factor
 
-        def candidate(total, slot):
-            cells, d = slot
-            return total + jax.ops.segment_sum(
-                nodes * d[:, None].astype(nodes.dtype), cells, k
-            ), None
-
-        d_cand = jax.lax.scan(candidate, jnp.zeros(out.shape, nodes.dtype), (index.T, d_phi.T))[0]
+        d_cand = _candidate_sums(nodes, index, d_phi.astype(nodes.dtype), k)
         d_out = d_out + d_cand.astype(out.dtype)
     if not _zero(d_nodes):
         d_out = d_out + _straight_through_sums(d_nodes, index, weight, factor, k)
@@ -179,3 +188,22 @@ def _sums_jvp(k, primals, tangents):
 
 
 _straight_through_sums.defjvp(_sums_jvp, symbolic_zeros=True)
+
+
+def _candidate_sums(nodes, index, d_phi, k):
+    """(k, r) Σ_{j,c} d_jc f_jr [index_jc = i]: linear in d, and written so that its transpose
+    (the gradient, Σ_r f_jr ḡ_{index_jc r}) is fast. Up to `DENSE_TANGENT_MAX` cells, one dense
+    product with the (n, k) matrix of the d_jc, whose transpose is (n, r)·(r, k) and a gather
+    of c entries per node; above, one segment sum per candidate in a scan (not c side by side:
+    XLA fuses their transposes into one slow loop)."""
+    if k <= DENSE_TANGENT_MAX:
+        spread = jnp.sum(jax.nn.one_hot(index, k, dtype=d_phi.dtype) * d_phi[..., None], axis=1)
+        return spread.T @ nodes
+
+    def candidate(total, slot):
+        cells, d = slot
+        return total + jax.ops.segment_sum(nodes * d[:, None], cells, k), None
+
+    return jax.lax.scan(candidate, jnp.zeros((k, nodes.shape[1]), nodes.dtype), (index.T, d_phi.T))[
+        0
+    ]

@@ -55,8 +55,17 @@ class AbstractDiscrete(eqx.Module):
         return self.basis.evaluate(points)
 
     @abc.abstractmethod
+    def coefficient_parts(self, rows: Rows) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
+        """The coefficients of each row in two parts, its sky's and its analytic sun's (the
+        coefficients are linear in the lighting): one pass over the rows for both."""
+
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """c_i of each row, from its sky and (when `sun`) its analytic sun."""
+        sky, sun_part = self.coefficient_parts(rows)
+        if not sun:
+            return sky
+        wide = wider_float(sky.dtype, sun_part.dtype)
+        return sky.astype(wide) + sun_part.astype(wide)
 
     @abc.abstractmethod
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
@@ -182,10 +191,14 @@ class DiscreteCells(AbstractDiscrete):
         wide = wider_float(s.dtype, sun_s.dtype)
         return s.astype(wide) + sun_s.astype(wide)
 
-    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
-        """L_i = S_i / (ρ/π C_i), with the quadrature C_i of the same rule as S_i (so a
-        constant L gives L_i = L exactly); 0 for a cell with no grid node."""
-        return safe_divide(self.measurement(rows, sun=sun), self.cosine_integrals[None, :])
+    def coefficient_parts(self, rows: Rows) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
+        """L_i = S_i / (ρ/π C_i) of the sky and of the sun, with the quadrature C_i of the same
+        rule as S_i (so a constant L gives L_i = L exactly); 0 for a cell with no grid node."""
+        c = self.cosine_integrals[None, :]
+        return (
+            safe_divide(self.measurement(rows, sun=False), c),
+            safe_divide(self.sun_measurement(rows), c),
+        )
 
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         return (c * c) @ self.solid_angles
@@ -234,12 +247,11 @@ class DiscreteSH(AbstractDiscrete):
     def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r s"]:
         return jnp.einsum("nr,ns->rs", nodes, self.weights.astype(nodes.dtype))
 
-    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r s"]:
-        """c_lm = σ_l (Σ_j w_j L_j B_lm(ω_j) + E B_lm(s)): the sun projected as a delta."""
-        c = self.integrate(rows.nodes)
-        if sun:
-            c = c + rows.sun_irradiance[:, None] * self.evaluate(rows.sun_direction)
-        return c * self.window[None, :]
+    def coefficient_parts(self, rows: Rows) -> tuple[Float[Array, "r s"], Float[Array, "r s"]]:
+        """c_lm = σ_l (Σ_j w_j L_j B_lm(ω_j) + E B_lm(s)): the sky's, and the sun's projected as
+        a delta."""
+        sun = rows.sun_irradiance[:, None] * self.evaluate(rows.sun_direction)
+        return self.integrate(rows.nodes) * self.window[None, :], sun * self.window[None, :]
 
     def estimate_from(self, c, reconstruction, *, sun_direction, seen, fit):
         del reconstruction, sun_direction, seen, fit

@@ -66,8 +66,8 @@ class _Misregistered(AbstractDiscrete):
     def integrate(self, nodes: Float[Array, "n r"]) -> Float[Array, "r k"]:
         return self.nominal.integrate(nodes)
 
-    def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
-        return self.rotated_device.coefficients(rows, sun=sun)
+    def coefficient_parts(self, rows: Rows) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
+        return self.rotated_device.coefficient_parts(rows)
 
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
         return self.nominal.quadratic(c)

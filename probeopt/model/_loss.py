@@ -386,14 +386,19 @@ class PreparedShading(AbstractPrepared):
     def scale(self) -> Float[Array, " r"]:
         return self.truth_parts.scale
 
-    def fit(self, basis: DiscreteCells, cell_transport: Array) -> LinearEstimator:
+    def fit(
+        self, basis: DiscreteCells, cell_transport: Array, coefficients: Array | None = None
+    ) -> LinearEstimator:
         """The prior estimate for `basis`: targets y = argmin Σ_m (yᵀ t_m − ∫ T_m L)², the
         shading-optimal cell coefficients (G y = H, G = (1/M) Σ t_m t_mᵀ, t_m = ∫_{P_i} T_m),
         every sample weighted by 1/D², in the metric G. A sun-aware reconstruction fits the
-        sky alone (the sun taken out of the readings and the truth)."""
+        sky alone (the sun taken out of the readings and the truth). `coefficients`: the
+        samples' coefficients when the caller has them (`per_row`)."""
         data = self.truth_parts if self.fit_data is None else self.fit_data
         sky_only = self.reconstruction.uses_sun
-        c = basis.coefficients(data.rows, sun=not sky_only)
+        if coefficients is None:
+            coefficients = basis.coefficients(data.rows, sun=not sky_only)
+        c = coefficients
         target = data.sky if sky_only else data.total
         wide = wider_float(c.dtype, cell_transport.dtype, target.dtype)
         t = cell_transport.astype(wide)
@@ -408,7 +413,25 @@ class PreparedShading(AbstractPrepared):
     def per_row(self, basis):
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
         cell_transport = basis.integrate(self.transport)
-        c, e = self.estimate(basis, sun=True, fit=lambda b: self.fit(b, cell_transport))
+        sky, sun = basis.coefficient_parts(self.rows)
+        wide = wider_float(sky.dtype, sun.dtype)
+        readings = sky.astype(wide) + sun.astype(wide)
+
+        def fit(b: DiscreteCells) -> LinearEstimator:
+            # Fitted on the scored rows through this very basis (not a misregistered device's
+            # nominal one): their coefficients are at hand, and one pass over the rows serves
+            # the estimate and its fit (the gradient's pass too).
+            own = self.fit_data is None and b is basis
+            shared = (sky if self.reconstruction.uses_sun else readings) if own else None
+            return self.fit(b, cell_transport, shared)
+
+        c, e = basis.estimate_from(
+            readings,
+            self.reconstruction,
+            sun_direction=self.sun_direction,
+            seen=self.seen(basis),
+            fit=fit,
+        )
         # The errors in the widest of the three (float64 truth against float32 training rows).
         wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)
         estimate = c.astype(wide) @ cell_transport.T.astype(wide)
