@@ -238,20 +238,31 @@ def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, rec
 
 
 @pytest.mark.parametrize(
-    "reconstruction", ["sun+prior", pytest.param("prior", marks=pytest.mark.slow)]
+    "loss, reconstruction",
+    [
+        ("shading", "sun+prior"),
+        pytest.param("shading", "prior", marks=pytest.mark.slow),
+        ("radiance", "sun+prior"),
+        pytest.param("radiance", "prior", marks=pytest.mark.slow),
+    ],
 )
-def test_an_estimate_fitted_on_the_scored_rows_shares_their_coefficients(getkey, reconstruction):
+def test_an_estimate_fitted_on_the_scored_rows_shares_their_coefficients(
+    getkey, loss, reconstruction
+):
     """Fitted on the scored rows, the prior estimate reads their coefficients once, for itself
-    and for the estimate (`PreparedShading.per_row`): the value and the gradient are those of
-    the same fit handed the same rows as separate samples (which measures them again)."""
+    and for the estimate (`per_row`): the value and the gradient are those of the same fit
+    handed the same rows as separate samples (which measures them again)."""
     grid = fibonacci_grid(1024)
     recon = SunAware(PriorLinear()) if reconstruction == "sun+prior" else PriorLinear()
     envs = SunPathPrior().sample(getkey(), 12, grid)
-    shared = ShadingLoss(n_transport=16, reconstruction=recon).prepare(envs, grid, key=getkey())
+    if loss == "shading":
+        shared = ShadingLoss(n_transport=16, reconstruction=recon).prepare(envs, grid, key=getkey())
+        samples = shared.truth_parts
+    else:
+        shared = RadianceLoss(reconstruction=recon).prepare(envs, grid)
+        samples = (shared.rows, shared.norm2)
     assert shared.fit_data is None
-    separate = eqx.tree_at(
-        lambda p: p.fit_data, shared, shared.truth_parts, is_leaf=lambda x: x is None
-    )
+    separate = eqx.tree_at(lambda p: p.fit_data, shared, samples, is_leaf=lambda x: x is None)
     tau = default_temperature(grid.size)
     p = _unit(jax.random.normal(getkey(), (10, 3), dtype=jnp.float64))
     score = jax.jit(

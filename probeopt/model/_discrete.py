@@ -86,26 +86,6 @@ class AbstractDiscrete(eqx.Module):
         projection and returns c), with the sun assumed at `sun_direction`, the patches `seen`
         and the prior estimate from `fit`."""
 
-    def estimate(
-        self,
-        rows: Rows,
-        reconstruction: AbstractReconstruction,
-        *,
-        sun: bool,
-        sun_direction: Float[Array, "r 3"],
-        seen: Bool[Array, " k"],
-        fit: Fit,
-    ) -> tuple[Float[Array, "r k"], Float[Array, " r"]]:
-        """`estimate_from` of the coefficients of `rows` (their sky, and their analytic sun
-        when `sun`)."""
-        return self.estimate_from(
-            self.coefficients(rows, sun=sun),
-            reconstruction,
-            sun_direction=sun_direction,
-            seen=seen,
-            fit=fit,
-        )
-
     @abc.abstractmethod
     def rotated(self, rotation: Float[Array, "3 3"], grid: SphereGrid) -> "AbstractDiscrete":
         """The device physically rotated by R, discretised on `grid` (its basis B_i(Rᵀω))."""

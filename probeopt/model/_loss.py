@@ -55,12 +55,12 @@ class AbstractPrepared(eqx.Module):
     def seen(self, basis: AbstractDiscrete) -> Array:
         return jnp.ones(basis.size, bool).at[jnp.asarray(self.hidden, int)].set(False)
 
-    def estimate(self, basis: AbstractDiscrete, *, sun: bool, fit) -> tuple[Array, Array]:
-        """ĉ and Ê of every row through the loss's reconstruction."""
-        return basis.estimate(
-            self.rows,
+    def estimate(self, basis: AbstractDiscrete, readings: Array, *, fit) -> tuple[Array, Array]:
+        """ĉ and Ê of every row from its `readings` (the device's coefficients, (r, k))
+        through the loss's reconstruction."""
+        return basis.estimate_from(
+            readings,
             self.reconstruction,
-            sun=sun,
             sun_direction=self.sun_direction,
             seen=self.seen(basis),
             fit=fit,
@@ -217,13 +217,19 @@ class PreparedRadiance(AbstractPrepared):
     fit_data: tuple | None = None
     metric: str = eqx.field(static=True, default="radiance")
 
-    def fit(self, basis: DiscreteCells) -> LinearEstimator:
+    def fit(
+        self, basis: DiscreteCells, shared: tuple[Array, Array] | None = None
+    ) -> LinearEstimator:
         """The prior estimate for `basis`: sky cell means y_i = ∫_{P_i} L / |P_i| from the
-        sky's coefficients, every sample weighted by 1/‖L‖², in the metric diag |P_i|."""
+        sky's coefficients, every sample weighted by 1/‖L‖², in the metric diag |P_i|.
+        `shared`: the samples' sky coefficients and cell integrals when the caller has them
+        (`per_row`)."""
         rows, norm2 = (self.rows, self.norm2) if self.fit_data is None else self.fit_data
-        c = basis.coefficients(rows, sun=False)
+        if shared is None:
+            shared = (basis.coefficients(rows, sun=False), basis.integrate(rows.nodes))
+        c, integrals = shared
         omega = basis.solid_angles
-        y = safe_divide(basis.integrate(rows.nodes), omega[None, :])
+        y = safe_divide(integrals, omega[None, :])
         w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
         prior = self.reconstruction.prior
         return fit_estimator(c, y.astype(c.dtype), w, metric=jnp.diag(omega), noise=prior.noise)
@@ -233,8 +239,19 @@ class PreparedRadiance(AbstractPrepared):
         # A sun-aware reconstruction reads the sun and returns the sky; the others are scored on
         # the sky's readings (the sun excluded by linearity) unless the sun is a disk.
         sun = self.with_sun or self.reconstruction.uses_sun
-        c, _ = self.estimate(basis, sun=sun, fit=self.fit)
-        proj = basis.integrate(rows.nodes)
+        sky, sun_part = basis.coefficient_parts(rows)
+        wide = wider_float(sky.dtype, sun_part.dtype)
+        readings = sky.astype(wide) + sun_part.astype(wide) if sun else sky
+        integrals = basis.integrate(rows.nodes)
+
+        def fit(b: DiscreteCells) -> LinearEstimator:
+            # As `PreparedShading.per_row`: one pass over the rows for the estimate, its fit
+            # and the error's projection.
+            own = self.fit_data is None and b is basis
+            return self.fit(b, (sky, integrals) if own else None)
+
+        c, _ = self.estimate(basis, readings, fit=fit)
+        proj = integrals
         if self.with_sun:
             sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
             proj = proj.astype(wider_float(proj.dtype, sun.dtype)) + sun
@@ -425,13 +442,7 @@ class PreparedShading(AbstractPrepared):
             shared = (sky if self.reconstruction.uses_sun else readings) if own else None
             return self.fit(b, cell_transport, shared)
 
-        c, e = basis.estimate_from(
-            readings,
-            self.reconstruction,
-            sun_direction=self.sun_direction,
-            seen=self.seen(basis),
-            fit=fit,
-        )
+        c, e = self.estimate(basis, readings, fit=fit)
         # The errors in the widest of the three (float64 truth against float32 training rows).
         wide = wider_float(c.dtype, cell_transport.dtype, self.truth.dtype)
         estimate = c.astype(wide) @ cell_transport.T.astype(wide)
