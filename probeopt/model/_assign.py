@@ -91,10 +91,7 @@ class CellAssignment(eqx.Module):
 
     def densify(self, values: Float[Array, "p c"]) -> Float[Array, "p k"]:
         """Scatter per-candidate `values` into a (p, k) matrix."""
-        rows = jnp.arange(self.index.shape[0])[:, None]
-        return (
-            jnp.zeros((self.index.shape[0], self.k), values.dtype).at[rows, self.index].add(values)
-        )
+        return _spread(self.index, values, self.k)
 
     def dense(self) -> Float[Array, "p k"]:
         """The (p, k) assignment matrix a_ji."""
@@ -125,12 +122,12 @@ def assign_cells(
     c = min(CANDIDATES, k)
     index = nearest_generators(directions, points, c)
     d = directions[index]  # (p, c, 3)
-    # Sums over the 3 coordinates and the c candidates written out: XLA's CPU backend runs a
-    # reduction over so short an axis, and the gradient fused around it, far slower than the
-    # same arithmetic as elementwise adds.
     g = jnp.einsum("pcx,px->pc", d, points)  # d_a·ω
     # σ_a ∝ Π_{b≠a} s_ab with s_ab = sigmoid(x_ab/τ) and s_ba = 1 − s_ab: one sigmoid per
     # pair a < b and no logarithms (the nearest cell's product is >= 1/4, so no underflow).
+    # The chord's sum over 3 coordinates and the normalisation's over the c candidates are
+    # written out: XLA's CPU backend runs a reduction over so short an axis, and the gradient
+    # fused around it, far slower than the same arithmetic as elementwise adds.
     factors = [[None] * c for _ in range(c)]
     for a in range(c):
         for b in range(a + 1, c):
@@ -197,13 +194,19 @@ def _candidate_sums(nodes, index, d_phi, k):
     of c entries per node; above, one segment sum per candidate in a scan (not c side by side:
     XLA fuses their transposes into one slow loop)."""
     if k <= DENSE_TANGENT_MAX:
-        spread = jnp.sum(jax.nn.one_hot(index, k, dtype=d_phi.dtype) * d_phi[..., None], axis=1)
-        return spread.T @ nodes
+        return _spread(index, d_phi, k).T @ nodes
 
     def candidate(total, slot):
         cells, d = slot
         return total + jax.ops.segment_sum(nodes * d[:, None], cells, k), None
 
-    return jax.lax.scan(candidate, jnp.zeros((k, nodes.shape[1]), nodes.dtype), (index.T, d_phi.T))[
-        0
-    ]
+    zero = jnp.zeros((k, nodes.shape[1]), nodes.dtype)
+    total, _ = jax.lax.scan(candidate, zero, (index.T, d_phi.T))
+    return total
+
+
+def _spread(index: Int[Array, "p c"], values: Float[Array, "p c"], k: int) -> Float[Array, "p k"]:
+    """Per-candidate `values` scattered into a (p, k) matrix (its transpose: a gather of the c
+    candidates' entries per row)."""
+    rows = jnp.arange(index.shape[0])[:, None]
+    return jnp.zeros((index.shape[0], k), values.dtype).at[rows, index].add(values)

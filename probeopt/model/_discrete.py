@@ -34,6 +34,13 @@ def safe_divide(num: Array, den: Array) -> Array:
     return jnp.where(ok, num.astype(wide) / jnp.where(ok, den, 1.0).astype(wide), 0.0)
 
 
+def add_sun(sky: Array, sun: Array) -> Array:
+    """A sky's part and the sun's summed, in the wider of their dtypes (float32 training rows,
+    a float64 sun)."""
+    wide = wider_float(sky.dtype, sun.dtype)
+    return sky.astype(wide) + sun.astype(wide)
+
+
 class AbstractDiscrete(eqx.Module):
     """A basis B_i, i < k, discretised on a grid of n nodes, with its coefficients."""
 
@@ -62,10 +69,7 @@ class AbstractDiscrete(eqx.Module):
     def coefficients(self, rows: Rows, *, sun: bool = True) -> Float[Array, "r k"]:
         """c_i of each row, from its sky and (when `sun`) its analytic sun."""
         sky, sun_part = self.coefficient_parts(rows)
-        if not sun:
-            return sky
-        wide = wider_float(sky.dtype, sun_part.dtype)
-        return sky.astype(wide) + sun_part.astype(wide)
+        return add_sun(sky, sun_part) if sun else sky
 
     @abc.abstractmethod
     def quadratic(self, c: Float[Array, "r k"]) -> Float[Array, " r"]:
@@ -167,9 +171,7 @@ class DiscreteCells(AbstractDiscrete):
         s = self.cells.integrate(rows.nodes, self.quadrature[:, None] * self.facing)
         if not sun:
             return s
-        sun_s = self.sun_measurement(rows)
-        wide = wider_float(s.dtype, sun_s.dtype)
-        return s.astype(wide) + sun_s.astype(wide)
+        return add_sun(s, self.sun_measurement(rows))
 
     def coefficient_parts(self, rows: Rows) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
         """L_i = S_i / (ρ/π C_i) of the sky and of the sun, with the quadrature C_i of the same

@@ -17,7 +17,7 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 from ..lighting import EnvironmentBatch
 from ..partition import nearest_cell
 from ..sphere import SphereGrid, wider_float
-from ._discrete import AbstractDiscrete, DiscreteCells, safe_divide
+from ._discrete import AbstractDiscrete, DiscreteCells, add_sun, safe_divide
 from ._estimator import LinearEstimator, fit_estimator, spd_solve
 from ._reconstruction import (
     AbstractReconstruction,
@@ -225,9 +225,11 @@ class PreparedRadiance(AbstractPrepared):
         `shared`: the samples' sky coefficients and cell integrals when the caller has them
         (`per_row`)."""
         rows, norm2 = (self.rows, self.norm2) if self.fit_data is None else self.fit_data
-        if shared is None:
-            shared = (basis.coefficients(rows, sun=False), basis.integrate(rows.nodes))
-        c, integrals = shared
+        c, integrals = (
+            (basis.coefficients(rows, sun=False), basis.integrate(rows.nodes))
+            if shared is None
+            else shared
+        )
         omega = basis.solid_angles
         y = safe_divide(integrals, omega[None, :])
         w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
@@ -240,8 +242,7 @@ class PreparedRadiance(AbstractPrepared):
         # the sky's readings (the sun excluded by linearity) unless the sun is a disk.
         sun = self.with_sun or self.reconstruction.uses_sun
         sky, sun_part = basis.coefficient_parts(rows)
-        wide = wider_float(sky.dtype, sun_part.dtype)
-        readings = sky.astype(wide) + sun_part.astype(wide) if sun else sky
+        readings = add_sun(sky, sun_part) if sun else sky
         integrals = basis.integrate(rows.nodes)
 
         def fit(b: DiscreteCells) -> LinearEstimator:
@@ -413,9 +414,11 @@ class PreparedShading(AbstractPrepared):
         samples' coefficients when the caller has them (`per_row`)."""
         data = self.truth_parts if self.fit_data is None else self.fit_data
         sky_only = self.reconstruction.uses_sun
-        if coefficients is None:
-            coefficients = basis.coefficients(data.rows, sun=not sky_only)
-        c = coefficients
+        c = (
+            basis.coefficients(data.rows, sun=not sky_only)
+            if coefficients is None
+            else coefficients
+        )
         target = data.sky if sky_only else data.total
         wide = wider_float(c.dtype, cell_transport.dtype, target.dtype)
         t = cell_transport.astype(wide)
@@ -431,8 +434,7 @@ class PreparedShading(AbstractPrepared):
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).
         cell_transport = basis.integrate(self.transport)
         sky, sun = basis.coefficient_parts(self.rows)
-        wide = wider_float(sky.dtype, sun.dtype)
-        readings = sky.astype(wide) + sun.astype(wide)
+        readings = add_sun(sky, sun)
 
         def fit(b: DiscreteCells) -> LinearEstimator:
             # Fitted on the scored rows through this very basis (not a misregistered device's
