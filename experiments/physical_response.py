@@ -195,7 +195,8 @@ def scene_probe(probe, kind: str):
 
 def photographed(synthetic, lighting, cameras, probe, settings=None):
     """`capture` (uncalibrated) of the synthetic probe's photos from every camera under
-    `lighting`, exposed so the brightest patch sits at 0.8 of white."""
+    `lighting`, exposed so the brightest patch sits at 0.8 of white, told the sun's
+    direction (the probe frame is ENU here) as `probeopt capture` is with a time and site."""
     from probeopt.capture import CaptureSettings, camera_pose, capture
 
     textures = synthetic.patch_textures(lighting)
@@ -212,6 +213,7 @@ def photographed(synthetic, lighting, cameras, probe, settings=None):
         albedo=synthetic.albedo,
         calibrated=False,
         settings=CaptureSettings() if settings is None else settings,
+        sun=np.asarray(lighting.sun.direction, np.float64) if lighting.has_sun else None,
     )
 
 

@@ -45,6 +45,11 @@ TOL_CAPTURE = {
     # What remains is sampling an inner disk of the patch (the response averages 8 points of
     # the whole disk), 8-bit quantisation with 0.6 code values of noise, and registration.
     "closed_loop_rel": 0.03,
+    # A patch in the sun's penumbra (the sun 1° outside its cell): its reading is mostly the
+    # sun's lit share of the read disk, which the photo resolves through the render's 12 × 12
+    # lookup grid across the patch and its pixels (2.2 % here), against 10 % when the
+    # response's sun term averaged the whole disk.
+    "penumbra_rel": 0.04,
     # The issue's acceptance: projected patch centres at 1024-px width.
     "registration_px": 1.0,
     # calibrate_camera from 8 synthetic views: the issue asks ~1 % on fx, fy, cx, cy; the
@@ -166,6 +171,69 @@ def test_closed_loop(probes, lightings, shoot, name, kind):
     # pixel of those of the true camera.
     errors = _registration_errors(synthetic.probe, result, cameras)
     assert np.all(errors < TOL_CAPTURE["registration_px"]), errors
+
+
+def _sun_outside_top_cell(probe):
+    """(the top cell, a unit sun direction 1° outside its edge with its nearest neighbour)."""
+    d = np.asarray(probe.directions)
+    top = int(np.argmax(d[:, 2]))
+    near = int(np.argsort(-(d @ d[top]))[1])
+    mid = (d[top] + d[near]) / np.linalg.norm(d[top] + d[near])
+    s = mid + np.radians(1.0) * (d[near] - d[top]) / np.linalg.norm(d[near] - d[top])
+    return top, s / np.linalg.norm(s)
+
+
+@pytest.mark.slow
+def test_a_patch_in_the_suns_penumbra_reads_the_printed_sun_response(probes):
+    """A sun 1° outside the top cell's edge: the top patch sees it through its tunnel's
+    penumbra, partly lit, and capture told the sun reads it with the untrimmed mean (a
+    half-lit disk is not an outlier). Its reading is the printed response's, whose sun term
+    averages the disk the photo reads (`READ_FRACTION` · a). Averaged over the whole disk, it
+    was 10 % off here; read with the trimmed mean, 16 %."""
+    synthetic = probes["14d"]
+    top, s = _sun_outside_top_cell(synthetic.probe)
+    outdoor = outdoor_environment(jnp.asarray(s))
+    sky = eqx.filter_jit(lambda environment, x: environment.radiance(x))
+    lighting = Lighting(
+        EnvMap(jnp.maximum(sky(outdoor, equirect_directions(64)), 0.0)), outdoor.sun
+    )
+    predicted = synthetic.predicted(lighting)
+    sun = synthetic.probe.response.sun_response(s) * float(np.mean(outdoor.sun.irradiance))
+    # the sun's share of the top patch's reading: what the test is about
+    assert sun[top] > 0.5 * float(np.mean(predicted[top])) * float(
+        synthetic.probe.response.cosine_integrals[top]
+    )
+    textures = synthetic.patch_textures(lighting)
+    exposure = 0.8 / float(textures.max())
+    cameras = orbit_cameras(6, elevations_deg=(55.0, 70.0))
+    frames = [
+        (f"f{j}", synthetic.render(c, textures, exposure=exposure, rng=np.random.default_rng(j)))
+        for j, c in enumerate(cameras)
+    ]
+    result = _capture(synthetic, frames, exposure, cameras, calibrated=False, sun=s)
+    assert result.seen[top], result.messages
+    assert f"read with the untrimmed mean: {top}" in " ".join(result.messages)
+    rel = np.abs(result.coefficients[top] / predicted[top] - 1.0)
+    assert rel.max() < TOL_CAPTURE["penumbra_rel"], rel
+
+
+def test_penumbra_patches_are_those_the_shadow_edge_crosses(probes):
+    """`penumbra_patches` against the printed sun's lit share of the read disk: a sun at the
+    top cell's generator lights the top patch whole and no other patch partly; 1° outside
+    the cell's edge it lights the top patch partly."""
+    from probeopt.capture import penumbra_patches
+
+    probe = probes["14d"].probe
+    top, edge = _sun_outside_top_cell(probe)
+    for s, partly in ((np.asarray(probe.directions)[top], False), (edge, True)):
+        direct = probe.response.sun_response(s, part="direct")
+        cos = np.maximum(np.asarray(probe.normals) @ s, 0.0)
+        share = np.divide(direct, cos, out=np.zeros_like(direct), where=cos > 0)
+        found = penumbra_patches(probe, s)
+        # the printed response's partly lit patches are found (the slack finds more)
+        assert np.all(found[(share > 0.02) & (share < 0.98)])
+        assert found[top] == partly
+    assert not penumbra_patches(probe, np.array([0.0, 0.6, -0.8])).any()
 
 
 def test_calibrated_coefficients_match_calibrated_prediction(probes, lightings, shoot):

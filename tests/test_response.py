@@ -10,7 +10,13 @@ import pytest
 import trimesh
 
 from probeopt.design import preset
-from probeopt.fabricate import RESPONSE_SCHEMA, calibration_matrix, export_probe, ray_intersector
+from probeopt.fabricate import (
+    READ_FRACTION,
+    RESPONSE_SCHEMA,
+    calibration_matrix,
+    export_probe,
+    ray_intersector,
+)
 from probeopt.fabricate._cells import distance_outside_cell
 
 TOL_RESP = {
@@ -189,7 +195,8 @@ def _cells_above(export):
 
 
 def test_exact_sun_against_brute_force(exported_14d):
-    """m_s direct: (n·s)⁺ × the disk's visible fraction, against 4000 random disk points."""
+    """m_s direct: (n·s)⁺ × the read disk's visible fraction, against 4000 random points of
+    the disk a photo reads (radius `READ_FRACTION` · a)."""
     export = exported_14d.export
     r, probe = export.response, exported_14d.probe
     engine = ray_intersector([export.meshes["shell_top"], export.meshes["shell_bottom"]])
@@ -204,7 +211,8 @@ def test_exact_sun_against_brute_force(exported_14d):
     for s in (d[i], outside / np.linalg.norm(outside)):
         exact = r.sun_response(s, part="direct")
         for p in (i, j):
-            rho = probe.parameters.patch_radius_mm * np.sqrt(rng.uniform(size=4000))
+            read = READ_FRACTION * probe.parameters.patch_radius_mm
+            rho = read * np.sqrt(rng.uniform(size=4000))
             t = rng.uniform(0, 2 * np.pi, 4000)
             e1, e2 = probe.solids.patch_frames[p]
             pts = probe.solids.patch_centres[p] + rho[:, None] * (
@@ -236,7 +244,7 @@ def test_page_sun_against_monte_carlo(exported_14d):
     assert m_page[p] > 0.02
     rng = np.random.default_rng(4)
     count = 20000
-    rho = probe.parameters.patch_radius_mm * np.sqrt(rng.uniform(size=count))
+    rho = READ_FRACTION * probe.parameters.patch_radius_mm * np.sqrt(rng.uniform(size=count))
     t = rng.uniform(0, 2 * np.pi, count)
     e1, e2 = probe.solids.patch_frames[p]
     pts = probe.solids.patch_centres[p] + rho[:, None] * (

@@ -188,6 +188,7 @@ def _capture_job(args: argparse.Namespace, reconstruction, lit: bool, activity: 
                 albedo=args.albedo,
                 calibrated=not args.no_calibration,
                 placement="estimate" if args.placement == "estimate" else Placement(),
+                sun=None if sun is None else sun.direction,
                 progress=lambda index: advance(1),
             )
         lighting, extra = None, {}

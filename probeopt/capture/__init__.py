@@ -4,7 +4,8 @@ A user films the printed probe standing on its ChArUco board. Per frame, `captur
 board (OpenCV `aruco`), solves the camera pose (solvePnP) from the board and the intrinsics
 (given, or `calibrate_camera` from ChArUco views), projects every patch, decides visibility by
 casting rays from the camera centre against the exported meshes, and reduces each fully
-visible, unsaturated, non-grazing patch footprint to a trimmed linear mean. Over frames the
+visible, unsaturated, non-grazing patch footprint to a trimmed linear mean (untrimmed for the
+patches in the sun's penumbra, `penumbra_patches`, when the sun is known). Over frames the
 values are averaged with weights cos θ, and turned into coefficients with the tables'
 conversion L_i = π (Q S)_i / (ρ C_i). Unseen patches stay missing (NaN, null in JSON).
 
@@ -49,7 +50,9 @@ from ._lighting_file import sky_envmap as sky_envmap
 from ._lighting_file import sky_map_name as sky_map_name
 from ._lighting_file import sky_sh9 as sky_sh9
 from ._overlay import draw_overlay as draw_overlay
+from ._patches import PENUMBRA_SLACK_DEG as PENUMBRA_SLACK_DEG
 from ._patches import PatchView as PatchView
+from ._patches import penumbra_patches as penumbra_patches
 from ._patches import project_centres as project_centres
 from ._patches import view_patches as view_patches
 from ._placement import Placement as Placement

@@ -6,6 +6,7 @@ from collections.abc import Callable, Iterable
 from typing import Literal
 
 import numpy as np
+from jaxtyping import Float
 
 from ..fabricate import KERNEL_ALBEDO, ProbeExport
 from ._accumulate import OK, Accumulator, Observation
@@ -13,7 +14,7 @@ from ._board import Detection, Pose, charuco_board, detect_board, estimate_pose
 from ._errors import CaptureError, PlacementError
 from ._intrinsics import Intrinsics, calibrate_camera, load_intrinsics
 from ._locate import View, locate
-from ._patches import PatchView, view_patches
+from ._patches import PatchView, penumbra_patches, view_patches
 from ._placement import Placement, PlacementEstimate
 from ._probe import ProbeFiles, load_probe
 from ._result import CaptureResult, FrameRecord, coefficients_from_values
@@ -57,11 +58,11 @@ class CaptureSettings:
     min_ncc: float = 0.6
 
 
-def _observe(frame, image, view: PatchView, transfer, settings, k_lin) -> Observation:
+def _observe(frame, image, view: PatchView, transfer, settings, k_lin, trim) -> Observation:
     codes = polygon_pixels(image, view.footprint)
     if len(codes) < settings.min_pixels:
         return Observation(frame, view.cell, "too small", pixels=len(codes))
-    sample = robust_sample(codes, transfer, trim=settings.trim, saturation=settings.saturation)
+    sample = robust_sample(codes, transfer, trim=trim, saturation=settings.saturation)
     around = ring_pixels(image, *view.ring)
     ring = float(np.median(transfer.linear(around).mean(axis=1))) if len(around) else 0.0
     if sample.saturated_fraction > settings.max_saturated or sample.value is None:
@@ -91,6 +92,7 @@ def capture(
     calibrated: bool = True,
     placement: "Placement | Literal['estimate']" = "estimate",
     settings: CaptureSettings = CaptureSettings(),
+    sun: Float[np.ndarray, "3"] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> CaptureResult:
     """Turn photos of the printed probe into its coefficients L_i = π (Q S)_i / (ρ C_i).
@@ -120,6 +122,10 @@ def capture(
     - `placement`: "estimate" (default) finds the placement from the frames; a `Placement`
       is used as given (``Placement()``: exactly on the printed footprint, as `export` says).
     - `settings`: `CaptureSettings`; `progress`: called with each frame's index.
+    - `sun`: the unit direction (3,) toward the sun in the probe frame at the capture
+      (`ProbeSun.direction`), when known. The patches whose read disk the sun's penumbra
+      crosses (`penumbra_patches`) are reduced to the untrimmed mean, and the messages name
+      them; None trims every patch.
 
     **Returns:** a `CaptureResult` (coefficients with NaN for unseen patches, counts, SH,
     messages, the `placement` used; `write(out_dir)`). Holds every frame in memory: the
@@ -171,6 +177,9 @@ def capture(
             f"each frame must show enough of the printed ChArUco board "
             f"({probe.marker.get('dictionary')}, {probe.marker.get('squares')} squares)"
         )
+    penumbra = (
+        np.zeros(probe.k, bool) if sun is None else penumbra_patches(probe, sun, virtual=virtual)
+    )
     placed, placement_note = _placement(probe, virtual, views, transfer, placement, settings)
     to_board = placed.placement.probe_to_board(probe.probe_to_board, probe.foot_on_board)
     acc = Accumulator(probe.k)
@@ -195,7 +204,8 @@ def capture(
         observations = []
         for view in patch_views:
             if view.status == "visible":
-                obs = _observe(index, image, view, transfer, settings, floor)
+                trim = 0.0 if penumbra[view.cell] else settings.trim
+                obs = _observe(index, image, view, transfer, settings, floor, trim)
             else:
                 obs = Observation(index, view.cell, view.status)
             acc.add(obs)
@@ -229,6 +239,11 @@ def capture(
         messages.append(
             f"{len(skipped)} of {len(records)} frames show no registration board and were "
             f"skipped: {', '.join(skipped[:8])}{' ...' if len(skipped) > 8 else ''}"
+        )
+    if penumbra.any() and settings.trim > 0:
+        messages.append(
+            "patches in the sun's penumbra, read with the untrimmed mean: "
+            + ", ".join(str(i) for i in np.flatnonzero(penumbra))
         )
     reasons = [acc.reason(i, len(with_board)) for i in range(probe.k)]
     for i, why in enumerate(reasons):

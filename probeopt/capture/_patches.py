@@ -4,17 +4,27 @@ For patch i (centre c_i, normal n_i, disk radius a, probe frame, mm) and the cam
 
 - the view angle θ_i: cos θ_i = n_i·(C − c_i)/|C − c_i|; refused beyond ``max_view_deg``
   (grazing views foreshorten the disk to a sliver and see the opening's edge);
-- the sample disk: radius a_s = a · min(0.8, 1 − margin_px / r_px) with r_px the projected
-  disk's smallest radius, so that every sampled pixel lies wholly on the white disk;
+- the sample disk: radius a_s = a · min(`READ_FRACTION`, 1 − margin_px / r_px) with r_px the
+  projected disk's smallest radius, so that every sampled pixel lies wholly on the white disk
+  (the printed sun's response averages the disk of `READ_FRACTION` · a, the sample disk of
+  any patch wider than margin_px / (1 − `READ_FRACTION`) = 5 px);
 - visibility, as the paper decides it: rays from the centre and two rings of the sample disk
   to C, cast against the exported shell meshes; the patch counts only when all escape.
+
+Under a known sun, `penumbra_patches` finds the patches whose read disk the tunnel's shadow
+edge crosses: rays from the centre and three rings of the disk toward the sun, and toward 4
+directions `PENUMBRA_SLACK_DEG` off it (the sun's direction in the probe frame is as good as the
+heading and placement), some escaping and some not. Their pixels are half lit and half not, so
+capture reduces them to the untrimmed mean: a trimmed mean would drop the rarer part as outliers.
 """
 
 import dataclasses
 import math
 
 import numpy as np
+from jaxtyping import Bool, Float
 
+from ..fabricate import READ_FRACTION
 from ._intrinsics import Intrinsics
 from ._probe import ProbeFiles
 from ._virtual import VirtualProbe
@@ -43,6 +53,44 @@ def _circle(probe: ProbeFiles, i: int, radius: float, count: int) -> np.ndarray:
     return (
         probe.patch_centres[i] + radius * np.cos(t)[:, None] * e1 + radius * np.sin(t)[:, None] * e2
     )
+
+
+#: How far from the given sun direction `penumbra_patches` looks for the shadow edge, degrees.
+PENUMBRA_SLACK_DEG = 1.0
+
+
+def penumbra_patches(
+    probe: ProbeFiles, sun: Float[np.ndarray, "3"], *, virtual: VirtualProbe | None = None
+) -> Bool[np.ndarray, " k"]:
+    """The patches whose read disk (radius `READ_FRACTION` · a) is partly lit by the sun at
+    the unit direction ``sun`` of the probe frame, or by a sun `PENUMBRA_SLACK_DEG` off it
+    (module docstring; ``virtual``: the probe's `VirtualProbe`, made when None). None is when
+    the sun is below the horizon (the page under the probe shades every tunnel)."""
+    virtual = VirtualProbe(probe) if virtual is None else virtual
+    s = np.asarray(sun, dtype=np.float64).reshape(3)
+    s = s / np.linalg.norm(s)
+    out = np.zeros(probe.k, dtype=bool)
+    if s[2] <= 0.0:
+        return out
+    # 4 directions PENUMBRA_SLACK_DEG off s, in the plane normal to it
+    u = np.cross(s, [1.0, 0.0, 0.0] if abs(s[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(s, u)
+    t = math.radians(PENUMBRA_SLACK_DEG)
+    suns = np.stack([s, *(math.cos(t) * s + math.sin(t) * w for w in (u, -u, v, -v))])
+    read = READ_FRACTION * probe.patch_radius_mm
+    for i in range(probe.k):
+        n = probe.normals[i]
+        if not np.any(suns @ n > 0):
+            continue
+        points = np.vstack(
+            [probe.patch_centres[i], *(_circle(probe, i, f * read, 12) for f in (1 / 3, 2 / 3, 1))]
+        )
+        o = np.repeat(points, len(suns), axis=0)
+        d = np.tile(suns, (len(points), 1))
+        lit = virtual.unoccluded(o, np.broadcast_to(n, o.shape), d) & (d @ n > 0)
+        out[i] = bool(lit.any() and not lit.all())
+    return out
 
 
 def _project(points, rotation, translation, intrinsics: Intrinsics) -> np.ndarray:
@@ -113,7 +161,7 @@ def view_patches(
             views.append(view("outside the image"))
             continue
         r_px = float(np.min(np.linalg.norm(outline - centre_px, axis=1)))
-        fraction = min(0.8, 1.0 - margin_px / r_px) if r_px > 0 else 0.0
+        fraction = min(READ_FRACTION, 1.0 - margin_px / r_px) if r_px > 0 else 0.0
         if fraction * r_px < min_radius_px:
             views.append(view("too small"))
             continue

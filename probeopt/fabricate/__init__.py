@@ -52,6 +52,7 @@ from ._page import PAGE_ALBEDO as PAGE_ALBEDO
 from ._page import Page as Page
 from ._parameters import CAMERA_PIXELS as CAMERA_PIXELS
 from ._parameters import KERNEL_ALBEDO as KERNEL_ALBEDO
+from ._parameters import READ_FRACTION as READ_FRACTION
 from ._parameters import ProbeParameters as ProbeParameters
 from ._probe import Probe as Probe
 from ._probe import build_probe as build_probe

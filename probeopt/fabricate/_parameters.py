@@ -16,6 +16,12 @@ KERNEL_ALBEDO = 0.8
 #: in a photo: a 12 MP phone (4032 px wide) at about 25 cm from a 60 mm probe. It bounds the
 #: patch from below when `build_export` chooses the geometry (`probeopt.fabricate._choice`).
 CAMERA_PIXELS = 1000.0
+#: The share of a patch's radius that a photo reads: capture averages the pixels of the
+#: concentric disk of radius READ_FRACTION · a (`probeopt.capture`, clear of the rim that the
+#: lens blurs into the black shell), and the printed sun's response averages the same disk
+#: (`PrintedSun`): in the tunnel's penumbra the lit share of the read disk is not the whole
+#: disk's (experiments/physical_response.py, part C).
+READ_FRACTION = 0.8
 
 
 class ProbeParameters(eqx.Module):

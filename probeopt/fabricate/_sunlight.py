@@ -6,8 +6,10 @@ S_i = ρ/π m_i(s) with
     m_i(s) = (n_i·s)⁺ (1/S) Σ_p vis(p, s) [s_z > 0]
              + ρ_b/π (s_z)⁺ Σ_{p,d} (w_d (n_i·ω_d)⁺ vis(p, ω_d) / S') vis(X_pd, s),
 
-the first sum over S equal-area points p of the patch disk (the tunnel's penumbra is a few
-degrees wide: a response grid node ~2.6° away misses it), the second over S' points and the
+the first sum over S equal-area points p of the read disk, radius `READ_FRACTION` · a (what a
+photo averages; the tunnel's penumbra is a few degrees wide, so a response grid node ~2.6° away
+misses it, and the whole disk's lit share differs from the read disk's), the second over S'
+points of the same disk and the
 response grid's downward nodes ω_d that reach the page at X_pd (`probeopt.fabricate._page`):
 the sunlit page, less the probe's own shadow, seen through the tunnel. Without a page the
 second term is absent and the sun may stand below the horizon.
@@ -21,6 +23,7 @@ import math
 import numpy as np
 
 from ._page import page_hits
+from ._parameters import READ_FRACTION
 from ._rays import ray_intersector
 from ._solids import in_plane_frame
 
@@ -29,7 +32,8 @@ class PrintedSun:
     """m(s) (k,) of the printed probe (see the module docstring).
 
     **Arguments:** `meshes`: {"kernel", "shell_top", "shell_bottom"} (trimesh, mm, probe
-    frame); `normals`, `centres`: (k, 3) patch normals and centres; `radius`: a, mm;
+    frame); `normals`, `centres`: (k, 3) patch normals and centres; `radius`: a, mm (the
+    sums run over the read disk, `READ_FRACTION` · a);
     `page_height`: z₀ of the page under the probe (mm) or None (no page), `page_albedo`: its
     ρ_b; `directions`, `weights`: the response grid
     (n, 3), (n,) sr (for the page term's patch rays); `points`: S, `page_points`: S'.
@@ -74,10 +78,12 @@ class PrintedSun:
         return self._shell, self._all
 
     def disk(self, i: int, count: int) -> np.ndarray:
-        """(count, 3) equal-area points of patch i's disk, lifted 1e-3 mm off the patch."""
+        """(count, 3) equal-area points of patch i's read disk (radius `READ_FRACTION` · a),
+        lifted 1e-3 mm off the patch."""
         from ._checks import patch_sample_points
 
-        p = patch_sample_points(self.centres[i], self._frames[i], self.radius, count)
+        read = READ_FRACTION * self.radius
+        p = patch_sample_points(self.centres[i], self._frames[i], read, count)
         return p + 1e-3 * self.normals[i]
 
     def _page_hits(self, i: int):
