@@ -43,8 +43,10 @@ cell's reading is compared with the ideal basis, (B L + E b_s)/C (b_s = (n·s)�
   x plus the ideal sun E b_s / C;
 
 on the response (S = M_b L + E m_s, the page and the exact sun) and, for the seen patches, in
-rendered photos (`SyntheticProbe` with the page, captured). Per cell: the largest and the
-median relative error over its sun positions and all cells' readings.
+rendered photos (`SyntheticProbe` with the page, captured, told the sun). Per cell: the largest
+and the median relative error over its sun positions and all cells' readings; and over the
+readings outside the sun's penumbra (`probeopt.capture.penumbra_patches`: the cells whose read
+disk the shadow edge misses, for the sun or a sun 1° off it).
 
 Writes ``results.md``, ``results.json`` and ``shading_error.png``.
 
@@ -450,20 +452,13 @@ def sun_in_cells(probe, fit, *, photos: dict | None = None) -> dict:
         }
         for name, v in got.items():
             rows[name].append(np.abs(v / ideal - 1.0))
-    table = {name: _per_cell(positions, np.array(v)) for name, v in rows.items()}
+    penumbra = _penumbra(probe, positions)
+    table = {name: _per_cell(positions, np.array(v), penumbra) for name, v in rows.items()}
     # The board: the cells that reach below the horizon (G_i > 0) see the page, not the
     # ground; their readings over every sun position, per method.
     z = directions[:, 2]
     below = np.flatnonzero(np.asarray(after.ideal)[:, z < 0].sum(axis=1) > 0)
-    board = {}
-    for name, v in rows.items():
-        e = np.array(v)[:, below]
-        e = e[np.isfinite(e)]
-        board[name] = {
-            "max": float(e.max()),
-            "p50": float(np.median(e)),
-            "p95": float(np.percentile(e, 95)),
-        }
+    board = {name: _stats(np.array(v)[:, below]) for name, v in rows.items()}
     result = {
         "positions": [
             {"cell": c, "depth_deg": t, "direction": s.tolist()} for c, t, s in positions
@@ -480,25 +475,29 @@ def sun_in_cells(probe, fit, *, photos: dict | None = None) -> dict:
     return result
 
 
-def _per_cell(positions, err) -> dict:
-    """{cell: {"max", "p50", "p95"}} over a cell's sun positions, every cell's reading."""
-    out = {}
+def _stats(err) -> dict:
+    """{"max", "p50", "p95"} of the finite values of ``err``."""
+    e = np.asarray(err)[np.isfinite(err)]
+    return {"max": float(e.max()), "p50": float(np.median(e)), "p95": float(np.percentile(e, 95))}
+
+
+def _per_cell(positions, err, penumbra) -> dict:
+    """{cell: {"max", "p50", "p95"}} over a cell's sun positions, every cell's reading; "all"
+    over every position, and "outside the penumbra" over the readings of the cells whose read
+    disk the sun's shadow edge misses (``penumbra`` (positions, k): `penumbra_patches`, which
+    capture reads untrimmed)."""
     cells = np.array([c for c, _, _ in positions])
-    for i in np.unique(cells):
-        e = err[cells == i]
-        e = e[np.isfinite(e)]
-        out[int(i)] = {
-            "max": float(e.max()),
-            "p50": float(np.median(e)),
-            "p95": float(np.percentile(e, 95)),
-        }
-    every = err[np.isfinite(err)]
-    out["all"] = {
-        "max": float(every.max()),
-        "p50": float(np.median(every)),
-        "p95": float(np.percentile(every, 95)),
-    }
+    out = {int(i): _stats(err[cells == i]) for i in np.unique(cells)}
+    out["all"] = _stats(err)
+    out["outside the penumbra"] = _stats(np.where(penumbra, np.nan, err))
     return out
+
+
+def _penumbra(probe, positions) -> np.ndarray:
+    """(positions, k) bool: `penumbra_patches` at each position's sun."""
+    from probeopt.capture import penumbra_patches
+
+    return np.stack([penumbra_patches(probe, s) for _, _, s in positions])
 
 
 def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
@@ -544,7 +543,8 @@ def _sun_photos(probe, before, after, positions, envs, photos) -> dict:
             err = np.abs(v / ideal - 1.0)
             err[~seen] = np.nan
             rows[name].append(err)
-    return {name: _per_cell(picked, np.array(v)) for name, v in rows.items()}
+    penumbra = _penumbra(probe, picked)
+    return {name: _per_cell(picked, np.array(v), penumbra) for name, v in rows.items()}
 
 
 def synthetic_sees(synthetic, cell: int) -> bool:
@@ -583,7 +583,9 @@ def part_c(out: pathlib.Path, quick: bool, key, *, trim: float | None = None) ->
         f"{', '.join(f'{t:g}°' for t in SUN_DEPTHS_DEG)} inside each cell's edges, above "
         f"{SUN_MIN_ELEVATION_DEG:g}° elevation) in clear skies; Q fitted on {n_fit} training "
         "samples of the sun-path prior. Relative error of every cell's reading against the "
-        "ideal basis (B L + E b_s)/C, per cell of the sun: max / median.",
+        'ideal basis (B L + E b_s)/C, per cell of the sun: max / median. "outside the '
+        "penumbra\": every reading but those of the cells whose read disk the sun's shadow "
+        "edge crosses (`penumbra_patches`, which capture reads untrimmed).",
         "",
         "On the response:",
         "",
