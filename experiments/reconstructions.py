@@ -109,6 +109,14 @@ def errors(design, envs, grid, key, reconstruction, hidden=()) -> np.ndarray:
     return shading_per_environment(design, envs, grid, key=key, loss=loss)
 
 
+def release_programs() -> None:
+    """Drop the compiled programs of the sections before (`jax.clear_caches`). A full run
+    compiles several hundred; all alive at once, their code sections exceed the Linux
+    default of 65530 memory maps per process, and LLVM aborts ("Unable to allocate section
+    memory") 13 minutes in."""
+    jax.clear_caches()
+
+
 def verdict(ok: bool | None) -> str:
     return "not run" if ok is None else "**met**" if ok else "**not met**"
 
@@ -254,6 +262,7 @@ def main(argv=None) -> int:
         "shading": {d: {r: float(v.mean()) for r, v in by.items()} for d, by in zurich.items()},
     }
 
+    release_programs()
     # 2. The sun's irradiance from noisy readings.
     t0 = time.perf_counter()
     e_sun = {}
@@ -312,6 +321,7 @@ def main(argv=None) -> int:
             )
     results["e_sun"] = {"noise": READING_NOISE, "seconds": seconds["e_sun"], "designs": e_sun}
 
+    release_programs()
     # 3. Held-out rooms.
     t0 = time.perf_counter()
     indoor = IndoorPrior()
@@ -400,6 +410,7 @@ def main(argv=None) -> int:
         },
     }
 
+    release_programs()
     # 4. Hidden patches: 14d with its downward patches hidden.
     t0 = time.perf_counter()
     d14 = designs["14d"]
