@@ -497,7 +497,7 @@ def _penumbra(probe, positions) -> np.ndarray:
     """(positions, k) bool: `penumbra_patches` at each position's sun."""
     from probeopt.capture import penumbra_patches
 
-    return np.stack([penumbra_patches(probe, s) for _, _, s in positions])
+    return penumbra_patches(probe, np.stack([s for _, _, s in positions]))
 
 
 def _sun_photos(probe, before, after, positions, envs, photos) -> dict:

@@ -60,37 +60,42 @@ PENUMBRA_SLACK_DEG = 1.0
 
 
 def penumbra_patches(
-    probe: ProbeFiles, sun: Float[np.ndarray, "3"], *, virtual: VirtualProbe | None = None
-) -> Bool[np.ndarray, " k"]:
+    probe: ProbeFiles, sun: Float[np.ndarray, "*b 3"], *, virtual: VirtualProbe | None = None
+) -> Bool[np.ndarray, "*b k"]:
     """The patches whose read disk (radius `READ_FRACTION` · a) is partly lit by the sun at
-    the unit direction ``sun`` of the probe frame, or by a sun `PENUMBRA_SLACK_DEG` off it
+    each unit direction of ``sun`` (the probe frame), or by a sun `PENUMBRA_SLACK_DEG` off it
     (module docstring; ``virtual``: the probe's `VirtualProbe`, made when None). None is when
     the sun is below the horizon (the page under the probe shades every tunnel)."""
     virtual = VirtualProbe(probe) if virtual is None else virtual
-    s = np.asarray(sun, dtype=np.float64).reshape(3)
-    s = s / np.linalg.norm(s)
-    out = np.zeros(probe.k, dtype=bool)
-    if s[2] <= 0.0:
-        return out
-    # 4 directions PENUMBRA_SLACK_DEG off s, in the plane normal to it
-    u = np.cross(s, [1.0, 0.0, 0.0] if abs(s[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(s, u)
-    t = math.radians(PENUMBRA_SLACK_DEG)
-    suns = np.stack([s, *(math.cos(t) * s + math.sin(t) * w for w in (u, -u, v, -v))])
+    given = np.asarray(sun, dtype=np.float64)
+    flat = given.reshape(-1, 3)
+    flat = flat / np.linalg.norm(flat, axis=1, keepdims=True)
     read = READ_FRACTION * probe.patch_radius_mm
-    for i in range(probe.k):
-        n = probe.normals[i]
-        if not np.any(suns @ n > 0):
-            continue
-        points = np.vstack(
+    disks = [
+        np.vstack(
             [probe.patch_centres[i], *(_circle(probe, i, f * read, 12) for f in (1 / 3, 2 / 3, 1))]
         )
-        o = np.repeat(points, len(suns), axis=0)
-        d = np.tile(suns, (len(points), 1))
-        lit = virtual.unoccluded(o, np.broadcast_to(n, o.shape), d) & (d @ n > 0)
-        out[i] = bool(lit.any() and not lit.all())
-    return out
+        for i in range(probe.k)
+    ]
+    t = math.radians(PENUMBRA_SLACK_DEG)
+    out = np.zeros((len(flat), probe.k), dtype=bool)
+    for row, s in enumerate(flat):
+        if s[2] <= 0.0:
+            continue
+        # 4 directions PENUMBRA_SLACK_DEG off s, in the plane normal to it
+        u = np.cross(s, [1.0, 0.0, 0.0] if abs(s[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(s, u)
+        suns = np.stack([s, *(math.cos(t) * s + math.sin(t) * w for w in (u, -u, v, -v))])
+        for i, points in enumerate(disks):
+            n = probe.normals[i]
+            if not np.any(suns @ n > 0):
+                continue
+            o = np.repeat(points, len(suns), axis=0)
+            d = np.tile(suns, (len(points), 1))
+            lit = virtual.unoccluded(o, np.broadcast_to(n, o.shape), d) & (d @ n > 0)
+            out[row, i] = bool(lit.any() and not lit.all())
+    return out.reshape(*given.shape[:-1], probe.k)
 
 
 def _project(points, rotation, translation, intrinsics: Intrinsics) -> np.ndarray:

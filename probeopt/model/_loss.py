@@ -254,8 +254,7 @@ class PreparedRadiance(AbstractPrepared):
         c, _ = self.estimate(basis, readings, fit=fit)
         proj = integrals
         if self.with_sun:
-            sun = rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction)
-            proj = proj.astype(wider_float(proj.dtype, sun.dtype)) + sun
+            proj = add_sun(proj, rows.sun_irradiance[:, None] * basis.evaluate(rows.sun_direction))
         proj = proj.astype(wider_float(proj.dtype, c.dtype))
         err2 = basis.quadratic(c) - 2 * jnp.sum(c * proj, axis=1) + self.norm2
         return {"radiance": safe_divide(err2, self.norm2)}
