@@ -14,9 +14,10 @@ scored on its "test" split, `PriorLinear(samples=train)`):
    Gaussian noise per patch and channel, reconstructed by `reconstruct_lighting(SunAware(),
    sun_direction=true)`: median and 95th percentile of |Ê/E − 1| in luminance (an
    environment without a sun term counts as |0/E − 1| = 1). Target: median and 95th
-   percentile <= `E_SUN_TARGET`. For comparison, the same without reading noise (what the
-   sky estimated in the sun's cell costs alone) and `SunAware(PriorLinear())` (that sky
-   regressed on the other cells by the prior, `train_estimator`; not in --quick).
+   percentile <= `E_SUN_TARGET`, for `SunAware()` and `SunAware(PriorLinear())` (that sky
+   regressed on the other cells by the prior's sun-conditioned moments, `train_estimator`;
+   not in --quick); and `SunAware()` without reading noise (what the sky estimated in the
+   sun's cell costs alone).
 3. Held-out rooms (`IndoorPrior()`): designs 14d-indoor, 14d and an optimized k = 14 design
    (none is committed in the repository: `probeopt.optimize.design` on the indoor prior with
    the library defaults; not run in --quick, whose test must stay under a minute: even a
@@ -302,23 +303,28 @@ def main(argv=None) -> int:
         "",
         f"The error |Ê/E − 1| on {n_test} held-out Zürich environments, readings with "
         f"{pct(READING_NOISE, 0)} multiplicative Gaussian noise per patch and channel (exact "
-        "cosine integrals), through `reconstruct_lighting`; the target is on `SunAware()` "
-        "(sun); the same without reading noise (the error of the sky estimated in the sun's "
-        "cell alone), and sun+prior (`SunAware(PriorLinear())`, fitted by `train_estimator` "
-        f"on {n_sun} training environments), for comparison; {seconds['e_sun']:.0f} s.",
+        "cosine integrals), through `reconstruct_lighting`, for sun (`SunAware()`) and "
+        "sun+prior (`SunAware(PriorLinear())`, the sun-path default, fitted by "
+        f"`train_estimator` on {n_sun} training environments, its sky in the sun's cell read "
+        "with the sun-conditioned moments `SunMoments`); sun without reading noise shows "
+        "the error of the sky estimated in the sun's cell alone; "
+        f"{seconds['e_sun']:.0f} s.",
         "",
         *lines,
         "",
     ]
     for d in SUN_TARGET:
-        v = e_sun[d]["sun"]
-        numbers = f"median {pct(v['median'])}, 95th percentile {pct(v['p95'])}"
-        for q, label in (("median", "median"), ("p95", "95th percentile")):
-            target(
-                f"E_sun {d} sun: {label} of Ê/E error <= {pct(E_SUN_TARGET, 0)}",
-                v[q] <= E_SUN_TARGET,
-                numbers,
-            )
+        for r in ("sun", "sun+prior"):
+            if r not in e_sun[d]:
+                continue
+            v = e_sun[d][r]
+            numbers = f"median {pct(v['median'])}, 95th percentile {pct(v['p95'])}"
+            for q, label in (("median", "median"), ("p95", "95th percentile")):
+                target(
+                    f"E_sun {d} {r}: {label} of Ê/E error <= {pct(E_SUN_TARGET, 0)}",
+                    v[q] <= E_SUN_TARGET,
+                    numbers,
+                )
     results["e_sun"] = {"noise": READING_NOISE, "seconds": seconds["e_sun"], "designs": e_sun}
 
     release_programs()

@@ -253,7 +253,7 @@ def test_sun_below_the_horizon_is_no_sun_term(work, capsys, tmp_path):
 
 
 def _tiny_estimator(design, name, path, grid):
-    """A probeopt.estimator/1 file fitted on 16 sun-path samples (fast, for the CLI's use)."""
+    """A probeopt.estimator/2 file fitted on 16 sun-path samples (fast, for the CLI's use)."""
     reconstruction = reconstruction_from_name(name)
     prior = SunPathPrior(*SITE, dates="2026-06-21")
     estimator = train_estimator(design, prior, reconstruction, grid, key=jax.random.key(0), n=16)

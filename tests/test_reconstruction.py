@@ -5,6 +5,8 @@ least squares for the Wiener filter, and the paper's piecewise-constant estimate
 of full shrinkage.
 """
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,9 +32,12 @@ from probeopt.model import (
     reconstruction_from_name,
     save_estimator,
 )
+from probeopt.model._estimator import SUN_ANCHORS, SUN_KERNEL_DEG
 from probeopt.sphere import fibonacci_grid
 
 TOL_RECONSTRUCTION = {
+    # The sun-conditioned regression against a NumPy solve of the same normal equations.
+    "sun_moments": 1e-8,
     # The sun's signature takes the exact C_i, the readings a 4096-node quadrature of the same
     # cells: a boundary error up to ~1 % in a cell's C_i.
     "quadrature": 2e-2,
@@ -202,6 +207,9 @@ def test_estimator_file_round_trip_and_mismatch(tmp_path, grid):
     back, header = load_estimator(path, design)
     np.testing.assert_allclose(np.asarray(back.second_moment), np.asarray(est.second_moment))
     assert header["design"] == design.name
+    # A sun-aware estimate keeps its sun-conditioned moments.
+    for field in ("anchors", "second_moments"):
+        np.testing.assert_allclose(getattr(back.sun, field), getattr(est.sun, field))
     with pytest.raises(ValueError, match="fitted to design"):
         load_estimator(path, preset("14d"))
     # The fitted estimate applies to real readings, with the sun.
@@ -212,6 +220,17 @@ def test_estimator_file_round_trip_and_mismatch(tmp_path, grid):
     )
     out = reconstruct_lighting(design, c, reconstruction=r, sun_direction=s, estimator=back)
     assert out.sun_detected and np.all(np.isfinite(out.coefficients))
+    # Version 1 (no sun moments) still reads, as an estimate without them.
+    old = json.loads(path.read_text())
+    old.update(schema="probeopt.estimator/1")
+    del old["sun"]
+    path.write_text(json.dumps(old))
+    assert load_estimator(path, design)[0].sun is None
+    # Sun moments of the wrong shape are refused, with the file named.
+    old.update(schema=ESTIMATOR_SCHEMA, sun={"anchors": [[0, 0, 1]], "second_moments": [[1.0]]})
+    path.write_text(json.dumps(old))
+    with pytest.raises(ValueError, match=r"e\.json: malformed.*second_moments"):
+        load_estimator(path, design)
 
 
 @pytest.mark.parametrize(
@@ -260,8 +279,8 @@ def test_spd_solve_matches_lapack(k):
 
 
 def test_held_out_estimates_match_one_solve_each():
-    """The rank-one downdates behind `readings` and `held_out_apply` against one solve per
-    held-out cell (`reading`, `matrix`), with an unseen cell among them."""
+    """The rank-one downdate behind `readings` against one solve per held-out cell
+    (`reading`), with an unseen cell among them."""
     from probeopt.model._estimator import LinearEstimator
 
     rng = np.random.default_rng(3)
@@ -270,13 +289,108 @@ def test_held_out_estimates_match_one_solve_each():
     y = c @ rng.standard_normal((k, k)) * 0.1 + c
     est = LinearEstimator(jnp.asarray(c.T @ c / 200), jnp.asarray(y.T @ c / 200), jnp.asarray(0.3))
     seen = jnp.ones(k, bool).at[4].set(False)
-    cells = jnp.arange(k)
     np.testing.assert_allclose(
         est.readings(seen), np.stack([est.reading(i, seen) for i in range(k)]), atol=1e-10
     )
-    x = jnp.asarray(rng.standard_normal((k, k)))  # row r: its cell r held out
-    np.testing.assert_allclose(
-        est.held_out_apply(seen, cells, x),
-        np.stack([est.matrix(seen & (cells != i)) @ x[i] for i in range(k)]),
-        atol=1e-10,
+
+
+def _aureole_samples(rng, n: int, k: int = 6):
+    """Sky coefficients along a sun path whose cell 0 holds an aureole that grows as the sun
+    moves along: c_0 = (1 + 2u) · mean(c_1..c_{k−1}), u ∈ [0, 1] the sun's place on the path
+    (at elevation 40°), so the best linear reading of cell 0 depends on where the sun is."""
+    u = rng.uniform(0.0, 1.0, n)
+    t, h = np.pi * u, np.radians(40.0)
+    suns = np.stack([np.cos(t) * np.cos(h), np.sin(t) * np.cos(h), np.full(n, np.sin(h))], 1)
+    others = np.exp(rng.normal(size=(n, k - 1))) * np.exp(rng.uniform(-1, 1, (n, 1)))
+    c0 = (1.0 + 2.0 * u) * others.mean(axis=1)
+    return np.concatenate([c0[:, None], others], axis=1), suns
+
+
+def test_sun_conditioned_regression_matches_a_weighted_solve():
+    """`sun_readings` with `SunMoments` against NumPy: the weights of the docstring (the
+    kernel around the nearest anchor, shrunk toward the pooled moment as k samples), then the
+    normal equations solved for cell 0 from the others. The anchors are lit samples' suns;
+    samples without a sun count only in the pooled moment."""
+    rng = np.random.default_rng(7)
+    c, suns = _aureole_samples(rng, 300)
+    suns[:20] = 0.0  # no sun
+    w = rng.uniform(0.5, 2.0, len(c))
+    est = fit_estimator(
+        jnp.asarray(c), jnp.asarray(c), jnp.asarray(w), noise=0.01, suns=jnp.asarray(suns)
     )
+    anchors = np.asarray(est.sun.anchors)
+    assert anchors.shape == (SUN_ANCHORS, 3)
+    assert np.all(np.min(np.linalg.norm(anchors[:, None] - suns[None, 20:], axis=2), 1) == 0)
+    lit = np.arange(len(c)) >= 20
+    fill = np.max(1 - np.max(suns[lit] @ anchors.T, axis=1))
+    width = max(1 - np.cos(np.radians(SUN_KERNEL_DEG)), fill)
+    pooled = (c * (w / w.sum())[:, None]).T @ c
+    seen = np.ones(6, bool)
+    cells = jnp.asarray(preset("6d").directions, jnp.float64)
+    for s in suns[[25, 120, 290]]:
+        b = int(np.argmax(anchors @ s))
+        kernel = np.where(lit, np.exp((suns @ anchors[b] - 1) / width), 0.0)
+        wk = kernel * w / np.sum(kernel * w)
+        share = kernel.sum() / (kernel.sum() + 6)
+        m = share * (c * wk[:, None]).T @ c + (1 - share) * pooled
+        o = np.arange(1, 6)
+        normal = m[np.ix_(o, o)] + 0.01**2 * np.diag(np.diag(m)[o])
+        ref = np.linalg.solve(normal, m[o, 0])
+        got = np.asarray(
+            est.sun_readings(jnp.asarray(seen), jnp.array([0]), jnp.asarray(s[None]), cells)
+        )
+        np.testing.assert_allclose(got[0, o], ref, rtol=TOL_RECONSTRUCTION["sun_moments"])
+        assert got[0, 0] == 0.0
+
+
+def test_sun_conditioned_regression_reads_what_the_pooled_one_averages_away():
+    """Cell 0's sky depends on where the sun is (`_aureole_samples`): read from the other
+    cells on held-out samples, the sun-conditioned regression is within 3 % at the median,
+    the pooled one (the same estimate without suns) over 15 %, and 5× further off at the 95th
+    percentile. Without a lit sample the sun-conditioned moments are the pooled one."""
+    rng = np.random.default_rng(8)
+    c, suns = _aureole_samples(rng, 1000)
+    test_c, test_suns = _aureole_samples(rng, 200)
+    ones = jnp.ones(len(c))
+    fitted = fit_estimator(jnp.asarray(c), jnp.asarray(c), ones, suns=jnp.asarray(suns))
+    pooled = fit_estimator(jnp.asarray(c), jnp.asarray(c), ones)
+    seen, cell = jnp.ones(6, bool), jnp.zeros(len(test_c), int)
+    cells = jnp.asarray(preset("6d").directions, jnp.float64)
+    errors = {}
+    for name, est in (("sun", fitted), ("pooled", pooled)):
+        a = np.asarray(est.sun_readings(seen, cell, jnp.asarray(test_suns), cells))
+        errors[name] = np.abs(np.sum(a * test_c, 1) / test_c[:, 0] - 1)
+    # Measured: median 1.7 % against 21 %, 95th percentile 14 % (the path's ends, where the
+    # kernel is one-sided) against 89 %.
+    assert np.median(errors["sun"]) < 0.03 < 0.15 < np.median(errors["pooled"])
+    assert 5 * np.percentile(errors["sun"], 95) < np.percentile(errors["pooled"], 95)
+    dark = fit_estimator(jnp.asarray(c), jnp.asarray(c), ones, suns=jnp.zeros_like(suns))
+    np.testing.assert_allclose(
+        dark.sun.second_moments, np.broadcast_to(pooled.second_moment, (SUN_ANCHORS, 6, 6))
+    )
+
+
+def test_sun_conditioned_regression_reads_the_nearest_cells_at_large_k():
+    """Beyond `SUN_PREDICTORS` + 1 cells, the sun's cell is read from its `SUN_PREDICTORS`
+    nearest seen cells alone: against NumPy's solve of the normal equations on that subset
+    (110d, one cell hidden among the nearest)."""
+    from probeopt.model._estimator import SUN_PREDICTORS
+
+    rng = np.random.default_rng(9)
+    d = np.asarray(preset("110d").directions, np.float64)
+    k = len(d)
+    c = np.exp(rng.normal(size=(400, k)))
+    suns = np.tile(d[40], (400, 1))  # one sun: every moment is the same
+    est = fit_estimator(jnp.asarray(c), jnp.asarray(c), jnp.ones(400), suns=jnp.asarray(suns))
+    order = np.argsort(-(d @ d[40]))
+    seen = np.ones(k, bool)
+    seen[order[3]] = False
+    near = [i for i in order[1:] if seen[i]][:SUN_PREDICTORS]
+    m = np.asarray(est.sun.second_moments[0])
+    normal = m[np.ix_(near, near)] + 0.01**2 * np.diag(np.diag(m)[near])
+    ref = np.zeros(k)
+    ref[near] = np.linalg.solve(normal, m[near, 40])
+    got = est.sun_readings(
+        jnp.asarray(seen), jnp.array([40]), jnp.asarray(d[40][None]), jnp.asarray(d)
+    )
+    np.testing.assert_allclose(got[0], ref, rtol=TOL_RECONSTRUCTION["sun_moments"], atol=1e-14)

@@ -406,7 +406,10 @@ def _apply_tables(arrays, design, readings, s, name):
         return arrays["reconstruction_prior"] @ readings, np.zeros(3)
     d = np.asarray(design.directions)
     i = int(np.argmax(d @ s))
-    a = arrays["sun_neighbours" if name == "sun" else "sun_prior_reading"][i]
+    if name == "sun":
+        a = arrays["sun_neighbours"][i]
+    else:
+        a = arrays["sun_prior_reading"][int(np.argmax(arrays["sun_prior_anchors"] @ s)), i]
     cos = np.asarray(design.normals)[i] @ s
     v = np.zeros(len(d))
     # v_i = (n_i·s)⁺ / C_i, and C_i = π / (ρ · scale_i) with the scale on the diagonal.
@@ -417,8 +420,7 @@ def _apply_tables(arrays, design, readings, s, name):
     x[i] = a @ x
     if name == "sun":
         return x, e
-    x[i] = 0.0
-    return arrays["sun_prior_matrices"][i] @ x, e
+    return arrays["sun_prior_matrix"] @ x, e
 
 
 def test_reconstruction_tables_apply_like_the_library(design):
@@ -441,7 +443,7 @@ def test_reconstruction_tables_apply_like_the_library(design):
     )
     tables = prt.basis_tables(design, albedo=0.8, lookup_resolution=8, estimator=estimator)
     arrays = tables.reconstructions
-    assert set(arrays) >= {"reconstruction_piecewise", "sun_neighbours", "sun_prior_matrices"}
+    assert set(arrays) >= {"reconstruction_piecewise", "sun_neighbours", "sun_prior_matrix"}
     np.testing.assert_allclose(arrays["sun_neighbours"].sum(axis=1), 1.0, rtol=1e-12)
     rng = np.random.default_rng(0)
     s = _unit([0.2, -0.4, 0.9])

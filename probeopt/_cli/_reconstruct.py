@@ -54,7 +54,7 @@ def _add_sun_options(p: argparse.ArgumentParser, *, site_help: str = "") -> None
     g.add_argument(
         "--estimator",
         type=_path,
-        help="prior and sun+prior: a probeopt.estimator/1 file; default: train one (saved as "
+        help="prior and sun+prior: a probeopt.estimator/2 file; default: train one (saved as "
         "<output stem>.estimator.json)",
     )
     g.add_argument(

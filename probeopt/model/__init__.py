@@ -33,6 +33,7 @@ from ._discrete import DiscreteSH as DiscreteSH
 from ._discrete import cell_basis as cell_basis
 from ._estimator import READING_NOISE as READING_NOISE
 from ._estimator import LinearEstimator as LinearEstimator
+from ._estimator import SunMoments as SunMoments
 from ._estimator import fit_estimator as fit_estimator
 from ._estimator_file import ESTIMATOR_SCHEMA as ESTIMATOR_SCHEMA
 from ._estimator_file import estimator_json as estimator_json

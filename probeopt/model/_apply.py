@@ -134,12 +134,8 @@ def reconstruct_lighting(
             jnp.full(3, usable),
         )
     rows = jnp.asarray(np.where(seen[:, None], c, 0.0).T)  # (3, k): a row per channel
-    out = reconstruction.estimate(
-        rows,
-        jnp.asarray(seen),
-        sun=sight,
-        estimator=estimator,
-        directions=jnp.asarray(design.directions, rows.dtype),
+    out = _estimate(
+        reconstruction, rows, jnp.asarray(seen), sight, estimator, jnp.asarray(design.directions)
     )
     coeff = np.asarray(out.coefficients, np.float64).T
     known = np.asarray(out.known).all(axis=0)
@@ -153,6 +149,15 @@ def reconstruct_lighting(
         sun_irradiance=e,
         sun_detected=detected,
         reconstruction=reconstruction.describe(),
+    )
+
+
+@eqx.filter_jit
+def _estimate(reconstruction, rows, seen, sun, estimator, directions):
+    """`reconstruction.estimate`, compiled once per design size (its solves and the sun
+    estimate's per-anchor tables run as one program, not op by op)."""
+    return reconstruction.estimate(
+        rows, seen, sun=sun, estimator=estimator, directions=directions.astype(rows.dtype)
     )
 
 
@@ -176,7 +181,8 @@ def train_estimator(
     """Fit the prior estimate of `reconstruction` (one with a `prior`) for `design` on `n`
     samples of `prior` (the "train" split of `key`) on `grid`, for the shading error under
     `loss`'s transport (default the evaluation's `ShadingLoss`, luminance rows). A sun-aware
-    reconstruction's estimate is fitted on the sky alone."""
+    reconstruction's estimate is fitted on the sky alone, with moments conditioned on the
+    samples' suns (`SunMoments`)."""
     from ._evaluate import evaluation_loss, prepare_loss
 
     check_reconstruction(reconstruction)

@@ -18,6 +18,14 @@ Shrinkage toward the piecewise-constant estimate: on the seen cells the estimate
 (1 − λ) ŷ + λ c, with λ ∈ [0, 1] chosen by K-fold cross-validation over the samples, so a prior
 that does not help yields λ = 1, the piecewise-constant estimate itself. Unseen cells (hidden,
 saturated or rejected patches) take ŷ alone: filled from the seen ones.
+
+Conditioned on the sun (`SunMoments`, a sun-aware reconstruction's estimate): the sky in the
+sun's cell depends on where the sun sits in it (the aureole around the sun is brighter than
+the neighbouring cells, the more so the nearer the sun is to the cell's edge), which one pooled
+moment averages away. A sun-aware estimate therefore also keeps, at `SUN_ANCHORS` directions
+spread over the samples' suns, the second moment of the samples whose sun is near each one;
+the sky in the sun's cell is regressed on the other cells with the moment at the anchor
+nearest the sun.
 """
 
 import equinox as eqx
@@ -32,6 +40,21 @@ READING_NOISE = 0.01
 SHRINKAGE_FOLDS = 5
 #: The λ the cross-validation chooses from.
 SHRINKAGE_GRID = tuple(i / 10 for i in range(11))
+#: Anchors of the sun-conditioned moments (`SunMoments`), chosen among the samples' suns by
+#: farthest-point selection (9° apart at most on Zürich's 21 June path, 256 samples).
+#: Zürich 21 June, 1 % reading noise, the sun's irradiance Ê against the pooled moment: the
+#: 95th percentile of |Ê/E − 1| from 1.8 % to 1.5 % with 14d and from 3.8 % to 2.9 % with 6d
+#: (experiments/reconstructions.py); 8 and 32 anchors gave 3.2 % and 2.8 % with 6d.
+SUN_ANCHORS = 16
+#: The sun's cell is read from this many of its nearest seen cells (every other cell up to
+#: k = 17): the small solve per row keeps the cost of the sun-conditioned estimate independent
+#: of k (110d: 0.48 % / 1.47 % median / 95th percentile, against 0.46 % / 1.49 % pooled).
+SUN_PREDICTORS = 16
+#: The width of the sun kernel exp((cos θ − 1) / (1 − cos θ_w)): θ_w = this, or the anchors'
+#: fill distance where that is wider. In a prototype of the same regression (6d, the 95th
+#: percentile of |Ê/E − 1|, 3.96 % pooled), widths of 4–8° gave 3.14–3.19 %, 15° 3.21 % and
+#: 30° 3.24 %.
+SUN_KERNEL_DEG = 6.0
 
 
 class LinearEstimator(eqx.Module):
@@ -47,23 +70,29 @@ class LinearEstimator(eqx.Module):
     cross_moment: Float[Array, "k k"]
     shrinkage: Float[Array, ""]
     noise: float = eqx.field(static=True, default=READING_NOISE)
+    #: The second moments conditioned on the sun (a sun-aware estimate), or None.
+    sun: "SunMoments | None" = None
 
     @property
     def k(self) -> int:
         return self.second_moment.shape[0]
 
-    def _normal(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
-        """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one."""
-        m = seen.astype(self.second_moment.dtype)
-        diag = jnp.diagonal(self.second_moment)
-        sxx = self.second_moment * m[:, None] * m[None, :]
+    def _normal(
+        self, seen: Bool[Array, " k"], moment: Float[Array, "k k"] | None = None
+    ) -> Float[Array, "k k"]:
+        """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one (Σ the pooled
+        second moment, or `moment`)."""
+        moment = self.second_moment if moment is None else moment
+        m = seen.astype(moment.dtype)
+        diag = jnp.diagonal(moment)
+        sxx = moment * m[:, None] * m[None, :]
         # A relative floor keeps a cell that no sample lit (Σ_ii = 0) invertible.
         floor = 1e-12 * jnp.maximum(jnp.max(diag), jnp.finfo(diag.dtype).tiny)
         return sxx + jnp.diag(m * (self.noise**2 * diag + floor) + (1.0 - m))
 
     def inverse(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
         """P, the inverse of the normal matrix of `seen` (symmetric): what `regression`,
-        `readings` and `held_out_apply` solve with, computed once for all three."""
+        `readings` and `matrix` solve with, computed once for all three."""
         return spd_solve(self._normal(seen), jnp.eye(self.k, dtype=self.second_moment.dtype))
 
     def regression(
@@ -97,25 +126,8 @@ class LinearEstimator(eqx.Module):
         held out), and that mask. From one inverse P of the normal matrix of `seen`, by the
         rank-one downdate (N_{−i,−i})⁻¹ = P_{−i,−i} − P_{−i,i} P_{i,−i} / P_ii (the Schur
         complement): O(k²) per row, no matrix per row."""
-        k, dtype = self.k, self.second_moment.dtype
         p = self.inverse(seen) if inverse is None else inverse
-        m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(dtype)  # (r, k)
-        b = b * m
-        column = p[cell]  # (r, k): P_{i·} = P_{·i}
-        z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
-        return m * z, m
-
-    def held_out_apply(
-        self,
-        seen: Bool[Array, " k"],
-        cell: Int[Array, " r"],
-        c: Float[Array, "r k"],
-        inverse: Float[Array, "k k"] | None = None,
-    ) -> Float[Array, "r k"]:
-        """`matrix(seen & (cells ≠ cell_r)) @ c_r` for every row r (`_held_out_solve`)."""
-        z, m = self._held_out_solve(seen, cell, c, inverse)
-        a = z @ self.cross_moment.T  # A_i c = Σ_yc (m_i ⊙ N_i⁻¹ c)
-        return a - self.shrinkage * m * (a - m * c)
+        return _held_out(p, seen, cell, b)
 
     def readings(
         self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
@@ -124,6 +136,51 @@ class LinearEstimator(eqx.Module):
         coefficients, the row of Σ_cc's regression with i held out (zero at i and at unseen
         cells): `reading(i, seen)` for every i (`_held_out_solve`)."""
         return self._held_out_solve(seen, jnp.arange(self.k), self.second_moment, inverse)[0]
+
+    def sun_readings(
+        self,
+        seen: Bool[Array, " k"],
+        cell: Int[Array, " r"],
+        sun_direction: Float[Array, "r 3"],
+        directions: Float[Array, "k 3"],
+        inverse: Float[Array, "k k"] | None = None,
+    ) -> Float[Array, "r k"]:
+        """Row r: the weights (k,) of the estimate of c_{cell_r} from other seen coefficients.
+
+        With `sun`: from the `SUN_PREDICTORS` seen cells whose generators (`directions`) are
+        nearest cell_r's, by the second moment at the anchor nearest `sun_direction_r` (the
+        samples whose sun was near). Without: `readings(seen, inverse)[cell]`, every other
+        seen cell by the pooled moment."""
+        if self.sun is None:
+            return self.readings(seen, inverse)[cell]
+        dtype = self.second_moment.dtype
+        r, k = cell.shape[0], self.k
+        near, valid = nearest_seen_cells(directions, cell, seen, min(SUN_PREDICTORS, k - 1))
+        at = self.sun.nearest(sun_direction)[:, None]  # (r, 1)
+        moments = self.sun.second_moments
+        sub = moments[at[:, :, None], near[:, :, None], near[:, None, :]]  # (r, m, m)
+        target = moments[at, near, cell[:, None]]  # (r, m)
+        rows = jnp.arange(r)[:, None]
+        v = valid.astype(dtype)
+        diag = jnp.diagonal(sub, axis1=1, axis2=2)
+        floor = 1e-12 * jnp.maximum(jnp.max(diag, axis=1, keepdims=True), jnp.finfo(dtype).tiny)
+        normal = sub * v[:, :, None] * v[:, None, :] + jax.vmap(jnp.diag)(
+            v * (self.noise**2 * diag + floor) + (1.0 - v)
+        )
+        weights = jax.vmap(lambda a, b: spd_solve(a, b[:, None])[:, 0])(normal, target * v)
+        return jnp.zeros((r, k), dtype).at[rows, near].add(weights * v)
+
+    def sun_tables(
+        self, seen: Bool[Array, " k"], directions: Float[Array, "k 3"]
+    ) -> Float[Array, "b k k"]:
+        """`sun_readings` of every cell at each anchor of `sun` (b, k, k): row [b, i] reads
+        cell i with anchor b's moment."""
+        if self.sun is None:
+            raise ValueError("this estimate has no sun-conditioned moments (`SunMoments`)")
+        b, k = self.sun.anchors.shape[0], self.k
+        cells = jnp.tile(jnp.arange(k), b)
+        suns = jnp.repeat(self.sun.anchors, k, axis=0)
+        return self.sun_readings(seen, cells, suns, directions).reshape(b, k, k)
 
     def reading(self, cell: int | Array, seen: Bool[Array, " k"]) -> Float[Array, " k"]:
         """The weights (k,) of the linear estimate of c_cell from the other seen coefficients
@@ -134,7 +191,69 @@ class LinearEstimator(eqx.Module):
         return spd_solve(self._normal(seen), target[:, None])[:, 0]
 
     def describe(self) -> dict:
-        return {"noise": self.noise, "shrinkage": float(self.shrinkage), "k": self.k}
+        out = {"noise": self.noise, "shrinkage": float(self.shrinkage), "k": self.k}
+        if self.sun is not None:
+            out["sun_anchors"] = int(self.sun.anchors.shape[0])
+        return out
+
+
+class SunMoments(eqx.Module):
+    """Second moments of the samples' coefficients conditioned on their sun (`sun_moments`).
+
+    - `anchors`: (b, 3) unit sun directions (ENU, the probe frame) the moments are taken at.
+    - `second_moments`: (b, k, k) at each anchor, Σ_cc of the samples weighted by how near
+      their sun is to it, (W·sr⁻¹·m⁻²)².
+    """
+
+    anchors: Float[Array, "b 3"]
+    second_moments: Float[Array, "b k k"]
+
+    def nearest(self, directions: Float[Array, "r 3"]) -> Int[Array, " r"]:
+        """The anchor nearest each direction."""
+        return jnp.argmax(directions.astype(self.anchors.dtype) @ self.anchors.T, axis=1)
+
+
+def sun_moments(
+    coefficients: Float[Array, "e k"],
+    weights: Float[Array, " e"],
+    suns: Float[Array, "e 3"],
+    pooled: Float[Array, "k k"],
+    *,
+    anchors: int = SUN_ANCHORS,
+) -> SunMoments:
+    """The second moments at `anchors` sun directions chosen among the samples' `suns` (unit
+    vectors; a sample without a sun above the horizon has z ≤ 0, e.g. the zero vector) by
+    farthest-point selection. At anchor a_b, the samples count by w_e exp((s_e·a_b − 1)/h),
+    h = 1 − cos of `SUN_KERNEL_DEG` or the anchors' fill distance, whichever is wider, and
+    the moment is shrunk toward the `pooled` one as if that were k more samples (an anchor
+    with few samples near it falls back on the pooled regression; without any lit sample
+    every moment is the pooled one). Differentiable in the coefficients."""
+    k = coefficients.shape[1]
+    dtype = coefficients.dtype
+    s = jax.lax.stop_gradient(suns).astype(dtype)
+    lit = (s[:, 2] > 0) & (weights > 0)
+    # 1 − cos of the angle to the nearest anchor so far (−1 on unlit samples: never picked).
+    first = jnp.argmax(lit)
+
+    def gap(j):
+        return jnp.where(lit, 1.0 - s @ s[j], -1.0)
+
+    def pick(i, state):
+        chosen, distance = state
+        j = jnp.argmax(distance)
+        return chosen.at[i].set(j), jnp.minimum(distance, gap(j))
+
+    chosen = jnp.zeros(anchors, first.dtype).at[0].set(first)
+    chosen, distance = jax.lax.fori_loop(1, anchors, pick, (chosen, gap(first)))
+    at = s[chosen]
+    width = jnp.maximum(1.0 - jnp.cos(jnp.deg2rad(SUN_KERNEL_DEG)), jnp.max(distance))
+    kernel = jnp.where(lit[None, :], jnp.exp((at @ s.T - 1.0) / width), 0.0)  # (b, e)
+    mass = jnp.sum(kernel, axis=1)  # samples near each anchor
+    wk = kernel * weights[None, :]
+    wk = wk / jnp.maximum(jnp.sum(wk, axis=1, keepdims=True), jnp.finfo(dtype).tiny)
+    local = jnp.einsum("be,ei->bie", wk, coefficients) @ coefficients  # (b, k, k)
+    share = (mass / (mass + k))[:, None, None]
+    return SunMoments(at, share * local + (1.0 - share) * pooled[None])
 
 
 def spd_solve(a: Float[Array, "k k"], b: Float[Array, "k m"]) -> Float[Array, "k m"]:
@@ -183,6 +302,30 @@ def _substitute(lower: Float[Array, "k k"], b: Float[Array, "k m"]) -> Float[Arr
     return jax.lax.fori_loop(0, k, backward, jax.lax.fori_loop(0, k, forward, jnp.zeros_like(b)))
 
 
+def nearest_seen_cells(
+    directions: Float[Array, "k 3"], cell: Int[Array, " r"], seen: Bool[Array, " k"], n: int
+) -> tuple[Int[Array, "r n"], Bool[Array, "r n"]]:
+    """The `n` seen cells other than cell_r whose generators are nearest cell_r's (r, n), and
+    which of them are real (False where fewer than n other cells are seen)."""
+    k = directions.shape[0]
+    dots = directions[cell] @ directions.T  # (r, k)
+    usable = seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])
+    order = jnp.argsort(-jnp.where(usable, dots, -jnp.inf), axis=1)[:, :n]
+    return order, jnp.take_along_axis(usable, order, axis=1)
+
+
+def _held_out(
+    p: Float[Array, "k k"], seen: Bool[Array, " k"], cell: Int[Array, " r"], b: Float[Array, "r k"]
+) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
+    """`LinearEstimator._held_out_solve` from the inverse P of the normal matrix of `seen`."""
+    k = p.shape[0]
+    m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(p.dtype)  # (r, k)
+    b = b * m
+    column = p[cell]  # (r, k): P_{i·} = P_{·i}
+    z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
+    return m * z, m
+
+
 def _moments(c, y, w):
     w = w / jnp.maximum(jnp.sum(w), jnp.finfo(w.dtype).tiny)
     return (c * w[:, None]).T @ c, (y * w[:, None]).T @ c
@@ -196,13 +339,15 @@ def fit_estimator(
     metric: Float[Array, "k k"] | None = None,
     noise: float = READING_NOISE,
     folds: int = SHRINKAGE_FOLDS,
+    suns: Float[Array, "e 3"] | None = None,
 ) -> LinearEstimator:
     """Fit a `LinearEstimator` on samples: their piecewise-constant `coefficients` (with the
     reading noise σ = `noise` applied in the moments), the `targets` y and the sample
     `weights` (0 drops a sample, e.g. padding). λ minimises the cross-validated error
     Σ_e w_e (ŷ_e − y_e)ᵀ G (ŷ_e − y_e) over `SHRINKAGE_GRID`, G = `metric` (default I),
     with the samples dealt to `folds` folds in turn. Differentiable in the moments (λ is a
-    choice: no gradient)."""
+    choice: no gradient). `suns`: the samples' sun directions (z ≤ 0 for none), for a
+    sun-aware estimate's `SunMoments`."""
     e, k = coefficients.shape
     dtype = coefficients.dtype
     g = jnp.eye(k, dtype=dtype) if metric is None else metric
@@ -223,4 +368,5 @@ def fit_estimator(
     errors = sum(fold_error(f) for f in range(folds))
     shrinkage = jax.lax.stop_gradient(grid[jnp.argmin(errors)])
     sxx, syx = _moments(coefficients, targets, weights)
-    return LinearEstimator(sxx, syx, shrinkage, noise)
+    sun = None if suns is None else sun_moments(coefficients, weights, suns, sxx)
+    return LinearEstimator(sxx, syx, shrinkage, noise, sun)

@@ -66,6 +66,13 @@ class AbstractPrepared(eqx.Module):
             fit=fit,
         )
 
+    def _suns(self, rows: Rows) -> Float[Array, "r 3"] | None:
+        """The rows' suns for a sun-aware estimate's `SunMoments` (the zero vector where a row
+        has no sun), or None for a reconstruction that does not use the sun."""
+        if not self.reconstruction.uses_sun:
+            return None
+        return jnp.where((rows.sun_irradiance > 0)[:, None], rows.sun_direction, 0.0)
+
     @abc.abstractmethod
     def per_row(self, basis: AbstractDiscrete) -> dict[str, Float[Array, " r"]]:
         """Each metric per environment row."""
@@ -234,7 +241,14 @@ class PreparedRadiance(AbstractPrepared):
         y = safe_divide(integrals, omega[None, :])
         w = safe_divide(rows.weight.astype(norm2.dtype), norm2)
         prior = self.reconstruction.prior
-        return fit_estimator(c, y.astype(c.dtype), w, metric=jnp.diag(omega), noise=prior.noise)
+        return fit_estimator(
+            c,
+            y.astype(c.dtype),
+            w,
+            metric=jnp.diag(omega),
+            noise=prior.noise,
+            suns=self._suns(rows),
+        )
 
     def per_row(self, basis):
         rows = self.rows
@@ -427,7 +441,9 @@ class PreparedShading(AbstractPrepared):
         y = spd_solve(gram, (target.astype(wide) @ t / m).T).T
         w = safe_divide(data.rows.weight.astype(wide), data.scale.astype(wide) ** 2)
         prior = self.reconstruction.prior
-        return fit_estimator(c.astype(wide), y, w, metric=gram, noise=prior.noise)
+        return fit_estimator(
+            c.astype(wide), y, w, metric=gram, noise=prior.noise, suns=self._suns(data.rows)
+        )
 
     def per_row(self, basis):
         # (M, k): ∫ T_m B_i, in the transport's dtype (that of the rows).

@@ -14,13 +14,14 @@ c_i = S_i / (ρ/π C_i) (zero on cells that were not seen):
   v_i = (n_i·s)⁺ [s ∈ P_i] / C_i; a printed probe: its calibrated response to a directional
   light, which leaks into every patch). With the sky in the sun's cell i* estimated from the
   other seen cells, x_{i*} = aᵀ x (by the 3 nearest seen cells' mean, or by the prior's
-  regression), the readings c = x + Ê v give
+  regression on the samples whose sun was near s, `SunMoments`), the readings c = x + Ê v give
 
       Ê = (c_{i*} − aᵀ c) / (v_{i*} − aᵀ v),   x = c − Ê v,
 
-  and the sky x goes on to `sky` (`PiecewiseConstant` or `PriorLinear`, with the sun's cell
-  held out). A sun below the horizon, or a patch that barely faces it (v_{i*} below
-  `MIN_SIGNATURE`), or Ê ≤ 0 (behind a cloud) gives no sun term: `Estimate.sun_detected`.
+  and the sky x goes on to `sky` (`PiecewiseConstant`, or `PriorLinear` with x_{i*} = aᵀx
+  read as the sun's cell's sky). A sun below the horizon, or a patch that barely faces it
+  (v_{i*} below `MIN_SIGNATURE`), or Ê ≤ 0 (behind a cloud) gives no sun term:
+  `Estimate.sun_detected`.
 """
 
 import abc
@@ -30,7 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from ..lighting import EnvironmentBatch
-from ._estimator import READING_NOISE, LinearEstimator
+from ._estimator import READING_NOISE, LinearEstimator, nearest_seen_cells
 
 #: The smallest sun signature v_{i*} C_{i*} = (n_{i*}·s)⁺ for which the sun is estimated: below
 #: it (the sun's patch at more than 87° from the sun) the sun adds under 5 % of its normal
@@ -217,14 +218,10 @@ def sun_neighbour_weights(
     """a (r, k): the mean of the `SUN_NEIGHBOURS` seen cells whose generators are nearest
     `cell`'s (fewer if fewer are seen)."""
     k = directions.shape[0]
-    dots = directions[cell] @ directions.T  # (r, k)
-    usable = seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])
-    dots = jnp.where(usable, dots, -jnp.inf)
-    n = min(SUN_NEIGHBOURS, k - 1)
-    order = jnp.argsort(-dots, axis=1)[:, :n]
-    pick = jnp.take_along_axis(usable, order, axis=1).astype(directions.dtype)
+    order, usable = nearest_seen_cells(directions, cell, seen, min(SUN_NEIGHBOURS, k - 1))
+    pick = usable.astype(directions.dtype)
     rows = jnp.arange(cell.shape[0])[:, None]
-    a = jnp.zeros(dots.shape, directions.dtype).at[rows, order].add(pick)
+    a = jnp.zeros((cell.shape[0], k), directions.dtype).at[rows, order].add(pick)
     return a / jnp.maximum(jnp.sum(a, axis=1, keepdims=True), 1.0)
 
 
@@ -263,15 +260,20 @@ class SunAware(AbstractReconstruction):
         elif estimator is None:
             raise ValueError("SunAware(sky=PriorLinear()) needs its fitted `estimator`")
         else:
-            # One inverse for the readings, the held-out estimates and the plain one.
+            # One inverse for the pooled readings and the estimate.
             inverse = estimator.inverse(seen)
-            # Every cell read from the others, then each row's sun cell's.
-            a = estimator.readings(seen, inverse)[cell].astype(c.dtype)
+            # Each row's sun cell read from the others, by the moment of the samples whose
+            # sun was near this row's (`SunMoments`; the pooled moment without).
+            a = estimator.sun_readings(seen, cell, sun.direction, directions, inverse)
+            a = a.astype(c.dtype)
         g = -a.at[rows, cell].add(-1.0)  # e_{i*} − a (a is zero at i*)
         den = jnp.sum(g * v, axis=1)
         usable = sun.usable & seen[cell] & (den > 0)
-        e = jnp.where(usable, jnp.sum(g * c, axis=1) / jnp.where(usable, den, 1.0), 0.0)
-        detected = usable & (e > 0)
+        excess = jnp.sum(g * c, axis=1)
+        e = jnp.where(usable, excess / jnp.where(usable, den, 1.0), 0.0)
+        # Ê > 0 beyond the sum's rounding (a sky with no excess in the sun's cell gives 0).
+        rounding = k * jnp.finfo(c.dtype).eps * jnp.sum(jnp.abs(g * c), axis=1)
+        detected = usable & (excess > rounding)
         e = jnp.where(detected, e, 0.0)
         x = c - e[:, None] * v
         in_cell = detected[:, None] & (jnp.arange(k)[None, :] == cell[:, None])
@@ -280,14 +282,13 @@ class SunAware(AbstractReconstruction):
         if self.sky.prior is None:
             known = _seen_rows(seen, c)
             return Estimate(x, e, known, known & ~read, detected)
-        # The prior, with each row's sun cell held out when the sun was taken out of it.
-        # Each row's sun cell held out (one inverse, downdated per row).
-        xr = jnp.where(read, x, 0.0)
-        held_out = estimator.held_out_apply(
-            seen, cell, xr.astype(estimator.second_moment.dtype), inverse
-        )
-        plain = xr @ estimator.matrix(seen, inverse).T.astype(c.dtype)
-        out = jnp.where(detected[:, None], held_out.astype(c.dtype), plain)
+        # The prior's estimate from every seen cell, the sun's cell read as its sky
+        # x_{i*} = aᵀx: the sky of the aureole that the sun-conditioned a reads stays in the
+        # sky. (Holding the sun's cell out and filling it from the pooled moment scored the
+        # same with the pooled a, 0.777 % and 2.220 % on Zürich with 14d and 6d, and put the
+        # aureole back: 0.864 % and 2.802 % with the sun-conditioned a.)
+        xs = jnp.where(seen[None, :], x, 0.0)
+        out = xs @ estimator.matrix(seen, inverse).T.astype(c.dtype)
         return Estimate(out, e, jnp.ones_like(read), ~read, detected)
 
     def fitted_on(self, samples) -> "SunAware":

@@ -13,8 +13,10 @@ c = D Q S, D = diag(coefficient_scale), the paper's piecewise-constant coefficie
   / C_i; a printed probe: `sun_signature` at the node of `sun_signature_directions` nearest s),
   Ê = (c_{i*} − a·c) / (v_{i*} − a·v) when positive (else no sun), x = c − Ê v,
   x_{i*} = a·x; shade with ĉ = x and the directional light Ê at s.
-- ``sun+prior``: the same with a = `sun_prior_reading`[i*], then ĉ = `sun_prior_matrices`[i*] x
-  (x_{i*} set to 0 before the product: the matrix holds the sun's cell out).
+- ``sun+prior``: the same with a = `sun_prior_reading`[b, i*], b the row of `sun_prior_anchors`
+  nearest s (the prior's regression on the samples whose sun was near there; one anchor for an
+  estimate without `SunMoments`), then ĉ = `sun_prior_matrix` x (x with x_{i*} = a·x, as for
+  ``sun``; the matrix is W of ``prior``, on coefficients).
 """
 
 import numpy as np
@@ -50,13 +52,14 @@ def reconstruction_arrays(
             raise ValueError(f"the estimator is for k = {estimator.k}, the design has k = {k}")
         w = np.asarray(estimator.matrix(seen), np.float64)
         out["reconstruction_prior"] = w @ readings_to_coefficients
-        out["sun_prior_reading"] = np.asarray(estimator.readings(seen), np.float64)
-        out["sun_prior_matrices"] = np.stack(
-            [
-                np.asarray(estimator.matrix(seen & (jnp.arange(k) != i)), np.float64)
-                for i in range(k)
-            ]
-        )
+        if estimator.sun is None:
+            out["sun_prior_anchors"] = np.array([[0.0, 0.0, 1.0]])
+            out["sun_prior_reading"] = np.asarray(estimator.readings(seen), np.float64)[None]
+        else:
+            out["sun_prior_anchors"] = np.asarray(estimator.sun.anchors, np.float64)
+            tables = estimator.sun_tables(seen, jnp.asarray(d))
+            out["sun_prior_reading"] = np.asarray(tables, np.float64)
+        out["sun_prior_matrix"] = w
     if response is not None:
         m = np.asarray(response.matrix, np.float64) / np.asarray(response.weights)[None, :]
         q = np.asarray(response.calibration, np.float64)
@@ -77,11 +80,12 @@ def reconstructions_doc(arrays: dict, estimator: dict | None) -> dict:
         "definition": (
             "c = reconstruction_piecewise @ S (S: calibrated patch readings per channel). "
             "prior: c_hat = reconstruction_prior @ S. sun (sun at unit s in cell i*): "
-            "a = sun_neighbours[i*] (sun+prior: sun_prior_reading[i*]), v = signature of s "
+            "a = sun_neighbours[i*] (sun+prior: sun_prior_reading[b, i*], b the row of "
+            "sun_prior_anchors nearest s), v = signature of s "
             "(ideal: v_i = max(n_i.s, 0)/C_i at i = i*, else 0; printed: sun_signature at the "
             "nearest row of sun_signature_directions), E = (c[i*] - a.c)/(v[i*] - a.v) if > 0 "
-            "else no sun; x = c - E v; x[i*] = a.x; sun: c_hat = x; sun+prior: x[i*] = 0, "
-            "c_hat = sun_prior_matrices[i*] @ x. Shade: PRT dot product with c_hat plus "
+            "else no sun; x = c - E v; x[i*] = a.x; sun: c_hat = x; sun+prior: "
+            "c_hat = sun_prior_matrix @ x. Shade: PRT dot product with c_hat plus "
             "albedo/pi * E * max(n.s, 0) * V(s) (the engine's shadow map: see shaders)."
         ),
         "estimator": estimator,

@@ -32,7 +32,7 @@ class Tables:
     - `heading_deg`: the azimuth of the engines' −Z axis (0: North); ARKit's matrix is
       North-fixed whatever it is (`probeopt.prt.engine_matrix`).
     - `reconstructions`: the arrays that apply each reconstruction (`_reconstructions.py`);
-      `estimator`: the prior estimate's `probeopt.estimator/1` text, or None.
+      `estimator`: the prior estimate's `probeopt.estimator/2` text, or None.
     """
 
     name: str
