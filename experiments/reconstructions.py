@@ -18,6 +18,9 @@ scored on its "test" split, `PriorLinear(samples=train)`):
    regressed on the other cells by the prior's sun-conditioned moments, `train_estimator`;
    not in --quick); and `SunAware()` without reading noise (what the sky estimated in the
    sun's cell costs alone).
+   2b. The same on skies of another model, clear CIE standard general skies
+   (`CIE_CLEAR_SKIES`, `cie_skies`), with section 2's estimates (no target; sun+prior also
+   without its sun-conditioned moments).
 3. Held-out rooms (`IndoorPrior()`): designs 14d-indoor, 14d and an optimized k = 14 design
    (none is committed in the repository: `probeopt.optimize.design` on the indoor prior with
    the library defaults; not run in --quick, whose test must stay under a minute: even a
@@ -54,6 +57,15 @@ SUN_TARGET = {"14d": 0.03, "6d": 0.05}
 E_SUN_TARGET = 0.03
 PRIOR_GAIN_TARGET = 0.10
 HIDDEN_RATIO_TARGET = 1.5
+#: Section 2b's skies of another model: the clear types of the CIE standard general sky (ISO
+#: 15469:2004 / CIE S 011/E:2003), (a, b, c, d, e) of the gradation φ(Z) = 1 + a exp(b / cos Z)
+#: and the indicatrix f(χ) = 1 + c (exp(dχ) − exp(dπ/2)) + e cos²χ: 11 white-blue sky with a
+#: distinct solar corona, 12 the CIE standard clear sky (low turbidity), 13 clear, polluted.
+CIE_CLEAR_SKIES = {
+    11: (-1.0, -0.55, 10.0, -3.0, 0.45),
+    12: (-1.0, -0.32, 10.0, -3.0, 0.45),
+    13: (-1.0, -0.32, 16.0, -3.0, 0.30),
+}
 #: The hidden-patch study's training sizes, as multiples of the library's indoor training size
 #: (with each prior's own default size added).
 HIDDEN_TRAIN_FACTORS = (0.25, 1, 4)
@@ -166,6 +178,33 @@ def sun_irradiance_errors(
     }
 
 
+def cie_skies(envs, grid, sky_type: int):
+    """`envs` with the sky above the horizon replaced by CIE standard general sky `sky_type`
+    (`CIE_CLEAR_SKIES`) for the same sun, scaled to the same luminance integral and mean
+    colour; the ground and the sun are kept."""
+    import jax.numpy as jnp
+
+    from probeopt.lighting import EnvironmentBatch
+    from probeopt.lighting.images import LUMA
+
+    a, b, c, d, e = CIE_CLEAR_SKIES[sky_type]
+    luma = jnp.asarray(LUMA, envs.radiance.dtype)
+    w = grid.directions  # (n, 3)
+    up = w[:, 2] > 0
+    cos_zenith = jnp.clip(w[:, 2], 1e-3, 1.0)
+    gradation = 1.0 + a * jnp.exp(b / cos_zenith)  # (n,)
+    chi = jnp.arccos(jnp.clip(envs.sun_direction @ w.T, -1.0, 1.0))  # (b, n)
+    indicatrix = 1.0 + c * (jnp.exp(d * chi) - jnp.exp(d * jnp.pi / 2)) + e * jnp.cos(chi) ** 2
+    shape = jnp.where(up[None, :], indicatrix * gradation[None, :], 0.0)  # (b, n)
+    sky = jnp.where(up[None, :, None], envs.radiance, 0.0)
+    power = (sky * grid.weights[None, :, None]).sum(axis=1)  # (b, 3)
+    scale = (power @ luma) / (shape @ grid.weights)  # (b,)
+    colour = power / (power @ luma)[:, None]  # (b, 3), luminance 1
+    cie = (scale[:, None] * shape)[..., None] * colour[:, None, :]
+    radiance = jnp.where(up[None, :, None], cie, envs.radiance)
+    return EnvironmentBatch(radiance, envs.sun_direction, envs.sun_irradiance)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -179,7 +218,14 @@ def main(argv=None) -> int:
     from probeopt._atomic import write_text
     from probeopt.design import outdoor_preset, preset
     from probeopt.lighting import IndoorPrior, SunPathPrior
-    from probeopt.model import EVAL_TRANSPORT, READING_NOISE, PriorLinear, SunAware, train_estimator
+    from probeopt.model import (
+        EVAL_TRANSPORT,
+        READING_NOISE,
+        LinearEstimator,
+        PriorLinear,
+        SunAware,
+        train_estimator,
+    )
     from probeopt.optimize import (
         DEFAULT_GRID_SIZE,
         DEFAULT_TEST,
@@ -266,7 +312,7 @@ def main(argv=None) -> int:
     release_programs()
     # 2. The sun's irradiance from noisy readings.
     t0 = time.perf_counter()
-    e_sun = {}
+    e_sun, fitted_sun = {}, {}
     for d, dd in designs.items():
         noise_key = jax.random.fold_in(key, 2)  # the same noise for both reconstructions
         e_sun[d] = {
@@ -286,6 +332,7 @@ def main(argv=None) -> int:
             e_sun[d]["sun+prior"] = sun_irradiance_errors(
                 dd, sun_test, grid, noise_key, sun_prior, noise=READING_NOISE, estimator=fitted
             )
+            fitted_sun[d] = fitted
     seconds["e_sun"] = time.perf_counter() - t0
     lines = [
         "| design | reconstruction | median | 95th percentile | max | median Ê/E − 1 | "
@@ -326,6 +373,66 @@ def main(argv=None) -> int:
                     numbers,
                 )
     results["e_sun"] = {"noise": READING_NOISE, "seconds": seconds["e_sun"], "designs": e_sun}
+
+    release_programs()
+    # 2b. The same on skies of another model (CIE), the estimates still fitted on Preetham's.
+    t0 = time.perf_counter()
+    e_cie = {}
+    for d in ("14d", "6d"):
+        noise_key = jax.random.fold_in(key, 6)
+        for t in CIE_CLEAR_SKIES:
+            envs = cie_skies(sun_test, grid, t)
+            by = {
+                "sun": sun_irradiance_errors(
+                    designs[d], envs, grid, noise_key, SunAware(), noise=READING_NOISE
+                )
+            }
+            if d in fitted_sun:
+                est = fitted_sun[d]
+                for name, e in (
+                    ("sun+prior", est),
+                    # The same estimate without its sun-conditioned moments.
+                    (
+                        "sun+prior, pooled moment",
+                        LinearEstimator(
+                            est.second_moment, est.cross_moment, est.shrinkage, est.noise
+                        ),
+                    ),
+                ):
+                    by[name] = sun_irradiance_errors(
+                        designs[d],
+                        envs,
+                        grid,
+                        noise_key,
+                        SunAware(PriorLinear()),
+                        noise=READING_NOISE,
+                        estimator=e,
+                    )
+            e_cie[f"{d}, CIE type {t}"] = by
+    seconds["e_sun_cie"] = time.perf_counter() - t0
+    lines = [
+        "| design, sky | reconstruction | median | 95th percentile | max | median Ê/E − 1 |",
+        "| --- | --- | ---: | ---: | ---: | ---: |",
+    ]
+    for case, by in e_cie.items():
+        for r, v in by.items():
+            lines.append(
+                f"| {case} | {r} | {pct(v['median'])} | {pct(v['p95'])} | {pct(v['max'])} | "
+                f"{100 * v['median_signed']:+.2f} % |"
+            )
+    report += [
+        "## 2b. The sun's irradiance on skies of another model",
+        "",
+        "As section 2, on the same held-out suns, with each sky above the horizon replaced by "
+        "a clear CIE standard general sky (ISO 15469; types 11–13, `CIE_CLEAR_SKIES`) of the "
+        "same luminance integral and colour; the prior estimates are section 2's, fitted on "
+        "the Preetham skies of the prior, so this measures how they carry to a sky model "
+        f"they were not fitted on (no target); {seconds['e_sun_cie']:.0f} s.",
+        "",
+        *lines,
+        "",
+    ]
+    results["e_sun_cie"] = {"noise": READING_NOISE, "seconds": seconds["e_sun_cie"], "cases": e_cie}
 
     release_programs()
     # 3. Held-out rooms.

@@ -329,6 +329,12 @@ def check_reconstructions(out: pathlib.Path) -> None:
         assert list(by) == ["sun", "sun, no reading noise"], d
         for v in by.values():
             assert v["n"] == settings["n_test"] and 0 < v["median"] <= v["p95"] <= v["max"], d
+    cie = report["e_sun_cie"]["cases"]
+    assert list(cie) == [f"{d}, CIE type {t}" for d in ("14d", "6d") for t in (11, 12, 13)]
+    for case, by in cie.items():
+        assert list(by) == ["sun"], case  # the prior's rows are not run in --quick
+        v = by["sun"]
+        assert v["n"] == settings["n_test"] and 0 < v["median"] <= v["p95"] <= v["max"], case
     rooms = report["rooms"]["shading"]
     assert list(rooms) == ["14d-indoor", "14d"] and report["rooms"]["optimized"] is None
     hidden = report["hidden"]
@@ -373,7 +379,7 @@ def check_reconstructions(out: pathlib.Path) -> None:
 
     # results.md: one table per case and the targets table, with the JSON's numbers.
     tables = _tables((out / "results.md").read_text(encoding="utf-8"))
-    assert len(tables) == 5
+    assert len(tables) == 6
     first = {row[0]: row[1:] for row in tables[0][2:]}
     assert list(first) == list(zurich)
     for d, by in zurich.items():
