@@ -178,6 +178,22 @@ def sun_irradiance_errors(
     }
 
 
+def irradiance_table(label: str, cases: dict) -> list[str]:
+    """The Markdown rows of `sun_irradiance_errors` results, {case: {reconstruction: ...}}."""
+    lines = [
+        f"| {label} | reconstruction | median | 95th percentile | max | median Ê/E − 1 | "
+        "sun detected |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for case, by in cases.items():
+        for r, v in by.items():
+            lines.append(
+                f"| {case} | {r} | {pct(v['median'])} | {pct(v['p95'])} | {pct(v['max'])} | "
+                f"{100 * v['median_signed']:+.2f} % | {v['detected']} of {v['n']} |"
+            )
+    return lines
+
+
 def cie_skies(envs, grid, sky_type: int):
     """`envs` with the sky above the horizon replaced by CIE standard general sky `sky_type`
     (`CIE_CLEAR_SKIES`) for the same sun, scaled to the same luminance integral and mean
@@ -334,17 +350,7 @@ def main(argv=None) -> int:
             )
             fitted_sun[d] = fitted
     seconds["e_sun"] = time.perf_counter() - t0
-    lines = [
-        "| design | reconstruction | median | 95th percentile | max | median Ê/E − 1 | "
-        "sun detected |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for d, by in e_sun.items():
-        for r, v in by.items():
-            lines.append(
-                f"| {d} | {r} | {pct(v['median'])} | {pct(v['p95'])} | {pct(v['max'])} | "
-                f"{100 * v['median_signed']:+.2f} % | {v['detected']} of {v['n']} |"
-            )
+    lines = irradiance_table("design", e_sun)
     report += [
         "## 2. The sun's irradiance: error of Ê/E (luminance), true sun direction",
         "",
@@ -410,16 +416,7 @@ def main(argv=None) -> int:
                     )
             e_cie[f"{d}, CIE type {t}"] = by
     seconds["e_sun_cie"] = time.perf_counter() - t0
-    lines = [
-        "| design, sky | reconstruction | median | 95th percentile | max | median Ê/E − 1 |",
-        "| --- | --- | ---: | ---: | ---: | ---: |",
-    ]
-    for case, by in e_cie.items():
-        for r, v in by.items():
-            lines.append(
-                f"| {case} | {r} | {pct(v['median'])} | {pct(v['p95'])} | {pct(v['max'])} | "
-                f"{100 * v['median_signed']:+.2f} % |"
-            )
+    lines = irradiance_table("design, sky", e_cie)
     report += [
         "## 2b. The sun's irradiance on skies of another model",
         "",
