@@ -77,18 +77,9 @@ class LinearEstimator(eqx.Module):
     def k(self) -> int:
         return self.second_moment.shape[0]
 
-    def _normal(
-        self, seen: Bool[Array, " k"], moment: Float[Array, "k k"] | None = None
-    ) -> Float[Array, "k k"]:
-        """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one (Σ the pooled
-        second moment, or `moment`)."""
-        moment = self.second_moment if moment is None else moment
-        m = seen.astype(moment.dtype)
-        diag = jnp.diagonal(moment)
-        sxx = moment * m[:, None] * m[None, :]
-        # A relative floor keeps a cell that no sample lit (Σ_ii = 0) invertible.
-        floor = 1e-12 * jnp.maximum(jnp.max(diag), jnp.finfo(diag.dtype).tiny)
-        return sxx + jnp.diag(m * (self.noise**2 * diag + floor) + (1.0 - m))
+    def _normal(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
+        """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one."""
+        return _normal_matrix(self.second_moment, seen.astype(self.second_moment.dtype), self.noise)
 
     def inverse(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
         """P, the inverse of the normal matrix of `seen` (symmetric): what `regression`,
@@ -126,8 +117,13 @@ class LinearEstimator(eqx.Module):
         held out), and that mask. From one inverse P of the normal matrix of `seen`, by the
         rank-one downdate (N_{−i,−i})⁻¹ = P_{−i,−i} − P_{−i,i} P_{i,−i} / P_ii (the Schur
         complement): O(k²) per row, no matrix per row."""
+        k, dtype = self.k, self.second_moment.dtype
         p = self.inverse(seen) if inverse is None else inverse
-        return _held_out(p, seen, cell, b)
+        m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(dtype)  # (r, k)
+        b = b * m
+        column = p[cell]  # (r, k): P_{i·} = P_{·i}
+        z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
+        return m * z, m
 
     def readings(
         self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
@@ -162,11 +158,7 @@ class LinearEstimator(eqx.Module):
         target = moments[at, near, cell[:, None]]  # (r, m)
         rows = jnp.arange(r)[:, None]
         v = valid.astype(dtype)
-        diag = jnp.diagonal(sub, axis1=1, axis2=2)
-        floor = 1e-12 * jnp.maximum(jnp.max(diag, axis=1, keepdims=True), jnp.finfo(dtype).tiny)
-        normal = sub * v[:, :, None] * v[:, None, :] + jax.vmap(jnp.diag)(
-            v * (self.noise**2 * diag + floor) + (1.0 - v)
-        )
+        normal = jax.vmap(_normal_matrix, (0, 0, None))(sub, v, self.noise)
         weights = jax.vmap(lambda a, b: spd_solve(a, b[:, None])[:, 0])(normal, target * v)
         return jnp.zeros((r, k), dtype).at[rows, near].add(weights * v)
 
@@ -314,16 +306,16 @@ def nearest_seen_cells(
     return order, jnp.take_along_axis(usable, order, axis=1)
 
 
-def _held_out(
-    p: Float[Array, "k k"], seen: Bool[Array, " k"], cell: Int[Array, " r"], b: Float[Array, "r k"]
-) -> tuple[Float[Array, "r k"], Float[Array, "r k"]]:
-    """`LinearEstimator._held_out_solve` from the inverse P of the normal matrix of `seen`."""
-    k = p.shape[0]
-    m = (seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])).astype(p.dtype)  # (r, k)
-    b = b * m
-    column = p[cell]  # (r, k): P_{i·} = P_{·i}
-    z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
-    return m * z, m
+def _normal_matrix(
+    moment: Float[Array, "k k"], m: Float[Array, " k"], noise: float
+) -> Float[Array, "k k"]:
+    """The normal matrix of `LinearEstimator._normal`: Σ + σ² diag Σ on the block where the
+    mask `m` is 1, the identity where it is 0."""
+    diag = jnp.diagonal(moment)
+    sxx = moment * m[:, None] * m[None, :]
+    # A relative floor keeps a cell that no sample lit (Σ_ii = 0) invertible.
+    floor = 1e-12 * jnp.maximum(jnp.max(diag), jnp.finfo(diag.dtype).tiny)
+    return sxx + jnp.diag(m * (noise**2 * diag + floor) + (1.0 - m))
 
 
 def _moments(c, y, w):
