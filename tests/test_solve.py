@@ -114,6 +114,21 @@ def test_chunked_solve_matches_optx_minimise(problem, solver):
         )
 
 
+def test_final_loss_of_a_solver_that_steps_elsewhere(problem):
+    # Not an OptaxMinimiser: its step's aux need not be the loss at the iterate it steps from,
+    # so the solve evaluates the final iterate's hard loss on its own (the other branch).
+    objective, prepared, grid, y0 = problem
+    solver = optx.GradientDescent(learning_rate=0.05, rtol=1e-3, atol=1e-3)
+    solved = solve(objective, solver, y0, prepared, grid, STEPS, [lambda *_: None] * 3, chunk=CHUNK)
+    tol = TOL_SOLVE["iterates"]
+    for i, sol in enumerate(_reference(objective, solver, y0, prepared, grid, STEPS)):
+        np.testing.assert_allclose(solved.y["p"][i], sol.value["p"], rtol=tol, atol=tol)
+        y = {"p": jnp.asarray(solved.y["p"][i])}
+        np.testing.assert_allclose(
+            solved.values[i], float(prepared(objective.basis(y, grid))), rtol=tol
+        )
+
+
 _TWICE = """
 import json, logging, sys
 import jax

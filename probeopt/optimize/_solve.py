@@ -55,8 +55,10 @@ class Endpoints(NamedTuple):
     values: np.ndarray
 
 
-def _init(objective: Objective, solver: optx.AbstractMinimiser, y: PyTree, args: tuple) -> Any:
-    f_struct, aux_struct = eqx.filter_eval_shape(objective, y, args)
+def _init(
+    objective: Objective, solver: optx.AbstractMinimiser, y: PyTree, args: tuple, structs: tuple
+) -> Any:
+    f_struct, aux_struct = structs
     return solver.init(objective, y, args, {}, f_struct, aux_struct, frozenset())
 
 
@@ -76,45 +78,71 @@ def _running(carry: _Carry) -> Bool[Array, ""]:
 # runs under standard promotion, the objective under the caller's own (`Objective.promotion`).
 
 
+def _structs(objective, y0, prepared, grid) -> tuple[Any, Any]:
+    """The objective's (value, aux) shapes for one start: traced once here (the loss is the
+    costliest thing to trace), then handed to both compiled programs as static arguments."""
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), y0)
+    with jax.numpy_dtype_promotion("standard"):
+        return eqx.filter_eval_shape(objective, one, (prepared, grid, one["p"]))
+
+
 @eqx.filter_jit
-def _begin(objective, solver, y0, prepared, grid):
-    """Every start's initial `_Carry`: the solver's `init` and `terminate` at y0."""
+def _begin(objective, solver, y0, prepared, grid, structs):
+    """Every start's initial `_Carry`: the solver's `init` and `terminate` at y0. `structs`:
+    the objective's (value, aux) shapes (`_structs`), traced once for both programs."""
 
     def one(y0):
         # Each start is its own anchor (`Objective.anchor`): the pull is toward where it began.
         args = (prepared, grid, y0["p"])
         with jax.numpy_dtype_promotion("standard"):
-            state = _init(objective, solver, y0, args)
+            state = _init(objective, solver, y0, args, structs)
             terminate, result = _terminate(objective, solver, y0, args, state)
-        f_struct = eqx.filter_eval_shape(objective, y0, args)[0]
-        value = jnp.full((), jnp.nan, f_struct.dtype)
+        value = jnp.full((), jnp.nan, structs[0].dtype)
         dynamic = eqx.filter(state, eqx.is_array)
         return _Carry(y0, jnp.array(0), dynamic, terminate, result, value, jnp.array(False))
 
     return jax.lax.map(one, y0)
 
 
+def _aux_at_iterate(solver: optx.AbstractMinimiser) -> bool:
+    """Whether `solver.step`'s aux is the objective's at the iterate it steps from (an
+    `optx.OptaxMinimiser` evaluates the value and gradient there, and nowhere else): then one
+    more step at the final iterate, its update thrown away, gives the hard training loss there
+    from the loop's own program, and no second copy of the loss is compiled for it."""
+    return isinstance(solver, optx.OptaxMinimiser)
+
+
+def _finished(carry: _Carry, max_steps: Int[Array, ""]) -> Bool[Array, ""]:
+    return jnp.invert(_running(carry)) | (carry.steps >= max_steps)
+
+
 @eqx.filter_jit
-def _advance(objective, solver, carry, anchors, prepared, grid, max_steps, chunk):
+def _advance(objective, solver, carry, anchors, prepared, grid, structs, max_steps, chunk):
     """Every start moved on by at most `chunk` steps (`lax.map`, one start after the other, not
     `vmap`: the loss's segment sums and its nearest-cell search are per design, and batched they
     run 10-15x slower than three designs in turn). Returns the new carry, the steps each start
     took, each step's aux (loss, penalty), (starts, chunk) with NaN past the steps taken, and
-    whether each start is done; a start that is done has its hard training loss in the carry."""
+    whether each start is done; a start that is done has its hard training loss in the carry:
+    the aux of one more step whose update is dropped (`_aux_at_iterate`), else one evaluation
+    of the loss."""
+    evaluate_in_loop = _aux_at_iterate(solver)
 
     def one(carry, anchor):
         args = (prepared, grid, anchor)
         with jax.numpy_dtype_promotion("standard"):
             # The state's static part, as `init` builds it (only traced: nothing of it runs).
-            static = eqx.filter(_init(objective, solver, carry.y, args), eqx.is_array, inverse=True)
-            aux_struct = eqx.filter_eval_shape(objective, carry.y, args)[1]
+            state = _init(objective, solver, carry.y, args, structs)
+            static = eqx.filter(state, eqx.is_array, inverse=True)
             record = jax.tree.map(
-                lambda s: jnp.full((chunk, *s.shape), jnp.nan, s.dtype), aux_struct
+                lambda s: jnp.full((chunk, *s.shape), jnp.nan, s.dtype), structs[1]
             )
 
             def going(loop):
                 i, c, _ = loop
-                return (i < chunk) & _running(c) & (c.steps < max_steps)
+                more = (i < chunk) & _running(c) & (c.steps < max_steps)
+                if evaluate_in_loop:
+                    more = more | (_finished(c, max_steps) & jnp.invert(c.evaluated))
+                return more
 
             def step(loop):
                 i, c, record = loop
@@ -122,15 +150,33 @@ def _advance(objective, solver, carry, anchors, prepared, grid, max_steps, chunk
                 y, state, aux = solver.step(objective, c.y, args, {}, state, frozenset())
                 # As in `optx.minimise`: the new state judged with the iterate it stepped from.
                 terminate, result = _terminate(objective, solver, c.y, args, state)
-                record = jax.tree.map(lambda r, a: r.at[i].set(a), record, aux)
                 state = eqx.filter(state, eqx.is_array)
-                c = c._replace(
+                moved = c._replace(
                     y=y, steps=c.steps + 1, state=state, terminate=terminate, result=result
                 )
-                return i + 1, c, record
+                if not evaluate_in_loop:
+                    record = jax.tree.map(lambda r, a: r.at[i].set(a), record, aux)
+                    return i + 1, moved, record
+                # A finished start's step only reads the loss at its final iterate.
+                final = _finished(c, max_steps)
+                keep = lambda old, new: jnp.where(final, old, new)
+                c = _Carry(
+                    jax.tree.map(keep, c.y, moved.y),
+                    keep(c.steps, moved.steps),
+                    jax.tree.map(keep, c.state, moved.state),
+                    keep(c.terminate, moved.terminate),
+                    optx.RESULTS.where(final, c.result, moved.result),
+                    jnp.where(final, aux[0].astype(c.value.dtype), c.value),
+                    final,
+                )
+                at = jnp.where(final, chunk, i)  # out of range: dropped
+                record = jax.tree.map(lambda r, a: r.at[at].set(a, mode="drop"), record, aux)
+                return i + jnp.where(final, 0, 1), c, record
 
             taken, carry, record = jax.lax.while_loop(going, step, (jnp.array(0), carry, record))
-        done = jnp.invert(_running(carry)) | (carry.steps >= max_steps)
+        done = _finished(carry, max_steps)
+        if evaluate_in_loop:
+            return carry, taken, record, done
         value = jax.lax.cond(
             done & jnp.invert(carry.evaluated),
             lambda: prepared(objective.basis(carry.y, grid)).astype(carry.value.dtype),
@@ -156,11 +202,12 @@ def solve(
     anchored at its own "p", with `solver` for at most `max_steps` steps, as `optx.minimise`
     would; `recorders[i](loss, penalty)` is called after each of start i's steps, a chunk of
     at most `chunk` steps at a time."""
-    carry = _begin(objective, solver, y0, prepared, grid)
+    structs = _structs(objective, y0, prepared, grid)
+    carry = _begin(objective, solver, y0, prepared, grid, structs)
     limit = jnp.asarray(max_steps)
     while True:
         carry, taken, record, done = _advance(
-            objective, solver, carry, y0["p"], prepared, grid, limit, chunk
+            objective, solver, carry, y0["p"], prepared, grid, structs, limit, chunk
         )
         taken, (losses, penalties), done = jax.device_get((taken, record, done))
         for i, recorder in enumerate(recorders):
