@@ -302,7 +302,8 @@ def nearest_seen_cells(
     k = directions.shape[0]
     dots = directions[cell] @ directions.T  # (r, k)
     usable = seen[None, :] & (jnp.arange(k)[None, :] != cell[:, None])
-    order = jnp.argsort(-jnp.where(usable, dots, -jnp.inf), axis=1)[:, :n]
+    # A partial selection, not a sort of every row (k = 110: 256 rows of 110).
+    _, order = jax.lax.top_k(jnp.where(usable, dots, -jnp.inf), n)
     return order, jnp.take_along_axis(usable, order, axis=1)
 
 
