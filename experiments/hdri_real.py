@@ -24,7 +24,7 @@ the held-out files with the other one (piecewise against prior-linear, its estim
 the training files). Writes ``results.md`` and ``results.json``.
 
     python experiments/hdri_real.py -o out/hdri-real [--quick] [--cache DIR] [--ks 14 30]
-        [--reconstruction piecewise|prior] [--anchor LAMBDA]
+        [--reconstruction piecewise|prior] [--anchor LAMBDA] [--n-train N]
 """
 
 import argparse
@@ -44,6 +44,8 @@ PACKAGE_URL = "https://registry.npmjs.org/@pmndrs/assets/-/assets-1.7.0.tgz"
 PACKAGE_SHA256 = "152bd218a3390703f184f0c6ce16e73c8f0a87f32d38530d418a09d33d8208dc"
 HELD_OUT = ("forest.exr", "hall.exr", "lab.exr", "park.exr", "sunrise.exr", "venice.exr")
 KS = (14, 30, 110)
+#: Training environments of each solve (draws of the training files, augmented).
+N_TRAIN = 64
 _PREFIX = "data:application/exr;base64,"
 
 
@@ -137,7 +139,15 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--anchor", type=float, default=None, help="design's anchor λ (default: the library's)"
     )
+    parser.add_argument(
+        "--n-train",
+        type=int,
+        default=N_TRAIN,
+        help=f"training environments of each solve (default {N_TRAIN}; not with --quick)",
+    )
     args = parser.parse_args(argv)
+    if args.n_train < 1:
+        parser.error(f"--n-train must be a positive integer, got {args.n_train}")
     return run(
         args.output,
         cache=args.cache,
@@ -146,11 +156,20 @@ def main(argv=None) -> int:
         ks=args.ks,
         reconstruction=args.reconstruction,
         anchor=args.anchor,
+        n_train=args.n_train,
     )
 
 
 def run(
-    out: pathlib.Path, *, cache, quick=False, seed=0, ks=None, reconstruction=None, anchor=None
+    out: pathlib.Path,
+    *,
+    cache,
+    quick=False,
+    seed=0,
+    ks=None,
+    reconstruction=None,
+    anchor=None,
+    n_train=None,
 ) -> int:
     jax.config.update("jax_enable_x64", True)
     from probeopt.lighting import HDRIPrior
@@ -163,7 +182,7 @@ def run(
         sizes = dict(n_train=8, n_val=8, steps=5, starts=1)
         n_eval, n_file, grid, resolution, ks = 8, 4, fibonacci_grid(2**11), 32, ks or (14,)
     else:
-        sizes = dict(n_train=64, n_val=64, steps=100, starts=2)
+        sizes = dict(n_train=n_train or N_TRAIN, n_val=64, steps=100, starts=2)
         n_eval, n_file, grid, resolution, ks = 128, 48, fibonacci_grid(2**13), 256, ks or KS
     started = time.perf_counter()
     folder, negatives = fetch_maps(pathlib.Path(cache))
