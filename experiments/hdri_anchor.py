@@ -40,7 +40,7 @@ def main(argv=None) -> int:
         sizes = dict(n_train=8, n_val=8, steps=5, starts=1)
         grid, resolution = fibonacci_grid(2**11), 32
     else:
-        sizes = dict(n_train=64, n_val=64, steps=100, starts=2)
+        sizes = dict(n_train=hdri_real.N_TRAIN, n_val=64, steps=100, starts=2)
         grid, resolution = fibonacci_grid(2**13), 256
     folder, _ = hdri_real.fetch_maps(args.cache)
     prior = HDRIPrior(folder, test_files=list(hdri_real.HELD_OUT), resolution=resolution)
