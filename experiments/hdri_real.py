@@ -169,7 +169,7 @@ def run(
     ks=None,
     reconstruction=None,
     anchor=None,
-    n_train=None,
+    n_train=N_TRAIN,
 ) -> int:
     jax.config.update("jax_enable_x64", True)
     from probeopt.lighting import HDRIPrior
@@ -182,7 +182,7 @@ def run(
         sizes = dict(n_train=8, n_val=8, steps=5, starts=1)
         n_eval, n_file, grid, resolution, ks = 8, 4, fibonacci_grid(2**11), 32, ks or (14,)
     else:
-        sizes = dict(n_train=n_train or N_TRAIN, n_val=64, steps=100, starts=2)
+        sizes = dict(n_train=n_train, n_val=64, steps=100, starts=2)
         n_eval, n_file, grid, resolution, ks = 128, 48, fibonacci_grid(2**13), 256, ks or KS
     started = time.perf_counter()
     folder, negatives = fetch_maps(pathlib.Path(cache))

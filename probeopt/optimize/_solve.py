@@ -139,9 +139,10 @@ def _advance(objective, solver, carry, anchors, prepared, grid, structs, max_ste
 
             def going(loop):
                 i, c, _ = loop
-                more = (i < chunk) & _running(c) & (c.steps < max_steps)
-                if evaluate_in_loop:
-                    more = more | (_finished(c, max_steps) & jnp.invert(c.evaluated))
+                finished = _finished(c, max_steps)
+                more = (i < chunk) & jnp.invert(finished)
+                if evaluate_in_loop:  # and the step that reads a finished start's final loss
+                    more = more | (finished & jnp.invert(c.evaluated))
                 return more
 
             def step(loop):
@@ -151,21 +152,16 @@ def _advance(objective, solver, carry, anchors, prepared, grid, structs, max_ste
                 # As in `optx.minimise`: the new state judged with the iterate it stepped from.
                 terminate, result = _terminate(objective, solver, c.y, args, state)
                 state = eqx.filter(state, eqx.is_array)
-                moved = c._replace(
-                    y=y, steps=c.steps + 1, state=state, terminate=terminate, result=result
-                )
-                if not evaluate_in_loop:
-                    record = jax.tree.map(lambda r, a: r.at[i].set(a), record, aux)
-                    return i + 1, moved, record
-                # A finished start's step only reads the loss at its final iterate.
+                # A finished start's step (`evaluate_in_loop` only) only reads the loss at its
+                # final iterate: its update is dropped.
                 final = _finished(c, max_steps)
                 keep = lambda old, new: jnp.where(final, old, new)
                 c = _Carry(
-                    jax.tree.map(keep, c.y, moved.y),
-                    keep(c.steps, moved.steps),
-                    jax.tree.map(keep, c.state, moved.state),
-                    keep(c.terminate, moved.terminate),
-                    optx.RESULTS.where(final, c.result, moved.result),
+                    jax.tree.map(keep, c.y, y),
+                    keep(c.steps, c.steps + 1),
+                    jax.tree.map(keep, c.state, state),
+                    keep(c.terminate, terminate),
+                    optx.RESULTS.where(final, c.result, result),
                     jnp.where(final, aux[0].astype(c.value.dtype), c.value),
                     final,
                 )
