@@ -16,6 +16,7 @@ from probeopt.model import (
     RotationJitter,
     ShadingLoss,
     measure,
+    prepare_loss,
     probe_coefficients,
 )
 from probeopt.model._assign import default_temperature
@@ -111,7 +112,7 @@ def test_rotated_measurement_matches_a_direct_computation(getkey):
     key = getkey()
     inner = ShadingLoss(n_transport=8)
     jitter = RotationJitter(inner, 4.0, 1, angles="fixed")
-    prepared = jitter.prepare(envs, grid, key=key)
+    prepared = prepare_loss(jitter, envs, grid, key=key)
     rotation = np.asarray(prepared.rotations[0])
     # A proper rotation by exactly 4°.
     np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-14)
@@ -209,7 +210,7 @@ def test_gradient_in_the_normals_matches_finite_differences(getkey):
     envs = _envs(getkey(), 2, grid)
     design = preset("14d")
     jitter = RotationJitter(ShadingLoss(n_transport=8), 4.0, 3)
-    prepared = jitter.prepare(envs, grid, key=getkey())
+    prepared = prepare_loss(jitter, envs, grid, key=getkey())
     tau = default_temperature(grid.size)
     f = jax.jit(lambda q: prepared(cell_basis(design.directions, safe_normalize(q), grid, tau)))
     q = design.normals

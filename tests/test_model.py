@@ -22,6 +22,7 @@ from probeopt.model import (
     basis_coefficients,
     design_metrics,
     measure,
+    prepare_loss,
     probe_coefficients,
     reconstruct,
     sh_coefficients,
@@ -256,10 +257,12 @@ def test_an_estimate_fitted_on_the_scored_rows_shares_their_coefficients(
     recon = SunAware(PriorLinear()) if reconstruction == "sun+prior" else PriorLinear()
     envs = SunPathPrior().sample(getkey(), 12, grid)
     if loss == "shading":
-        shared = ShadingLoss(n_transport=16, reconstruction=recon).prepare(envs, grid, key=getkey())
+        shared = prepare_loss(
+            ShadingLoss(n_transport=16, reconstruction=recon), envs, grid, key=getkey()
+        )
         samples = shared.truth_parts
     else:
-        shared = RadianceLoss(reconstruction=recon).prepare(envs, grid)
+        shared = prepare_loss(RadianceLoss(reconstruction=recon), envs, grid)
         samples = (shared.rows, shared.norm2)
     assert shared.fit_data is None
     separate = eqx.tree_at(lambda p: p.fit_data, shared, samples, is_leaf=lambda x: x is None)

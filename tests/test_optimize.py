@@ -16,7 +16,13 @@ from test_model import IndoorPrior, SmoothPrior, SunPathPrior
 
 from probeopt.design import preset, validate_design
 from probeopt.lighting.priors import split_key
-from probeopt.model import RadianceLoss, ShadingLoss, design_metrics, evaluation_loss
+from probeopt.model import (
+    RadianceLoss,
+    ShadingLoss,
+    design_metrics,
+    evaluation_loss,
+    prepare_loss,
+)
 from probeopt.optimize import (
     DesignError,
     Outcome,
@@ -294,7 +300,7 @@ def test_objective_is_finite_over_100_degenerate_starts(grid):
     from probeopt.optimize._objective import Constraints, Objective
 
     envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
-    prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
+    prepared = prepare_loss(ShadingLoss(n_transport=8), envs, grid, key=jax.random.key(1))
     objective = Objective(Constraints(0.2, np.radians(80.0), 0.05), 0.08)
     rng = np.random.default_rng(1)
     p = rng.standard_normal((100, 6, 3))
@@ -363,7 +369,7 @@ def test_zero_anchor_is_the_objective_without_the_term(grid):
     from probeopt.optimize._objective import Constraints, Objective
 
     envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
-    prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
+    prepared = prepare_loss(ShadingLoss(n_transport=8), envs, grid, key=jax.random.key(1))
     constraints = Constraints(0.2, np.radians(80.0), 0.05)
     rng = np.random.default_rng(2)
     y = {"p": jnp.asarray(rng.standard_normal((6, 3)))}

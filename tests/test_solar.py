@@ -597,3 +597,29 @@ def test_extreme_years_and_default_delta_t():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert float(solar.delta_t_espenak_meeus(2000.0)) == pytest.approx(63.86, abs=1e-12)
+
+
+def test_time_grids_of_different_lengths_share_one_compiled_spa():
+    """Concrete instants at one site are evaluated in batches of a power of two (edge padding):
+    the values are those of each instant alone, and a second grid of another length in the
+    same batch traces nothing."""
+    times = np.datetime64("2024-06-21T00:00:00") + np.arange(100) * np.timedelta64(15, "m")
+    kw = dict(elevation=408.0, delta_t=69.0)
+    grid = solar.sun_position(times[:70].reshape(7, 10), 47.37, 8.54, **kw)
+    assert grid.azimuth.shape == (7, 10) and grid.direction.shape == (7, 10, 3)
+    for i in (0, 33, 69):
+        alone = jax.jit(lambda t: solar.sun_position(t, 47.37, 8.54, **kw))(
+            solar.to_julian_day(times[i : i + 1])
+        )
+        np.testing.assert_allclose(grid.apparent_zenith.reshape(-1)[i], alone.apparent_zenith[0])
+        np.testing.assert_allclose(grid.direction.reshape(-1, 3)[i], alone.direction[0])
+    traced = []
+    listener = lambda event, _, fun_name="", **kw: traced.append(fun_name)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        longer = solar.sun_position(times, 47.37, 8.54, **kw)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert not [name for name in traced if "_sun_position_jit" in name], traced
+    assert longer.azimuth.shape == (100,)
+    np.testing.assert_array_equal(longer.azimuth[:70], grid.azimuth.reshape(-1))

@@ -15,7 +15,7 @@ import pytest
 from test_model import SmoothPrior
 
 from probeopt.design import preset
-from probeopt.model import ShadingLoss
+from probeopt.model import ShadingLoss, prepare_loss
 from probeopt.optimize import default_solver
 from probeopt.optimize._objective import Constraints, Objective
 from probeopt.optimize._solve import solve
@@ -38,7 +38,7 @@ def problem():
     one that is not finite."""
     grid = fibonacci_grid(1024)
     envs = SmoothPrior().sample(jax.random.key(0), 4, grid)
-    prepared = ShadingLoss(n_transport=8).prepare(envs, grid, key=jax.random.key(1))
+    prepared = prepare_loss(ShadingLoss(n_transport=8), envs, grid, key=jax.random.key(1))
     objective = Objective(Constraints(0.2, np.radians(80.0), 0.05), 0.08, "strict", 0.1)
     rng = np.random.default_rng(3)
     random = rng.standard_normal((K, 3))

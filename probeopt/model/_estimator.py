@@ -57,6 +57,12 @@ SUN_PREDICTORS = 16
 SUN_KERNEL_DEG = 6.0
 
 
+# The estimate's entry points are compiled functions (`eqx.filter_jit`, `jax.jit`): called
+# eagerly (a fit, a table, a test), each of their many small operations, and each of the
+# Cholesky's loops, would otherwise compile as a program of its own for every shape. Inside
+# a loss they are traced into its program as before.
+
+
 class LinearEstimator(eqx.Module):
     """A fitted linear estimate of k coefficients from any subset of the k seen ones.
 
@@ -81,11 +87,13 @@ class LinearEstimator(eqx.Module):
         """Σ_OO + σ² diag Σ_OO on the seen block, the identity on the unseen one."""
         return _normal_matrix(self.second_moment, seen.astype(self.second_moment.dtype), self.noise)
 
+    @eqx.filter_jit
     def inverse(self, seen: Bool[Array, " k"]) -> Float[Array, "k k"]:
         """P, the inverse of the normal matrix of `seen` (symmetric): what `regression`,
         `readings` and `matrix` solve with, computed once for all three."""
         return spd_solve(self._normal(seen), jnp.eye(self.k, dtype=self.second_moment.dtype))
 
+    @eqx.filter_jit
     def regression(
         self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
     ) -> Float[Array, "k k"]:
@@ -97,6 +105,7 @@ class LinearEstimator(eqx.Module):
             return spd_solve(self._normal(seen), syx.T).T
         return syx @ inverse
 
+    @eqx.filter_jit
     def matrix(
         self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
     ) -> Float[Array, "k k"]:
@@ -125,6 +134,7 @@ class LinearEstimator(eqx.Module):
         z = b @ p - column * (jnp.sum(column * b, axis=1) / p[cell, cell])[:, None]
         return m * z, m
 
+    @eqx.filter_jit
     def readings(
         self, seen: Bool[Array, " k"], inverse: Float[Array, "k k"] | None = None
     ) -> Float[Array, "k k"]:
@@ -133,6 +143,7 @@ class LinearEstimator(eqx.Module):
         cells): `reading(i, seen)` for every i (`_held_out_solve`)."""
         return self._held_out_solve(seen, jnp.arange(self.k), self.second_moment, inverse)[0]
 
+    @eqx.filter_jit
     def sun_readings(
         self,
         seen: Bool[Array, " k"],
@@ -174,6 +185,7 @@ class LinearEstimator(eqx.Module):
         suns = jnp.repeat(self.sun.anchors, k, axis=0)
         return self.sun_readings(seen, cells, suns, directions).reshape(b, k, k)
 
+    @eqx.filter_jit
     def reading(self, cell: int | Array, seen: Bool[Array, " k"]) -> Float[Array, " k"]:
         """The weights (k,) of the linear estimate of c_cell from the other seen coefficients
         (a row of `readings`), by one solve."""
@@ -205,6 +217,7 @@ class SunMoments(eqx.Module):
         return jnp.argmax(directions.astype(self.anchors.dtype) @ self.anchors.T, axis=1)
 
 
+@eqx.filter_jit
 def sun_moments(
     coefficients: Float[Array, "e k"],
     weights: Float[Array, " e"],
@@ -248,6 +261,7 @@ def sun_moments(
     return SunMoments(at, share * local + (1.0 - share) * pooled[None])
 
 
+@jax.jit
 def spd_solve(a: Float[Array, "k k"], b: Float[Array, "k m"]) -> Float[Array, "k m"]:
     """a⁻¹ b for a symmetric positive-definite a: a Cholesky factorisation written in JAX
     loops, differentiated implicitly (`lax.custom_linear_solve`: the gradient is one more solve
@@ -324,6 +338,7 @@ def _moments(c, y, w):
     return (c * w[:, None]).T @ c, (y * w[:, None]).T @ c
 
 
+@eqx.filter_jit
 def fit_estimator(
     coefficients: Float[Array, "e k"],
     targets: Float[Array, "e k"],

@@ -3,6 +3,7 @@
 import datetime as _dt
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Real, Shaped
@@ -47,7 +48,7 @@ class SolarPosition(eqx.Module):
     direction: Float[Array, "*batch 3"]
 
 
-def _check(name: str, x: Array, bad: Array, requirement: str, show=None) -> Array:
+def _check(name: str, x: Array, bad: ArrayLike, requirement: str, show=None) -> Array:
     """Raise ValueError naming ``name`` and the first offending value when ``x`` is concrete;
     under jit/vmap/grad, attach a run-time ``eqx.error_if`` instead."""
     if is_concrete(bad):
@@ -72,7 +73,9 @@ def _first_bad_instant(t: JulianDay):
 
 
 def _validate_time(t: JulianDay) -> JulianDay:
-    days = t.day + t.frac
+    # Concrete instants are checked in NumPy: eagerly, each jnp operation would compile a
+    # program of its own for every new shape.
+    days = np.asarray(t.day) + np.asarray(t.frac) if is_concrete(t) else t.day + t.frac
     bad = ~((days >= _DAY_MIN) & (days < _DAY_MAX))
     show = _first_bad_instant(t) if is_concrete(t) else None
     day = _check("time", t.day, bad, "within years -2000..6000 (the SPA's validity range)", show)
@@ -100,6 +103,37 @@ def _sun_position_jit(t, lat, lon, elev, pres, temp, delta_t, delta_ut1, refr) -
         hour_angle=o["H_prime"],
         direction=o["direction"],
     )
+
+
+#: Concrete instants are evaluated in batches of a power of two (at least this many), so that
+#: time grids of different lengths share one compiled SPA (in a process and in the persistent
+#: compilation cache): a sun path of another date range or step starts warm.
+MIN_BATCH = 64
+
+
+def batch_size(n: int) -> int:
+    """The batch `n` concrete instants are evaluated in (`MIN_BATCH`, or the next power of
+    two)."""
+    return max(MIN_BATCH, 1 << (n - 1).bit_length())
+
+
+def evaluate_sun_position(t: JulianDay, *args) -> SolarPosition:
+    """`_sun_position_jit` on `prepare_inputs`' outputs. With concrete instants and scalar
+    site arguments, the instants are flattened and padded (with the last of them) to
+    `batch_size`, and the result is cut back to their shape: the SPA is elementwise, so the
+    padding changes no value. Traced arguments (under jit, vmap or grad) are left as they
+    are."""
+    site = [a for a in args if a is not None]
+    if not (is_concrete((t, site)) and t.day.size > 0 and all(jnp.ndim(a) == 0 for a in site)):
+        return _sun_position_jit(t, *args)
+    shape, n = t.day.shape, t.day.size
+    size = batch_size(n)
+    # On the host, and back by `device_put`: eager padding and slicing (and `jnp.asarray` of a
+    # NumPy array) would each compile a program of their own for every new shape.
+    pad = lambda x: jax.device_put(np.pad(np.asarray(x).reshape(-1), (0, size - n), mode="edge"))
+    out = _sun_position_jit(JulianDay(pad(t.day), pad(t.frac)), *args)
+    cut = lambda x: jax.device_put(np.asarray(x)[:n].reshape(shape + x.shape[1:]))
+    return jax.tree.map(cut, out)
 
 
 def prepare_inputs(
@@ -191,4 +225,4 @@ def sun_position(
         delta_ut1,
         atmos_refract,
     )
-    return _sun_position_jit(*args)
+    return evaluate_sun_position(*args)

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Shaped
 
-from ._position import _sun_position_jit, prepare_inputs, sun_position
+from ._position import _sun_position_jit, batch_size, prepare_inputs, sun_position
 from ._time import JulianDay, as_datetime64, julian_day_from_datetime64, parse_date
 
 _NS_PER_HOUR = 3_600_000_000_000
@@ -145,10 +145,8 @@ def _path_from_windows(
     t1 = np.minimum(t0 + step, ends_ns[win])
     tm = t0 + (t1 - t0) // 2
     instants = np.concatenate([t0, tm, t1]).astype("datetime64[ns]")
-    # Pad to a power of two so that paths of similar length share one compiled SPA.
-    size = max(64, 1 << (len(instants) - 1).bit_length())
-    instants = np.concatenate([instants, np.repeat(instants[-1:], size - len(instants))])
-    pos = sun_position(instants, lat, lon, **spa_kwargs)
+    pos = sun_position(instants, lat, lon, **spa_kwargs)  # one batch of `batch_size` instants
+    size = batch_size(len(instants))
     n = len(t0)
     e = np.asarray(pos.apparent_elevation)[: 3 * n]
     e0, em, e1 = e[:n], e[n : 2 * n], e[2 * n :]

@@ -168,9 +168,10 @@ def julian_day_from_datetime64(t: Shaped[np.ndarray, "*batch"] | np.datetime64) 
         per_day = _US_PER_DAY
     days = np.floor_divide(ticks, per_day)
     rem = ticks - days * per_day
+    # `device_put`, not `jnp.asarray`, which compiles a program for every new shape.
     return JulianDay(
-        jnp.asarray(days - _UNIX_DAY_OF_J2000_MIDNIGHT, dtype=jnp.float64),
-        jnp.asarray(rem / per_day - 0.5, dtype=jnp.float64),
+        jax.device_put(np.asarray(days - _UNIX_DAY_OF_J2000_MIDNIGHT, dtype=np.float64)),
+        jax.device_put(np.asarray(rem / per_day - 0.5, dtype=np.float64)),
     )
 
 
