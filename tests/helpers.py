@@ -72,12 +72,13 @@ def random_directions(rng: np.random.Generator, k: int) -> np.ndarray:
 @contextlib.contextmanager
 def count_traces():
     """Record every jaxpr JAX traces inside the block (one per new compiled program, including
-    eager operations on new shapes): yields a list that gains one entry per trace."""
+    eager operations on new shapes): yields a list that gains one entry per trace, the traced
+    function's name."""
     traces = []
 
-    def listener(event, _, **kwargs):
+    def listener(event, _, fun_name="", **kwargs):
         if "jaxpr_trace" in event:
-            traces.append(event)
+            traces.append(fun_name)
 
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:

@@ -13,7 +13,7 @@ import pandas as pd
 import pvlib
 import pytest
 from helpers import TOL as _SHARED_TOL
-from helpers import check_grad_fd
+from helpers import check_grad_fd, count_traces
 
 from probeopt import solar
 from probeopt.solar._position import prepare_inputs
@@ -613,13 +613,8 @@ def test_time_grids_of_different_lengths_share_one_compiled_spa():
         )
         np.testing.assert_allclose(grid.apparent_zenith.reshape(-1)[i], alone.apparent_zenith[0])
         np.testing.assert_allclose(grid.direction.reshape(-1, 3)[i], alone.direction[0])
-    traced = []
-    listener = lambda event, _, fun_name="", **kw: traced.append(fun_name)
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with count_traces() as traced:
         longer = solar.sun_position(times, 47.37, 8.54, **kw)
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
     assert not [name for name in traced if "_sun_position_jit" in name], traced
     assert longer.azimuth.shape == (100,)
     np.testing.assert_array_equal(longer.azimuth[:70], grid.azimuth.reshape(-1))

@@ -75,9 +75,10 @@ def _first_bad_instant(t: JulianDay):
 def _validate_time(t: JulianDay) -> JulianDay:
     # Concrete instants are checked in NumPy: eagerly, each jnp operation would compile a
     # program of its own for every new shape.
-    days = np.asarray(t.day) + np.asarray(t.frac) if is_concrete(t) else t.day + t.frac
+    concrete = is_concrete(t)
+    days = np.asarray(t.day) + np.asarray(t.frac) if concrete else t.day + t.frac
     bad = ~((days >= _DAY_MIN) & (days < _DAY_MAX))
-    show = _first_bad_instant(t) if is_concrete(t) else None
+    show = _first_bad_instant(t) if concrete else None
     day = _check("time", t.day, bad, "within years -2000..6000 (the SPA's validity range)", show)
     return JulianDay(day, t.frac)
 
@@ -117,17 +118,18 @@ def batch_size(n: int) -> int:
     return max(MIN_BATCH, 1 << (n - 1).bit_length())
 
 
-def evaluate_sun_position(t: JulianDay, *args) -> SolarPosition:
+def evaluate_sun_position(t: JulianDay, *args, minimum_batch: int = MIN_BATCH) -> SolarPosition:
     """`_sun_position_jit` on `prepare_inputs`' outputs. With concrete instants and scalar
     site arguments, the instants are flattened and padded (with the last of them) to
-    `batch_size`, and the result is cut back to their shape: the SPA is elementwise, so the
-    padding changes no value. Traced arguments (under jit, vmap or grad) are left as they
-    are."""
+    `batch_size`, or to `minimum_batch` where that is larger (a power of two: to reuse the
+    program of a larger batch), and the result is cut back to their shape: the SPA is
+    elementwise, so the padding changes no value. Traced arguments (under jit, vmap or grad)
+    are left as they are."""
     site = [a for a in args if a is not None]
     if not (is_concrete((t, site)) and t.day.size > 0 and all(jnp.ndim(a) == 0 for a in site)):
         return _sun_position_jit(t, *args)
     shape, n = t.day.shape, t.day.size
-    size = batch_size(n)
+    size = max(batch_size(n), minimum_batch)
     # On the host, and back by `device_put`: eager padding and slicing (and `jnp.asarray` of a
     # NumPy array) would each compile a program of their own for every new shape.
     pad = lambda x: jax.device_put(np.pad(np.asarray(x).reshape(-1), (0, size - n), mode="edge"))

@@ -13,11 +13,12 @@ slightly below the horizon (with a small weight).
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Shaped
 
-from ._position import _sun_position_jit, batch_size, prepare_inputs, sun_position
+from ._position import batch_size, evaluate_sun_position, prepare_inputs, sun_position
 from ._time import JulianDay, as_datetime64, julian_day_from_datetime64, parse_date
 
 _NS_PER_HOUR = 3_600_000_000_000
@@ -105,12 +106,11 @@ def sun_path_windows(
 
 def _crossing(t0_ns, t1_ns, lat, lon, spa_kwargs, size: int) -> np.ndarray:
     """Fraction s ∈ (0, 1) of each step [t0, t1] at which the apparent elevation changes sign
-    (48 bisections: 2^-48 of a step). Each bisection evaluates the SPA on `size` instants (the
-    rows padded), so it reuses the compiled SPA of the path itself instead of compiling one."""
+    (48 bisections: 2^-48 of a step). Each bisection evaluates the SPA in a batch of `size`
+    instants, so it reuses the compiled SPA of the path itself instead of compiling one."""
     m = len(t0_ns)
-    pad = np.concatenate([np.arange(m), np.zeros(size - m, dtype=int)])
-    start = julian_day_from_datetime64(t0_ns[pad].astype("datetime64[ns]"))
-    dfrac = np.asarray((t1_ns - t0_ns)[pad] / 86_400e9)
+    start = julian_day_from_datetime64(t0_ns.astype("datetime64[ns]"))
+    dfrac = np.asarray((t1_ns - t0_ns) / 86_400e9)
     kw = spa_kwargs
     t, *args = prepare_inputs(
         start, lat, lon, kw["elevation"], kw["pressure"], kw["temperature"], kw["delta_t"],
@@ -119,16 +119,17 @@ def _crossing(t0_ns, t1_ns, lat, lon, spa_kwargs, size: int) -> np.ndarray:
     day, frac0 = t.day, np.asarray(t.frac)
 
     def above(s):
-        t = JulianDay(day, jnp.asarray(frac0 + s * dfrac))
-        return np.asarray(_sun_position_jit(t, *args).apparent_elevation) > 0.0
+        t = JulianDay(day, jax.device_put(frac0 + s * dfrac))
+        position = evaluate_sun_position(t, *args, minimum_batch=size)
+        return np.asarray(position.apparent_elevation) > 0.0
 
-    start_up = above(np.zeros(size))
-    lo, hi = np.zeros(size), np.ones(size)
+    start_up = above(np.zeros(m))
+    lo, hi = np.zeros(m), np.ones(m)
     for _ in range(48):
         mid = 0.5 * (lo + hi)
         same = above(mid) == start_up
         lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
-    return (0.5 * (lo + hi))[:m]
+    return 0.5 * (lo + hi)
 
 
 def _path_from_windows(
