@@ -12,8 +12,11 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 # Compilation dominates the suite's time; a persistent cache lets xdist workers and later runs
 # share compiled programs (it never changes results).
+# `.jax_cache` beside the tests, or $JAX_COMPILATION_CACHE_DIR (an empty folder: a cold run).
 jax.config.update(
-    "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
+    "jax_compilation_cache_dir",
+    os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    or str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache"),
 )
 # Every program, even a fast one: the two xdist workers and the subprocess tests compile many
 # of the same small programs, and a cache hit costs less than a recompile.

@@ -214,6 +214,8 @@ def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, rec
     # design() scores splits of different sizes padded to one batch (`batch_to`): the dark
     # padding environments weigh 0, so every metric is that of the real ones, and a second
     # size reuses the programs the first compiled (no loss is prepared, i.e. traced, again).
+    # Two programs per loss (each a few seconds to compile): the 3 environments alone, and the
+    # batch of 5, which the first size fills and the second pads.
     grid = fibonacci_grid(512)
     recon = PiecewiseConstant() if reconstruction == "piecewise" else SunAware(PriorLinear())
     design = preset("14d")
@@ -225,15 +227,17 @@ def test_a_padded_batch_scores_as_its_real_environments(getkey, monkeypatch, rec
     traced = []
     for cls in (ShadingLoss, RadianceLoss):
         monkeypatch.setattr(cls, "prepare", _recording(cls.prepare, traced))
-    for b in (5, 3):
-        envs = SmoothPrior().sample(getkey(), b, grid)
-        want = design_metrics(design, envs, grid, key=key, **losses)
-        before = len(traced)
-        got = design_metrics(design, envs, grid, key=key, **losses, batch_to=8)
-        for name in want:
-            np.testing.assert_allclose(got[name], want[name], rtol=TOL_MODEL["padding"])
-        if b == 3:  # the second size: no loss is prepared again (whatever ran before)
-            assert len(traced) == before
+    envs = SmoothPrior().sample(getkey(), 3, grid)
+    want = design_metrics(design, envs, grid, key=key, **losses)
+    full = design_metrics(
+        design, SmoothPrior().sample(getkey(), 5, grid), grid, key=key, **losses, batch_to=5
+    )
+    assert all(np.isfinite(v) for v in full.values())
+    before = len(traced)
+    got = design_metrics(design, envs, grid, key=key, **losses, batch_to=5)
+    assert len(traced) == before  # the second size: no loss is prepared again
+    for name in want:
+        np.testing.assert_allclose(got[name], want[name], rtol=TOL_MODEL["padding"])
     with pytest.raises(ValueError, match="batch_to"):
         design_metrics(design, envs, grid, key=key, batch_to=2)
 
@@ -643,13 +647,14 @@ def test_cell_sums_gradient_in_both_forms_matches_plain_autodiff(getkey, monkeyp
         c = cells(p)
         return jnp.sum((c.densify(c.weight * facing(p, c)).T @ nodes).T * cotangent)
 
-    reference = jax.grad(dense)(p)
+    # Compiled (eagerly, each of the many small operations would compile on its own); a new
+    # `jax.jit` per limit, which is read when the sums are traced.
+    reference_value, reference = jax.jit(jax.value_and_grad(dense))(p)
     for limit in (0, 10**6):  # every k by candidate, every k dense
         monkeypatch.setattr(_assign, "DENSE_TANGENT_MAX", limit)
-        np.testing.assert_allclose(float(sums(p)), float(dense(p)), rtol=TOL_MODEL["rounding"])
-        np.testing.assert_allclose(
-            jax.grad(sums)(p), reference, rtol=TOL_MODEL["rounding"], atol=1e-12
-        )
+        value, gradient = jax.jit(jax.value_and_grad(sums))(p)
+        np.testing.assert_allclose(float(value), float(reference_value), rtol=TOL_MODEL["rounding"])
+        np.testing.assert_allclose(gradient, reference, rtol=TOL_MODEL["rounding"], atol=1e-12)
 
 
 def test_rotated_sh_closed_forms():

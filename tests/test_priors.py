@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import jaxtyping
 import numpy as np
 import pytest
-from helpers import host_callbacks
+from helpers import count_traces, host_callbacks
 from matplotlib.figure import Figure
 
 from probeopt.lighting import EnvMap, HDRIPrior, IndoorPrior, SunPathPrior
@@ -34,6 +34,7 @@ from probeopt.lighting.priors import (
     split_files,
     tilt_matrix,
 )
+from probeopt.lighting.priors._common import SAMPLE_CHUNK
 from probeopt.plot import prior_gallery, save_figure
 from probeopt.solar import sun_position
 from probeopt.sphere import (
@@ -373,6 +374,13 @@ def test_hdri_random_yaw(hdri_folder, grid):
     # A single file serves both splits, and says so.
     assert fixed.files("train") == fixed.files("test")
     assert "share" in fixed.describe()["note"]
+    # Drawn in chunks from one compiled sampler: a larger draw (two chunks) compiles no new
+    # sampler, and its first samples are the smaller draw, bit for bit.
+    with count_traces() as traces:
+        more = turned.sample(KEY, SAMPLE_CHUNK + 6, grid)
+    assert "_sample" not in traces
+    assert np.array_equal(np.asarray(more.radiance[:6]), np.asarray(b.radiance))
+    assert np.array_equal(np.asarray(more.sun_direction[:6]), np.asarray(b.sun_direction))
 
 
 def test_extract_sun_synthetic():

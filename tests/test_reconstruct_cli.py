@@ -252,11 +252,19 @@ def test_sun_below_the_horizon_is_no_sun_term(work, capsys, tmp_path):
     assert not any(c["estimated"] for c in doc["cells"])
 
 
+#: The tests' estimate training size and grid: tiny, and one size for every test, so the
+#: programs that fit a design's estimate compile once for the file (test speed only).
+TINY_TRAIN, TINY_GRID = 16, 1024
+
+
 def _tiny_estimator(design, name, path, grid):
-    """A probeopt.estimator/2 file fitted on 16 sun-path samples (fast, for the CLI's use)."""
+    """A probeopt.estimator/2 file fitted on `TINY_TRAIN` sun-path samples (fast, for the
+    CLI's use)."""
     reconstruction = reconstruction_from_name(name)
     prior = SunPathPrior(*SITE, dates="2026-06-21")
-    estimator = train_estimator(design, prior, reconstruction, grid, key=jax.random.key(0), n=16)
+    estimator = train_estimator(
+        design, prior, reconstruction, grid, key=jax.random.key(0), n=TINY_TRAIN
+    )
     save_estimator(
         path, estimator, design, reconstruction=reconstruction.describe(), prior=prior.describe()
     )
@@ -265,7 +273,7 @@ def _tiny_estimator(design, name, path, grid):
 @pytest.fixture(scope="module")
 def estimators(work):
     root, _ = work
-    small = fibonacci_grid(1024)
+    small = fibonacci_grid(TINY_GRID)
     _tiny_estimator(preset("14d"), "sun+prior", root / "sunprior.estimator.json", small)
     _tiny_estimator(preset("6d"), "sun+prior", root / "6d.estimator.json", small)
     return root
@@ -293,8 +301,8 @@ def test_trains_and_saves_its_estimator(work, capsys, tmp_path, monkeypatch):
     import probeopt.optimize as policy
 
     # The library's training size, made tiny through its own constants (test speed only).
-    monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", 8)
-    monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", 1024)
+    monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", TINY_TRAIN)
+    monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", TINY_GRID)
     root, _ = work
     out = tmp_path / "t.json"
     code, _stdout, err = _run(
@@ -325,8 +333,8 @@ def test_trains_and_saves_its_estimator(work, capsys, tmp_path, monkeypatch):
 def test_trains_for_the_prior_the_design_records(work, capsys, tmp_path, monkeypatch):
     import probeopt.optimize as policy
 
-    monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", 8)
-    monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", 1024)
+    monkeypatch.setattr(policy, "ESTIMATOR_TRAIN", TINY_TRAIN)
+    monkeypatch.setattr(policy, "ESTIMATOR_GRID_SIZE", TINY_GRID)
     root, truth = work
     recorded = SunPathPrior(-33.9, 18.4, dates="2026-12-21").describe()
     design = json.loads((root / "d.json").read_text())

@@ -63,15 +63,21 @@ class OccludedCosines(AbstractTransportBatch):
     ground_normals: Float[Array, "m 3"]
     ground: Bool[Array, " m"]
 
+    # Compiled (`eqx.filter_jit`), as is `RandomOccluders.sample`: called eagerly (a brute-force
+    # reference, a fabrication check), each small operation would compile on its own for
+    # every shape; inside a loss they are traced into its program as before.
+    @eqx.filter_jit
     def visibility(self, directions: Float[Array, "p 3"]) -> Float[Array, "m p"]:
         """V_m(ω) ∈ {0, 1}."""
         in_cap = jnp.einsum("mcx,px->mcp", self.cap_axes, directions) > self.cap_cos[..., None]
         below = (self.ground_normals @ directions.T < 0) & self.ground[:, None]
         return (~(jnp.any(in_cap, axis=1) | below)).astype(directions.dtype)
 
+    @eqx.filter_jit
     def unshadowed(self, directions: Float[Array, "p 3"]) -> Float[Array, "m p"]:
         return jnp.maximum(self.normals @ directions.T, 0.0)
 
+    @eqx.filter_jit
     def __call__(self, directions: Float[Array, "p 3"]) -> Float[Array, "m p"]:
         return self.unshadowed(directions) * self.visibility(directions)
 
@@ -120,6 +126,7 @@ class RandomOccluders(AbstractTransport):
         if not 0.0 < lo <= hi < 180.0:
             raise ValueError(f"`cap_radius_deg` must satisfy 0 < lo <= hi < 180, got {(lo, hi)}")
 
+    @eqx.filter_jit
     def sample(self, key: PRNGKeyArray, m: int) -> OccludedCosines:
         dtype = jnp.zeros(()).dtype  # float64 under x64, else float32
         kn, ko, kc, ka, kr, kg, kt = jax.random.split(key, 7)

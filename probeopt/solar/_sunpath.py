@@ -14,7 +14,6 @@ slightly below the horizon (with a small weight).
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Shaped
 
@@ -172,13 +171,16 @@ def _path_from_windows(
             "whole "
             f"span at latitude {lat}°, longitude {lon}° (polar night)"
         )
+    # Picked on the host and put back (`device_put`): indexing the device arrays, or
+    # `jnp.asarray` of NumPy, would compile a program for each new count of samples.
+    on_device = lambda a: jax.device_put(np.asarray(a))
     return SunPath(
-        directions=pos.direction[idx],
-        weights=jnp.asarray(w[keep]),
+        directions=on_device(np.asarray(pos.direction)[idx]),
+        weights=on_device(w[keep]),
         times=tm[keep].astype("datetime64[ns]"),
-        elevation_deg=pos.apparent_elevation[idx],
-        azimuth_deg=pos.azimuth[idx],
-        daylight_hours=jnp.asarray(hours),
+        elevation_deg=on_device(np.asarray(pos.apparent_elevation)[idx]),
+        azimuth_deg=on_device(np.asarray(pos.azimuth)[idx]),
+        daylight_hours=on_device(np.float64(hours)),
         has_daylight=has,
         message=message,
     )

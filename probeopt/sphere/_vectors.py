@@ -3,12 +3,17 @@
 Every function here has a finite (zero) gradient at its degenerate inputs: the zero vector and
 parallel or antiparallel pairs. They use the double-where trick, so the branch not taken never
 sees the singular input: a NaN in an unselected branch of `jnp.where` still poisons the gradient.
+
+Each is a compiled function (`jax.jit`): called eagerly on a new shape it compiles one program,
+not one per operation; inside a compiled caller it is traced into the caller's program.
 """
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
+@jax.jit
 def dot(a: Float[Array, "*#batch 3"], b: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch"]:
     """The dot product a · b = Σ_c a_c b_c over the last axis.
 
@@ -21,6 +26,7 @@ def dot(a: Float[Array, "*#batch 3"], b: Float[Array, "*#batch 3"]) -> Float[Arr
     return jnp.sum(a * b, axis=-1)
 
 
+@jax.jit
 def safe_norm(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch"]:
     """The Euclidean norm |x| = √(x · x), with value 0 and a zero (not NaN) gradient at x = 0.
 
@@ -37,6 +43,7 @@ def safe_norm(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch"]:
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
 
 
+@jax.jit
 def safe_normalize(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch 3"]:
     """The unit vector x / |x|, and 0 with a zero gradient at x = 0.
 
@@ -55,6 +62,7 @@ def safe_normalize(x: Float[Array, "*#batch 3"]) -> Float[Array, "*#batch 3"]:
     return jnp.where(nonzero, x / jnp.where(nonzero, norm, 1.0), 0.0)
 
 
+@jax.jit
 def angle_between(
     a: Float[Array, "*#batch 3"], b: Float[Array, "*#batch 3"]
 ) -> Float[Array, "*#batch"]:

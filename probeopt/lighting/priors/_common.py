@@ -1,5 +1,8 @@
-"""Small pieces shared by the concrete priors: grid and count checks, per-sample keys, the yaw
-rotation and the JSON key check."""
+"""Small pieces shared by the concrete priors: grid and count checks, per-sample keys, sampling
+in chunks, the yaw rotation and the JSON key check."""
+
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -26,6 +29,19 @@ def sample_keys(key: PRNGKeyArray, n: int, start: Int[ArrayLike, ""] = 0) -> Key
     so the first m samples of a draw of n are the draw of m (a larger batch extends a smaller
     one), and a draw can be made in chunks (`start` may be traced)."""
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(n))
+
+
+#: Environments per compiled sampling call (`sample_in_chunks`).
+SAMPLE_CHUNK = 64
+
+
+def sample_in_chunks(draw: Callable[[Int[Array, ""]], Any], n: int) -> Any:
+    """`n` samples as `draw(start)` for start = 0, `SAMPLE_CHUNK`, … (each call draws the
+    `SAMPLE_CHUNK` samples from `start` on, `sample_keys(key, SAMPLE_CHUNK, start)`), joined and
+    cut to `n`. `start` is an array (traced in a compiled `draw`), so one compilation serves
+    every `n`; as sample i depends on (key, i) only, the samples are those of one draw of n."""
+    parts = [draw(start) for start in jnp.arange(0, n, SAMPLE_CHUNK)]
+    return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
 
 
 def yaw_matrix(delta_rad: jax.Array) -> jax.Array:

@@ -24,7 +24,15 @@ from ..images import (
     load_envmap,
 )
 from ._augment import DEFAULT_AUGMENTATION, Augmentation
-from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
+from ._common import (
+    SAMPLE_CHUNK,
+    check_count,
+    check_grid,
+    check_keys,
+    sample_in_chunks,
+    sample_keys,
+    yaw_matrix,
+)
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
 _SCANNED = (".hdr", ".exr")
@@ -523,21 +531,26 @@ def _draw(prior, train, test, key, n, grid, split) -> EnvironmentBatch:
             "'test' split to sample"
         )
     augmentation = prior.augmentation if split == "train" else Augmentation.none()
-    return _sample(
-        prior.maps,
-        prior.sun_directions,
-        prior.sun_irradiances,
-        jnp.asarray(files),
-        prior.random_yaw,
-        augmentation,
-        key,
+    files, grid = jnp.asarray(files), check_grid(grid)
+    return sample_in_chunks(
+        lambda start: _sample(
+            prior.maps,
+            prior.sun_directions,
+            prior.sun_irradiances,
+            files,
+            prior.random_yaw,
+            augmentation,
+            key,
+            start,
+            grid,
+        ),
         check_count(n),
-        check_grid(grid),
     )
 
 
 # Only arrays, the yaw flag and the augmentation reach the compiled sampler: priors over the
-# same number of maps share one compilation whatever their files and splits.
+# same number of maps share one compilation whatever their files, splits and batch sizes
+# (`SAMPLE_CHUNK` environments from a traced `start` per call).
 @eqx.filter_jit
 def _sample(
     maps: Float[Array, "f h w 3"],
@@ -547,10 +560,10 @@ def _sample(
     random_yaw: bool,
     augmentation: Augmentation,
     key: PRNGKeyArray,
-    n: int,
+    start: Int[Array, ""],
     grid: SphereGrid,
 ) -> EnvironmentBatch:
-    keys = sample_keys(key, n)
+    keys = sample_keys(key, SAMPLE_CHUNK, start)
     width = maps.shape[2]
 
     def pick(k):

@@ -14,7 +14,15 @@ from jaxtyping import Array, ArrayLike, Float, Int, Key, PRNGKeyArray
 from ...sphere import SphereGrid
 from .._checks import Number, check_bool, check_number, check_range
 from ..outdoor import TURBIDITY_RANGE, outdoor_environment
-from ._common import check_count, check_grid, check_keys, sample_keys, yaw_matrix
+from ._common import (
+    SAMPLE_CHUNK,
+    check_count,
+    check_grid,
+    check_keys,
+    sample_in_chunks,
+    sample_keys,
+    yaw_matrix,
+)
 from ._prior import AbstractPrior, EnvironmentBatch, Split, split_key
 
 _UTC = _dt.UTC
@@ -236,13 +244,12 @@ class SunPathPrior(AbstractPrior):
         )
         n, grid, key = check_count(n), check_grid(grid), split_key(key, split)
         cloudy = self.cloud_cover_range[1] > 0.0
-        parts = [
-            _sample_chunk(
+        return sample_in_chunks(
+            lambda start: _sample_chunk(
                 self.directions, self.weights, ranges, self.random_yaw, cloudy, key, start, grid
-            )  # a traced start (a Python int would be static under filter_jit)
-            for start in jnp.arange(0, n, SAMPLE_CHUNK)
-        ]
-        return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
+            ),
+            n,
+        )
 
     def describe(self) -> dict:
         """The prior as JSON: `kind` "sunpath" and every constructor argument."""
@@ -302,10 +309,6 @@ def _indices(weights: Float[Array, " m"], keys: Key[Array, " n"]) -> Int[Array, 
     cdf = jnp.cumsum(weights)
     u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 0)))(keys) * cdf[-1]
     return jnp.clip(jnp.searchsorted(cdf, u, side="right"), 0, cdf.shape[0] - 1)
-
-
-#: Environments per compiled sampling call (`SunPathPrior.sample` pads the last chunk).
-SAMPLE_CHUNK = 64
 
 
 # Only arrays and the two flags reach the compiled sampler, so priors that differ in site, dates
