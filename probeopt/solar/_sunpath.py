@@ -173,14 +173,14 @@ def _path_from_windows(
         )
     # Picked on the host and put back (`device_put`): indexing the device arrays, or
     # `jnp.asarray` of NumPy, would compile a program for each new count of samples.
-    on_device = lambda a: jax.device_put(np.asarray(a))
+    picked = lambda a: jax.device_put(np.asarray(a)[idx])
     return SunPath(
-        directions=on_device(np.asarray(pos.direction)[idx]),
-        weights=on_device(w[keep]),
+        directions=picked(pos.direction),
+        weights=jax.device_put(w[keep]),
         times=tm[keep].astype("datetime64[ns]"),
-        elevation_deg=on_device(np.asarray(pos.apparent_elevation)[idx]),
-        azimuth_deg=on_device(np.asarray(pos.azimuth)[idx]),
-        daylight_hours=on_device(np.float64(hours)),
+        elevation_deg=picked(pos.apparent_elevation),
+        azimuth_deg=picked(pos.azimuth),
+        daylight_hours=jax.device_put(np.float64(hours)),
         has_daylight=has,
         message=message,
     )
